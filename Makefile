@@ -1,0 +1,35 @@
+# One virtual environment in .venv/ holds everything the tests, the demo and the benchmarks need.
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+EXTRAS ?= train,sim,dev
+
+.PHONY: install test bench lint demo clean
+
+install: $(STAMP)
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e ".[$(EXTRAS)]"
+	touch $(STAMP)
+
+test: install
+	$(BIN)/python -m pytest -q
+
+bench: install
+	$(BIN)/python -m vla0_data.bench --out build/bench.md
+
+lint: install
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+demo: install
+	$(BIN)/vla0-data stats examples/data/sample_actions.parquet --quantiles \
+		--names shoulder_pan,shoulder_lift,elbow_flex,wrist_flex,wrist_roll,gripper \
+		--out build/demo/stats.json
+	$(BIN)/vla0-data encode examples/data/sample_actions.parquet --stats build/demo/stats.json --head 2
+
+clean:
+	rm -rf build .pytest_cache .hypothesis

@@ -1,0 +1,205 @@
+import numpy as np
+import pytest
+from hypothesis import assume, given
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+
+from vla0_data import ActionCodec, ActionStats, CodecError, DecodeStatus, chunk_actions
+
+
+def reference_encode(chunk, lo, hi, bins):
+    """The official formula written as a plain per-value loop."""
+    out = []
+    for row in np.asarray(chunk).tolist():
+        for d, a in enumerate(row):
+            span = hi[d] - lo[d]
+            out.append(str(0 if span == 0 else round((a - lo[d]) / span * bins)))
+    return " ".join(out)
+
+
+def reference_official_parse(text, h, d):
+    """The official repair rules (strip, split on single spaces, int, cut, repeat), or None."""
+    try:
+        vals = [int(x) for x in text.strip().split(" ")]
+    except ValueError:
+        return None
+    vals = vals[: len(vals) // d * d]
+    if not vals:
+        return None
+    steps = [vals[i : i + d] for i in range(0, len(vals), d)]
+    steps = (steps + [steps[-1]] * h)[:h]
+    return np.array([[min(max(v, 0), 1000) for v in step] for step in steps])  # we clip; official doesn't
+
+
+def make_stats(lo, hi, names=None):
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    return ActionStats.from_array(np.stack([lo, hi]), names=names)
+
+
+finite = st.floats(-1e4, 1e4, allow_nan=False, allow_infinity=False)
+
+
+@st.composite
+def codec_and_chunk(draw):
+    d = draw(st.integers(1, 8))
+    h = draw(st.integers(1, 10))
+    bins = draw(st.sampled_from([1, 7, 250, 1000, 4000]))
+    lo = np.array(draw(st.lists(finite, min_size=d, max_size=d)))
+    span = np.array(draw(st.lists(st.floats(1e-3, 1e3), min_size=d, max_size=d)))
+    u = draw(hnp.arrays(np.float64, (h, d), elements=st.floats(0, 1)))
+    return ActionCodec(make_stats(lo, lo + span), h, bins), lo + u * span
+
+
+@given(codec_and_chunk())
+def test_round_trip_within_bound(cc):
+    codec, chunk = cc
+    res = codec.decode(codec.encode(chunk))
+    assert res.status is DecodeStatus.OK
+    err = np.abs(res.actions - chunk)
+    assert (err <= codec.bound * (1 + 1e-9) + 1e-9).all(), (err.max(axis=0), codec.bound)
+
+
+@given(codec_and_chunk())
+def test_encode_matches_official_formula(cc):
+    codec, chunk = cc
+    assert codec.encode(chunk) == reference_encode(chunk, codec.stats.min, codec.stats.max, codec.bins)
+
+
+@given(codec_and_chunk(), st.integers(1, 5))
+def test_batch_equals_single(cc, n):
+    codec, chunk = cc
+    rng = np.random.default_rng(n)
+    chunks = np.clip(
+        chunk[None] + rng.normal(0, 1e-2, size=(n, *chunk.shape)), codec.stats.min, codec.stats.max
+    )
+    texts = codec.encode_batch(chunks)
+    assert texts == [codec.encode(c) for c in chunks]
+    batch = codec.decode_batch(texts)
+    arr, statuses = codec.decode_array(texts)
+    for i, t in enumerate(texts):
+        assert len(t) <= codec.max_chars
+        assert np.array_equal(batch[i].actions, codec.decode(t).actions)
+        assert np.array_equal(arr[i], batch[i].actions)
+        # The vectorised path and the per-sample path agree exactly.
+        assert np.array_equal(codec._decode_one(t).actions, batch[i].actions)
+    assert statuses == [DecodeStatus.OK] * n
+
+
+def test_degenerate_dimension():
+    codec = ActionCodec(make_stats([0.0, 2.5], [1.0, 2.5]), horizon=2)
+    text = codec.encode(np.array([[0.5, 2.5], [1.0, 2.5]]))
+    assert text == "500 0 1000 0"
+    assert np.array_equal(codec.decode(text).actions[:, 1], [2.5, 2.5])
+    assert codec.bound[1] == 0
+
+
+def test_out_of_range_clip_counts_and_error_mode():
+    stats = make_stats([0.0, -1.0], [1.0, 1.0], names=["x", "grip"])
+    codec = ActionCodec(stats, horizon=2)
+    q = codec.quantize(np.array([[1.5, 0.0], [-0.2, -3.0]]))
+    assert q.clipped.tolist() == [2, 1]
+    assert q.values.tolist() == [[[1000, 500], [0, 0]]]
+    strict = ActionCodec(stats, horizon=2, out_of_range="error")
+    with pytest.raises(CodecError, match=r"step 0, dimension 0 \('x'\).*outside"):
+        strict.encode(np.array([[1.5, 0.0], [0.2, 0.0]]))
+
+
+def test_non_finite_action_is_named():
+    codec = ActionCodec(make_stats([0.0, 0.0], [1.0, 1.0], names=["a", "b"]), horizon=2)
+    with pytest.raises(CodecError, match=r"chunk 0, step 1, dimension 1 \('b'\)"):
+        codec.encode(np.array([[0.1, 0.1], [0.1, np.nan]]))
+
+
+def test_shape_checked():
+    codec = ActionCodec(make_stats([0.0], [1.0]), horizon=3)
+    with pytest.raises(CodecError, match=r"\(N, 3, 1\)"):
+        codec.encode_batch(np.zeros((2, 2, 1)))
+
+
+@pytest.fixture
+def codec():
+    return ActionCodec(make_stats([0.0, 0.0, -1.0], [1.0, 10.0, 1.0]), horizon=2, bins=1000)
+
+
+def test_decode_repairs_per_sample(codec):
+    good = "1000 0 500 0 1000 500"
+    texts = [
+        good,
+        "",
+        "garbage!",
+        "1 2",
+        "1 2 3 4",
+        "1 2 3 4 5 6 7 8 9",
+        "-5 2000 3 4 5 6",
+        "  1   2 3\n4 5 6 ",
+    ]
+    res = codec.decode_batch(texts)
+    assert [r.status for r in res] == [
+        DecodeStatus.OK,
+        DecodeStatus.INVALID,
+        DecodeStatus.INVALID,
+        DecodeStatus.INVALID,
+        DecodeStatus.TRUNCATED,  # 4 values: cut to one step, then padded
+        DecodeStatus.TRUNCATED,
+        DecodeStatus.CLIPPED,
+        DecodeStatus.OK,  # extra whitespace is tolerated
+    ]
+    assert res[4].issues == (DecodeStatus.TRUNCATED, DecodeStatus.PADDED)
+    # One bad string never changes another.
+    assert np.array_equal(res[0].actions, codec.decode(good).actions)
+    assert np.allclose(res[0].actions, [[1.0, 0.0, 0.0], [0.0, 10.0, 0.0]])
+    # Invalid output decodes to the mid-range action.
+    assert np.allclose(res[1].actions, [[0.5, 5.0, 0.0]] * 2)
+    # Clipping: -5 -> 0, 2000 -> 1000.
+    assert np.allclose(res[6].actions[0], [0.0, 10.0, -1.0 + 3 * 2 / 1000])
+
+
+def test_decode_padded_repeats_last_step(codec):
+    r = codec.decode("1000 0 500")
+    assert r.status is DecodeStatus.PADDED
+    assert np.array_equal(r.actions[0], r.actions[1])
+
+
+@given(st.text(max_size=200))
+def test_decode_never_raises_on_any_text(text):
+    codec = ActionCodec(make_stats([0.0, -2.0], [1.0, 2.0]), horizon=3)
+    r = codec.decode(text)
+    assert r.actions.shape == (3, 2)
+    assert np.isfinite(r.actions).all()
+    assert (r.actions >= codec.stats.min - 1e-12).all() and (r.actions <= codec.stats.max + 1e-12).all()
+
+
+@given(st.text(alphabet="0123456789 -+", max_size=120), st.integers(1, 4), st.integers(1, 4))
+def test_decode_agrees_with_official_rules_where_those_succeed(text, h, d):
+    codec = ActionCodec(make_stats(np.zeros(d), np.ones(d)), horizon=h)
+    ref = reference_official_parse(text, h, d)
+    r = codec.decode(text)
+    assert r.actions.shape == (h, d)
+    if ref is None:
+        return
+    assume(text == " ".join(text.split()))  # the official split needs single spaces
+    assert np.allclose(r.actions, ref / 1000)
+    assert (r.status is DecodeStatus.OK) == (
+        len(text.split()) == h * d and all(0 <= int(v) <= 1000 for v in text.split())
+    )
+
+
+def test_codec_rejects_bad_settings():
+    stats = make_stats([0.0], [1.0])
+    with pytest.raises(CodecError, match="horizon"):
+        ActionCodec(stats, horizon=0)
+    with pytest.raises(CodecError, match="bins"):
+        ActionCodec(stats, horizon=1, bins=0)
+    with pytest.raises(CodecError, match="out_of_range"):
+        ActionCodec(stats, horizon=1, out_of_range="wrap")  # type: ignore[arg-type]
+
+
+def test_chunked_episode_round_trip():
+    rng = np.random.default_rng(0)
+    actions = np.cumsum(rng.normal(size=(200, 6)), axis=0)
+    stats = ActionStats.from_array(actions)
+    codec = ActionCodec(stats, horizon=8)
+    chunks, _ = chunk_actions(actions, 8)
+    decoded, statuses = codec.decode_array(codec.encode_batch(chunks))
+    assert set(statuses) == {DecodeStatus.OK}
+    assert (np.abs(decoded - chunks) <= codec.bound * (1 + 1e-9)).all()

@@ -1,0 +1,3 @@
+from vla0_data.cli.app import main
+
+main()

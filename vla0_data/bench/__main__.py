@@ -1,0 +1,37 @@
+"""Run every benchmark section and print (and optionally write) one markdown table."""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import sys
+from pathlib import Path
+
+from vla0_data.bench import codec
+from vla0_data.bench.timing import markdown
+
+SECTIONS = {"codec": codec.run}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m vla0_data.bench")
+    ap.add_argument("--out", type=Path, help="also write the table to this markdown file")
+    ap.add_argument("--only", choices=sorted(SECTIONS), action="append", help="run only these sections")
+    args = ap.parse_args(argv)
+    rows = []
+    for name, fn in SECTIONS.items():
+        if args.only and name not in args.only:
+            continue
+        print(f"running {name} ...", file=sys.stderr, flush=True)
+        rows += fn()
+    table = markdown(rows)
+    header = f"# vla0-data benchmarks\n\nPython {platform.python_version()} on {platform.machine()}\n\n"
+    print(table)
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(header + table + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,50 @@
+"""Small timing helpers shared by the benchmark sections."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Row:
+    """One benchmark line: ours against a baseline on the same work, higher ratio is better."""
+
+    name: str
+    ours: float
+    baseline: float
+    unit: str
+    target: float
+    note: str = ""
+
+    @property
+    def ratio(self) -> float:
+        return self.ours / self.baseline if self.baseline else float("nan")
+
+    @property
+    def meets(self) -> bool:
+        return self.ratio >= self.target
+
+
+def best_of(fn: Callable[[], object], repeat: int = 3) -> float:
+    """Fastest wall time of ``repeat`` calls (the least disturbed by other load)."""
+    best = float("inf")
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def markdown(rows: list[Row]) -> str:
+    lines = [
+        "| benchmark | ours | baseline | unit | ratio | target | met | note |",
+        "|---|---:|---:|---|---:|---:|:-:|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r.name} | {r.ours:,.1f} | {r.baseline:,.1f} | {r.unit} | {r.ratio:.2f}x | "
+            f">= {r.target:g}x | {'yes' if r.meets else 'NO'} | {r.note} |"
+        )
+    return "\n".join(lines)

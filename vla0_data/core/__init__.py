@@ -1,0 +1,1 @@
+"""The pure core of the VLA-0 method: no I/O, vectorised numpy, deterministic."""

@@ -1,0 +1,23 @@
+"""Errors the toolkit raises on bad input.
+
+Every error a user can cause derives from :class:`Vla0Error`; the CLI prints its message as one
+line and exits 2, so messages must name the file, topic, field or value at fault.
+"""
+
+from __future__ import annotations
+
+
+class Vla0Error(Exception):
+    """Bad input or configuration: the message says what and where."""
+
+
+class StatsError(Vla0Error):
+    """Statistics could not be computed, merged or loaded."""
+
+
+class CodecError(Vla0Error):
+    """Actions could not be encoded with the given stats and settings."""
+
+
+class SchemaError(Vla0Error):
+    """A file the toolkit reads does not match its JSON Schema."""

@@ -1,0 +1,41 @@
+"""Locate the JSON Schemas and validate documents against them with a message naming the field."""
+
+from __future__ import annotations
+
+import json
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+import jsonschema
+
+from vla0_data.errors import SchemaError
+
+_PACKAGE = Path(__file__).resolve().parent.parent
+
+
+def schema_dir() -> Path:
+    """``schemas/`` of a source checkout, or the copy a wheel carries as ``vla0_data/_schemas``."""
+    for candidate in (_PACKAGE / "_schemas", _PACKAGE.parent / "schemas"):
+        if candidate.is_dir():
+            return candidate
+    raise SchemaError(
+        f"the JSON Schemas are missing (looked in {_PACKAGE / '_schemas'} and {_PACKAGE.parent / 'schemas'})"
+    )
+
+
+@cache
+def load_schema(name: str) -> dict[str, Any]:
+    path = schema_dir() / f"{name}.schema.json"
+    if not path.is_file():
+        raise SchemaError(f"no schema named {name!r} in {schema_dir()}")
+    return json.loads(path.read_text())
+
+
+def validate(doc: Any, name: str, where: str) -> None:
+    """Raise :class:`SchemaError` for the first (most relevant) violation, naming its path."""
+    validator = jsonschema.Draft202012Validator(load_schema(name))
+    error = jsonschema.exceptions.best_match(validator.iter_errors(doc))
+    if error is not None:
+        field = "/".join(str(p) for p in error.absolute_path) or "(top level)"
+        raise SchemaError(f"{where}: field {field!r}: {error.message} (schema {name}.schema.json)")

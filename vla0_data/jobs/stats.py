@@ -1,0 +1,62 @@
+"""``vla0-data stats``: exact, mergeable action statistics over files."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+
+from vla0_data.core.stats import DEFAULT_ALPHA, ActionStats
+from vla0_data.errors import StatsError
+from vla0_data.io.arrays import iter_action_batches
+from vla0_data.io.stats_file import load_stats
+
+
+def stats_of_file(
+    path: str | os.PathLike[str],
+    column: str = "action",
+    names: Sequence[str] | None = None,
+    quantiles: bool = False,
+    alpha: float = DEFAULT_ALPHA,
+) -> ActionStats:
+    """Stats of one file, accumulated batch by batch (memory bounded by one batch)."""
+    acc: ActionStats | None = None
+    row = 0
+    for batch in iter_action_batches(path, column):
+        dim_names = names or ActionStats.default_names(batch.shape[1])
+        part = ActionStats.from_array(batch, dim_names, quantiles, alpha, str(path), row_offset=row)
+        acc = part if acc is None else acc.merge(part)
+        row += len(batch)
+    if acc is None or acc.count == 0:
+        raise StatsError(f"{path}: holds no actions")
+    return acc
+
+
+def stats_of_files(
+    paths: Sequence[str | os.PathLike[str]],
+    column: str = "action",
+    names: Sequence[str] | None = None,
+    quantiles: bool = False,
+    alpha: float = DEFAULT_ALPHA,
+) -> ActionStats:
+    """Per-file stats merged in the given order (the result does not depend on the order)."""
+    if not paths:
+        raise StatsError("no input files given")
+    parts = []
+    for p in paths:
+        s = stats_of_file(p, column, names, quantiles, alpha)
+        if parts and s.dims != parts[0].dims:
+            raise StatsError(f"{p}: has {s.dims} action dimensions, {paths[0]} has {parts[0].dims}")
+        parts.append(s)
+    return ActionStats.merge_all(parts)
+
+
+def merge_stats_files(paths: Sequence[str | os.PathLike[str]]) -> ActionStats:
+    if not paths:
+        raise StatsError("no stats files to merge")
+    loaded = [load_stats(p) for p in paths]
+    for p, s in zip(paths[1:], loaded[1:], strict=True):
+        if s.names != loaded[0].names:
+            raise StatsError(
+                f"{p}: dimensions {list(s.names)} differ from {paths[0]}: {list(loaded[0].names)}"
+            )
+    return ActionStats.merge_all(loaded)
