@@ -6,6 +6,7 @@ see one).
 
 from __future__ import annotations
 
+import json
 import os
 import sys
 from pathlib import Path
@@ -19,6 +20,7 @@ from vla0_data import __version__
 from vla0_data.core.prompt import system_prompt
 from vla0_data.errors import Vla0Error
 from vla0_data.io.stats_file import load_stats, save_stats
+from vla0_data.jobs.inspect import inspect_recording, suggest_spec
 from vla0_data.jobs.preview import encode_preview
 from vla0_data.jobs.stats import merge_stats_files, stats_of_files
 
@@ -117,6 +119,39 @@ def encode(
     for i, name in enumerate(st.names):
         table.add_row(name, f"{pv.max_error[i]:.3g}", f"{pv.bound[i]:.3g}", str(int(pv.clipped[i])))
     out.print(table)
+
+
+@app.command()
+def inspect(
+    source: Annotated[
+        Path, typer.Argument(help="A ROS bag (.bag, bag folder, .db3), an .mcap file, or a LeRobot dataset.")
+    ],
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object instead of tables.")] = False,
+    suggest_pipeline: Annotated[
+        Path | None,
+        typer.Option("--suggest-pipeline", help="Write a pipeline spec (TOML) to edit and pass to convert."),
+    ] = None,
+) -> None:
+    """List streams (type, count, rate, span), episodes, cameras and joint topics of a recording."""
+    info = inspect_recording(source)
+    if suggest_pipeline is not None:
+        suggest_spec(source).save(suggest_pipeline)
+    if as_json:
+        typer.echo(json.dumps(info, indent=2))
+        return
+    t = Table(title=f"{info['path']} ({info['format']}, {info['episodes']} episode(s))")
+    for col in ("stream", "type", "count", "rate Hz", "span s", "role"):
+        t.add_column(col, justify="right" if col in ("count", "rate Hz", "span s") else "left")
+    for s in info["streams"]:
+        span = (s["end_ns"] - s["start_ns"]) / 1e9
+        t.add_row(s["name"], s["type"], str(s["count"]), f"{s['rate_hz']:.1f}", f"{span:.1f}", s["role"])
+    out.print(t)
+    for p in info.get("problems", [])[:20]:
+        out.print(f"[yellow]problem[/yellow]: {p}", highlight=False)
+    if len(info.get("problems", [])) > 20:
+        out.print(f"... and {len(info['problems']) - 20} more problem(s) (see --json)")
+    if suggest_pipeline is not None:
+        out.print(f"wrote {suggest_pipeline}")
 
 
 @app.command()

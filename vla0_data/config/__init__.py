@@ -1,0 +1,1 @@
+"""Config objects: frozen dataclasses that round-trip to the files described in ``schemas/``."""

@@ -1,0 +1,174 @@
+"""The pipeline spec: which streams are cameras, state and action, and how they line up in time.
+
+One frozen dataclass tree, read from and written to TOML (``schemas/pipeline.schema.json``
+describes the file). ``from_dict(to_dict(spec)) == spec`` for every spec.
+
+"topic" names a ROS/MCAP topic, or for a LeRobot dataset a feature key (``observation.state``).
+"""
+
+from __future__ import annotations
+
+import os
+import tomllib
+from dataclasses import asdict, dataclass, fields, replace
+from pathlib import Path
+from typing import Any, Literal
+
+import tomli_w
+
+from vla0_data.core.align import AlignPolicy
+from vla0_data.errors import Vla0Error
+from vla0_data.io.schemas import validate
+
+SPEC_VERSION = 1
+Format = Literal["auto", "rosbag", "mcap", "lerobot"]
+
+
+@dataclass(frozen=True)
+class AlignSpec:
+    """How one stream is sampled at each tick (see ``vla0_data.core.align``)."""
+
+    method: Literal["hold", "nearest", "interp"] = "hold"
+    max_age_ms: float = 100.0
+    tolerance_ms: float = 20.0
+    max_gap_ms: float = 100.0
+
+    def policy(self) -> AlignPolicy:
+        return AlignPolicy(
+            self.method,
+            int(self.max_age_ms * 1e6),
+            int(self.tolerance_ms * 1e6),
+            int(self.max_gap_ms * 1e6),
+        )
+
+
+@dataclass(frozen=True)
+class VectorSpec:
+    """A numeric stream: a topic and how its messages become a vector."""
+
+    topic: str
+    kind: Literal["auto", "joint_state", "multiarray", "pose", "twist", "fields"] = "auto"
+    joints: tuple[str, ...] = ()  # joint_state: select and order by name (all, in message order, if empty)
+    field: str = "position"  # joint_state: position | velocity | effort
+    paths: tuple[str, ...] = ()  # fields: dotted paths such as "pose.position.x" or "data[0:6]"
+    indices: tuple[int, ...] = ()  # multiarray: which elements
+    rotation: Literal["rpy", "quat"] = "rpy"  # pose
+    names: tuple[str, ...] = ()  # dimension names to use instead of the derived ones
+    align: AlignSpec = AlignSpec()
+
+
+@dataclass(frozen=True)
+class CameraSpec:
+    name: str
+    topic: str
+    align: AlignSpec = AlignSpec()
+
+
+@dataclass(frozen=True)
+class ActionSpec:
+    """``topic``: a command stream; ``next_state``: the state one tick later; ``delta``: that minus now."""
+
+    source: Literal["topic", "next_state", "delta"] = "next_state"
+    vector: VectorSpec | None = None
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    """``file``: one recording is one episode; ``gap``: split where the state stream pauses for
+    more than ``gap_s``; ``marker``: a new episode starts at each message on ``marker_topic``."""
+
+    split: Literal["file", "gap", "marker"] = "file"
+    gap_s: float = 1.0
+    marker_topic: str = ""
+    min_frames: int = 1
+
+
+@dataclass(frozen=True)
+class PipelineSpec:
+    name: str = "pipeline"
+    format: Format = "auto"
+    fps: float = 30.0
+    task: str = ""  # the instruction; LeRobot datasets use their own tasks when this is empty
+    timeline: Literal["log", "header"] = "log"  # recorder receive time, or the messages' header stamp
+    cameras: tuple[CameraSpec, ...] = ()
+    state: VectorSpec | None = None
+    action: ActionSpec = ActionSpec()
+    episodes: EpisodeSpec = EpisodeSpec()
+    msg_files: tuple[str, ...] = ()  # custom .msg definitions, named <pkg>/msg/<Name>.msg
+    strict: bool = True  # LeRobot: refuse an episode with problems (False: skip it, counted)
+    version: int = SPEC_VERSION
+
+    def with_overrides(self, **changes: Any) -> PipelineSpec:
+        return replace(self, **{k: v for k, v in changes.items() if v is not None})
+
+    # -- dict / TOML -------------------------------------------------------------------------------
+
+    def to_dict(self) -> dict[str, Any]:
+        return _prune(asdict(self))
+
+    @classmethod
+    def from_dict(cls, doc: dict[str, Any], where: str = "pipeline spec") -> PipelineSpec:
+        validate(doc, "pipeline", where)
+        return _build(cls, doc)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> PipelineSpec:
+        path = Path(path)
+        try:
+            doc = tomllib.loads(path.read_text())
+        except FileNotFoundError:
+            raise Vla0Error(f"{path}: no such pipeline spec") from None
+        except tomllib.TOMLDecodeError as e:
+            raise Vla0Error(f"{path}: not valid TOML: {e}") from None
+        spec = cls.from_dict(doc, str(path))
+        # Relative .msg paths are relative to the spec file.
+        msg_files = tuple(
+            str((path.parent / p).resolve()) if not os.path.isabs(p) else p for p in spec.msg_files
+        )
+        return replace(spec, msg_files=msg_files)
+
+    def dumps(self) -> str:
+        return tomli_w.dumps(self.to_dict())
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(self.dumps())
+        return path
+
+
+def _prune(d: Any) -> Any:
+    """Drop None values (TOML has no null) and turn tuples into lists."""
+    if isinstance(d, dict):
+        return {k: _prune(v) for k, v in d.items() if v is not None}
+    if isinstance(d, list | tuple):
+        return [_prune(v) for v in d]
+    return d
+
+
+_NESTED = {
+    (PipelineSpec, "cameras"): CameraSpec,
+    (PipelineSpec, "state"): VectorSpec,
+    (PipelineSpec, "action"): ActionSpec,
+    (PipelineSpec, "episodes"): EpisodeSpec,
+    (ActionSpec, "vector"): VectorSpec,
+    (VectorSpec, "align"): AlignSpec,
+    (CameraSpec, "align"): AlignSpec,
+}
+
+
+def _build(cls: type, doc: dict[str, Any]) -> Any:
+    kwargs: dict[str, Any] = {}
+    for f in fields(cls):
+        if f.name not in doc:
+            continue
+        value = doc[f.name]
+        sub = _NESTED.get((cls, f.name))
+        if sub is not None and isinstance(value, list):
+            value = tuple(_build(sub, v) for v in value)
+        elif sub is not None:
+            value = _build(sub, value)
+        elif isinstance(value, list):
+            value = tuple(value)
+        kwargs[f.name] = value
+    return cls(**kwargs)

@@ -1,0 +1,312 @@
+"""Message backends: one small interface over rosbags (ROS 1/ROS 2 bags, ROS 2 MCAP) and mcap
+(Foxglove JSON/protobuf MCAP). Everything above works with topics, log times and decoded
+messages, whatever the container.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import struct
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from vla0_data.errors import Vla0Error
+
+
+@dataclass(frozen=True)
+class TopicInfo:
+    topic: str
+    msgtype: str
+    count: int
+
+
+class RecordingError(Vla0Error):
+    """A recording cannot be opened or read; the message names the file."""
+
+
+class Backend:
+    """Iterate raw messages in log-time order and decode them on demand."""
+
+    path: str
+
+    def topics(self) -> dict[str, TopicInfo]:
+        raise NotImplementedError
+
+    def iter_raw(
+        self, topics: Sequence[str], start_ns: int | None = None, stop_ns: int | None = None
+    ) -> Iterator[tuple[str, int, Any]]:
+        """(topic, log_time_ns, raw) with start <= log_time < stop, in log-time order."""
+        raise NotImplementedError
+
+    def decode(self, topic: str, raw: Any) -> Any:
+        raise NotImplementedError
+
+    def header_stamp(self, topic: str, raw: Any) -> int | None:
+        """The message's header stamp in ns (read cheaply where possible), or None."""
+        from vla0_data.sources.extract import stamp_ns
+
+        return stamp_ns(self.decode(topic, raw))
+
+    def close(self) -> None:
+        pass
+
+    def __enter__(self) -> Backend:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+# -- rosbags ---------------------------------------------------------------------------------------
+
+
+def _register_msg_files(typestore: Any, msg_files: Sequence[str]) -> None:
+    from rosbags.typesys import get_types_from_msg
+
+    for f in msg_files:
+        p = Path(f)
+        parts = p.with_suffix("").parts
+        if len(parts) < 3 or parts[-2] != "msg":
+            raise Vla0Error(f"{f}: a custom message file must sit at <pkg>/msg/<Name>.msg")
+        try:
+            text = p.read_text()
+        except OSError as e:
+            raise Vla0Error(f"{f}: cannot read message definition: {e.strerror}") from None
+        name = f"{parts[-3]}/msg/{parts[-1]}"
+        try:
+            typestore.register(get_types_from_msg(text, name))
+        except Exception as e:  # rosbags raises several parser error types
+            raise Vla0Error(f"{f}: invalid message definition for {name}: {e}") from None
+
+
+class RosbagsBackend(Backend):
+    """ROS 1 ``.bag``, ROS 2 bag folders (sqlite3 or MCAP storage, split), bare ``.db3``/``.mcap``."""
+
+    def __init__(self, path: str | os.PathLike[str], msg_files: Sequence[str] = ()) -> None:
+        from rosbags.highlevel import AnyReader
+        from rosbags.typesys import Stores, get_typestore
+
+        self.path = str(path)
+        typestore = get_typestore(Stores.ROS2_HUMBLE)
+        _register_msg_files(typestore, msg_files)
+        try:
+            self._reader = AnyReader([Path(path)], default_typestore=typestore)
+            self._reader.open()
+        except Exception as e:  # rosbags raises many reader error types; all mean "cannot open"
+            raise RecordingError(f"{path}: cannot open as a ROS bag: {_short(e)}") from None
+        self._ros1 = not self._reader.is2
+        self._by_topic: dict[str, list[Any]] = {}
+        for c in self._reader.connections:
+            self._by_topic.setdefault(c.topic, []).append(c)
+        self._header_first: dict[str, bool] = {}
+
+    def topics(self) -> dict[str, TopicInfo]:
+        return {
+            t: TopicInfo(t, cs[0].msgtype, sum(int(c.msgcount) for c in cs))
+            for t, cs in sorted(self._by_topic.items())
+        }
+
+    def iter_raw(self, topics, start_ns=None, stop_ns=None):
+        conns = [c for t in topics for c in self._by_topic.get(t, [])]
+        if not conns:
+            return
+        try:
+            for conn, t, raw in self._reader.messages(connections=conns, start=start_ns, stop=stop_ns):
+                yield conn.topic, int(t), (conn, raw)
+        except Exception as e:
+            raise RecordingError(f"{self.path}: unreadable after some messages: {_short(e)}") from None
+
+    def decode(self, topic, raw):
+        conn, data = raw
+        try:
+            return self._reader.deserialize(data, conn.msgtype)
+        except KeyError as e:
+            raise RecordingError(
+                f"{self.path}: topic {topic!r}: message type {e.args[0]!r} is unknown and the bag carries no "
+                "definition for it; add its .msg file to msg_files in the pipeline spec"
+            ) from None
+        except Exception as e:
+            raise RecordingError(
+                f"{self.path}: topic {topic!r}: cannot decode a {conn.msgtype} message: {_short(e)}"
+            ) from None
+
+    def header_stamp(self, topic, raw):
+        conn, data = raw
+        first = self._header_first.get(conn.msgtype)
+        if first is None:
+            try:
+                fields = self._reader.typestore.fielddefs[conn.msgtype][1]
+                first = bool(fields) and fields[0][0] == "header"
+            except KeyError:
+                first = False
+            self._header_first[conn.msgtype] = first
+        if first and len(data) >= 12:
+            if self._ros1:
+                sec, nsec = struct.unpack_from("<II", data, 4)  # after uint32 seq
+            else:
+                little = data[1] == 1
+                sec, nsec = struct.unpack_from("<iI" if little else ">iI", data, 4)  # after encapsulation
+            return sec * 1_000_000_000 + nsec
+        return super().header_stamp(topic, raw)
+
+    def close(self) -> None:
+        self._reader.close()
+
+
+# -- mcap (non-ROS profiles) -------------------------------------------------------------------
+
+
+def _mcap_decoder_factories() -> list[Any]:
+    from mcap.decoder import DecoderFactory
+
+    class JsonDecoderFactory(DecoderFactory):
+        def decoder_for(self, message_encoding: str, schema: Any) -> Callable[[bytes], Any] | None:
+            if message_encoding != "json":
+                return None
+            return lambda data: json.loads(data)
+
+    factories: list[Any] = [JsonDecoderFactory()]
+    try:
+        from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
+
+        factories.append(ProtobufDecoderFactory())
+    except ImportError:  # protobuf support is optional
+        pass
+    try:
+        from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
+
+        factories.append(Ros2DecoderFactory())
+    except ImportError:
+        pass
+    return factories
+
+
+class McapBackend(Backend):
+    """MCAP with JSON, protobuf or ROS 2 message encodings, through the ``mcap`` library.
+
+    Files with a usable summary are read with the seeking reader (log-time order, time ranges
+    by index); files without one, or whose summary lacks channels or schemas, are read front to
+    back.
+    """
+
+    def __init__(self, path: str | os.PathLike[str]) -> None:
+        from mcap.reader import make_reader
+
+        self.path = str(path)
+        try:
+            self._file = open(path, "rb")  # noqa: SIM115 (closed in close())
+            self._reader = make_reader(self._file)
+            self._header = self._reader.get_header()
+        except Exception as e:
+            raise RecordingError(f"{path}: cannot open as MCAP: {_short(e)}") from None
+        try:
+            self._summary = self._reader.get_summary()
+        except Exception:  # a damaged summary section: the data section may still be sound
+            self._summary = None
+        sm = self._summary
+        self._seekable = (
+            sm is not None
+            and bool(sm.channels)
+            and all(c.schema_id == 0 or c.schema_id in sm.schemas for c in sm.channels.values())
+        )
+        self._factories = _mcap_decoder_factories()
+        self._decoders: dict[int, Callable[[bytes], Any]] = {}
+        self._topics: dict[str, TopicInfo] | None = None
+
+    @property
+    def profile(self) -> str:
+        return self._header.profile
+
+    def topics(self):
+        if self._topics is None:
+            counts: dict[str, int] = {}
+            types: dict[str, str] = {}
+            s = self._summary
+            if self._seekable and s is not None and s.statistics is not None:
+                for cid, ch in s.channels.items():
+                    sch = s.schemas.get(ch.schema_id)
+                    types[ch.topic] = sch.name if sch else ""
+                    counts[ch.topic] = counts.get(ch.topic, 0) + s.statistics.channel_message_counts.get(
+                        cid, 0
+                    )
+            else:  # no usable summary: scan the file once
+                for schema, channel, _ in self._iter(None, None, None):
+                    types[channel.topic] = schema.name if schema else ""
+                    counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            self._topics = {t: TopicInfo(t, types[t], counts.get(t, 0)) for t in sorted(types)}
+        return self._topics
+
+    def _iter(self, topics, start_ns, stop_ns):
+        from mcap.reader import NonSeekingReader
+
+        topics = list(topics) if topics is not None else None
+        try:
+            if self._seekable:
+                yield from self._reader.iter_messages(
+                    topics=topics, log_time_order=True, **_time_range(start_ns, stop_ns)
+                )
+                return
+            with open(self.path, "rb") as f:
+                for schema, channel, message in NonSeekingReader(f).iter_messages(topics=topics):
+                    if (start_ns is None or message.log_time >= start_ns) and (
+                        stop_ns is None or message.log_time < stop_ns
+                    ):
+                        yield schema, channel, message
+        except Vla0Error:
+            raise
+        except Exception as e:
+            raise RecordingError(
+                f"{self.path}: unreadable MCAP data: {type(e).__name__}: {_short(e)}"
+            ) from None
+
+    def iter_raw(self, topics, start_ns=None, stop_ns=None):
+        for schema, channel, message in self._iter(topics, start_ns, stop_ns):
+            yield channel.topic, int(message.log_time), (schema, channel, message)
+
+    def decode(self, topic, raw):
+        schema, channel, message = raw
+        dec = self._decoders.get(channel.id)
+        if dec is None:
+            for f in self._factories:
+                dec = f.decoder_for(channel.message_encoding, schema)
+                if dec is not None:
+                    break
+            if dec is None:
+                enc = schema.encoding if schema else "none"
+                raise RecordingError(
+                    f"{self.path}: topic {topic!r}: no decoder for message encoding "
+                    f"{channel.message_encoding!r} (schema encoding {enc!r})"
+                )
+            self._decoders[channel.id] = dec
+        try:
+            return dec(message.data)
+        except Exception as e:
+            raise RecordingError(
+                f"{self.path}: topic {topic!r}: cannot decode a message: {_short(e)}"
+            ) from None
+
+    def close(self) -> None:
+        self._file.close()
+
+
+def _time_range(start_ns: int | None, stop_ns: int | None) -> dict[str, int]:
+    """Keyword arguments for a [start, stop) range, in the spelling this mcap version takes."""
+    import inspect
+
+    from mcap.reader import SeekingReader
+
+    params = inspect.signature(SeekingReader.iter_messages).parameters
+    kw: dict[str, int] = {}
+    if start_ns is not None:
+        kw["starting_at" if "starting_at" in params else "start_time"] = start_ns
+    if stop_ns is not None:
+        kw["ending_before" if "ending_before" in params else "end_time"] = stop_ns
+    return kw
+
+
+def _short(e: BaseException) -> str:
+    text = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+    return text if len(text) < 300 else text[:297] + "..."

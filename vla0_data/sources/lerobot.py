@@ -1,0 +1,514 @@
+"""LeRobot datasets (v2.0/v2.1 and v3.0) read from disk with pyarrow and PyAV; lerobot itself
+is not needed.
+
+Real datasets often disagree with their own ``meta/info.json``: missing videos, float64 columns
+declared float32, episode and frame counts that do not add up. :meth:`LeRobotRecording.problems`
+names every mismatch; an episode whose selected features are affected is refused (``strict``)
+or skipped and counted.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from vla0_data.config.pipeline import ActionSpec, CameraSpec, PipelineSpec, VectorSpec
+from vla0_data.errors import Vla0Error
+from vla0_data.sources.images import ImageDecodeError, Size, decode_compressed
+from vla0_data.sources.model import Drops, Episode, Frame, StreamInfo
+
+_NUMPY_OF = {"float32": "float", "float64": "double", "int64": "int64", "int32": "int32", "bool": "bool"}
+
+
+def _flat_names(names: Any) -> list[str]:
+    if names is None:
+        return []
+    if isinstance(names, dict):  # {"motors": [...]} in older datasets
+        return [str(n) for v in names.values() for n in _flat_names(v)]
+    if isinstance(names, list):
+        return [str(n) for v in names for n in (_flat_names(v) if isinstance(v, list | dict) else [v])]
+    return [str(names)]
+
+
+@dataclass
+class _EpisodeMeta:
+    index: int
+    length: int
+    tasks: list[str]
+    data_file: Path
+    from_index: int | None = None  # v3: global row range in the data file
+    to_index: int | None = None
+    videos: dict[str, tuple[Path, float]] = field(default_factory=dict)  # key -> (file, from_timestamp)
+    problems: list[str] = field(default_factory=list)
+
+
+class LeRobotRecording:
+    format = "lerobot"
+
+    def __init__(self, root: str | os.PathLike[str]) -> None:
+        self.root = Path(root)
+        self.path = str(root)
+        info_path = self.root / "meta" / "info.json"
+        try:
+            self.info = json.loads(info_path.read_text())
+        except FileNotFoundError:
+            raise Vla0Error(f"{self.root}: not a LeRobot dataset (no meta/info.json)") from None
+        except json.JSONDecodeError as e:
+            raise Vla0Error(f"{info_path}: not valid JSON: {e.msg} at line {e.lineno}") from None
+        for key in ("codebase_version", "fps", "features"):
+            if key not in self.info:
+                raise Vla0Error(f"{info_path}: field {key!r} is missing")
+        self.version = str(self.info["codebase_version"])
+        if not self.version.startswith(("v2", "v3")):
+            raise Vla0Error(f"{info_path}: codebase_version {self.version!r} is not supported (v2.x or v3.0)")
+        self.fps = float(self.info["fps"])
+        self.features: dict[str, dict[str, Any]] = self.info["features"]
+        self._problems: list[str] = []
+        self.tasks = self._load_tasks()
+        self.meta = self._load_episodes()
+        self._check()
+
+    # -- metadata ---------------------------------------------------------------------------------
+
+    def _load_tasks(self) -> dict[int, str]:
+        if self.version.startswith("v3"):
+            p = self.root / "meta" / "tasks.parquet"
+            if not p.exists():
+                self._problems.append("meta/tasks.parquet is missing")
+                return {}
+            t = pq.read_table(p).to_pylist()
+            out = {}
+            for row in t:
+                text = row.get("task") or row.get("__index_level_0__")
+                out[int(row["task_index"])] = str(text)
+            return out
+        p = self.root / "meta" / "tasks.jsonl"
+        if not p.exists():
+            self._problems.append("meta/tasks.jsonl is missing")
+            return {}
+        return {
+            int(d["task_index"]): str(d["task"]) for d in map(json.loads, p.read_text().splitlines()) if d
+        }
+
+    def _video_keys(self) -> list[str]:
+        return [k for k, f in self.features.items() if f.get("dtype") == "video"]
+
+    def _load_episodes(self) -> list[_EpisodeMeta]:
+        chunks_size = int(self.info.get("chunks_size", 1000))
+        out: list[_EpisodeMeta] = []
+        if self.version.startswith("v3"):
+            files = sorted((self.root / "meta" / "episodes").glob("chunk-*/file-*.parquet"))
+            if not files:
+                raise Vla0Error(f"{self.root}: no episode metadata under meta/episodes/")
+            data_tpl = self.info.get(
+                "data_path", "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
+            )
+            video_tpl = (
+                self.info.get("video_path")
+                or "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4"
+            )
+            for f in files:
+                cols = [c for c in pq.read_schema(f).names if not c.startswith("stats/")]
+                for row in pq.read_table(f, columns=cols).to_pylist():
+                    ep = _EpisodeMeta(
+                        index=int(row["episode_index"]),
+                        length=int(row["length"]),
+                        tasks=[str(t) for t in row.get("tasks") or []],
+                        data_file=self.root
+                        / data_tpl.format(
+                            chunk_index=row["data/chunk_index"], file_index=row["data/file_index"]
+                        ),
+                        from_index=int(row["dataset_from_index"]),
+                        to_index=int(row["dataset_to_index"]),
+                    )
+                    for key in self._video_keys():
+                        c, fi = row.get(f"videos/{key}/chunk_index"), row.get(f"videos/{key}/file_index")
+                        if c is None or fi is None:
+                            ep.problems.append(
+                                f"episode {ep.index}: no video location for {key!r} in meta/episodes"
+                            )
+                            continue
+                        path = self.root / video_tpl.format(video_key=key, chunk_index=c, file_index=fi)
+                        ep.videos[key] = (path, float(row.get(f"videos/{key}/from_timestamp") or 0.0))
+                    out.append(ep)
+        else:
+            p = self.root / "meta" / "episodes.jsonl"
+            if not p.exists():
+                raise Vla0Error(f"{self.root}: meta/episodes.jsonl is missing")
+            data_tpl = self.info.get(
+                "data_path", "data/chunk-{episode_chunk:03d}/episode_{episode_index:06d}.parquet"
+            )
+            video_tpl = self.info.get("video_path") or (
+                "videos/chunk-{episode_chunk:03d}/{video_key}/episode_{episode_index:06d}.mp4"
+            )
+            for line in p.read_text().splitlines():
+                if not line.strip():
+                    continue
+                d = json.loads(line)
+                i = int(d["episode_index"])
+                ep = _EpisodeMeta(
+                    index=i,
+                    length=int(d["length"]),
+                    tasks=[str(t) for t in d.get("tasks") or []],
+                    data_file=self.root / data_tpl.format(episode_chunk=i // chunks_size, episode_index=i),
+                )
+                for key in self._video_keys():
+                    path = self.root / video_tpl.format(
+                        episode_chunk=i // chunks_size, video_key=key, episode_index=i
+                    )
+                    ep.videos[key] = (path, 0.0)
+                out.append(ep)
+        return sorted(out, key=lambda e: e.index)
+
+    def _check(self) -> None:
+        """Collect every mismatch between info.json, the episode metadata and the files."""
+        declared = self.info.get("total_episodes")
+        if declared is not None and int(declared) != len(self.meta):
+            self._problems.append(
+                f"info.json declares total_episodes={declared}, meta lists {len(self.meta)} episodes"
+            )
+        schemas: dict[Path, pa.Schema] = {}
+        rows_total = 0
+        checked_files: set[Path] = set()
+        for ep in self.meta:
+            if not ep.data_file.exists():
+                ep.problems.append(
+                    f"episode {ep.index}: data file {ep.data_file.relative_to(self.root)} is missing"
+                )
+                continue
+            if ep.data_file not in schemas:
+                try:
+                    pf = pq.ParquetFile(ep.data_file)
+                except (pa.ArrowException, OSError) as e:
+                    ep.problems.append(
+                        f"episode {ep.index}: data file {ep.data_file.relative_to(self.root)} "
+                        f"is unreadable: {e}"
+                    )
+                    continue
+                schemas[ep.data_file] = pf.schema_arrow
+                if ep.data_file not in checked_files:
+                    rows_total += pf.metadata.num_rows
+                    checked_files.add(ep.data_file)
+                    if ep.from_index is None and pf.metadata.num_rows != ep.length:
+                        ep.problems.append(
+                            f"episode {ep.index}: meta says length {ep.length}, "
+                            f"{ep.data_file.relative_to(self.root)} has {pf.metadata.num_rows} rows"
+                        )
+            schema = schemas[ep.data_file]
+            for name, feat in self.features.items():
+                if feat.get("dtype") == "video":
+                    path = ep.videos.get(name, (None, 0.0))[0]
+                    if path is not None and not path.exists():
+                        ep.problems.append(
+                            f"episode {ep.index}: video for {name!r} is missing "
+                            f"({path.relative_to(self.root)})"
+                        )
+                    continue
+                if name not in schema.names:
+                    ep.problems.append(
+                        f"episode {ep.index}: feature {name!r} declared in info.json is not a column of "
+                        f"{ep.data_file.relative_to(self.root)}"
+                    )
+                    continue
+                problem = _dtype_problem(feat, schema.field(name).type)
+                if problem:
+                    self._note_once(f"feature {name!r}: {problem} in {ep.data_file.relative_to(self.root)}")
+        declared_frames = self.info.get("total_frames")
+        if declared_frames is not None and checked_files and rows_total != int(declared_frames):
+            self._problems.append(
+                f"info.json declares total_frames={declared_frames}, the data files hold {rows_total} rows"
+            )
+
+    def _note_once(self, text: str) -> None:
+        if text not in self._problems:
+            self._problems.append(text)
+
+    def problems(self) -> list[str]:
+        """Every dataset-level and episode-level mismatch, each naming what and where."""
+        return self._problems + [p for ep in self.meta for p in ep.problems]
+
+    # -- model -------------------------------------------------------------------------------------
+
+    def streams(self) -> list[StreamInfo]:
+        total = int(self.info.get("total_frames", sum(e.length for e in self.meta)))
+        span = int(total / self.fps * 1e9) if self.fps else 0
+        out = []
+        for name, f in self.features.items():
+            dtype = f.get("dtype", "")
+            role = (
+                "camera"
+                if dtype in ("video", "image")
+                else ("joints" if name in ("action", "observation.state") else "numeric")
+            )
+            out.append(StreamInfo(name, f"{dtype}{list(f.get('shape', []))}", total, self.fps, 0, span, role))
+        return out
+
+    def default_spec(self) -> PipelineSpec:
+        state = "observation.state" if "observation.state" in self.features else None
+        if "action" not in self.features:
+            raise Vla0Error(f"{self.root}: no 'action' feature; name the action feature in a pipeline spec")
+        cams = tuple(
+            CameraSpec(k.removeprefix("observation.images.").removeprefix("observation."), k)
+            for k, f in self.features.items()
+            if f.get("dtype") in ("video", "image")
+        )
+        return PipelineSpec(
+            name=f"lerobot-{self.root.name}",
+            format="lerobot",
+            fps=self.fps,
+            cameras=cams,
+            state=VectorSpec(state) if state else None,
+            action=ActionSpec("topic", VectorSpec("action")),
+        )
+
+    def episodes(
+        self, spec: PipelineSpec | None = None, decode_size: Size | None = None
+    ) -> list[LeRobotEpisode]:
+        spec = spec or self.default_spec()
+        if spec.action.source != "topic" and spec.state is None:
+            raise Vla0Error(f"{self.root}: action source {spec.action.source!r} needs a state feature")
+        wanted = [c.topic for c in spec.cameras]
+        if spec.state is not None:
+            wanted.append(spec.state.topic)
+        if spec.action.source == "topic":
+            if spec.action.vector is None:
+                raise Vla0Error("action source 'topic' needs [action.vector] naming the feature")
+            wanted.append(spec.action.vector.topic)
+        missing = [w for w in wanted if w not in self.features]
+        if missing:
+            raise Vla0Error(
+                f"{self.root}: feature(s) {missing} not in info.json; it has {sorted(self.features)}"
+            )
+        skipped = Drops()
+        eps = []
+        for meta in self.meta:
+            relevant = [p for p in meta.problems if any(f"{w!r}" in p for w in wanted) or "data file" in p]
+            if relevant:
+                if spec.strict:
+                    raise Vla0Error(
+                        f"{self.root}: {relevant[0]}"
+                        + (f" (and {len(relevant) - 1} more problem(s))" if len(relevant) > 1 else "")
+                        + "; set strict = false to skip such episodes"
+                    )
+                skipped.add("episode", "skipped_problem")
+                continue
+            eps.append(LeRobotEpisode(self, meta, spec, decode_size))
+        if eps:
+            eps[0].drops.update(skipped)
+        elif skipped.total:
+            raise Vla0Error(f"{self.root}: every episode has problems; first: {self.problems()[0]}")
+        return eps
+
+    def close(self) -> None:
+        pass
+
+
+def _dtype_problem(feat: dict[str, Any], t: pa.DataType) -> str | None:
+    declared = feat.get("dtype")
+    inner = t
+    size = None
+    if pa.types.is_fixed_size_list(t):
+        inner, size = t.value_type, t.list_size
+    elif pa.types.is_list(t) or pa.types.is_large_list(t):
+        inner = t.value_type
+    if declared == "image":
+        return None if pa.types.is_struct(t) else f"declared image, stored as {t}"
+    want = _NUMPY_OF.get(str(declared))
+    if want and str(inner) != want:
+        return f"declared {declared}, stored as {inner}"
+    shape = feat.get("shape") or []
+    if size is not None and shape and int(np.prod(shape)) != size:
+        return f"declared shape {shape}, stored with {size} values"
+    return None
+
+
+class LeRobotEpisode(Episode):
+    def __init__(
+        self, rec: LeRobotRecording, meta: _EpisodeMeta, spec: PipelineSpec, decode_size: Size | None
+    ) -> None:
+        self.rec = rec
+        self.meta = meta
+        self.spec = spec
+        self.source = rec.path
+        self.index = meta.index
+        self.fps = rec.fps
+        self.task = spec.task or (meta.tasks[0] if meta.tasks else "")
+        self.camera_names = tuple(c.name for c in spec.cameras)
+        st = spec.state.topic if spec.state else None
+        act = spec.action.vector.topic if spec.action.source == "topic" and spec.action.vector else None
+        self._state_key, self._action_key = st, act
+        self.state_names = tuple(spec.state.names or _flat_names(rec.features[st].get("names"))) if st else ()
+        base = _flat_names(rec.features[act].get("names")) if act else list(self.state_names)
+        self.action_names = tuple(
+            (spec.action.vector.names if act and spec.action.vector and spec.action.vector.names else base)
+            if spec.action.source != "delta"
+            else [f"d_{n}" for n in base]
+        )
+        self.drops = Drops()
+        self._decode_size = decode_size
+        self._table: pa.Table | None = None
+        self._arrays: tuple[np.ndarray, np.ndarray | None, np.ndarray, np.ndarray] | None = None
+
+    def _read(self) -> pa.Table:
+        cols = {"timestamp", "frame_index", "episode_index"}
+        cols |= {k for k in (self._state_key, self._action_key) if k}
+        cols |= {c.topic for c in self.spec.cameras if self.rec.features[c.topic].get("dtype") == "image"}
+        path = self.meta.data_file
+        try:
+            schema = pq.read_schema(path)
+            have = [c for c in cols if c in schema.names]
+            if self.meta.from_index is not None:
+                t = pq.read_table(path, columns=have, filters=[("episode_index", "=", self.meta.index)])
+            else:
+                t = pq.read_table(path, columns=have)
+        except (pa.ArrowException, OSError) as e:
+            raise Vla0Error(f"{path}: cannot read episode {self.meta.index}: {e}") from None
+        if "frame_index" in t.column_names:
+            t = t.sort_by("frame_index")
+        return t
+
+    def _vectors(self) -> tuple[np.ndarray, np.ndarray | None, np.ndarray, np.ndarray]:
+        """(timestamps s, state, action, keep mask) for the episode's rows."""
+        if self._arrays is None:
+            t = self._read()
+            n = t.num_rows
+            ts = (
+                t.column("timestamp").to_numpy().astype(np.float64).ravel()
+                if "timestamp" in t.column_names
+                else np.arange(n) / self.fps
+            )
+            state = _matrix(t, self._state_key, self.meta.data_file) if self._state_key else None
+            if self._action_key:
+                action = _matrix(t, self._action_key, self.meta.data_file)
+            else:
+                assert state is not None
+                nxt = np.vstack([state[1:], np.full((1, state.shape[1]), np.nan)])
+                action = nxt if self.spec.action.source == "next_state" else nxt - state
+            keep = np.isfinite(action).all(axis=1)
+            if self._action_key is None:
+                self.drops.add("action", "no_next_state", int((~keep[-1:]).sum()))
+                bad_state = ~np.isfinite(state).all(axis=1)
+                self.drops.add("state", "non_finite", int(bad_state.sum()))
+                keep &= ~bad_state
+            else:
+                self.drops.add("action", "non_finite", int((~keep).sum()))
+                if state is not None:
+                    bad_state = ~np.isfinite(state).all(axis=1) & keep
+                    self.drops.add("state", "non_finite", int(bad_state.sum()))
+                    keep &= ~bad_state
+            if len(ts) != self.meta.length:
+                self.drops.add("episode", "length_mismatch")
+            self._arrays = (ts, state, action, keep)
+        return self._arrays
+
+    @property
+    def n_frames(self) -> int:
+        return int(self._vectors()[3].sum())
+
+    def actions(self) -> np.ndarray:
+        _, _, action, keep = self._vectors()
+        return action[keep]
+
+    def states(self) -> np.ndarray | None:
+        _, state, _, keep = self._vectors()
+        return state[keep] if state is not None else None
+
+    def frames(self) -> Iterator[Frame]:
+        ts, state, action, keep = self._vectors()
+        cams: dict[str, Iterator[np.ndarray | None]] = {}
+        image_cols: dict[str, list[Any]] = {}
+        for c in self.spec.cameras:
+            feat = self.rec.features[c.topic]
+            if feat.get("dtype") == "video":
+                path, offset = self.meta.videos[c.topic]
+                cams[c.name] = _video_frames(path, ts + offset, self.fps)
+            else:
+                image_cols[c.name] = self._read().column(c.topic).to_pylist()
+        for i in range(len(ts)):
+            images: dict[str, np.ndarray] = {}
+            bad = []
+            for name, it in cams.items():
+                img = next(it)
+                if img is None:
+                    bad.append((name, "missing_video_frame"))
+                else:
+                    images[name] = img
+            for name, col in image_cols.items():
+                cell = col[i]
+                try:
+                    images[name] = decode_compressed(
+                        (cell or {}).get("bytes") or b"", "png", self._decode_size
+                    )
+                except ImageDecodeError:
+                    bad.append((name, "decode_error"))
+            if not keep[i]:
+                continue
+            if bad:
+                for name, reason in bad:
+                    self.drops.add(f"camera:{name}", reason)
+                continue
+            yield Frame(
+                index=i,
+                tick=i,
+                timestamp_ns=round(ts[i] * 1e9),
+                images=images,
+                state=state[i] if state is not None else None,
+                action=action[i],
+            )
+
+
+def _matrix(t: pa.Table, key: str, path: Path) -> np.ndarray:
+    if key not in t.column_names:
+        raise Vla0Error(f"{path}: column {key!r} is missing")
+    col = t.column(key).combine_chunks()
+    if (
+        pa.types.is_list(col.type)
+        or pa.types.is_fixed_size_list(col.type)
+        or pa.types.is_large_list(col.type)
+    ):
+        flat = col.flatten().to_numpy(zero_copy_only=False).astype(np.float64)
+        return flat.reshape(len(col), -1) if len(col) else np.zeros((0, 0))
+    return col.to_numpy(zero_copy_only=False).astype(np.float64).reshape(len(col), -1)
+
+
+def _video_frames(path: Path, times_s: np.ndarray, fps: float) -> Iterator[np.ndarray | None]:
+    """The frame of ``path`` at each time (within half a frame), decoded sequentially; None when
+    the video has no frame there."""
+    import av
+
+    tol = 0.5 / fps + 1e-6
+    try:
+        container = av.open(str(path))
+    except Exception as e:
+        raise Vla0Error(f"{path}: cannot open video: {e}") from None
+    with container:
+        stream = container.streams.video[0]
+        stream.thread_type = "AUTO"
+        if len(times_s) and times_s[0] > tol:
+            container.seek(int(max(times_s[0] - 1.0, 0) / stream.time_base), stream=stream, backward=True)
+        decoded = container.decode(stream)
+        current = None
+        cur_t = -np.inf
+        for t in times_s:
+            while cur_t < t - tol:
+                try:
+                    current = next(decoded)
+                except StopIteration:
+                    current = None
+                    cur_t = np.inf
+                    break
+                except Exception as e:
+                    raise Vla0Error(f"{path}: corrupt video data: {e}") from None
+                cur_t = float(current.time) if current.time is not None else cur_t
+            if current is not None and abs(cur_t - t) <= tol:
+                yield current.to_ndarray(format="rgb24")
+            else:
+                yield None

@@ -1,0 +1,448 @@
+"""Episodes from message recordings (ROS bags, MCAP), aligned onto the control-rate timeline.
+
+Two passes, so memory stays flat however long the recording is:
+
+1. *Plan*: read the numeric topics (decoded to small vectors) and only the timestamps of the
+   camera topics; split episodes, build the tick timeline, align every stream and decide which
+   ticks survive, counting every drop by stream and reason.
+2. *Frames*: stream the camera topics again and decode only the images a kept frame uses, each
+   once, emitting frames in order as soon as every camera's image is in.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from vla0_data.config.pipeline import PipelineSpec, VectorSpec
+from vla0_data.core import align as al
+from vla0_data.core.segments import split_on_gaps, split_on_markers
+from vla0_data.errors import Vla0Error
+from vla0_data.sources.backends import Backend
+from vla0_data.sources.camera import CameraDecoder
+from vla0_data.sources.extract import detect_kind, is_image_type, make_extractor, numeric_leaves
+from vla0_data.sources.images import ImageDecodeError, Size
+from vla0_data.sources.model import Drops, Episode, Frame, StreamInfo, rate_of
+
+
+@dataclass
+class _Numeric:
+    """A numeric stream read in pass 1."""
+
+    spec: VectorSpec
+    times: list[int] = field(default_factory=list)
+    values: list[np.ndarray] = field(default_factory=list)
+    names: list[str] = field(default_factory=list)
+    extractor: Any = None
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        t = np.asarray(self.times, dtype=np.int64)
+        v = np.asarray(self.values, dtype=np.float64).reshape(len(self.times), -1)
+        order = np.argsort(t, kind="stable")
+        return t[order], v[order]
+
+
+@dataclass
+class _Camera:
+    """A camera stream's timestamps from pass 1; ``log`` keeps log times for pass-2 windows."""
+
+    name: str
+    topic: str
+    times: list[int] = field(default_factory=list)
+    log: list[int] = field(default_factory=list)
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Sorted times, their ordinals in log order, and log times."""
+        t = np.asarray(self.times, dtype=np.int64)
+        order = np.argsort(t, kind="stable")
+        return t[order], order, np.asarray(self.log, dtype=np.int64)
+
+
+class MessageRecording:
+    """One ROS bag or MCAP file (or bag folder) read through a :class:`Backend`."""
+
+    def __init__(self, backend: Backend, fmt: str) -> None:
+        self.backend = backend
+        self.path = backend.path
+        self.format = fmt
+
+    def streams(self) -> list[StreamInfo]:
+        """Every topic with type, count, rate and time span (one pass over timestamps)."""
+        info = self.backend.topics()
+        first: dict[str, int] = {}
+        last: dict[str, int] = {}
+        count: dict[str, int] = defaultdict(int)
+        has_numbers: dict[str, bool] = {}
+        for topic, t, raw in self.backend.iter_raw(list(info)):
+            if topic not in first:
+                first[topic] = t
+                kind = detect_kind(info[topic].msgtype)
+                if not kind and not is_image_type(info[topic].msgtype):
+                    try:  # an unknown type counts as numeric if its first message has numbers
+                        has_numbers[topic] = bool(numeric_leaves(self.backend.decode(topic, raw)))
+                    except Vla0Error:
+                        has_numbers[topic] = False
+            last[topic] = t
+            count[topic] += 1
+        out = []
+        for topic, ti in info.items():
+            n = count.get(topic, 0)
+            s, e = first.get(topic, 0), last.get(topic, 0)
+            kind = detect_kind(ti.msgtype)
+            if is_image_type(ti.msgtype):
+                role = "camera"
+            elif kind == "joint_state":
+                role = "joints"
+            elif kind or has_numbers.get(topic):
+                role = "numeric"
+            else:
+                role = "other"
+            out.append(StreamInfo(topic, ti.msgtype, n, rate_of(n, s, e), s, e, role))
+        return out
+
+    def episodes(self, spec: PipelineSpec, decode_size: Size | None = None) -> list[MessageEpisode]:
+        return _plan(self, spec, decode_size)
+
+    def close(self) -> None:
+        self.backend.close()
+
+
+def _require_topics(rec: MessageRecording, topics: list[str]) -> None:
+    have = rec.backend.topics()
+    missing = [t for t in topics if t not in have]
+    if missing:
+        listing = ", ".join(f"{t} ({i.msgtype})" for t, i in have.items()) or "none"
+        raise Vla0Error(f"{rec.path}: topic(s) {', '.join(missing)} not in the recording; it has: {listing}")
+
+
+def _plan(rec: MessageRecording, spec: PipelineSpec, decode_size: Size | None) -> list[MessageEpisode]:
+    if spec.state is None and spec.action.source != "topic":
+        raise Vla0Error(
+            f"{rec.path}: the pipeline names no state topic, "
+            f"and action source {spec.action.source!r} needs one"
+        )
+    if spec.action.source == "topic" and spec.action.vector is None:
+        raise Vla0Error("action source 'topic' needs [action.vector] with a topic")
+    numeric: dict[str, _Numeric] = {}
+    if spec.state is not None:
+        numeric["state"] = _Numeric(spec.state)
+    if spec.action.source == "topic":
+        numeric["action"] = _Numeric(spec.action.vector)  # type: ignore[arg-type]
+    cams = {c.name: _Camera(c.name, c.topic) for c in spec.cameras}
+    marker = spec.episodes.marker_topic if spec.episodes.split == "marker" else ""
+    topics = sorted(
+        {n.spec.topic for n in numeric.values()}
+        | {c.topic for c in cams.values()}
+        | ({marker} if marker else set())
+    )
+    _require_topics(rec, topics)
+    types = rec.backend.topics()
+    for c in cams.values():
+        if not is_image_type(types[c.topic].msgtype):
+            raise Vla0Error(
+                f"{rec.path}: camera topic {c.topic!r} has type {types[c.topic].msgtype}, not an image type"
+            )
+    drops = Drops()
+    markers: list[int] = []
+    header = spec.timeline == "header"
+    by_topic_num = defaultdict(list)
+    for role, n in numeric.items():
+        by_topic_num[n.spec.topic].append((role, n))
+    by_topic_cam = defaultdict(list)
+    for c in cams.values():
+        by_topic_cam[c.topic].append(c)
+
+    for topic, t_log, raw in rec.backend.iter_raw(topics):
+        if topic == marker:
+            markers.append(t_log if not header else (rec.backend.header_stamp(topic, raw) or t_log))
+        for c in by_topic_cam.get(topic, ()):
+            stamp = rec.backend.header_stamp(topic, raw) if header else t_log
+            if stamp is None:
+                raise Vla0Error(f'{rec.path}: topic {topic!r} has no header stamp; use timeline = "log"')
+            c.times.append(stamp)
+            c.log.append(t_log)
+        if topic in by_topic_num:
+            msg = rec.backend.decode(topic, raw)
+            for role, n in by_topic_num[topic]:
+                _take_numeric(rec, role, n, msg, t_log, header, drops)
+
+    for role, n in numeric.items():
+        if not n.times:
+            raise Vla0Error(f"{rec.path}: {role} topic {n.spec.topic!r} has no usable messages")
+    return _episodes_from_streams(rec, spec, numeric, cams, markers, drops, decode_size)
+
+
+def _take_numeric(rec, role: str, n: _Numeric, msg: Any, t_log: int, header: bool, drops: Drops) -> None:
+    from vla0_data.sources.extract import stamp_ns
+
+    if n.extractor is None:
+        kind = n.spec.kind
+        if kind == "auto":
+            kind = detect_kind(rec.backend.topics()[n.spec.topic].msgtype) or "fields"
+        n.extractor, names = make_extractor(
+            kind,
+            msg,
+            n.spec.topic,
+            joints=n.spec.joints,
+            field=n.spec.field,
+            paths=n.spec.paths,
+            indices=n.spec.indices,
+            rotation=n.spec.rotation,
+        )
+        if n.spec.names and len(n.spec.names) != len(names):
+            raise Vla0Error(
+                f"topic {n.spec.topic!r}: {len(n.spec.names)} names given for {len(names)} values"
+            )
+        n.names = list(n.spec.names or names)
+    vec = n.extractor(msg)
+    if len(vec) != len(n.names):
+        raise Vla0Error(
+            f"{rec.path}: topic {n.spec.topic!r}: a message has {len(vec)} values, expected {len(n.names)}"
+        )
+    if not np.isfinite(vec).all():
+        drops.add(role, "non_finite_message")
+        return
+    t = t_log
+    if header:
+        st = stamp_ns(msg)
+        if st is None:
+            raise Vla0Error(f'{rec.path}: topic {n.spec.topic!r} has no header stamp; use timeline = "log"')
+        t = st
+    n.times.append(t)
+    n.values.append(vec)
+
+
+def _episodes_from_streams(rec, spec, numeric, cams, markers, drops, decode_size) -> list[MessageEpisode]:
+    arrays = {role: n.arrays() for role, n in numeric.items()}
+    cam_arrays = {name: c.arrays() for name, c in cams.items()}
+    # Stamps that run backwards are put in order (nothing is lost) and counted for the report.
+    reordered = {role: int((np.diff(np.asarray(n.times)) < 0).sum()) for role, n in numeric.items()}
+    reordered |= {f"camera:{name}": int((np.diff(np.asarray(c.times)) < 0).sum()) for name, c in cams.items()}
+    all_times = [t for t, _ in arrays.values()] + [t for t, _, _ in cam_arrays.values()]
+    if any(len(t) == 0 for t in all_times):
+        empty = [r for r, (t, _) in arrays.items() if len(t) == 0] + [
+            n for n, (t, _, _) in cam_arrays.items() if len(t) == 0
+        ]
+        raise Vla0Error(f"{rec.path}: stream(s) {', '.join(empty)} have no messages")
+    start = max(int(t[0]) for t in all_times)
+    end = min(int(t[-1]) for t in all_times)
+    ref = arrays["state"][0] if "state" in arrays else arrays["action"][0]
+    if spec.episodes.split == "file":
+        segments = [(start, end)]
+    elif spec.episodes.split == "gap":
+        segments = split_on_gaps(ref, int(spec.episodes.gap_s * 1e9))
+    else:
+        if not markers:
+            raise Vla0Error(f"{rec.path}: marker topic {spec.episodes.marker_topic!r} has no messages")
+        segments = split_on_markers(np.asarray(markers), int(ref[0]), int(ref[-1]))
+    episodes = []
+    ep_drops = Drops()
+    ep_drops.update(drops)
+    for seg_start, seg_end in segments:
+        s = max(seg_start, start)
+        e = min(seg_end, end)
+        ep = _align_segment(rec, spec, arrays, cam_arrays, s, e, len(episodes), decode_size, numeric, cams)
+        if ep is None:
+            continue
+        ep.reordered = {k: v for k, v in reordered.items() if v}
+        if ep.n_frames < spec.episodes.min_frames:
+            ep_drops.add("episode", "too_few_frames")
+            continue
+        episodes.append(ep)
+    # Recording-level drops (messages, short episodes) go to the first episode's report.
+    if episodes:
+        episodes[0].drops.update(ep_drops)
+    elif segments:
+        raise Vla0Error(f"{rec.path}: no episode has a usable frame; dropped: {ep_drops.to_dict()}")
+    return episodes
+
+
+def _align_segment(rec, spec, arrays, cam_arrays, start, end, index, decode_size, numeric, cams):
+    ticks = al.make_ticks(start, end, spec.fps)
+    if len(ticks) == 0:
+        return None
+    drops = Drops()
+    ok = np.ones(len(ticks), dtype=bool)
+
+    def account(stream: str, reason: np.ndarray) -> None:
+        nonlocal ok
+        for code, name in al.REASONS.items():
+            drops.add(stream, name, int(((reason == code) & ok).sum()))
+        ok &= reason == al.OK
+
+    state = action = None
+    if "state" in arrays:
+        t, v = arrays["state"]
+        state, r = al.sample(ticks, t, v, spec.state.align.policy())
+        account("state", r)
+    if spec.action.source == "topic":
+        t, v = arrays["action"]
+        action, r = al.sample(ticks, t, v, spec.action.vector.align.policy())
+        account("action", r)
+    else:
+        nxt = np.full_like(state, np.nan)
+        nxt[:-1] = state[1:]
+        valid_next = np.zeros(len(ticks), dtype=bool)
+        valid_next[:-1] = ok[1:]  # the next tick's state must itself be sound
+        action = nxt if spec.action.source == "next_state" else nxt - state
+        drops.add("action", "no_next_state", int((~valid_next & ok).sum()))
+        ok &= valid_next
+    cam_idx = {}
+    for c in spec.cameras:
+        t, ordinals, _ = cam_arrays[c.name]
+        idx, r = al.align_indices(ticks, t, c.align.policy())
+        account(f"camera:{c.name}", r)
+        cam_idx[c.name] = np.where(idx >= 0, ordinals[np.maximum(idx, 0)], -1)
+    kept = np.flatnonzero(ok)
+    state_names = tuple(numeric["state"].names) if "state" in numeric else ()
+    action_names = (
+        tuple(numeric["action"].names)
+        if "action" in numeric
+        else (state_names if spec.action.source == "next_state" else tuple(f"d_{n}" for n in state_names))
+    )
+    return MessageEpisode(
+        recording=rec,
+        index=index,
+        task=spec.task,
+        fps=spec.fps,
+        ticks=ticks[kept],
+        tick_index=kept,
+        state=state[kept] if state is not None else None,
+        action=action[kept],
+        cam_topics={c.name: c.topic for c in spec.cameras},
+        cam_ordinals={n: i[kept] for n, i in cam_idx.items()},
+        cam_log=cam_arrays,
+        state_names=state_names,
+        action_names=action_names,
+        drops=drops,
+        decode_size=decode_size,
+    )
+
+
+class MessageEpisode(Episode):
+    def __init__(
+        self,
+        recording,
+        index,
+        task,
+        fps,
+        ticks,
+        tick_index,
+        state,
+        action,
+        cam_topics,
+        cam_ordinals,
+        cam_log,
+        state_names,
+        action_names,
+        drops,
+        decode_size,
+    ) -> None:
+        self.recording = recording
+        self.source = recording.path
+        self.index = index
+        self.task = task
+        self.fps = fps
+        self._ticks = ticks
+        self._tick_index = tick_index
+        self._state = state
+        self._action = action
+        self._cam_topics = cam_topics
+        self._cam_ordinals = cam_ordinals
+        self._cam_log = cam_log
+        self.state_names = state_names
+        self.action_names = action_names
+        self.camera_names = tuple(cam_topics)
+        self.drops = drops
+        self.reordered: dict[str, int] = {}  # per stream: timestamps that ran backwards (sorted, kept)
+        self._decode_size = decode_size
+
+    @property
+    def n_frames(self) -> int:
+        return len(self._ticks)
+
+    def actions(self) -> np.ndarray:
+        return self._action
+
+    def states(self) -> np.ndarray | None:
+        return self._state
+
+    def frames(self) -> Iterator[Frame]:
+        n = len(self._ticks)
+        if n == 0:
+            return
+        if not self._cam_topics:
+            for i in range(n):
+                yield self._frame(i, {})
+            return
+        backend = self.recording.backend
+        types = backend.topics()
+        cams = list(self._cam_topics)
+        decoders = {
+            c: CameraDecoder(types[t].msgtype, self._decode_size) for c, t in self._cam_topics.items()
+        }
+        # A camera message is known by (log time, occurrence among equal log times): that survives
+        # time-windowed reads and files whose messages are not in log-time order.
+        keys: dict[str, list[tuple[int, int]]] = {}
+        last_use: dict[str, dict[tuple[int, int], int]] = {}
+        for c in cams:
+            log = self._cam_log[c][2]
+            occurrence: dict[int, int] = defaultdict(int)
+            key_of = []
+            for t in log.tolist():
+                key_of.append((t, occurrence[t]))
+                occurrence[t] += 1
+            keys[c] = [key_of[o] for o in self._cam_ordinals[c].tolist()]
+            last_use[c] = {k: i for i, k in enumerate(keys[c])}
+        # Log-time window holding every needed message (a video needs its stream from the start).
+        lo = min(0 if decoders[c].is_video else min(k[0] for k in keys[c]) for c in cams)
+        hi = max(max(k[0] for k in keys[c]) for c in cams)
+        by_topic = defaultdict(list)
+        for c in cams:
+            by_topic[self._cam_topics[c]].append(c)
+        seen: dict[str, dict[int, int]] = {c: defaultdict(int) for c in cams}
+        images: dict[str, dict[tuple[int, int], np.ndarray | None]] = {c: {} for c in cams}
+        nxt = 0
+        for topic, t, raw in backend.iter_raw(list(by_topic), lo, hi + 1):
+            msg = None
+            for c in by_topic[topic]:
+                key = (t, seen[c][t])
+                seen[c][t] += 1
+                want = key in last_use[c]
+                dec = decoders[c]
+                if not (want or dec.is_video):
+                    continue
+                msg = msg if msg is not None else backend.decode(topic, raw)
+                try:
+                    img = dec.feed(msg, want) if dec.is_video else dec.decode(msg)
+                except ImageDecodeError:
+                    img = None  # the frames using it are dropped and counted below
+                if want:
+                    images[c][key] = img
+            while nxt < n and all(keys[c][nxt] in images[c] for c in cams):
+                frame_imgs = {c: images[c][keys[c][nxt]] for c in cams}
+                bad = [c for c, im in frame_imgs.items() if im is None]
+                for c in bad:
+                    self.drops.add(f"camera:{c}", "decode_error")
+                if not bad:
+                    yield self._frame(nxt, frame_imgs)  # type: ignore[arg-type]
+                for c in cams:  # forget images no later frame needs
+                    if last_use[c][keys[c][nxt]] == nxt:
+                        del images[c][keys[c][nxt]]
+                nxt += 1
+        if nxt < n:
+            self.drops.add("camera", "missing_message", n - nxt)
+
+    def _frame(self, i: int, images: dict[str, np.ndarray]) -> Frame:
+        return Frame(
+            index=i,
+            tick=int(self._tick_index[i]),
+            timestamp_ns=int(self._ticks[i]),
+            images=images,
+            state=self._state[i] if self._state is not None else None,
+            action=self._action[i],
+        )

@@ -1,0 +1,105 @@
+"""The one model every reader produces: recordings hold episodes, episodes stream frames.
+
+Frames are produced lazily, one at a time, so memory does not grow with recording length;
+whatever was dropped on the way is counted in ``Episode.drops`` by stream and reason.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class StreamInfo:
+    """One topic or feature of a recording, as ``vla0-data inspect`` lists it."""
+
+    name: str
+    type: str
+    count: int
+    rate_hz: float
+    start_ns: int
+    end_ns: int
+    role: str  # camera | joints | numeric | other
+
+    def to_dict(self) -> dict[str, object]:
+        return {
+            "name": self.name,
+            "type": self.type,
+            "count": self.count,
+            "rate_hz": round(self.rate_hz, 3),
+            "start_ns": self.start_ns,
+            "end_ns": self.end_ns,
+            "role": self.role,
+        }
+
+
+def rate_of(count: int, start_ns: int, end_ns: int) -> float:
+    return (count - 1) / ((end_ns - start_ns) / 1e9) if count > 1 and end_ns > start_ns else 0.0
+
+
+@dataclass
+class Drops:
+    """Counts of what was dropped, keyed by (stream, reason)."""
+
+    counts: Counter[tuple[str, str]] = field(default_factory=Counter)
+
+    def add(self, stream: str, reason: str, n: int = 1) -> None:
+        if n:
+            self.counts[(stream, reason)] += int(n)
+
+    def update(self, other: Drops) -> None:
+        self.counts.update(other.counts)
+
+    @property
+    def total(self) -> int:
+        return sum(self.counts.values())
+
+    def to_dict(self) -> dict[str, dict[str, int]]:
+        out: dict[str, dict[str, int]] = {}
+        for (stream, reason), n in sorted(self.counts.items()):
+            out.setdefault(stream, {})[reason] = n
+        return out
+
+
+@dataclass(frozen=True, eq=False)
+class Frame:
+    """One control tick: images per camera (uint8 HWC RGB), state and action vectors."""
+
+    index: int  # position among the episode's kept frames
+    tick: int  # position on the episode's fixed-rate timeline (gaps where frames were dropped)
+    timestamp_ns: int
+    images: dict[str, np.ndarray]
+    state: np.ndarray | None
+    action: np.ndarray
+
+
+class Episode:
+    """A lazily read episode. ``frames()`` may be called more than once (it re-reads)."""
+
+    source: str
+    index: int
+    task: str
+    fps: float
+    state_names: tuple[str, ...]
+    action_names: tuple[str, ...]
+    camera_names: tuple[str, ...]
+    drops: Drops
+
+    @property
+    def n_frames(self) -> int:
+        """Frames planned; image decode errors found while reading can lower the final count."""
+        raise NotImplementedError
+
+    def frames(self) -> Iterator[Frame]:
+        raise NotImplementedError
+
+    def actions(self) -> np.ndarray:
+        """(n_frames, D) actions without reading any image: what stats need."""
+        raise NotImplementedError
+
+    def states(self) -> np.ndarray | None:
+        raise NotImplementedError

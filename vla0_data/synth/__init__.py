@@ -1,0 +1,1 @@
+"""Synthetic recordings made with the real writers, for tests, benchmarks and examples."""

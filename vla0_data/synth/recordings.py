@@ -1,0 +1,345 @@
+"""Synthetic robot recordings written with the real writers (rosbags, mcap, PyAV).
+
+Tests, benchmarks and the examples use these instead of hand-made bytes. Rates are realistic
+(camera 30 Hz, joints 200 Hz, both jittered, log time = capture time + transport latency). Each
+camera image encodes its own message index in flat colour blocks that survive JPEG, so a test
+can check which image alignment picked for a frame (:func:`camera_index`).
+"""
+
+from __future__ import annotations
+
+import io
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from PIL import Image
+
+SO100_JOINTS = ("shoulder_pan", "shoulder_lift", "elbow_flex", "wrist_flex", "wrist_roll", "gripper")
+START_NS = 1_700_000_000_000_000_000
+
+
+@dataclass(frozen=True)
+class SynthConfig:
+    duration_s: float = 3.0
+    camera_hz: float = 30.0
+    joint_hz: float = 200.0
+    jitter_ms: float = 2.0
+    latency_ms: float = 4.0
+    image_size: tuple[int, int] = (640, 480)  # (width, height)
+    image_encoding: str = "jpeg"  # jpeg | png | rgb8 | bgr8 | rgba8 | bgra8 | mono8 | mono16
+    joints: tuple[str, ...] = SO100_JOINTS
+    command_lead_s: float = 0.1  # the leader arm runs this far ahead of the follower
+    cameras: tuple[str, ...] = ("front",)
+    seed: int = 0
+    episodes: int = 1
+    episode_gap_s: float = 3.0  # pause between episodes inside one recording
+    extra: dict[str, str] = field(default_factory=dict)
+
+
+def joint_positions(t_s: np.ndarray, joints: int, seed: int = 0) -> np.ndarray:
+    """Smooth, distinct trajectories in radians (gripper in 0..1)."""
+    rng = np.random.default_rng(seed)
+    freq = rng.uniform(0.1, 0.5, joints)
+    phase = rng.uniform(0, 2 * np.pi, joints)
+    amp = rng.uniform(0.3, 1.2, joints)
+    q = amp * np.sin(2 * np.pi * freq * np.asarray(t_s)[:, None] + phase)
+    q[:, -1] = 0.5 + 0.5 * np.sin(2 * np.pi * freq[-1] * np.asarray(t_s))
+    return q
+
+
+def camera_image(index: int, size: tuple[int, int], camera: int = 0) -> np.ndarray:
+    """An RGB image whose two left blocks encode ``index`` (base 32, steps of 8 levels)."""
+    w, h = size
+    img = np.zeros((h, w, 3), dtype=np.uint8)
+    yy, xx = np.mgrid[0:h, 0:w]
+    img[..., 2] = (xx * 255 // max(w - 1, 1)).astype(np.uint8)
+    img[..., 1] = (yy * 255 // max(h - 1, 1)).astype(np.uint8) // 2
+    bw, bh = max(w // 4, 8), max(h // 4, 8)
+    img[:bh, :bw] = [(index % 32) * 8 + 4, 0, 40 * camera]
+    img[bh : 2 * bh, :bw] = [((index // 32) % 32) * 8 + 4, 0, 40 * camera]
+    return img
+
+
+def camera_index(img: np.ndarray) -> int:
+    """Inverse of :func:`camera_image` for an image of any size (reads the blocks' centres)."""
+    h, w = img.shape[:2]
+    bw, bh = max(w // 4, 1), max(h // 4, 1)
+    lo = int(img[bh // 2, bw // 2, 0]) // 8
+    hi = int(img[bh + bh // 2, bw // 2, 0]) // 8
+    return hi * 32 + lo
+
+
+def _jittered(
+    hz: float, start_s: float, duration_s: float, jitter_ms: float, rng: np.random.Generator
+) -> np.ndarray:
+    n = int(duration_s * hz) + 1
+    t = start_s + np.arange(n) / hz + rng.uniform(-jitter_ms, jitter_ms, n) / 1e3
+    return np.sort(np.clip(t, start_s, None))
+
+
+@dataclass(frozen=True)
+class Timeline:
+    """Capture times (s, relative) and log times (ns) of every stream."""
+
+    joint_t: np.ndarray
+    joint_log: np.ndarray
+    cam_t: np.ndarray
+    cam_log: np.ndarray
+    episode_starts: np.ndarray  # capture time (s) of each episode's start
+
+
+def make_timeline(cfg: SynthConfig) -> Timeline:
+    rng = np.random.default_rng(cfg.seed)
+    jt, ct, starts = [], [], []
+    for e in range(cfg.episodes):
+        s = e * (cfg.duration_s + cfg.episode_gap_s)
+        starts.append(s)
+        jt.append(_jittered(cfg.joint_hz, s, cfg.duration_s, cfg.jitter_ms, rng))
+        ct.append(_jittered(cfg.camera_hz, s, cfg.duration_s, cfg.jitter_ms, rng))
+    joint_t, cam_t = np.concatenate(jt), np.concatenate(ct)
+
+    def log_of(t: np.ndarray) -> np.ndarray:
+        lat = cfg.latency_ms + rng.uniform(0, cfg.jitter_ms, len(t))
+        return START_NS + np.round((t + lat / 1e3) * 1e9).astype(np.int64)
+
+    return Timeline(joint_t, log_of(joint_t), cam_t, log_of(cam_t), np.array(starts))
+
+
+def _encode_image(img: np.ndarray, encoding: str) -> tuple[bytes, str, int]:
+    """(bytes, format-or-encoding string, step) for one image."""
+    h, w = img.shape[:2]
+    if encoding in ("jpeg", "png"):
+        buf = io.BytesIO()
+        Image.fromarray(img).save(buf, format="JPEG" if encoding == "jpeg" else "PNG", quality=90)
+        return buf.getvalue(), encoding, 0
+    if encoding == "rgb8":
+        return img.tobytes(), encoding, w * 3
+    if encoding == "bgr8":
+        return img[..., ::-1].tobytes(), encoding, w * 3
+    if encoding in ("rgba8", "bgra8"):
+        px = img if encoding == "rgba8" else img[..., ::-1]
+        return np.concatenate([px, np.full((h, w, 1), 255, np.uint8)], axis=2).tobytes(), encoding, w * 4
+    if encoding == "mono8":
+        return img[..., 0].tobytes(), encoding, w
+    if encoding == "mono16":
+        return (img[..., 0].astype(">u2") * 257).tobytes(), encoding, w * 2
+    raise ValueError(f"unknown synthetic image encoding {encoding!r}")
+
+
+def _h264_packets(n: int, size: tuple[int, int]) -> list[bytes]:
+    """One Annex-B h264 access unit per frame (no B-frames), as a Foxglove CompressedVideo stream."""
+    import av
+
+    ctx = av.CodecContext.create("libx264", "w")
+    ctx.width, ctx.height = size
+    ctx.pix_fmt = "yuv420p"
+    ctx.framerate = 30
+    ctx.options = {"tune": "zerolatency", "bf": "0", "g": "30", "crf": "18"}
+    out: list[bytes] = []
+    for i in range(n):
+        frame = av.VideoFrame.from_ndarray(camera_image(i, size), format="rgb24")
+        frame.pts = i
+        out += [bytes(p) for p in ctx.encode(frame)]
+    out += [bytes(p) for p in ctx.encode(None)]
+    if len(out) != n:
+        raise RuntimeError(f"h264 encoder produced {len(out)} packets for {n} frames")
+    return out
+
+
+def _ros_stamp(types, t_s: float):
+    ns = START_NS + round(t_s * 1e9)
+    return types["builtin_interfaces/msg/Time"](sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def _ros_messages(cfg: SynthConfig, typestore, ros1: bool):
+    """(topic, msgtype, log_ns, message) in log-time order."""
+    T = typestore.types
+    tl = make_timeline(cfg)
+    q = joint_positions(tl.joint_t, len(cfg.joints), cfg.seed)
+    lead = joint_positions(tl.joint_t + cfg.command_lead_s, len(cfg.joints), cfg.seed)
+    out = []
+    header_kw = {"seq": 0} if ros1 else {}
+    for i, (t, log) in enumerate(zip(tl.joint_t, tl.joint_log, strict=True)):
+        for topic, values in (("/follower/joint_states", q[i]), ("/leader/joint_states", lead[i])):
+            h = T["std_msgs/msg/Header"](stamp=_ros_stamp(T, t), frame_id="base", **header_kw)
+            msg = T["sensor_msgs/msg/JointState"](
+                header=h,
+                name=list(cfg.joints),
+                position=values.astype(np.float64),
+                velocity=np.zeros(0, np.float64),
+                effort=np.zeros(0, np.float64),
+            )
+            out.append((topic, "sensor_msgs/msg/JointState", int(log), msg))
+    compressed = cfg.image_encoding in ("jpeg", "png")
+    for ci, cam in enumerate(cfg.cameras):
+        for i, (t, log) in enumerate(zip(tl.cam_t, tl.cam_log, strict=True)):
+            data, fmt, step = _encode_image(camera_image(i, cfg.image_size, ci), cfg.image_encoding)
+            h = T["std_msgs/msg/Header"](stamp=_ros_stamp(T, t), frame_id=cam, **header_kw)
+            if compressed:
+                msg = T["sensor_msgs/msg/CompressedImage"](
+                    header=h, format=fmt, data=np.frombuffer(data, np.uint8)
+                )
+                out.append(
+                    (f"/camera/{cam}/image/compressed", "sensor_msgs/msg/CompressedImage", int(log) + ci, msg)
+                )
+            else:
+                w, hh = cfg.image_size
+                msg = T["sensor_msgs/msg/Image"](
+                    header=h,
+                    height=hh,
+                    width=w,
+                    encoding=fmt,
+                    is_bigendian=int(fmt == "mono16"),
+                    step=step,
+                    data=np.frombuffer(data, np.uint8),
+                )
+                out.append((f"/camera/{cam}/image_raw", "sensor_msgs/msg/Image", int(log) + ci, msg))
+    for s in tl.episode_starts if cfg.episodes > 1 else ():
+        msg = T["std_msgs/msg/String"](data="start")
+        out.append(("/episode_start", "std_msgs/msg/String", START_NS + int((s - 0.01) * 1e9), msg))
+    out.sort(key=lambda m: m[2])
+    return out
+
+
+def write_ros2_bag(
+    path: str | os.PathLike[str], cfg: SynthConfig = SynthConfig(), storage: str = "mcap"
+) -> Path:
+    """A ROS 2 bag folder (``storage`` mcap or sqlite3); ``path`` must not exist."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+    with Writer(Path(path), version=9, storage_plugin=plugin) as w:
+        conns = {}
+        for topic, msgtype, log, msg in _ros_messages(cfg, ts, ros1=False):
+            if topic not in conns:
+                conns[topic] = w.add_connection(topic, msgtype, typestore=ts)
+            w.write(conns[topic], log, ts.serialize_cdr(msg, msgtype))
+    return Path(path)
+
+
+def write_ros1_bag(path: str | os.PathLike[str], cfg: SynthConfig = SynthConfig()) -> Path:
+    from rosbags.rosbag1 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    with Writer(Path(path)) as w:
+        conns = {}
+        for topic, msgtype, log, msg in _ros_messages(cfg, ts, ros1=True):
+            if topic not in conns:
+                conns[topic] = w.add_connection(topic, msgtype, typestore=ts)
+            w.write(conns[topic], log, ts.serialize_ros1(msg, msgtype))
+    return Path(path)
+
+
+def write_foxglove_mcap(
+    path: str | os.PathLike[str], cfg: SynthConfig = SynthConfig(), encoding: str = "json"
+) -> Path:
+    """Foxglove-schema MCAP: ``foxglove.CompressedImage`` (or ``RawImage``) plus joint positions
+    as a JSON object or a ``foxglove.PoseInFrame``-free protobuf-compatible JSON schema."""
+    import base64
+    import json
+
+    from mcap.writer import Writer
+
+    tl = make_timeline(cfg)
+    q = joint_positions(tl.joint_t, len(cfg.joints), cfg.seed)
+    compressed = cfg.image_encoding in ("jpeg", "png")
+    video = cfg.image_encoding == "h264"
+    packets = _h264_packets(len(tl.cam_t), cfg.image_size) if video else []
+    with open(path, "wb") as f:
+        w = Writer(f)
+        w.start(profile="", library="vla0-data synth")
+        if encoding == "json":
+            img_schema = w.register_schema(
+                name="foxglove.CompressedVideo"
+                if video
+                else "foxglove.CompressedImage"
+                if compressed
+                else "foxglove.RawImage",
+                encoding="jsonschema",
+                data=json.dumps({"type": "object"}).encode(),
+            )
+            joint_schema = w.register_schema(
+                name="robot.JointPositions",
+                encoding="jsonschema",
+                data=json.dumps({"type": "object", "properties": {"positions": {"type": "array"}}}).encode(),
+            )
+            enc = "json"
+        elif encoding == "protobuf":
+            from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+            from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
+            from google.protobuf import descriptor_pb2
+
+            cls = CompressedImage if compressed else RawImage
+            fds = descriptor_pb2.FileDescriptorSet()
+            seen: set[str] = set()
+
+            def add(fd) -> None:
+                if fd.name in seen:
+                    return
+                seen.add(fd.name)
+                for dep in fd.dependencies:
+                    add(dep)
+                fd.CopyToProto(fds.file.add())
+
+            add(cls.DESCRIPTOR.file)
+            img_schema = w.register_schema(
+                name=cls.DESCRIPTOR.full_name, encoding="protobuf", data=fds.SerializeToString()
+            )
+            joint_schema = w.register_schema(
+                name="robot.JointPositions",
+                encoding="jsonschema",
+                data=json.dumps({"type": "object"}).encode(),
+            )
+            enc = "protobuf"
+        else:
+            raise ValueError(f"unknown encoding {encoding!r}")
+        img_ch = w.register_channel(
+            topic=f"/camera/{cfg.cameras[0]}", message_encoding=enc, schema_id=img_schema
+        )
+        joint_ch = w.register_channel(topic="/joints", message_encoding="json", schema_id=joint_schema)
+        events = []
+        for i, (t, log) in enumerate(zip(tl.joint_t, tl.joint_log, strict=True)):
+            ns = START_NS + round(t * 1e9)
+            body = {
+                "timestamp": {"sec": ns // 10**9, "nsec": ns % 10**9},
+                "name": list(cfg.joints),
+                "positions": q[i].tolist(),
+            }
+            events.append((int(log), joint_ch, json.dumps(body).encode()))
+        for i, (t, log) in enumerate(zip(tl.cam_t, tl.cam_log, strict=True)):
+            ns = START_NS + round(t * 1e9)
+            if video:
+                data, fmt, step = packets[i], "h264", 0
+            else:
+                data, fmt, step = _encode_image(camera_image(i, cfg.image_size), cfg.image_encoding)
+            if enc == "json":
+                body = {
+                    "timestamp": {"sec": ns // 10**9, "nsec": ns % 10**9},
+                    "frame_id": "cam",
+                    "data": base64.b64encode(data).decode(),
+                }
+                if compressed or video:
+                    body["format"] = fmt
+                else:
+                    body.update(width=cfg.image_size[0], height=cfg.image_size[1], encoding=fmt, step=step)
+                payload = json.dumps(body).encode()
+            else:
+                m = cls()
+                m.timestamp.FromNanoseconds(ns)
+                m.frame_id = "cam"
+                m.data = data
+                if compressed:
+                    m.format = fmt
+                else:
+                    m.width, m.height, m.encoding, m.step = cfg.image_size[0], cfg.image_size[1], fmt, step
+                payload = m.SerializeToString()
+            events.append((int(log), img_ch, payload))
+        for i, (log, ch, payload) in enumerate(sorted(events, key=lambda e: e[0])):
+            w.add_message(channel_id=ch, log_time=log, publish_time=log, data=payload, sequence=i)
+        w.finish()
+    return Path(path)
