@@ -308,5 +308,6 @@ def _time_range(start_ns: int | None, stop_ns: int | None) -> dict[str, int]:
 
 
 def _short(e: BaseException) -> str:
-    text = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+    """An exception as one line of at most 300 characters."""
+    text = " ".join(str(e).replace("\\n", " ").split()) or type(e).__name__
     return text if len(text) < 300 else text[:297] + "..."

@@ -11,6 +11,7 @@ Two passes, so memory stays flat however long the recording is:
 
 from __future__ import annotations
 
+from array import array
 from collections import defaultdict
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -31,17 +32,19 @@ from vla0_data.sources.model import Drops, Episode, Frame, StreamInfo, rate_of
 
 @dataclass
 class _Numeric:
-    """A numeric stream read in pass 1."""
+    """A numeric stream read in pass 1, kept in flat typed arrays (8 bytes a value)."""
 
     spec: VectorSpec
-    times: list[int] = field(default_factory=list)
-    values: list[np.ndarray] = field(default_factory=list)
+    times: array = field(default_factory=lambda: array("q"))
+    values: array = field(default_factory=lambda: array("d"))
     names: list[str] = field(default_factory=list)
     extractor: Any = None
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray]:
-        t = np.asarray(self.times, dtype=np.int64)
-        v = np.asarray(self.values, dtype=np.float64).reshape(len(self.times), -1)
+        t = np.frombuffer(self.times, dtype=np.int64) if len(self.times) else np.zeros(0, np.int64)
+        v = (np.frombuffer(self.values, dtype=np.float64) if len(self.values) else np.zeros(0)).reshape(
+            len(t), -1
+        )
         order = np.argsort(t, kind="stable")
         return t[order], v[order]
 
@@ -52,8 +55,8 @@ class _Camera:
 
     name: str
     topic: str
-    times: list[int] = field(default_factory=list)
-    log: list[int] = field(default_factory=list)
+    times: array = field(default_factory=lambda: array("q"))
+    log: array = field(default_factory=lambda: array("q"))
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Sorted times, their ordinals in log order, and log times."""
@@ -213,7 +216,7 @@ def _take_numeric(rec, role: str, n: _Numeric, msg: Any, t_log: int, header: boo
             raise Vla0Error(f'{rec.path}: topic {n.spec.topic!r} has no header stamp; use timeline = "log"')
         t = st
     n.times.append(t)
-    n.values.append(vec)
+    n.values.extend(vec.tolist())
 
 
 def _episodes_from_streams(rec, spec, numeric, cams, markers, drops, decode_size) -> list[MessageEpisode]:
@@ -250,6 +253,7 @@ def _episodes_from_streams(rec, spec, numeric, cams, markers, drops, decode_size
             continue
         ep.reordered = {k: v for k, v in reordered.items() if v}
         if ep.n_frames < spec.episodes.min_frames:
+            ep_drops.update(ep.drops)
             ep_drops.add("episode", "too_few_frames")
             continue
         episodes.append(ep)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import io
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -35,7 +35,17 @@ class SynthConfig:
     seed: int = 0
     episodes: int = 1
     episode_gap_s: float = 3.0  # pause between episodes inside one recording
-    extra: dict[str, str] = field(default_factory=dict)
+    # Deliberate defects for tests: "corrupt_image:K" (every K-th image is garbage), "nan_joint:K"
+    # (every K-th follower state has a NaN), "backwards_stamp:K" (every K-th joint header stamp
+    # jumps 30 ms back).
+    faults: tuple[str, ...] = ()
+
+    def fault(self, name: str) -> int:
+        for f in self.faults:
+            key, _, every = f.partition(":")
+            if key == name:
+                return int(every)
+        return 0
 
 
 def joint_positions(t_s: np.ndarray, joints: int, seed: int = 0) -> np.ndarray:
@@ -50,25 +60,31 @@ def joint_positions(t_s: np.ndarray, joints: int, seed: int = 0) -> np.ndarray:
 
 
 def camera_image(index: int, size: tuple[int, int], camera: int = 0) -> np.ndarray:
-    """An RGB image whose two left blocks encode ``index`` (base 32, steps of 8 levels)."""
+    """An RGB image whose left half holds ``index`` as three grey base-16 digits (0..4095).
+
+    Grey levels 16 apart survive JPEG and the chroma subsampling of video codecs.
+    """
     w, h = size
     img = np.zeros((h, w, 3), dtype=np.uint8)
     yy, xx = np.mgrid[0:h, 0:w]
     img[..., 2] = (xx * 255 // max(w - 1, 1)).astype(np.uint8)
     img[..., 1] = (yy * 255 // max(h - 1, 1)).astype(np.uint8) // 2
-    bw, bh = max(w // 4, 8), max(h // 4, 8)
-    img[:bh, :bw] = [(index % 32) * 8 + 4, 0, 40 * camera]
-    img[bh : 2 * bh, :bw] = [((index // 32) % 32) * 8 + 4, 0, 40 * camera]
+    img[..., 0] = 40 * camera
+    bh = h // 3
+    for k in range(3):
+        img[k * bh : (k + 1) * bh, : w // 2] = ((index >> (4 * k)) & 0xF) * 16 + 8
     return img
 
 
 def camera_index(img: np.ndarray) -> int:
     """Inverse of :func:`camera_image` for an image of any size (reads the blocks' centres)."""
     h, w = img.shape[:2]
-    bw, bh = max(w // 4, 1), max(h // 4, 1)
-    lo = int(img[bh // 2, bw // 2, 0]) // 8
-    hi = int(img[bh + bh // 2, bw // 2, 0]) // 8
-    return hi * 32 + lo
+    bh = h // 3
+    digits = [
+        int(np.mean(img[k * bh + bh // 2 - 1 : k * bh + bh // 2 + 2, w // 4 - 1 : w // 4 + 2])) // 16
+        for k in range(3)
+    ]
+    return digits[0] + 16 * digits[1] + 256 * digits[2]
 
 
 def _jittered(
@@ -161,9 +177,18 @@ def _ros_messages(cfg: SynthConfig, typestore, ros1: bool):
     lead = joint_positions(tl.joint_t + cfg.command_lead_s, len(cfg.joints), cfg.seed)
     out = []
     header_kw = {"seq": 0} if ros1 else {}
+    nan_every, back_every, bad_every = (
+        cfg.fault("nan_joint"),
+        cfg.fault("backwards_stamp"),
+        cfg.fault("corrupt_image"),
+    )
     for i, (t, log) in enumerate(zip(tl.joint_t, tl.joint_log, strict=True)):
-        for topic, values in (("/follower/joint_states", q[i]), ("/leader/joint_states", lead[i])):
-            h = T["std_msgs/msg/Header"](stamp=_ros_stamp(T, t), frame_id="base", **header_kw)
+        follower = q[i].copy()
+        if nan_every and i % nan_every == nan_every - 1:
+            follower[1] = np.nan
+        stamp_t = t - 0.03 if back_every and i % back_every == back_every - 1 else t
+        for topic, values in (("/follower/joint_states", follower), ("/leader/joint_states", lead[i])):
+            h = T["std_msgs/msg/Header"](stamp=_ros_stamp(T, stamp_t), frame_id="base", **header_kw)
             msg = T["sensor_msgs/msg/JointState"](
                 header=h,
                 name=list(cfg.joints),
@@ -176,6 +201,8 @@ def _ros_messages(cfg: SynthConfig, typestore, ros1: bool):
     for ci, cam in enumerate(cfg.cameras):
         for i, (t, log) in enumerate(zip(tl.cam_t, tl.cam_log, strict=True)):
             data, fmt, step = _encode_image(camera_image(i, cfg.image_size, ci), cfg.image_encoding)
+            if bad_every and i % bad_every == bad_every - 1:
+                data = data[: len(data) // 3]  # cut short: undecodable
             h = T["std_msgs/msg/Header"](stamp=_ros_stamp(T, t), frame_id=cam, **header_kw)
             if compressed:
                 msg = T["sensor_msgs/msg/CompressedImage"](

@@ -1,0 +1,169 @@
+"""Bad recordings: a clear, named error or a counted drop, never a traceback or a silent skip."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from tests.test_sources import ROS_SPEC
+from vla0_data import Vla0Error
+from vla0_data.config.pipeline import AlignSpec, CameraSpec, PipelineSpec, VectorSpec
+from vla0_data.sources import open_recording
+from vla0_data.synth.recordings import (
+    SynthConfig,
+    camera_index,
+    make_timeline,
+    write_foxglove_mcap,
+    write_ros1_bag,
+    write_ros2_bag,
+)
+
+CFG = SynthConfig(duration_s=1.5, image_size=(96, 72))
+
+
+def read_all(path, spec=ROS_SPEC):
+    eps = open_recording(path).episodes(spec)
+    return eps, [list(e.frames()) for e in eps]
+
+
+def truncate(src, dst, fraction):
+    data = src.read_bytes()
+    dst.write_bytes(data[: int(len(data) * fraction)])
+    return dst
+
+
+@pytest.mark.parametrize("fraction", [0.05, 0.5, 0.97])
+def test_truncated_ros1_bag(tmp_path, fraction):
+    bag = truncate(write_ros1_bag(tmp_path / "ok.bag", CFG), tmp_path / "cut.bag", fraction)
+    with pytest.raises(Vla0Error, match=r"cut\.bag"):
+        read_all(bag)
+
+
+@pytest.mark.parametrize("fraction", [0.05, 0.5, 0.97])
+def test_truncated_mcap(tmp_path, fraction):
+    mcap = truncate(write_foxglove_mcap(tmp_path / "ok.mcap", CFG), tmp_path / "cut.mcap", fraction)
+    spec = PipelineSpec(
+        fps=10.0,
+        cameras=(CameraSpec("front", "/camera/front"),),
+        state=VectorSpec("/joints", kind="fields", paths=("positions",)),
+    )
+    try:
+        _, frames = read_all(mcap, spec)
+    except Vla0Error as e:
+        assert "cut.mcap" in str(e)
+        return
+    # A reader that recovers what precedes the cut must not invent frames.
+    assert 0 < sum(map(len, frames)) < 16
+
+
+def test_truncated_ros2_bag_storage(tmp_path):
+    bag = write_ros2_bag(tmp_path / "bag", CFG)
+    store = next(bag.glob("*.mcap"))
+    store.write_bytes(store.read_bytes()[: store.stat().st_size // 2])
+    with pytest.raises(Vla0Error, match="bag"):
+        read_all(bag)
+
+
+def test_corrupt_images_are_dropped_and_counted(tmp_path):
+    bag = write_ros2_bag(tmp_path / "bag", replace(CFG, faults=("corrupt_image:4",)))
+    eps, frames = read_all(bag)
+    (ep,), (fr,) = eps, frames
+    bad = ep.drops.to_dict()["camera:front"]["decode_error"]
+    assert bad > 0 and len(fr) + bad == ep.n_frames
+    assert all(camera_index(f.images["front"]) % 4 != 3 for f in fr)  # no frame from a broken image
+
+
+def test_nan_joint_messages_are_dropped_and_counted(tmp_path):
+    bag = write_ros2_bag(tmp_path / "bag", replace(CFG, faults=("nan_joint:5",)))
+    (ep,), _ = read_all(bag)
+    n_joint = len(make_timeline(CFG).joint_t)
+    assert ep.drops.to_dict()["state"]["non_finite_message"] == n_joint // 5
+    assert np.isfinite(ep.states()).all()
+
+
+def test_backwards_header_stamps_are_sorted_and_reported(tmp_path):
+    bag = write_ros2_bag(tmp_path / "bag", replace(CFG, faults=("backwards_stamp:9",)))
+    (ep,), (frames,) = read_all(bag, replace(ROS_SPEC, timeline="header"))
+    assert ep.reordered["state"] > 0 and frames
+    assert all(np.diff([f.timestamp_ns for f in frames]) > 0)
+
+
+def test_missing_topic_lists_what_exists(tmp_path):
+    bag = write_ros2_bag(tmp_path / "bag", CFG)
+    spec = replace(ROS_SPEC, state=VectorSpec("/joint_states"))
+    with pytest.raises(
+        Vla0Error,
+        match=r"topic\(s\) /joint_states not in the recording; it has: "
+        r".*/follower/joint_states \(sensor_msgs/msg/JointState\)",
+    ):
+        read_all(bag, spec)
+
+
+def test_camera_topic_that_is_not_an_image(tmp_path):
+    bag = write_ros2_bag(tmp_path / "bag", CFG)
+    spec = replace(ROS_SPEC, cameras=(CameraSpec("front", "/leader/joint_states"),))
+    with pytest.raises(
+        Vla0Error,
+        match="camera topic '/leader/joint_states' has type sensor_msgs/msg/JointState, not an image type",
+    ):
+        read_all(bag, spec)
+
+
+def test_unknown_message_encoding_is_named(shared_real):
+    path = (
+        shared_real
+        / "foxglove__mcap/tests/conformance/data/OneMessage/OneMessage-ch-chx-mx-pad-rch-rsh-st-sum.mcap"
+    )
+    if not path.exists():
+        path = next((shared_real / "foxglove__mcap/tests/conformance/data/OneMessage").glob("*.mcap"))
+    rec = open_recording(path)
+    with pytest.raises(Vla0Error, match=r"no decoder for message encoding 'a' \(schema encoding 'c'\)"):
+        rec.episodes(PipelineSpec(state=VectorSpec("example")))
+
+
+def test_empty_recordings(tmp_path, shared_real):
+    with pytest.raises(Vla0Error, match="empty file"):
+        open_recording(shared_real / "cruise-automation__rosbag.js/fixtures/empty-file.bag")
+    empty_dir = tmp_path / "nothing"
+    empty_dir.mkdir()
+    with pytest.raises(Vla0Error, match="not a LeRobot dataset"):
+        open_recording(empty_dir)
+    with pytest.raises(Vla0Error, match="no such file"):
+        open_recording(tmp_path / "absent.bag")
+    (tmp_path / "x.txt").write_text("hi")
+    with pytest.raises(Vla0Error, match=r"unknown recording type \.txt"):
+        open_recording(tmp_path / "x.txt")
+
+
+def test_all_frames_stale_is_an_error_with_the_counts(tmp_path):
+    bag = write_ros2_bag(tmp_path / "bag", CFG)
+    spec = replace(
+        ROS_SPEC,
+        cameras=(CameraSpec("front", "/camera/front/image/compressed", AlignSpec("hold", max_age_ms=0.001)),),
+    )
+    with pytest.raises(
+        Vla0Error, match=r"no episode has a usable frame; dropped: .*'camera:front': \{'stale'"
+    ):
+        read_all(bag, spec)
+
+
+def test_wrong_joint_count_in_a_later_message(tmp_path):
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    T = ts.types
+    bag = tmp_path / "bag"
+    with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        c = w.add_connection("/js", "sensor_msgs/msg/JointState", typestore=ts)
+        for i in range(10):
+            n = 3 if i < 5 else 2
+            h = T["std_msgs/msg/Header"](
+                stamp=T["builtin_interfaces/msg/Time"](sec=1, nanosec=i), frame_id=""
+            )
+            m = T["sensor_msgs/msg/JointState"](
+                header=h, name=[], position=np.ones(n), velocity=np.zeros(0), effort=np.zeros(0)
+            )
+            w.write(c, 10**9 + i * 10**7, ts.serialize_cdr(m, "sensor_msgs/msg/JointState"))
+    with pytest.raises(Vla0Error, match="topic '/js': message has 2 position values, the first had 3"):
+        read_all(bag, PipelineSpec(fps=100.0, state=VectorSpec("/js")))
