@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import sys
 from pathlib import Path
 from typing import Annotated
@@ -20,9 +21,11 @@ from vla0_data import __version__
 from vla0_data.core.prompt import system_prompt
 from vla0_data.errors import Vla0Error
 from vla0_data.io.stats_file import load_stats, save_stats
+from vla0_data.jobs.convert import convert as convert_recordings
 from vla0_data.jobs.inspect import inspect_recording, suggest_spec
 from vla0_data.jobs.preview import encode_preview
-from vla0_data.jobs.stats import merge_stats_files, stats_of_files
+from vla0_data.jobs.spec import resolve_spec
+from vla0_data.jobs.stats import merge_stats_files, stats_of_files, stats_of_recordings
 
 app = typer.Typer(
     name="vla0-data",
@@ -63,16 +66,46 @@ def _stats_table(stats, title: str) -> Table:
     return t
 
 
+def _is_array_file(p: Path) -> bool:
+    return p.is_file() and p.suffix.lower() in (".npy", ".parquet")
+
+
+Repeat = list[str] | None
+
+
 @app.command()
 def stats(
     sources: Annotated[
-        list[Path] | None, typer.Argument(help="Action files (.npy of shape (N, D), or .parquet).")
+        list[Path] | None,
+        typer.Argument(
+            help="Recordings (bags, .mcap, LeRobot datasets), or action arrays (.npy (N, D), .parquet)."
+        ),
     ] = None,
     out_path: Annotated[Path | None, typer.Option("--out", "-o", help="Write the stats JSON here.")] = None,
-    column: Annotated[str, typer.Option(help="Parquet column that holds the action vectors.")] = "action",
-    names: Annotated[str | None, typer.Option(help="Comma-separated dimension names.")] = None,
+    pipeline: Annotated[
+        Path | None, typer.Option("--pipeline", "-p", help="Pipeline spec (TOML) for recordings.")
+    ] = None,
+    camera: Annotated[
+        Repeat, typer.Option("--camera", help="Camera topic (repeatable), without a spec.")
+    ] = None,
+    state: Annotated[str | None, typer.Option("--state", help="State topic, without a spec.")] = None,
+    action: Annotated[
+        str | None, typer.Option("--action", help="Action topic (absent: the next state).")
+    ] = None,
+    fps: Annotated[float | None, typer.Option("--fps", help="Control rate (Hz).")] = None,
+    val_fraction: Annotated[
+        float | None,
+        typer.Option("--val-fraction", help="Leave this share of episodes out, as convert does."),
+    ] = None,
+    workers: Annotated[
+        int, typer.Option("--workers", "-w", help="Parallel processes (one source each).")
+    ] = 1,
+    column: Annotated[
+        str, typer.Option(help="Parquet column that holds the action vectors (array files).")
+    ] = "action",
+    names: Annotated[str | None, typer.Option(help="Comma-separated dimension names (array files).")] = None,
     quantiles: Annotated[
-        bool, typer.Option("--quantiles", help="Also estimate q01/q99 (mergeable sketch).")
+        bool, typer.Option("--quantiles", help="Also estimate q01/q99 (array files; mergeable sketch).")
     ] = False,
     merge: Annotated[
         list[Path] | None, typer.Option("--merge", help="Merge these stats JSON files instead (repeatable).")
@@ -87,13 +120,131 @@ def stats(
     else:
         if not sources:
             raise Vla0Error("no SOURCES given (see vla0-data stats --help)")
-        dim_names = [n.strip() for n in names.split(",")] if names else None
-        result = stats_of_files(sources, column, dim_names, quantiles)
         origin = [str(p) for p in sources]
+        if all(_is_array_file(p) for p in sources):
+            dim_names = [n.strip() for n in names.split(",")] if names else None
+            result = stats_of_files(sources, column, dim_names, quantiles)
+        else:
+            spec = resolve_spec(
+                sources, pipeline, camera or (), state, action, fps, val_fraction=val_fraction
+            )
+            result = stats_of_recordings(sources, spec, workers)
     out.print(_stats_table(result, f"{result.count} action vectors, {result.dims} dimensions"))
     if out_path is not None:
         save_stats(result, out_path, origin)
         out.print(f"wrote {out_path}")
+
+
+@app.command()
+def convert(
+    sources: Annotated[
+        list[Path], typer.Argument(help="Recordings: ROS bags, .mcap files, LeRobot datasets.")
+    ],
+    out_dir: Annotated[Path, typer.Option("--out", "-o", help="Output folder for shards and manifest.json.")],
+    pipeline: Annotated[Path | None, typer.Option("--pipeline", "-p", help="Pipeline spec (TOML).")] = None,
+    horizon: Annotated[int | None, typer.Option("--horizon", "-H", help="Action chunk length H.")] = None,
+    bins: Annotated[int | None, typer.Option("--bins", "-B", help="Quantisation levels B.")] = None,
+    workers: Annotated[int, typer.Option("--workers", "-w", help="Parallel worker processes.")] = 1,
+    engine: Annotated[str, typer.Option("--engine", help="local (process pool) or ray.")] = "local",
+    val_fraction: Annotated[
+        float | None, typer.Option("--val-fraction", help="Share of episodes for validation.")
+    ] = None,
+    image_size: Annotated[
+        str | None, typer.Option("--image-size", help="Per-camera WxH, e.g. 224x224.")
+    ] = None,
+    image_format: Annotated[str | None, typer.Option("--image-format", help="jpeg or png.")] = None,
+    shard_size_mb: Annotated[
+        float | None, typer.Option("--shard-size-mb", help="Target shard size (MB).")
+    ] = None,
+    stats_path: Annotated[
+        Path | None, typer.Option("--stats", help="Use these stats instead of computing them.")
+    ] = None,
+    camera: Annotated[
+        Repeat, typer.Option("--camera", help="Camera topic (repeatable), without a spec.")
+    ] = None,
+    state: Annotated[str | None, typer.Option("--state", help="State topic, without a spec.")] = None,
+    action: Annotated[
+        str | None, typer.Option("--action", help="Action topic (absent: the next state).")
+    ] = None,
+    fps: Annotated[float | None, typer.Option("--fps", help="Control rate (Hz).")] = None,
+    task: Annotated[str | None, typer.Option("--task", help="The instruction for every episode.")] = None,
+    overwrite: Annotated[
+        bool, typer.Option("--overwrite", help="Replace a conversion with another config.")
+    ] = False,
+) -> None:
+    """Convert recordings into chunked (image, prompt, action text) SFT shards and a manifest."""
+    w = h = None
+    if image_size:
+        m = re.fullmatch(r"(\d+)[xX](\d+)", image_size)
+        if not m:
+            raise Vla0Error(f"--image-size must look like 224x224, got {image_size!r}")
+        w, h = int(m.group(1)), int(m.group(2))
+    spec = resolve_spec(
+        sources,
+        pipeline,
+        camera or (),
+        state,
+        action,
+        fps,
+        task,
+        horizon=horizon,
+        bins=bins,
+        val_fraction=val_fraction,
+        image_width=w,
+        image_height=h,
+        image_format=image_format,
+        shard_size_mb=shard_size_mb,
+    )
+    from vla0_data.io.schemas import validate
+
+    validate(spec.to_dict(), "pipeline", "the resolved config (spec + options)")
+    given = load_stats(stats_path) if stats_path else None
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    with Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeRemainingColumn(),
+        console=Console(stderr=True),
+        transient=True,
+    ) as bar:
+        ids: dict[str, int] = {}
+
+        def progress(phase: str, done: int, total: int) -> None:
+            if phase not in ids:
+                ids[phase] = bar.add_task(phase, total=total)
+            bar.update(ids[phase], completed=done)
+
+        result = convert_recordings(sources, spec, out_dir, workers, engine, given, overwrite, progress)  # type: ignore[arg-type]
+    m = result.manifest
+    if result.up_to_date:
+        out.print(f"{out_dir} is up to date (same sources and config)")
+    t = Table(
+        title=f"{out_dir}: {m['action']['horizon']}x{m['action']['dims']} actions, B={m['action']['bins']}"
+    )
+    for col in ("split", "episodes", "frames", "shards", "clipped values"):
+        t.add_column(col, justify="left" if col == "split" else "right")
+    for split, info in m["splits"].items():
+        t.add_row(
+            split,
+            str(m["counts"]["episodes"][split]),
+            str(m["counts"]["frames"][split]),
+            str(len(info["shards"])),
+            str(sum(m["counts"]["clipped"][split])),
+        )
+    out.print(t)
+    dropped = m["counts"]["dropped"]
+    if dropped:
+        d = Table(title="dropped")
+        for col in ("stream", "reason", "count"):
+            d.add_column(col, justify="right" if col == "count" else "left")
+        for stream, reasons in dropped.items():
+            for reason, n in reasons.items():
+                d.add_row(stream, reason, str(n))
+        out.print(d)
+    if result.resumed_parts:
+        out.print(f"resumed: {result.resumed_parts} episode(s) were already written")
 
 
 @app.command()

@@ -84,6 +84,22 @@ class EpisodeSpec:
 
 
 @dataclass(frozen=True)
+class OutputSpec:
+    """What ``convert`` writes: the action text settings, the image, the split and the shards."""
+
+    horizon: int = 8
+    bins: int = 1000
+    end: Literal["repeat", "drop"] = "repeat"  # chunks past an episode's end: repeat the last action, or drop
+    image_width: int = 224  # per camera; cameras are tiled side by side
+    image_height: int = 224
+    image_format: Literal["jpeg", "png"] = "jpeg"
+    jpeg_quality: int = 95
+    val_fraction: float = 0.0
+    split_seed: int = 0
+    shard_size_mb: float = 256.0
+
+
+@dataclass(frozen=True)
 class PipelineSpec:
     name: str = "pipeline"
     format: Format = "auto"
@@ -96,10 +112,15 @@ class PipelineSpec:
     episodes: EpisodeSpec = EpisodeSpec()
     msg_files: tuple[str, ...] = ()  # custom .msg definitions, named <pkg>/msg/<Name>.msg
     strict: bool = True  # LeRobot: refuse an episode with problems (False: skip it, counted)
+    output: OutputSpec = OutputSpec()
     version: int = SPEC_VERSION
 
     def with_overrides(self, **changes: Any) -> PipelineSpec:
-        return replace(self, **{k: v for k, v in changes.items() if v is not None})
+        """A copy with top-level fields and ``output`` fields (by name) replaced; None keeps."""
+        out_fields = {f.name for f in fields(OutputSpec)}
+        top = {k: v for k, v in changes.items() if v is not None and k not in out_fields}
+        out = {k: v for k, v in changes.items() if v is not None and k in out_fields}
+        return replace(self, **top, output=replace(self.output, **out))
 
     # -- dict / TOML -------------------------------------------------------------------------------
 
@@ -151,6 +172,7 @@ _NESTED = {
     (PipelineSpec, "state"): VectorSpec,
     (PipelineSpec, "action"): ActionSpec,
     (PipelineSpec, "episodes"): EpisodeSpec,
+    (PipelineSpec, "output"): OutputSpec,
     (ActionSpec, "vector"): VectorSpec,
     (VectorSpec, "align"): AlignSpec,
     (CameraSpec, "align"): AlignSpec,

@@ -21,6 +21,7 @@ def write_json_atomic(path: str | os.PathLike[str], doc: Any) -> Path:
         with os.fdopen(fd, "w") as f:
             json.dump(doc, f, indent=2, sort_keys=False, allow_nan=False)
             f.write("\n")
+        os.chmod(tmp, 0o644)  # mkstemp creates 0600; the file is meant to be shared
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

@@ -32,9 +32,23 @@ def load_schema(name: str) -> dict[str, Any]:
     return json.loads(path.read_text())
 
 
+@cache
+def _registry() -> Any:
+    from referencing import Registry, Resource
+
+    resources = []
+    for path in sorted(schema_dir().glob("*.schema.json")):
+        doc = json.loads(path.read_text())
+        resources.append((doc["$id"], Resource.from_contents(doc)))
+    return Registry().with_resources(resources)
+
+
 def validate(doc: Any, name: str, where: str) -> None:
-    """Raise :class:`SchemaError` for the first (most relevant) violation, naming its path."""
-    validator = jsonschema.Draft202012Validator(load_schema(name))
+    """Raise :class:`SchemaError` for the first (most relevant) violation, naming its path.
+
+    Schemas refer to each other by file name (the manifest embeds the stats and pipeline schemas).
+    """
+    validator = jsonschema.Draft202012Validator(load_schema(name), registry=_registry())
     error = jsonschema.exceptions.best_match(validator.iter_errors(doc))
     if error is not None:
         field = "/".join(str(p) for p in error.absolute_path) or "(top level)"

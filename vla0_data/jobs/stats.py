@@ -4,11 +4,15 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 from vla0_data.core.stats import DEFAULT_ALPHA, ActionStats
 from vla0_data.errors import StatsError
 from vla0_data.io.arrays import iter_action_batches
 from vla0_data.io.stats_file import load_stats
+
+if TYPE_CHECKING:
+    from vla0_data.config.pipeline import PipelineSpec
 
 
 def stats_of_file(
@@ -60,3 +64,30 @@ def merge_stats_files(paths: Sequence[str | os.PathLike[str]]) -> ActionStats:
                 f"{p}: dimensions {list(s.names)} differ from {paths[0]}: {list(loaded[0].names)}"
             )
     return ActionStats.merge_all(loaded)
+
+
+def stats_of_recordings(
+    sources: Sequence[str | os.PathLike[str]],
+    spec: PipelineSpec,
+    workers: int = 1,
+    engine: str = "local",
+) -> ActionStats:
+    """Action stats over the training episodes of recordings, exactly as ``convert`` computes
+    them: per-episode stats (computed in parallel, one task per source) merged in order."""
+    from vla0_data.convert.engine import run_tasks
+    from vla0_data.jobs.convert import split_episodes
+
+    toml = spec.dumps()
+    per_source = run_tasks(_scan_pair, [(str(s), toml) for s in sources], engine, workers)  # type: ignore[arg-type]
+    infos = [e for per in per_source for e in per]
+    train, _ = split_episodes(len(infos), spec.output.val_fraction, spec.output.split_seed)
+    parts = [ActionStats.from_dict(infos[i].stats) for i in train if infos[i].stats]
+    if not parts:
+        raise StatsError(f"no actions in the training episodes of {', '.join(map(str, sources))}")
+    return ActionStats.merge_all(parts)
+
+
+def _scan_pair(args: tuple[str, str]):
+    from vla0_data.convert.tasks import scan_source
+
+    return scan_source(*args)

@@ -421,6 +421,9 @@ class LeRobotEpisode(Episode):
         _, state, _, keep = self._vectors()
         return state[keep] if state is not None else None
 
+    def ticks(self) -> np.ndarray:
+        return np.flatnonzero(self._vectors()[3])
+
     def frames(self) -> Iterator[Frame]:
         ts, state, action, keep = self._vectors()
         cams: dict[str, Iterator[np.ndarray | None]] = {}
@@ -432,6 +435,7 @@ class LeRobotEpisode(Episode):
                 cams[c.name] = _video_frames(path, ts + offset, self.fps)
             else:
                 image_cols[c.name] = self._read().column(c.topic).to_pylist()
+        planned = np.cumsum(keep) - 1  # position among the kept rows, as actions() and ticks() count
         for i in range(len(ts)):
             images: dict[str, np.ndarray] = {}
             bad = []
@@ -456,7 +460,7 @@ class LeRobotEpisode(Episode):
                     self.drops.add(f"camera:{name}", reason)
                 continue
             yield Frame(
-                index=i,
+                index=int(planned[i]),
                 tick=i,
                 timestamp_ns=round(ts[i] * 1e9),
                 images=images,

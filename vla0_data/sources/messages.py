@@ -375,6 +375,9 @@ class MessageEpisode(Episode):
     def states(self) -> np.ndarray | None:
         return self._state
 
+    def ticks(self) -> np.ndarray:
+        return self._tick_index
+
     def frames(self) -> Iterator[Frame]:
         n = len(self._ticks)
         if n == 0:

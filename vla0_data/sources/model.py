@@ -69,7 +69,7 @@ class Drops:
 class Frame:
     """One control tick: images per camera (uint8 HWC RGB), state and action vectors."""
 
-    index: int  # position among the episode's kept frames
+    index: int  # position among the episode's planned frames (rows of actions() and ticks())
     tick: int  # position on the episode's fixed-rate timeline (gaps where frames were dropped)
     timestamp_ns: int
     images: dict[str, np.ndarray]
@@ -102,4 +102,9 @@ class Episode:
         raise NotImplementedError
 
     def states(self) -> np.ndarray | None:
+        raise NotImplementedError
+
+    def ticks(self) -> np.ndarray:
+        """(n_frames,) position of each planned frame on the fixed-rate timeline: consecutive
+        numbers are one control period apart, a jump marks dropped ticks."""
         raise NotImplementedError

@@ -1,0 +1,79 @@
+"""Where per-episode work runs: in this process, a process pool, or Ray. Results come back in
+task order whatever the engine, which is what makes the output independent of worker count."""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from typing import Any, Literal
+
+from vla0_data.errors import Vla0Error
+
+Engine = Literal["local", "ray"]
+
+
+def run_tasks(
+    fn: Callable[[Any], Any],
+    tasks: Sequence[Any],
+    engine: Engine = "local",
+    workers: int = 1,
+    on_done: Callable[[int], None] | None = None,
+) -> list[Any]:
+    """``[fn(t) for t in tasks]``, in parallel; ``on_done(i)`` after each finished task."""
+    if not tasks:
+        return []
+    if engine == "ray":
+        return _run_ray(fn, tasks, workers, on_done)
+    if engine != "local":
+        raise Vla0Error(f"unknown engine {engine!r}; use 'local' or 'ray'")
+    if workers <= 1 or len(tasks) == 1:
+        out = []
+        for i, t in enumerate(tasks):
+            out.append(fn(t))
+            if on_done:
+                on_done(i)
+        return out
+    ctx = multiprocessing.get_context("spawn")  # no fork: pyarrow and rosbags hold threads and locks
+    results: list[Any] = [None] * len(tasks)
+    with ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=ctx) as pool:
+        futures = {pool.submit(fn, t): i for i, t in enumerate(tasks)}
+        from concurrent.futures import as_completed
+
+        for fut in as_completed(futures):
+            i = futures[fut]
+            results[i] = fut.result()
+            if on_done:
+                on_done(i)
+    return results
+
+
+def _run_ray(fn, tasks, workers, on_done):
+    try:
+        import ray
+    except ImportError:
+        raise Vla0Error("engine 'ray' needs Ray: pip install 'vla0-data[ray]'") from None
+    if not ray.is_initialized():
+        address = os.environ.get("RAY_ADDRESS")
+        kwargs: dict[str, Any] = {
+            "ignore_reinit_error": True,
+            "log_to_driver": False,
+            "include_dashboard": False,
+        }
+        if address:
+            ray.init(address=address, **kwargs)
+        else:
+            ray.init(num_cpus=max(workers, 1), **kwargs)
+    remote = ray.remote(fn)
+    refs = [remote.remote(t) for t in tasks]
+    index = {r: i for i, r in enumerate(refs)}
+    results: list[Any] = [None] * len(tasks)
+    pending = list(refs)
+    while pending:
+        done, pending = ray.wait(pending, num_returns=1)
+        for r in done:
+            results[index[r]] = ray.get(r)
+            if on_done:
+                on_done(index[r])
+    return results

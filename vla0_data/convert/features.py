@@ -1,0 +1,33 @@
+"""The row schema of the shards, as ``datasets.Features``.
+
+Written with the ``huggingface`` schema metadata, so ``datasets.load_dataset("parquet", ...)``
+yields PIL images, and in TRL's conversational prompt-completion form (``images``, ``prompt``,
+``completion``) so that ``SFTTrainer`` trains on the action text alone.
+"""
+
+from __future__ import annotations
+
+from datasets import Features, Image, List, Value
+
+_MESSAGES = List(
+    {"role": Value("string"), "content": List({"type": Value("string"), "text": Value("string")})}
+)
+
+
+def row_features(horizon: int, dims: int) -> Features:
+    return Features(
+        {
+            "images": List(Image()),
+            "prompt": _MESSAGES,
+            "completion": _MESSAGES,
+            "action_text": Value("string"),
+            "actions": List(List(Value("float64"), length=dims), length=horizon),
+            "action_pad": List(Value("bool"), length=horizon),
+            "state": List(Value("float64")),
+            "episode": Value("int64"),
+            "frame": Value("int64"),
+            "timestamp": Value("float64"),
+            "task": Value("string"),
+            "source": Value("string"),
+        }
+    )

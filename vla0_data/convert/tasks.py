@@ -1,0 +1,179 @@
+"""The work units of a conversion, as plain functions of picklable arguments (for process pools
+and Ray alike): scan one source, write one episode's rows to a part file."""
+
+from __future__ import annotations
+
+import os
+from collections import OrderedDict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from vla0_data.config.pipeline import PipelineSpec
+from vla0_data.convert.chunks import episode_chunks
+from vla0_data.convert.features import row_features
+from vla0_data.convert.images import compose, encode
+from vla0_data.core.codec import ActionCodec
+from vla0_data.core.prompt import completion_messages, prompt_messages, system_prompt
+from vla0_data.core.stats import ActionStats
+from vla0_data.errors import Vla0Error
+from vla0_data.sources import Episode, open_recording
+
+ROWS_PER_BATCH = 64
+
+_CACHE: OrderedDict[tuple[str, str], tuple[Any, list[Episode]]] = OrderedDict()
+
+
+def _episodes(path: str, spec_toml: str) -> list[Episode]:
+    """A worker keeps its last two opened recordings, so one bag split into many episodes is
+    planned once per worker, not once per episode."""
+    key = (path, spec_toml)
+    if key in _CACHE:
+        _CACHE.move_to_end(key)
+        return _CACHE[key][1]
+    import tomllib
+
+    spec = PipelineSpec.from_dict(tomllib.loads(spec_toml))
+    rec = open_recording(path, spec.format, spec.msg_files)
+    size = (spec.output.image_width, spec.output.image_height)
+    eps = rec.episodes(spec, decode_size=size) if rec.format != "lerobot" else rec.episodes(spec, size)
+    _CACHE[key] = (rec, eps)
+    while len(_CACHE) > 2:
+        old, _ = _CACHE.popitem(last=False)
+        old.close()
+    return eps
+
+
+@dataclass(frozen=True)
+class EpisodeInfo:
+    """What the scan learns about one episode, without decoding an image."""
+
+    source: str
+    local_index: int
+    n_frames: int
+    task: str
+    state_names: tuple[str, ...]
+    action_names: tuple[str, ...]
+    camera_names: tuple[str, ...]
+    stats: dict[str, Any] | None  # ActionStats.to_dict() of its actions, None if it has none
+    drops: dict[str, dict[str, int]]
+
+
+def scan_source(path: str, spec_toml: str) -> list[EpisodeInfo]:
+    out = []
+    for i, ep in enumerate(_episodes(path, spec_toml)):
+        actions = ep.actions()
+        names = ep.action_names or ActionStats.default_names(actions.shape[1])
+        stats = (
+            ActionStats.from_array(actions, names, where=f"{path} episode {ep.index}")
+            if len(actions)
+            else None
+        )
+        out.append(
+            EpisodeInfo(
+                source=path,
+                local_index=i,
+                n_frames=ep.n_frames,
+                task=ep.task,
+                state_names=tuple(ep.state_names),
+                action_names=tuple(names),
+                camera_names=tuple(ep.camera_names),
+                stats=stats.to_dict() if stats is not None else None,
+                drops=ep.drops.to_dict(),
+            )
+        )
+    return out
+
+
+@dataclass(frozen=True)
+class WriteTask:
+    source: str
+    local_index: int
+    episode_id: int  # global, across sources
+    spec_toml: str
+    stats: dict[str, Any]
+    part_path: str
+
+
+@dataclass
+class PartResult:
+    episode_id: int
+    rows: int
+    drops: dict[str, dict[str, int]] = field(default_factory=dict)
+    clipped: list[int] = field(default_factory=list)
+
+
+def write_episode(task: WriteTask) -> PartResult:
+    """Encode one episode's frames into rows and write them, atomically, to ``task.part_path``."""
+    import tomllib
+
+    spec = PipelineSpec.from_dict(tomllib.loads(task.spec_toml))
+    out = spec.output
+    ep = _episodes(task.source, task.spec_toml)[task.local_index]
+    stats = ActionStats.from_dict(task.stats)
+    codec = ActionCodec(stats, out.horizon, out.bins)
+    actions = ep.actions()
+    if actions.shape[1] != stats.dims:
+        raise Vla0Error(
+            f"{task.source} episode {ep.index}: actions have {actions.shape[1]} dimensions, the stats {stats.dims}"
+        )
+    chunks, pad, usable = episode_chunks(actions, ep.ticks(), out.horizon, out.end)
+    texts = codec.encode_batch(chunks)  # clips values outside the stats (counted below)
+    system = system_prompt(out.horizon, stats.dims, out.bins)
+    features = row_features(out.horizon, stats.dims)
+    schema = features.arrow_schema
+    cams = list(ep.camera_names)
+    size = (out.image_width, out.image_height)
+    tmp = Path(task.part_path + ".tmp")
+    tmp.parent.mkdir(parents=True, exist_ok=True)
+    rows = 0
+    batch: list[dict[str, Any]] = []
+    not_usable = 0
+    with pq.ParquetWriter(tmp, schema) as writer:
+        for frame in ep.frames():
+            i = frame.index
+            if not usable[i]:
+                not_usable += 1
+                continue
+            images = []
+            if cams:
+                images = [
+                    {
+                        "bytes": encode(
+                            compose(frame.images, cams, size), out.image_format, out.jpeg_quality
+                        ),
+                        "path": None,
+                    }
+                ]
+            batch.append(
+                {
+                    "images": images,
+                    "prompt": prompt_messages(system, ep.task, n_images=len(images)),
+                    "completion": completion_messages(texts[i]),
+                    "action_text": texts[i],
+                    "actions": chunks[i].tolist(),
+                    "action_pad": pad[i].tolist(),
+                    "state": frame.state.tolist() if frame.state is not None else [],
+                    "episode": task.episode_id,
+                    "frame": i,
+                    "timestamp": frame.timestamp_ns / 1e9,
+                    "task": ep.task,
+                    "source": task.source,
+                }
+            )
+            if len(batch) == ROWS_PER_BATCH:
+                writer.write_table(pa.Table.from_pylist(batch, schema=schema))
+                rows += len(batch)
+                batch = []
+        if batch:
+            writer.write_table(pa.Table.from_pylist(batch, schema=schema))
+            rows += len(batch)
+    os.replace(tmp, task.part_path)
+    drops = ep.drops.to_dict()
+    if not_usable:
+        drops.setdefault("chunk", {})["end_of_run"] = not_usable
+    clipped = ((actions < stats.min) | (actions > stats.max)).sum(axis=0)
+    return PartResult(task.episode_id, rows, drops, clipped.astype(int).tolist())

@@ -1,0 +1,103 @@
+"""``load_shards``: a ``datasets`` dataset over a conversion's shards, checked against its manifest.
+
+Masked action augmentation is applied when rows are read, never stored: each row gets the
+character positions to mask (``mask_positions``), drawn from (seed, epoch, sample key) so the
+same row masks the same way whatever the worker layout. The clean ``action_text`` is kept.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow.parquet as pq
+
+from vla0_data.convert.manifest import read_manifest
+from vla0_data.convert.shards import sha256_of
+from vla0_data.core.codec import ActionCodec
+from vla0_data.core.masking import MaskingConfig, mask_positions, masking_rng
+from vla0_data.core.stats import ActionStats
+from vla0_data.errors import Vla0Error
+
+DEFAULT_MASKING = MaskingConfig()
+
+
+def sample_key(episode: int, frame: int) -> int:
+    """A row's identity for seeding, stable under any sharding: episode and frame index."""
+    return int(episode) * (1 << 32) + int(frame)
+
+
+def _stats_equal(a: ActionStats, b: ActionStats) -> bool:
+    return a.names == b.names and np.array_equal(a.min, b.min) and np.array_equal(a.max, b.max)
+
+
+def shard_paths(path: str | os.PathLike[str], split: str = "train", verify: bool = True) -> list[str]:
+    """The split's shard files, each checked to exist (and, with ``verify``, its sha256)."""
+    root = Path(path)
+    m = read_manifest(root)
+    if split not in m["splits"]:
+        raise Vla0Error(f"{root}: no split {split!r}; it has {', '.join(sorted(m['splits'])) or 'none'}")
+    out = []
+    for sh in m["splits"][split]["shards"]:
+        p = root / sh["path"]
+        if not p.exists():
+            raise Vla0Error(f"{p}: shard listed in the manifest is missing")
+        if verify and sha256_of(p) != sh["sha256"]:
+            raise Vla0Error(f"{p}: sha256 does not match the manifest (the shard was changed or is corrupt)")
+        meta = pq.read_schema(p).metadata or {}
+        if meta.get(b"vla0_data.stats_sha256", b"").decode() != m["stats_sha256"]:
+            raise Vla0Error(f"{p}: was encoded with other stats than the manifest's")
+        out.append(str(p))
+    return out
+
+
+def manifest_codec(path: str | os.PathLike[str]) -> ActionCodec:
+    """The codec the shards' action strings were written with (to decode model output)."""
+    m = read_manifest(path)
+    return ActionCodec(ActionStats.from_dict(m["stats"]), m["action"]["horizon"], m["action"]["bins"])
+
+
+def load_shards(
+    path: str | os.PathLike[str],
+    split: str = "train",
+    streaming: bool = True,
+    masking: MaskingConfig | None = DEFAULT_MASKING,
+    seed: int = 0,
+    epoch: int = 0,
+    stats: ActionStats | None = None,
+    verify: bool = True,
+) -> Any:
+    """A ``datasets.IterableDataset`` (``streaming``) or ``Dataset`` over the split's shards.
+
+    ``stats``: the stats a model was trained with; shards encoded with others are refused.
+    ``masking=None`` adds no ``mask_positions`` column.
+    """
+    import datasets
+
+    m = read_manifest(path)
+    if stats is not None and not _stats_equal(stats, ActionStats.from_dict(m["stats"])):
+        raise Vla0Error(f"{path}: the shards were encoded with other stats than the ones given")
+    files = shard_paths(path, split, verify)
+    ds = datasets.load_dataset("parquet", data_files=files, split="train", streaming=streaming)
+    if masking is None:
+        return ds
+
+    def positions(texts: list[str], episodes: list[int], frames: list[int]) -> list[list[int]]:
+        return [
+            mask_positions(len(t), masking_rng(seed, epoch, sample_key(e, f)), masking).tolist()
+            for t, e, f in zip(texts, episodes, frames, strict=True)
+        ]
+
+    if streaming:
+        return ds.map(
+            lambda b: {"mask_positions": positions(b["action_text"], b["episode"], b["frame"])}, batched=True
+        )
+
+    def transform(batch: dict[str, list]) -> dict[str, list]:
+        batch["mask_positions"] = positions(batch["action_text"], batch["episode"], batch["frame"])
+        return batch
+
+    ds.set_transform(transform)
+    return ds

@@ -1,0 +1,272 @@
+"""``vla0-data convert``: recordings to chunked (image, prompt, action text) SFT shards.
+
+Three steps. *Scan* every source (no image decoded) to list episodes, split them into train and
+validation deterministically, and compute the stats over the training episodes. *Write* each
+episode's rows to a part file in ``DIR/.work`` (in parallel; a part is written atomically, so a
+killed run resumes from the parts it finished). *Assemble* the parts, in episode order, into
+shards of equal row counts and write the manifest last. The output depends only on the inputs and
+the config, never on the worker count or engine.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vla0_data import __version__
+from vla0_data.config.pipeline import PipelineSpec
+from vla0_data.convert.engine import Engine, run_tasks
+from vla0_data.convert.features import row_features
+from vla0_data.convert.manifest import (
+    FORMAT,
+    MANIFEST,
+    USAGE,
+    canonical_sha256,
+    read_manifest,
+    source_fingerprint,
+    write_manifest,
+)
+from vla0_data.convert.shards import assemble
+from vla0_data.convert.tasks import EpisodeInfo, WriteTask, scan_source, write_episode
+from vla0_data.core.prompt import system_prompt
+from vla0_data.core.stats import ActionStats
+from vla0_data.errors import Vla0Error
+from vla0_data.io.jsonfile import read_json, write_json_atomic
+from vla0_data.sources import detect_format
+from vla0_data.sources.model import Drops
+
+WORK = ".work"
+Progress = Callable[[str, int, int], None]  # (phase, done, total)
+
+
+@dataclass(frozen=True)
+class ConvertResult:
+    out_dir: Path
+    manifest: dict[str, Any]
+    resumed_parts: int
+    up_to_date: bool
+
+
+def split_episodes(n: int, val_fraction: float, seed: int) -> tuple[list[int], list[int]]:
+    """(train, val) episode ids: a seeded permutation picks round(n * fraction) for validation,
+    at least one when the fraction is positive and there are two episodes or more."""
+    if not 0 <= val_fraction < 1:
+        raise Vla0Error(f"val_fraction must lie in [0, 1), got {val_fraction}")
+    n_val = round(n * val_fraction)
+    if val_fraction > 0 and n >= 2:
+        n_val = min(max(n_val, 1), n - 1)
+    val = sorted(np.random.default_rng(seed).permutation(n)[:n_val].tolist())
+    return [i for i in range(n) if i not in set(val)], val
+
+
+def _resolve_format(spec: PipelineSpec, sources: Sequence[str]) -> list[str]:
+    fmts = [detect_format(s) if spec.format == "auto" else spec.format for s in sources]
+    return fmts
+
+
+def convert(
+    sources: Sequence[str | os.PathLike[str]],
+    spec: PipelineSpec,
+    out_dir: str | os.PathLike[str],
+    workers: int = 1,
+    engine: Engine = "local",
+    stats: ActionStats | None = None,
+    overwrite: bool = False,
+    progress: Progress | None = None,
+) -> ConvertResult:
+    if not sources:
+        raise Vla0Error("no sources given")
+    srcs = [str(s) for s in sources]
+    out = Path(out_dir)
+    fmts = _resolve_format(spec, srcs)
+    spec_toml = spec.dumps()
+    fingerprints = [source_fingerprint(s) for s in srcs]
+    fingerprint = canonical_sha256(
+        {
+            "config": spec.to_dict(),
+            "sources": list(zip(srcs, fingerprints, strict=True)),
+            "stats": stats.to_dict() if stats else None,
+            "tool": __version__,
+        }
+    )
+    resumed = _prepare_dir(out, fingerprint, overwrite)
+    if resumed is None:
+        return ConvertResult(out, read_manifest(out), 0, True)
+    work = out / WORK
+
+    # 1. scan
+    infos_per_source = run_tasks(
+        _scan,
+        [(s, spec_toml) for s in srcs],
+        engine,
+        workers,
+        on_done=(lambda i: progress("scan", i + 1, len(srcs))) if progress else None,
+    )
+    infos: list[EpisodeInfo] = [e for per in infos_per_source for e in per]
+    if not infos:
+        raise Vla0Error(f"no episodes in {', '.join(srcs)}")
+    _check_consistent(infos)
+    train_ids, val_ids = split_episodes(len(infos), spec.output.val_fraction, spec.output.split_seed)
+    if stats is None:
+        parts = [ActionStats.from_dict(infos[i].stats) for i in train_ids if infos[i].stats]
+        if not parts:
+            raise Vla0Error("the training episodes hold no actions to compute stats from")
+        stats = ActionStats.merge_all(parts)
+        stats_source = "computed"
+    else:
+        stats_source = "given"
+        if stats.dims != len(infos[0].action_names):
+            raise Vla0Error(
+                f"the given stats have {stats.dims} dimensions, the actions {len(infos[0].action_names)} "
+                f"({', '.join(infos[0].action_names)})"
+            )
+    stats_doc = stats.to_dict()
+
+    # 2. write parts
+    tasks = [
+        WriteTask(e.source, e.local_index, gid, spec_toml, stats_doc, str(work / f"ep-{gid:06d}.parquet"))
+        for gid, e in enumerate(infos)
+    ]
+    done_meta = {t.episode_id: work / f"ep-{t.episode_id:06d}.json" for t in tasks}
+    todo = [t for t in tasks if not (Path(t.part_path).exists() and done_meta[t.episode_id].exists())]
+    n_resumed = len(tasks) - len(todo)
+    finished = [0]
+
+    def tick(_: int) -> None:
+        finished[0] += 1
+        if progress:
+            progress("write", n_resumed + finished[0], len(tasks))
+
+    for r in run_tasks(_write, todo, engine, workers, on_done=tick):
+        write_json_atomic(done_meta[r.episode_id], {"rows": r.rows, "drops": r.drops, "clipped": r.clipped})
+    results = {gid: read_json(p) for gid, p in done_meta.items()}
+
+    # 3. assemble
+    schema = row_features(spec.output.horizon, stats.dims).arrow_schema
+    stats_sha = canonical_sha256(stats_doc)
+    schema = schema.with_metadata({**(schema.metadata or {}), b"vla0_data.stats_sha256": stats_sha.encode()})
+    splits: dict[str, Any] = {}
+    for name, ids in (("train", train_ids), ("val", val_ids)):
+        if not ids:
+            continue
+        parts = [Path(tasks[i].part_path) for i in ids if results[i]["rows"] > 0]
+        shards = assemble(parts, out, name, schema, spec.output.shard_size_mb * 1e6)
+        splits[name] = {"episodes": ids, "shards": [s.to_dict() for s in shards]}
+        if progress:
+            progress(f"shards:{name}", len(shards), len(shards))
+    drops = Drops()
+    for r in results.values():
+        for stream, reasons in r["drops"].items():
+            for reason, n in reasons.items():
+                drops.add(stream, reason, n)
+    cams = list(infos[0].camera_names)
+    manifest = {
+        "format": FORMAT,
+        "version": 1,
+        "tool_version": __version__,
+        "fingerprint": fingerprint,
+        "config": spec.to_dict(),
+        "action": {
+            "horizon": spec.output.horizon,
+            "dims": stats.dims,
+            "bins": spec.output.bins,
+            "names": list(stats.names),
+            "state_names": list(infos[0].state_names),
+            "system_prompt": system_prompt(spec.output.horizon, stats.dims, spec.output.bins),
+        },
+        "image": {
+            "cameras": cams,
+            "width": spec.output.image_width * len(cams),
+            "height": spec.output.image_height if cams else 0,
+            "format": spec.output.image_format,
+            "layout": "tiled-horizontal",
+        },
+        "stats": stats_doc,
+        "stats_sha256": stats_sha,
+        "stats_source": stats_source,
+        "counts": {
+            "episodes": {k: len(v) for k, v in (("train", train_ids), ("val", val_ids))},
+            "frames": {
+                k: sum(results[i]["rows"] for i in v) for k, v in (("train", train_ids), ("val", val_ids))
+            },
+            "dropped": drops.to_dict(),
+            "clipped": {
+                k: np.sum([results[i]["clipped"] for i in v], axis=0).astype(int).tolist() if v else []
+                for k, v in (("train", train_ids), ("val", val_ids))
+            },
+        },
+        "splits": splits,
+        "sources": [
+            {"path": s, "format": f, "fingerprint": fp, "episodes": sum(1 for e in infos if e.source == s)}
+            for s, f, fp in zip(srcs, fmts, fingerprints, strict=True)
+        ],
+        "usage": USAGE,
+    }
+    write_manifest(out, manifest)
+    shutil.rmtree(work, ignore_errors=True)
+    return ConvertResult(out, manifest, n_resumed, False)
+
+
+def _scan(args: tuple[str, str]) -> list[EpisodeInfo]:
+    return scan_source(*args)
+
+
+def _write(task: WriteTask):
+    return write_episode(task)
+
+
+def _check_consistent(infos: list[EpisodeInfo]) -> None:
+    first = infos[0]
+    for e in infos[1:]:
+        if len(e.action_names) != len(first.action_names):
+            raise Vla0Error(
+                f"{e.source}: episode {e.local_index} has {len(e.action_names)} action dimensions, "
+                f"{first.source} has {len(first.action_names)}"
+            )
+        if e.camera_names != first.camera_names:
+            raise Vla0Error(
+                f"{e.source}: cameras {list(e.camera_names)} differ from {list(first.camera_names)}"
+            )
+
+
+def _prepare_dir(out: Path, fingerprint: str, overwrite: bool) -> bool | None:
+    """None: the folder already holds this exact conversion. Otherwise True when resuming."""
+    work = out / WORK
+    marker = work / "fingerprint"
+    if overwrite:
+        for p in (out / MANIFEST, out / "data", work):
+            if p.is_dir():
+                shutil.rmtree(p)
+            elif p.exists():
+                p.unlink()
+    if (out / MANIFEST).exists():
+        existing = read_json(out / MANIFEST).get("fingerprint")
+        if existing == fingerprint:
+            return None
+        raise Vla0Error(
+            f"{out} already holds a conversion with a different config or different sources; "
+            "choose another --out or pass --overwrite"
+        )
+    if marker.exists() and marker.read_text().strip() != fingerprint:
+        raise Vla0Error(
+            f"{out} holds an unfinished conversion with a different config; pass --overwrite to discard it"
+        )
+    if out.exists() and any(p for p in out.iterdir() if p.name not in (WORK, "data")):
+        raise Vla0Error(
+            f"{out} is not empty and holds no vla0-data conversion; choose an empty or new folder"
+        )
+    resuming = marker.exists()
+    work.mkdir(parents=True, exist_ok=True)
+    if not resuming:
+        tmp = work / "fingerprint.tmp"
+        tmp.write_text(fingerprint)
+        os.replace(tmp, marker)
+    if (out / "data").exists():  # shards of an interrupted assembly: rebuilt from the parts
+        shutil.rmtree(out / "data")
+    return resuming

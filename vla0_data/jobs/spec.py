@@ -1,0 +1,58 @@
+"""The pipeline spec a command runs with: a file, a LeRobot dataset's defaults, or topic flags."""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Sequence
+from pathlib import Path
+
+from vla0_data.config.pipeline import ActionSpec, CameraSpec, PipelineSpec, VectorSpec
+from vla0_data.errors import Vla0Error
+from vla0_data.sources import LeRobotRecording, detect_format
+
+
+def _camera_name(topic: str, taken: set[str]) -> str:
+    base = re.sub(r"[^A-Za-z0-9]+", "_", topic.strip("/")).strip("_")
+    base = re.sub(r"_?(image_raw|image|compressed|color)+$", "", base) or base or "camera"
+    while base in taken:
+        base += "_"
+    taken.add(base)
+    return base
+
+
+def resolve_spec(
+    sources: Sequence[str | Path],
+    pipeline: str | Path | None = None,
+    cameras: Sequence[str] = (),
+    state: str | None = None,
+    action: str | None = None,
+    fps: float | None = None,
+    task: str | None = None,
+    **output: object,
+) -> PipelineSpec:
+    """The spec from ``pipeline``, else from topic flags, else a LeRobot dataset's info.json;
+    ``fps``, ``task`` and ``output`` fields (horizon, bins, ...) override it."""
+    flags = bool(cameras or state or action)
+    if pipeline is not None:
+        if flags:
+            raise Vla0Error("give either --pipeline or --camera/--state/--action, not both")
+        spec = PipelineSpec.load(pipeline)
+    elif flags:
+        if not state and not action:
+            raise Vla0Error("name the state topic (--state) or a command topic (--action)")
+        taken: set[str] = set()
+        spec = PipelineSpec(
+            name="cli",
+            cameras=tuple(CameraSpec(_camera_name(c, taken), c) for c in cameras),
+            state=VectorSpec(state) if state else None,
+            action=ActionSpec("topic", VectorSpec(action)) if action else ActionSpec("next_state"),
+        )
+    else:
+        fmts = {detect_format(s) for s in sources}
+        if fmts != {"lerobot"}:
+            raise Vla0Error(
+                "ROS bags and MCAP files need a spec: pass --pipeline FILE, or --state TOPIC "
+                "[--camera TOPIC ...] [--action TOPIC] [--fps HZ] (see vla0-data inspect --suggest-pipeline)"
+            )
+        spec = LeRobotRecording(sources[0]).default_spec()
+    return spec.with_overrides(fps=fps, task=task, **output)
