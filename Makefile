@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
-EXTRAS ?= train,sim,dev
+EXTRAS ?= train,sim,ray,dev
 
 .PHONY: install test bench lint demo clean
 

@@ -7,10 +7,10 @@ import platform
 import sys
 from pathlib import Path
 
-from vla0_data.bench import codec, sources
+from vla0_data.bench import codec, convert, sources
 from vla0_data.bench.timing import markdown
 
-SECTIONS = {"codec": codec.run, "sources": sources.run}
+SECTIONS = {"codec": codec.run, "sources": sources.run, "convert": convert.run}
 
 
 def main(argv: list[str] | None = None) -> int:

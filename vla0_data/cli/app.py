@@ -121,6 +121,12 @@ def stats(
         if not sources:
             raise Vla0Error("no SOURCES given (see vla0-data stats --help)")
         origin = [str(p) for p in sources]
+        for p in sources:
+            if p.is_file() and p.suffix.lower() not in (".npy", ".parquet", ".bag", ".db3", ".mcap"):
+                raise Vla0Error(
+                    f"{p}: unsupported file type {p.suffix or '(none)'}; expected action arrays "
+                    "(.npy, .parquet) or recordings (.bag, .db3, .mcap, a ROS 2 bag or LeRobot folder)"
+                )
         if all(_is_array_file(p) for p in sources):
             dim_names = [n.strip() for n in names.split(",")] if names else None
             result = stats_of_files(sources, column, dim_names, quantiles)

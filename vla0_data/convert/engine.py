@@ -35,7 +35,10 @@ def run_tasks(
             if on_done:
                 on_done(i)
         return out
-    ctx = multiprocessing.get_context("spawn")  # no fork: pyarrow and rosbags hold threads and locks
+    # A fork server started from a clean process with the task module preloaded: workers start in
+    # milliseconds, and none inherits this process's threads and locks (pyarrow, rosbags).
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(["vla0_data.convert.tasks"])
     results: list[Any] = [None] * len(tasks)
     with ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=ctx) as pool:
         futures = {pool.submit(fn, t): i for i, t in enumerate(tasks)}

@@ -1,7 +1,7 @@
 """Assemble per-episode part files into shards: contiguous, even row counts, written atomically.
 
 Rows keep episode order, so the shards depend only on the parts, never on which worker wrote
-which part or when. Memory holds one record batch at a time.
+which part or when; shards are independent jobs, written in parallel like the parts.
 """
 
 from __future__ import annotations
@@ -51,37 +51,54 @@ def sha256_of(path: str | os.PathLike[str]) -> str:
     return h.hexdigest()
 
 
-def assemble(
+@dataclass(frozen=True)
+class ShardJob:
+    """One shard: which row ranges of which parts it holds, in order."""
+
+    out_dir: str
+    path: str  # relative
+    pieces: tuple[tuple[str, int, int], ...]  # (part file, first row, row count)
+    schema: pa.Schema
+
+
+def plan_shards(
     parts: Sequence[Path], out_dir: Path, split: str, schema: pa.Schema, shard_bytes: float
-) -> list[ShardInfo]:
-    rows_per_part = [pq.ParquetFile(p).metadata.num_rows for p in parts]
-    total = sum(rows_per_part)
+) -> list[ShardJob]:
+    """Cut the concatenated rows of ``parts`` into shards of equal row counts (+-1)."""
+    rows = [pq.ParquetFile(p).metadata.num_rows for p in parts]
+    total = sum(rows)
     n = shard_count(total, sum(p.stat().st_size for p in parts), shard_bytes)
-    bounds = [k * total // n for k in range(n + 1)] if n else [0]
-    (out_dir / "data").mkdir(parents=True, exist_ok=True)
-    shards: list[ShardInfo] = []
-    batches = _batches(parts)
-    carry: pa.Table | None = None
+    starts = [0]
+    for r in rows:
+        starts.append(starts[-1] + r)
+    jobs = []
     for k in range(n):
-        want = bounds[k + 1] - bounds[k]
-        rel = f"data/{split}-{k:05d}-of-{n:05d}.parquet"
-        tmp = out_dir / (rel + ".tmp")
-        with pq.ParquetWriter(tmp, schema, compression="snappy") as w:
-            written = 0
-            while written < want:
-                if carry is None or carry.num_rows == 0:
-                    carry = next(batches)
-                take = min(want - written, carry.num_rows)
-                w.write_table(carry.slice(0, take), row_group_size=ROW_GROUP)
-                carry = carry.slice(take)
-                written += take
-        os.replace(tmp, out_dir / rel)
-        shards.append(ShardInfo(rel, want, (out_dir / rel).stat().st_size, sha256_of(out_dir / rel)))
-    return shards
+        lo, hi = k * total // n, (k + 1) * total // n
+        pieces = []
+        for p, s0, r in zip(parts, starts, rows, strict=False):
+            a, b = max(lo, s0), min(hi, s0 + r)
+            if a < b:
+                pieces.append((str(p), a - s0, b - a))
+        jobs.append(ShardJob(str(out_dir), f"data/{split}-{k:05d}-of-{n:05d}.parquet", tuple(pieces), schema))
+    return jobs
 
 
-def _batches(parts: Sequence[Path]):
-    for p in parts:
-        f = pq.ParquetFile(p)
-        for i in range(f.num_row_groups):
-            yield f.read_row_group(i)
+def write_shard(job: ShardJob) -> ShardInfo:
+    """Write one shard atomically and hash it; memory holds one part row group at a time."""
+    out = Path(job.out_dir) / job.path
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.name + ".tmp")
+    rows = 0
+    with pq.ParquetWriter(tmp, job.schema, compression="snappy") as w:
+        for part, first, count in job.pieces:
+            f = pq.ParquetFile(part)
+            group_start = 0
+            for g in range(f.num_row_groups):
+                g_rows = f.metadata.row_group(g).num_rows
+                a, b = max(first, group_start), min(first + count, group_start + g_rows)
+                if a < b:
+                    w.write_table(f.read_row_group(g).slice(a - group_start, b - a), row_group_size=ROW_GROUP)
+                    rows += b - a
+                group_start += g_rows
+    os.replace(tmp, out)
+    return ShardInfo(job.path, rows, out.stat().st_size, sha256_of(out))

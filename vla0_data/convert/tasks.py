@@ -4,7 +4,6 @@ and Ray alike): scan one source, write one episode's rows to a part file."""
 from __future__ import annotations
 
 import os
-from collections import OrderedDict
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -12,7 +11,7 @@ from typing import Any
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from vla0_data.config.pipeline import PipelineSpec
+from vla0_data.config.pipeline import OutputSpec, PipelineSpec
 from vla0_data.convert.chunks import episode_chunks
 from vla0_data.convert.features import row_features
 from vla0_data.convert.images import compose, encode
@@ -23,28 +22,6 @@ from vla0_data.errors import Vla0Error
 from vla0_data.sources import Episode, open_recording
 
 ROWS_PER_BATCH = 64
-
-_CACHE: OrderedDict[tuple[str, str], tuple[Any, list[Episode]]] = OrderedDict()
-
-
-def _episodes(path: str, spec_toml: str) -> list[Episode]:
-    """A worker keeps its last two opened recordings, so one bag split into many episodes is
-    planned once per worker, not once per episode."""
-    key = (path, spec_toml)
-    if key in _CACHE:
-        _CACHE.move_to_end(key)
-        return _CACHE[key][1]
-    import tomllib
-
-    spec = PipelineSpec.from_dict(tomllib.loads(spec_toml))
-    rec = open_recording(path, spec.format, spec.msg_files)
-    size = (spec.output.image_width, spec.output.image_height)
-    eps = rec.episodes(spec, decode_size=size) if rec.format != "lerobot" else rec.episodes(spec, size)
-    _CACHE[key] = (rec, eps)
-    while len(_CACHE) > 2:
-        old, _ = _CACHE.popitem(last=False)
-        old.close()
-    return eps
 
 
 @dataclass(frozen=True)
@@ -62,18 +39,30 @@ class EpisodeInfo:
     drops: dict[str, dict[str, int]]
 
 
-def scan_source(path: str, spec_toml: str) -> list[EpisodeInfo]:
-    out = []
-    for i, ep in enumerate(_episodes(path, spec_toml)):
-        actions = ep.actions()
-        names = ep.action_names or ActionStats.default_names(actions.shape[1])
-        stats = (
-            ActionStats.from_array(actions, names, where=f"{path} episode {ep.index}")
-            if len(actions)
-            else None
-        )
-        out.append(
-            EpisodeInfo(
+def scan_source(path: str, spec_toml: str) -> list[tuple[EpisodeInfo, Episode]]:
+    """Open and plan one source (no image decoded): every episode with what stats need.
+
+    The episodes come back picklable (their plan travels, their open file does not), so any
+    worker can write any of them without planning the recording again.
+    """
+    import tomllib
+
+    spec = PipelineSpec.from_dict(tomllib.loads(spec_toml))
+    rec = open_recording(path, spec.format, spec.msg_files)
+    size = (spec.output.image_width, spec.output.image_height)
+    try:
+        eps = rec.episodes(spec, size)
+        out = []
+        for i, ep in enumerate(eps):
+            actions = ep.actions()
+            names = ep.action_names or ActionStats.default_names(actions.shape[1])
+            stats = (
+                ActionStats.from_array(actions, names, where=f"{path} episode {ep.index}")
+                if len(actions)
+                else None
+            )
+            ep.ticks()  # computed now, so that it travels with the episode
+            info = EpisodeInfo(
                 source=path,
                 local_index=i,
                 n_frames=ep.n_frames,
@@ -84,16 +73,20 @@ def scan_source(path: str, spec_toml: str) -> list[EpisodeInfo]:
                 stats=stats.to_dict() if stats is not None else None,
                 drops=ep.drops.to_dict(),
             )
-        )
+            out.append((info, ep))
+    finally:
+        rec.close()
+    for _, ep in out:
+        if hasattr(ep, "recording"):
+            ep.recording = None  # reopened on demand by whoever writes it
     return out
 
 
 @dataclass(frozen=True)
 class WriteTask:
-    source: str
-    local_index: int
+    episode: Episode
     episode_id: int  # global, across sources
-    spec_toml: str
+    output: OutputSpec
     stats: dict[str, Any]
     part_path: str
 
@@ -108,17 +101,15 @@ class PartResult:
 
 def write_episode(task: WriteTask) -> PartResult:
     """Encode one episode's frames into rows and write them, atomically, to ``task.part_path``."""
-    import tomllib
-
-    spec = PipelineSpec.from_dict(tomllib.loads(task.spec_toml))
-    out = spec.output
-    ep = _episodes(task.source, task.spec_toml)[task.local_index]
+    out = task.output
+    ep = task.episode
     stats = ActionStats.from_dict(task.stats)
     codec = ActionCodec(stats, out.horizon, out.bins)
     actions = ep.actions()
     if actions.shape[1] != stats.dims:
         raise Vla0Error(
-            f"{task.source} episode {ep.index}: actions have {actions.shape[1]} dimensions, the stats {stats.dims}"
+            f"{ep.source} episode {ep.index}: actions have {actions.shape[1]} dimensions, "
+            f"the stats {stats.dims}"
         )
     chunks, pad, usable = episode_chunks(actions, ep.ticks(), out.horizon, out.end)
     texts = codec.encode_batch(chunks)  # clips values outside the stats (counted below)
@@ -161,7 +152,7 @@ def write_episode(task: WriteTask) -> PartResult:
                     "frame": i,
                     "timestamp": frame.timestamp_ns / 1e9,
                     "task": ep.task,
-                    "source": task.source,
+                    "source": ep.source,
                 }
             )
             if len(batch) == ROWS_PER_BATCH:

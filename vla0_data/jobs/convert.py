@@ -32,7 +32,7 @@ from vla0_data.convert.manifest import (
     source_fingerprint,
     write_manifest,
 )
-from vla0_data.convert.shards import assemble
+from vla0_data.convert.shards import plan_shards, write_shard
 from vla0_data.convert.tasks import EpisodeInfo, WriteTask, scan_source, write_episode
 from vla0_data.core.prompt import system_prompt
 from vla0_data.core.stats import ActionStats
@@ -108,7 +108,8 @@ def convert(
         workers,
         on_done=(lambda i: progress("scan", i + 1, len(srcs))) if progress else None,
     )
-    infos: list[EpisodeInfo] = [e for per in infos_per_source for e in per]
+    scanned = [e for per in infos_per_source for e in per]
+    infos: list[EpisodeInfo] = [info for info, _ in scanned]
     if not infos:
         raise Vla0Error(f"no episodes in {', '.join(srcs)}")
     _check_consistent(infos)
@@ -130,8 +131,8 @@ def convert(
 
     # 2. write parts
     tasks = [
-        WriteTask(e.source, e.local_index, gid, spec_toml, stats_doc, str(work / f"ep-{gid:06d}.parquet"))
-        for gid, e in enumerate(infos)
+        WriteTask(ep, gid, spec.output, stats_doc, str(work / f"ep-{gid:06d}.parquet"))
+        for gid, (_, ep) in enumerate(scanned)
     ]
     done_meta = {t.episode_id: work / f"ep-{t.episode_id:06d}.json" for t in tasks}
     todo = [t for t in tasks if not (Path(t.part_path).exists() and done_meta[t.episode_id].exists())]
@@ -156,7 +157,8 @@ def convert(
         if not ids:
             continue
         parts = [Path(tasks[i].part_path) for i in ids if results[i]["rows"] > 0]
-        shards = assemble(parts, out, name, schema, spec.output.shard_size_mb * 1e6)
+        jobs = plan_shards(parts, out, name, schema, spec.output.shard_size_mb * 1e6)
+        shards = run_tasks(write_shard, jobs, engine, workers)
         splits[name] = {"episodes": ids, "shards": [s.to_dict() for s in shards]}
         if progress:
             progress(f"shards:{name}", len(shards), len(shards))
@@ -213,7 +215,7 @@ def convert(
     return ConvertResult(out, manifest, n_resumed, False)
 
 
-def _scan(args: tuple[str, str]) -> list[EpisodeInfo]:
+def _scan(args: tuple[str, str]) -> list[tuple[EpisodeInfo, Any]]:
     return scan_source(*args)
 
 

@@ -8,6 +8,7 @@ from typing import Any
 
 from vla0_data.config.pipeline import ActionSpec, CameraSpec, PipelineSpec, VectorSpec
 from vla0_data.errors import Vla0Error
+from vla0_data.jobs.spec import camera_name
 from vla0_data.sources import LeRobotRecording, Recording, open_recording
 from vla0_data.sources.model import StreamInfo
 
@@ -58,13 +59,8 @@ def _suggest_from_streams(rec: Recording, streams: list[StreamInfo]) -> Pipeline
     state = max(states, key=lambda s: (s.role == "joints", bool(_STATE.search(s.name)), s.count))
     command = max(commands, key=lambda s: s.count) if commands and commands[0] is not state else None
     fps = round(min(c.rate_hz for c in cams)) if cams else round(state.rate_hz)
-    names = {}
-    for c in cams:
-        base = re.sub(r"[^A-Za-z0-9]+", "_", c.name.strip("/")).strip("_") or "camera"
-        base = re.sub(r"_?(image_raw|image|compressed|color)+$", "", base) or base
-        while base in names.values():
-            base += "_"
-        names[c.name] = base
+    taken: set[str] = set()
+    names = {c.name: camera_name(c.name, taken) for c in cams}
     return PipelineSpec(
         name=os.path.basename(os.path.normpath(rec.path)) or "recording",
         format=rec.format,  # type: ignore[arg-type]

@@ -11,9 +11,10 @@ from vla0_data.errors import Vla0Error
 from vla0_data.sources import LeRobotRecording, detect_format
 
 
-def _camera_name(topic: str, taken: set[str]) -> str:
+def camera_name(topic: str, taken: set[str]) -> str:
+    """A short unique camera name from a topic: /camera/front/image/compressed -> camera_front."""
     base = re.sub(r"[^A-Za-z0-9]+", "_", topic.strip("/")).strip("_")
-    base = re.sub(r"_?(image_raw|image|compressed|color)+$", "", base) or base or "camera"
+    base = re.sub(r"(?:_?(?:image_raw|image_rect|image|compressed|color))+$", "", base) or base or "camera"
     while base in taken:
         base += "_"
     taken.add(base)
@@ -43,7 +44,7 @@ def resolve_spec(
         taken: set[str] = set()
         spec = PipelineSpec(
             name="cli",
-            cameras=tuple(CameraSpec(_camera_name(c, taken), c) for c in cameras),
+            cameras=tuple(CameraSpec(camera_name(c, taken), c) for c in cameras),
             state=VectorSpec(state) if state else None,
             action=ActionSpec("topic", VectorSpec(action)) if action else ActionSpec("next_state"),
         )

@@ -79,7 +79,7 @@ def stats_of_recordings(
 
     toml = spec.dumps()
     per_source = run_tasks(_scan_pair, [(str(s), toml) for s in sources], engine, workers)  # type: ignore[arg-type]
-    infos = [e for per in per_source for e in per]
+    infos = [info for per in per_source for info, _ in per]
     train, _ = split_episodes(len(infos), spec.output.val_fraction, spec.output.split_seed)
     parts = [ActionStats.from_dict(infos[i].stats) for i in train if infos[i].stats]
     if not parts:

@@ -50,7 +50,7 @@ def open_recording(
     if fmt == "lerobot":
         return LeRobotRecording(path)
     if fmt == "rosbag":
-        return MessageRecording(RosbagsBackend(path, msg_files), "rosbag")
+        return MessageRecording(RosbagsBackend(path, msg_files), "rosbag", tuple(msg_files))
     if fmt == "mcap":
         return MessageRecording(McapBackend(path), "mcap")
     raise Vla0Error(f"unknown recording format {fmt!r}; use auto, rosbag, mcap or lerobot")

@@ -82,6 +82,18 @@ def _register_msg_files(typestore: Any, msg_files: Sequence[str]) -> None:
             raise Vla0Error(f"{f}: invalid message definition for {name}: {e}") from None
 
 
+def _fast_decoders() -> dict[str, tuple[Callable[[Any], Any], Callable[[Any], Any]]]:
+    from vla0_data.sources import fastcdr as f
+
+    return {
+        "sensor_msgs/msg/JointState": (f.joint_state_cdr, f.joint_state_ros1),
+        "sensor_msgs/msg/CompressedImage": (f.compressed_image_cdr, f.compressed_image_ros1),
+    }
+
+
+_FAST = _fast_decoders()
+
+
 class RosbagsBackend(Backend):
     """ROS 1 ``.bag``, ROS 2 bag folders (sqlite3 or MCAP storage, split), bare ``.db3``/``.mcap``."""
 
@@ -121,6 +133,11 @@ class RosbagsBackend(Backend):
 
     def decode(self, topic, raw):
         conn, data = raw
+        fast = _FAST.get(conn.msgtype)
+        if fast is not None:
+            view = fast[self._ros1](data)
+            if view is not None:
+                return view
         try:
             return self._reader.deserialize(data, conn.msgtype)
         except KeyError as e:

@@ -7,6 +7,7 @@ first message thoroughly, so a wrong joint name or field path is one clear error
 
 from __future__ import annotations
 
+import functools
 import math
 import re
 from collections.abc import Callable, Sequence
@@ -39,14 +40,21 @@ def field_names(msg: Any) -> list[str]:
     return [n for n in dir(msg) if not n.startswith("_")]
 
 
-def resolve_path(msg: Any, path: str) -> Any:
-    """``a.b[3]`` or ``a.b[0:6]`` on a message; errors list the fields that do exist."""
-    cur = msg
+@functools.lru_cache(maxsize=1024)
+def _parse_path(path: str) -> tuple[tuple[str, str | None, str | None, bool], ...]:
+    out = []
     for part in path.split("."):
         m = _PATH_PART.match(part)
         if not m:
             raise Vla0Error(f"bad field path {path!r} at {part!r}")
-        name, i, j = m.group(1), m.group(2), m.group(3)
+        out.append((m.group(1), m.group(2), m.group(3), ":" in part))
+    return tuple(out)
+
+
+def resolve_path(msg: Any, path: str) -> Any:
+    """``a.b[3]`` or ``a.b[0:6]`` on a message; errors list the fields that do exist."""
+    cur = msg
+    for name, i, j, is_slice in _parse_path(path):
         try:
             cur = get_field(cur, name)
         except KeyError:
@@ -55,10 +63,7 @@ def resolve_path(msg: Any, path: str) -> Any:
             ) from None
         if i is not None or j is not None:
             seq = np.asarray(cur)
-            if j is None and part.endswith("]") and ":" not in part:
-                cur = seq[int(i)]
-            else:
-                cur = seq[int(i) if i else None : int(j) if j else None]
+            cur = seq[int(i) if i else None : int(j) if j else None] if is_slice else seq[int(i)]  # type: ignore[arg-type]
     return cur
 
 
@@ -68,7 +73,7 @@ def _numeric(value: Any, where: str) -> np.ndarray:
     arr = np.asarray(value)
     if arr.dtype.kind not in "biuf":
         raise Vla0Error(f"{where} is not numeric (got {type(value).__name__})")
-    return arr.astype(np.float64).ravel()
+    return arr.astype(np.float64, copy=False).ravel()
 
 
 def quat_to_rpy(x: float, y: float, z: float, w: float) -> tuple[float, float, float]:

@@ -68,10 +68,11 @@ class _Camera:
 class MessageRecording:
     """One ROS bag or MCAP file (or bag folder) read through a :class:`Backend`."""
 
-    def __init__(self, backend: Backend, fmt: str) -> None:
+    def __init__(self, backend: Backend, fmt: str, msg_files: tuple[str, ...] = ()) -> None:
         self.backend = backend
         self.path = backend.path
         self.format = fmt
+        self.msg_files = tuple(msg_files)
 
     def streams(self) -> list[StreamInfo]:
         """Every topic with type, count, rate and time span (one pass over timestamps)."""
@@ -346,7 +347,8 @@ class MessageEpisode(Episode):
         drops,
         decode_size,
     ) -> None:
-        self.recording = recording
+        self.recording: MessageRecording | None = recording
+        self._reopen = (recording.path, recording.format, recording.msg_files)
         self.source = recording.path
         self.index = index
         self.task = task
@@ -386,7 +388,7 @@ class MessageEpisode(Episode):
             for i in range(n):
                 yield self._frame(i, {})
             return
-        backend = self.recording.backend
+        backend = self._backend()
         types = backend.topics()
         cams = list(self._cam_topics)
         decoders = {
@@ -443,6 +445,19 @@ class MessageEpisode(Episode):
                 nxt += 1
         if nxt < n:
             self.drops.add("camera", "missing_message", n - nxt)
+
+    def _backend(self) -> Backend:
+        if self.recording is None:  # unpickled in another process: reopen (reads the index only)
+            from vla0_data.sources import open_recording
+
+            self.recording = open_recording(*self._reopen)  # type: ignore[assignment]
+        return self.recording.backend  # type: ignore[union-attr]
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Picklable: the plan (arrays) travels, the open file does not."""
+        state = self.__dict__.copy()
+        state["recording"] = None
+        return state
 
     def _frame(self, i: int, images: dict[str, np.ndarray]) -> Frame:
         return Frame(

@@ -1,0 +1,263 @@
+"""`convert` end to end: shards that decode back to the source actions, deterministically."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import replace
+
+import datasets
+import numpy as np
+import pytest
+
+from tests.conftest import ROOT
+from vla0_data import ActionStats, SchemaError, Vla0Error, chunk_actions, save_stats
+from vla0_data.config.pipeline import PipelineSpec
+from vla0_data.convert.manifest import read_manifest
+from vla0_data.data import load_shards, manifest_codec
+from vla0_data.jobs.convert import convert, split_episodes
+from vla0_data.sources import open_recording
+from vla0_data.synth.recordings import SynthConfig, camera_index, write_ros1_bag, write_ros2_bag
+
+SPEC = PipelineSpec.load(ROOT / "pipelines/so100_ros2.toml").with_overrides(fps=15.0, val_fraction=0.25)
+
+
+@pytest.fixture(scope="module")
+def bags(tmp_path_factory):
+    root = tmp_path_factory.mktemp("bags")
+    out = []
+    for i in range(4):
+        cfg = SynthConfig(duration_s=1.0 + 0.25 * i, image_size=(128, 96), seed=i)
+        out.append(
+            write_ros2_bag(root / f"ep{i}", cfg) if i % 2 == 0 else write_ros1_bag(root / f"ep{i}.bag", cfg)
+        )
+    return [str(p) for p in out]
+
+
+@pytest.fixture(scope="module")
+def converted(bags, tmp_path_factory):
+    out = tmp_path_factory.mktemp("conv") / "w1"
+    return convert(bags, SPEC, out, workers=1).out_dir
+
+
+def _plain_rows(out_dir, split):
+    m = read_manifest(out_dir)
+    files = [str(out_dir / s["path"]) for s in m["splits"][split]["shards"]]
+    return list(datasets.load_dataset("parquet", data_files=files, split="train", streaming=True))
+
+
+def test_shards_decode_to_the_source_actions_within_the_bound(converted, bags):
+    m = read_manifest(converted)
+    codec = manifest_codec(converted)
+    train_eps = m["splits"]["train"]["episodes"]
+    # The stats are numpy's min/max over the training episodes' actions, read independently.
+    source_actions = [open_recording(b).episodes(SPEC)[0].actions() for b in bags]
+    train_actions = np.concatenate([source_actions[i] for i in train_eps])
+    assert np.array_equal(np.asarray(m["stats"]["min"]), train_actions.min(axis=0))
+    assert np.array_equal(np.asarray(m["stats"]["max"]), train_actions.max(axis=0))
+    for split in ("train", "val"):
+        rows = _plain_rows(converted, split)
+        assert len(rows) == m["counts"]["frames"][split] > 0
+        for r in rows:
+            want, pad = chunk_actions(source_actions[r["episode"]], SPEC.output.horizon)
+            assert r["action_pad"] == pad[r["frame"]].tolist()
+            decoded = codec.decode(r["action_text"])
+            assert decoded.ok
+            clipped = np.clip(want[r["frame"]], codec.stats.min, codec.stats.max)
+            assert (np.abs(decoded.actions - clipped) <= codec.bound * (1 + 1e-9) + 1e-12).all()
+            assert r["completion"][0]["content"][0]["text"] == r["action_text"]
+            assert r["prompt"][0]["content"][0]["text"] == m["action"]["system_prompt"]
+            assert r["prompt"][1]["content"][0] == {"type": "image", "text": None}
+            assert r["images"][0].size == (224, 224)
+
+
+def test_images_are_the_aligned_frames(converted, bags):
+    rows = _plain_rows(converted, "train")
+    r = rows[5]
+    (ep,) = open_recording(bags[r["episode"]]).episodes(SPEC)
+    frame = next(f for f in ep.frames() if f.index == r["frame"])
+    assert camera_index(np.asarray(r["images"][0])) == camera_index(frame.images["front"])
+
+
+def test_split_is_by_episode_and_deterministic(converted):
+    m = read_manifest(converted)
+    train, val = split_episodes(4, 0.25, 0)
+    assert m["splits"]["train"]["episodes"] == train and m["splits"]["val"]["episodes"] == val
+    assert len(val) == 1 and not set(train) & set(val)
+    assert {r["episode"] for r in _plain_rows(converted, "val")} == set(val)
+
+
+@pytest.mark.parametrize("engine", ["local", "ray"])
+def test_output_is_byte_identical_across_workers_and_engines(converted, bags, tmp_path, engine):
+    if engine == "ray":
+        pytest.importorskip("ray")  # the ray extra; CI installs it
+    other = convert(bags, SPEC, tmp_path / "w2", workers=2, engine=engine).out_dir
+    assert (other / "manifest.json").read_bytes() == (converted / "manifest.json").read_bytes()
+    for p in sorted((converted / "data").iterdir()):
+        assert (other / "data" / p.name).read_bytes() == p.read_bytes()
+
+
+def test_rerun_is_up_to_date_and_other_config_is_refused(bags, tmp_path):
+    out = tmp_path / "o"
+    convert(bags[:2], SPEC, out)
+    again = convert(bags[:2], SPEC, out)
+    assert again.up_to_date
+    with pytest.raises(
+        Vla0Error, match="different config or different sources; choose another --out or pass --overwrite"
+    ):
+        convert(bags[:2], SPEC.with_overrides(horizon=4), out)
+    res = convert(bags[:2], SPEC.with_overrides(horizon=4), out, overwrite=True)
+    assert res.manifest["action"]["horizon"] == 4 and not res.up_to_date
+    (tmp_path / "full").mkdir()
+    (tmp_path / "full" / "notes.txt").write_text("mine")
+    with pytest.raises(Vla0Error, match="not empty"):
+        convert(bags[:1], SPEC, tmp_path / "full")
+
+
+def test_resume_after_kill_loses_and_duplicates_nothing(bags, tmp_path, converted):
+    spec_path = tmp_path / "spec.toml"
+    SPEC.save(spec_path)
+    out = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "vla0_data", "convert", *bags, "-p", str(spec_path), "--out", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while time.time() < deadline and not list((out / ".work").glob("ep-*.json")):
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert not (out / "manifest.json").exists()
+    assert list((out / ".work").glob("ep-*.json")), "the run was killed after writing at least one episode"
+    res = convert(bags, SPEC, out)
+    assert res.resumed_parts >= 1
+    assert (out / "manifest.json").read_bytes() == (converted / "manifest.json").read_bytes()
+    for p in sorted((converted / "data").iterdir()):
+        assert (out / "data" / p.name).read_bytes() == p.read_bytes()
+    assert not (out / ".work").exists()
+
+
+def test_manifest_is_schema_checked_and_shards_verified(bags, tmp_path):
+    import shutil
+
+    out = convert(bags[:2], SPEC.with_overrides(val_fraction=0.0), tmp_path / "m").out_dir
+    broken = tmp_path / "broken"
+    shutil.copytree(out, broken)
+    doc = json.loads((broken / "manifest.json").read_text())
+    del doc["stats"]["max"]
+    (broken / "manifest.json").write_text(json.dumps(doc))
+    with pytest.raises(SchemaError, match="field 'stats'"):
+        load_shards(broken)
+    shutil.rmtree(broken)
+    shutil.copytree(out, broken)
+    shard = next((broken / "data").glob("train-00003-*.parquet"))
+    data = bytearray(shard.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    shard.write_bytes(bytes(data))
+    with pytest.raises(Vla0Error, match=r"train-00003-of-00016\.parquet: sha256 does not match"):
+        load_shards(broken)
+    other = ActionStats.from_array(np.zeros((2, 6)) + np.arange(2)[:, None])
+    with pytest.raises(Vla0Error, match="encoded with other stats"):
+        load_shards(out, stats=replace(other, names=tuple(read_manifest(out)["stats"]["names"])))
+    with pytest.raises(Vla0Error, match="no split 'val'; it has train"):
+        load_shards(out, split="val")
+    with pytest.raises(Vla0Error, match=r"no manifest\.json"):
+        load_shards(tmp_path)
+
+
+def test_masking_on_the_fly_is_deterministic_and_not_stored(converted):
+    a = [r["mask_positions"] for r in load_shards(converted, seed=3, epoch=1)]
+    b = [r["mask_positions"] for r in load_shards(converted, seed=3, epoch=1)]
+    c = [r["mask_positions"] for r in load_shards(converted, seed=3, epoch=2)]
+    assert a == b and a != c
+    assert any(len(p) for p in a) and sum(1 for p in a if not p) < len(a) // 2
+    rows = _plain_rows(converted, "train")
+    assert "mask_positions" not in rows[0] and all("?" not in r["action_text"] for r in rows)
+    plain = load_shards(converted, streaming=False, masking=None)
+    assert "mask_positions" not in plain[0]
+    mapped = load_shards(converted, streaming=False, seed=3, epoch=1)
+    assert mapped[0]["mask_positions"] == a[0]
+
+
+def test_given_stats_clip_and_count(bags, tmp_path):
+    tight = ActionStats.from_array(open_recording(bags[0]).episodes(SPEC)[0].actions()[:5])
+    path = save_stats(replace(tight, names=tuple(SPEC.state.joints)), tmp_path / "s.json")
+    from vla0_data.io.stats_file import load_stats
+
+    res = convert(bags[:2], SPEC.with_overrides(val_fraction=0.0), tmp_path / "o", stats=load_stats(path))
+    assert res.manifest["stats_source"] == "given"
+    assert sum(res.manifest["counts"]["clipped"]["train"]) > 0
+    codec = manifest_codec(tmp_path / "o")
+    assert all(codec.decode(r["action_text"]).ok for r in load_shards(tmp_path / "o", masking=None))
+
+
+def test_lerobot_dataset_without_spec_uses_info_json(shared_real, tmp_path):
+    root = shared_real / "SamueleSandrini__record-test"
+    proc = subprocess.run(
+        [sys.executable, "-m", "vla0_data", "convert", str(root), "--out", str(tmp_path / "lr")],
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 2 and "video for 'observation.images.front' is missing" in proc.stderr
+    spec = replace(open_recording(root).default_spec(), cameras=())
+    res = convert([root], spec, tmp_path / "lr2")
+    assert res.manifest["counts"]["frames"]["train"] == 1492
+    assert res.manifest["image"]["cameras"] == []
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(root / "data/chunk-000/file-000.parquet")
+    actions = np.array(table.column("action").to_pylist())
+    assert res.manifest["stats"]["min"] == actions.min(axis=0).tolist()
+    codec = manifest_codec(tmp_path / "lr2")
+    ep = np.array(table.column("episode_index").to_pylist())
+    for r in load_shards(tmp_path / "lr2", masking=None):
+        want, _ = chunk_actions(actions[ep == r["episode"]], 8)
+        assert (
+            np.abs(codec.decode(r["action_text"]).actions - want[r["frame"]]) <= codec.bound * (1 + 1e-9)
+        ).all()
+
+
+def test_two_cameras_tile_side_by_side(tmp_path):
+    cfg = SynthConfig(duration_s=1.0, image_size=(128, 96), cameras=("front", "wrist"))
+    bag = write_ros2_bag(tmp_path / "two", cfg)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "vla0_data",
+            "convert",
+            str(bag),
+            "--out",
+            str(tmp_path / "o"),
+            "--camera",
+            "/camera/front/image/compressed",
+            "--camera",
+            "/camera/wrist/image/compressed",
+            "--state",
+            "/follower/joint_states",
+            "--fps",
+            "10",
+            "--task",
+            "stack",
+            "--image-size",
+            "112x96",
+            "-H",
+            "4",
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 0, proc.stderr
+    m = read_manifest(tmp_path / "o")
+    assert m["image"] == {
+        "cameras": ["camera_front", "camera_wrist"],
+        "width": 224,
+        "height": 96,
+        "format": "jpeg",
+        "layout": "tiled-horizontal",
+    }
+    r = next(iter(load_shards(tmp_path / "o")))
+    assert r["images"][0].size == (224, 96) and r["task"] == "stack"
+    img = np.asarray(r["images"][0])
+    assert abs(camera_index(img[:, :112]) - camera_index(img[:, 112:])) <= 1
+    assert len(r["action_text"].split()) == 4 * 6

@@ -1,0 +1,206 @@
+"""End-to-end conversion against its limit and a naive converter; workers; shard reading
+against LeRobot-style per-frame video seeking; peak memory against recording length."""
+
+from __future__ import annotations
+
+import io
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from PIL import Image
+
+from vla0_data.bench.timing import Row
+from vla0_data.config.pipeline import PipelineSpec
+from vla0_data.synth.recordings import SynthConfig, camera_image, write_ros2_bag
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _spec() -> PipelineSpec:
+    from importlib.resources import files
+
+    p = ROOT / "pipelines/so100_ros2.toml"
+    if not p.exists():  # an installed wheel carries the pipelines as package data
+        p = Path(str(files("vla0_data") / "_pipelines/so100_ros2.toml"))
+    return PipelineSpec.load(p).with_overrides(fps=30.0)
+
+
+def _images(bags: list[Path]):
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    for bag in bags:
+        with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as r:
+            for conn, _, raw in r.messages():
+                msg = r.deserialize(raw, conn.msgtype)
+                if conn.msgtype.endswith("CompressedImage"):
+                    yield msg.data.tobytes()
+
+
+def limit(bags: list[Path]) -> int:
+    """Raw rosbags read + reduced-size JPEG decode + resize + JPEG encode, writing nothing."""
+    n = 0
+    for data in _images(bags):
+        img = Image.open(io.BytesIO(data))
+        img.draft("RGB", (224, 224))
+        out = io.BytesIO()
+        img.convert("RGB").resize((224, 224), Image.BILINEAR).save(out, format="JPEG", quality=95)
+        n += 1
+    return n
+
+
+def naive(bags: list[Path]) -> int:
+    """A naive converter: full-size decode, resize, PNG encode of every frame."""
+    n = 0
+    for data in _images(bags):
+        img = Image.open(io.BytesIO(data)).convert("RGB").resize((224, 224), Image.BILINEAR)
+        img.save(io.BytesIO(), format="PNG")
+        n += 1
+    return n
+
+
+def ours(bags: list[Path], out: Path, workers: int) -> int:
+    from vla0_data.jobs.convert import convert
+
+    res = convert([str(b) for b in bags], _spec(), out, workers=workers)
+    return res.manifest["counts"]["frames"]["train"]
+
+
+def _timed(fn, *args) -> tuple[float, int]:
+    t0 = time.perf_counter()
+    n = fn(*args)
+    return time.perf_counter() - t0, n
+
+
+def _peak_convert_mb(bag: Path, out: Path) -> float:
+    code = (
+        "import resource, sys; from pathlib import Path; from vla0_data.bench.convert import _spec; "
+        "from vla0_data.jobs.convert import convert; "
+        "convert([sys.argv[1]], _spec().with_overrides(shard_size_mb=4.0), Path(sys.argv[2])); "
+        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)"
+    )
+    res = subprocess.run(
+        [sys.executable, "-c", code, str(bag), str(out)], capture_output=True, text=True, check=True
+    )
+    return float(res.stdout.strip().splitlines()[-1])
+
+
+def _lerobot_style(video: Path, n: int, fps: int) -> int:
+    """Per-frame random access as a LeRobot-style loader does: seek, then decode to the frame."""
+    import av
+
+    rng = np.random.default_rng(0)
+    got = 0
+    with av.open(str(video)) as c:
+        s = c.streams.video[0]
+        for i in rng.permutation(n):
+            t = i / fps
+            c.seek(int(t / s.time_base), stream=s, backward=True)
+            for f in c.decode(s):
+                if f.time is not None and f.time >= t - 0.5 / fps:
+                    f.to_ndarray(format="rgb24")
+                    got += 1
+                    break
+    return got
+
+
+def reading(tmp: Path) -> Row:
+    from vla0_data.data import load_shards
+    from vla0_data.jobs.convert import convert
+    from vla0_data.sources import open_recording
+    from vla0_data.synth.lerobot import EpisodeData, write_lerobot_v3
+
+    n, fps = 600, 30
+    rng = np.random.default_rng(0)
+    imgs = np.stack([camera_image(i, (224, 224)) for i in range(n)])
+    ep = EpisodeData(
+        rng.normal(size=(n, 6)), rng.normal(size=(n, 6)), {"observation.images.front": imgs}, "task"
+    )
+    root = write_lerobot_v3(tmp / "lerobot", [ep], fps=fps, codec="h264")
+    spec = open_recording(root).default_spec()
+    convert([str(root)], spec, tmp / "lr-shards")
+
+    def shard_reader() -> int:
+        k = 0
+        for row in load_shards(tmp / "lr-shards", seed=0, epoch=0, verify=False):
+            np.asarray(row["images"][0])
+            k += len(row["mask_positions"]) >= 0
+        return k
+
+    shard_reader()
+    t_ours, k = _timed(shard_reader)
+    t_base, kb = _timed(
+        _lerobot_style, root / "videos/observation.images.front/chunk-000/file-000.mp4", n, fps
+    )
+    return Row(
+        "streaming shard read with masking",
+        k / t_ours,
+        kb / t_base,
+        "samples/s",
+        3.0,
+        "vs LeRobot-style per-frame seek + decode of an h264 mp4 (224x224, random order)",
+    )
+
+
+def run(episodes: int = 4, seconds: float = 15.0) -> list[Row]:
+    with tempfile.TemporaryDirectory() as tmp_s:
+        tmp = Path(tmp_s)
+        bags = [
+            write_ros2_bag(tmp / f"ep{i}", SynthConfig(duration_s=seconds, image_size=(640, 480), seed=i))
+            for i in range(episodes)
+        ]
+        limit(bags)  # warm the page cache
+        # Warm up imports and the worker pool's fork server, so that conversion, not Python's
+        # start-up, is what is timed.
+        warm = write_ros2_bag(tmp / "warm", SynthConfig(duration_s=0.5, image_size=(64, 48)))
+        ours([warm, warm], tmp / "warm1", 1)
+        ours([warm, warm], tmp / "warm2", 2)
+        t_limit, n_limit = _timed(limit, bags)
+        t_naive, n_naive = _timed(naive, bags)
+        t1, n1 = _timed(ours, bags, tmp / "w1", 1)
+        t2, n2 = _timed(ours, bags, tmp / "w2", 2)
+        same = all(
+            (tmp / "w1" / "data" / p.name).read_bytes() == p.read_bytes()
+            for p in (tmp / "w2" / "data").iterdir()
+        )
+        note = f"{episodes} x {seconds:.0f} s ROS 2 bags, 640x480 JPEG 30 Hz -> 224x224 JPEG shards"
+        rows = [
+            Row(
+                "convert, 1 worker vs limit",
+                n1 / t1,
+                n_limit / t_limit,
+                "frames/s",
+                0.8,
+                note + "; limit: rosbags read + draft decode + resize + JPEG encode, no writes",
+            ),
+            Row(
+                "convert, 1 worker vs naive",
+                n1 / t1,
+                n_naive / t_naive,
+                "frames/s",
+                5.0,
+                "naive: full-size decode + resize + PNG encode per frame",
+            ),
+            Row(
+                "convert, 2 workers vs 1", n2 / t2, n1 / t1, "frames/s", 1.8, f"byte-identical output: {same}"
+            ),
+            reading(tmp),
+        ]
+        short = write_ros2_bag(tmp / "short", SynthConfig(duration_s=10, image_size=(640, 480)))
+        long = write_ros2_bag(tmp / "long", SynthConfig(duration_s=60, image_size=(640, 480)))
+        m_short, m_long = _peak_convert_mb(short, tmp / "ms"), _peak_convert_mb(long, tmp / "ml")
+        rows.append(
+            Row(
+                "convert peak memory, 10 s / 60 s recording",
+                m_short,
+                m_long,
+                "MB (higher ratio = flatter)",
+                1 / 1.2,
+                f"4 MB shards; 10 s: {m_short:.0f} MB, 60 s: {m_long:.0f} MB",
+            )
+        )
+        return rows
