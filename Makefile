@@ -26,10 +26,11 @@ lint: install
 	$(BIN)/ruff format --check .
 
 demo: install
-	$(BIN)/vla0-data stats examples/data/sample_actions.parquet --quantiles \
-		--names shoulder_pan,shoulder_lift,elbow_flex,wrist_flex,wrist_roll,gripper \
-		--out build/demo/stats.json
-	$(BIN)/vla0-data encode examples/data/sample_actions.parquet --stats build/demo/stats.json --head 2
+	$(BIN)/vla0-data inspect examples/data/so100/episode_0
+	$(BIN)/vla0-data convert examples/data/so100/episode_0 examples/data/so100/episode_1 \
+		--pipeline pipelines/so100_ros2.toml --val-fraction 0.5 --out build/demo/shards
+	$(BIN)/vla0-data stats examples/data/so100/episode_0 examples/data/so100/episode_1 \
+		--pipeline pipelines/so100_ros2.toml --val-fraction 0.5 --out build/demo/stats.json
 
 clean:
 	rm -rf build .pytest_cache .hypothesis

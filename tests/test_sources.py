@@ -243,3 +243,15 @@ def test_frames_stream_lazily(recordings):
     first = next(it)
     assert first.index == 0 and first.images
     assert sum(1 for _ in it) == ep.n_frames - 1
+
+
+@pytest.mark.parametrize(
+    ("encoding", "image"), [("json", "rgb8"), ("protobuf", "bgr8"), ("protobuf", "mono8")]
+)
+def test_foxglove_raw_images(tmp_path, encoding, image):
+    cfg = replace(CFG, image_encoding=image, duration_s=1.0)
+    path = write_foxglove_mcap(tmp_path / "raw.mcap", cfg, encoding)
+    frames = list(open_recording(path).episodes(FOX_SPEC)[0].frames())
+    tl = make_timeline(cfg)
+    want = expected_hold([f.timestamp_ns for f in frames], tl.cam_log, 70_000_000)
+    assert frames and [camera_index(f.images["front"]) for f in frames] == want
