@@ -254,6 +254,59 @@ def convert(
 
 
 @app.command()
+def train(
+    shards: Annotated[Path, typer.Argument(help="A folder written by vla0-data convert.")],
+    output: Annotated[Path, typer.Option("--output", "-o", help="Where checkpoints and the final model go.")],
+    config: Annotated[
+        Path | None, typer.Option("--config", help="Train config (TOML, schemas/train.schema.json).")
+    ] = None,
+    model: Annotated[
+        str | None, typer.Option("--model", help="Hub id or local folder (default Qwen2.5-VL-3B).")
+    ] = None,
+    max_steps: Annotated[
+        int | None, typer.Option("--max-steps", help="Stop after N optimiser steps.")
+    ] = None,
+    lora: Annotated[bool, typer.Option("--lora", help="Train LoRA adapters instead of all weights.")] = False,
+) -> None:
+    """Fine-tune a VLM on the shards with the VLA-0 recipe (transformers.Trainer)."""
+    from vla0_data.train.recipe import TrainConfig
+    from vla0_data.train.recipe import train as run_training
+
+    cfg = TrainConfig.load(config) if config else TrainConfig()
+    cfg = cfg.with_overrides(model=model, max_steps=max_steps, lora=True if lora else None)
+    out_dir = run_training(shards, output, cfg)
+    out.print(f"wrote {out_dir} (weights, tokenizer, vla0_manifest.json)")
+
+
+@app.command()
+def predict(
+    policy_dir: Annotated[Path, typer.Argument(help="A folder written by vla0-data train.")],
+    shards: Annotated[Path, typer.Option("--shards", help="Shards to predict on (validation split if any).")],
+    n: Annotated[int, typer.Option("--n", help="How many rows.")] = 32,
+    report: Annotated[Path | None, typer.Option("--report", help="Write the report as JSON.")] = None,
+) -> None:
+    """Predict on held-out rows: decode statuses and action error in physical units."""
+    from vla0_data.io.jsonfile import write_json_atomic
+    from vla0_data.jobs.predict import predict_report
+
+    rep = predict_report(policy_dir, shards, n)
+    t = Table(title=f"{rep['rows']} {rep['split']} rows; statuses: {rep['statuses']}")
+    for col in ("dimension", "mean |error|", "max |error|", "quantisation bound"):
+        t.add_column(col, justify="left" if col == "dimension" else "right")
+    for name in rep["quantisation_bound"]:
+        t.add_row(
+            name,
+            f"{rep['mean_abs_error'].get(name, float('nan')):.4g}",
+            f"{rep['max_abs_error'].get(name, float('nan')):.4g}",
+            f"{rep['quantisation_bound'][name]:.4g}",
+        )
+    out.print(t)
+    if report:
+        write_json_atomic(report, rep)
+        out.print(f"wrote {report}")
+
+
+@app.command()
 def encode(
     source: Annotated[
         Path, typer.Argument(help="Actions in time order (.npy, or .parquet split on episode_index).")

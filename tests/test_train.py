@@ -1,0 +1,174 @@
+"""The VLA-0 collator, the recipe and the policy, on a tiny Qwen2.5-VL built from a config."""
+
+import numpy as np
+import pytest
+
+pytest.importorskip("transformers")  # the train extra; CI installs it
+
+from vla0_data import Vla0Error
+from vla0_data.core.masking import MaskingConfig
+from vla0_data.data import load_shards, manifest_codec
+from vla0_data.jobs.convert import convert
+from vla0_data.sources import open_recording
+from vla0_data.synth.lerobot import EpisodeData, write_lerobot_v3
+from vla0_data.train.augment import AugmentConfig, augment
+
+TASKS = ("pick the red cube", "open the drawer", "wipe the table")
+
+
+@pytest.fixture(scope="module")
+def tiny_dataset(tmp_path_factory):
+    """Three episodes, each its own task: rows a tiny model can memorise from the instruction."""
+    root = tmp_path_factory.mktemp("tiny")
+    eps = []
+    for e, task in enumerate(TASKS):
+        img = np.full((1, 56, 56, 3), 60 * e + 30, np.uint8)
+        actions = np.array([[e, 1 - e]], float) * [1.0, 0.5]
+        eps.append(EpisodeData(actions, actions.copy(), {"observation.images.front": img}, task))
+    ds = write_lerobot_v3(root / "lerobot", eps, fps=10, image_mode="image")
+    spec = (
+        open_recording(ds).default_spec().with_overrides(horizon=2, bins=100, image_width=56, image_height=56)
+    )
+    return convert([ds], spec, root / "shards").out_dir
+
+
+@pytest.fixture(scope="module")
+def processor():
+    from vla0_data.models.qwen import build_processor, load_tokenizer
+
+    return build_processor(load_tokenizer(), 56 * 56, 56 * 56)
+
+
+def test_collator_labels_and_masks_token_by_token(tiny_dataset, processor):
+    from vla0_data.train.collator import Vla0Collator
+
+    rows = list(load_shards(tiny_dataset, masking=MaskingConfig(p_none=0.0, max_fraction=0.4), seed=1))
+    col = Vla0Collator(
+        processor, cameras=1, masking=MaskingConfig(p_none=0.0, max_fraction=0.4), augmentation=None
+    )
+    batch = col(rows)
+    tok = processor.tokenizer
+    q = tok.convert_tokens_to_ids("?")
+    assert sum(len(r["mask_positions"]) for r in rows) > 0
+    for b, row in enumerate(rows):
+        ids, labels = batch["input_ids"][b].tolist(), batch["labels"][b].tolist()
+        text = row["action_text"]
+        chars = [tok.convert_tokens_to_ids(c if c != " " else "Ġ") for c in text]
+        start = next(i + 3 for i in range(len(ids) - 3, -1, -1) if ids[i : i + 3] == [151644, 77091, 198])
+        masked = set(row["mask_positions"])
+        assert all(lab == -100 for lab in labels[:start])  # nothing of the prompt or the image
+        for k, c in enumerate(chars):
+            if k in masked:
+                assert ids[start + k] == q and labels[start + k] == -100
+            else:
+                assert ids[start + k] == c and labels[start + k] == c
+        end = start + len(text)
+        assert labels[end : end + 2] == [
+            tok.convert_tokens_to_ids("<|im_end|>"),
+            198,
+        ]  # official: stays in the loss
+        assert all(lab == -100 for lab in labels[end + 2 :])
+
+
+def test_refuses_a_tokenizer_that_merges_digits():
+    from tokenizers import Tokenizer, models, pre_tokenizers
+    from transformers import PreTrainedTokenizerFast
+
+    from vla0_data.train.tokens import char_token_ids
+
+    vocab = {ch: i for i, ch in enumerate("0123456789?")} | {
+        "[UNK]": 11,
+        "10": 12,
+        "100": 13,
+        "1000": 14,
+        "99": 15,
+    }
+    t = Tokenizer(models.WordPiece(vocab, unk_token="[UNK]", max_input_chars_per_word=100))
+    t.pre_tokenizer = pre_tokenizers.WhitespaceSplit()
+    tok = PreTrainedTokenizerFast(tokenizer_object=t, unk_token="[UNK]")
+    with pytest.raises(Vla0Error, match=r"encodes ' ' as 0 tokens|one token per character"):
+        char_token_ids(tok)
+
+
+def test_qwen_tokenizer_is_one_token_per_character(processor):
+    from vla0_data.train.tokens import char_token_ids
+
+    ids = char_token_ids(processor.tokenizer)
+    assert [ids[str(d)] for d in range(10)] == list(range(15, 25)) and ids[" "] == 220 and ids["?"] == 30
+
+
+def test_augmentation_is_seeded_and_centre_crops_at_evaluation():
+    from PIL import Image
+
+    from vla0_data.core.masking import masking_rng
+
+    rng = np.random.default_rng(0)
+    img = Image.fromarray(rng.integers(0, 255, (56, 112, 3), dtype=np.uint8))
+    a = augment(img, 2, AugmentConfig(), masking_rng(0, 0, 5))
+    b = augment(img, 2, AugmentConfig(), masking_rng(0, 0, 5))
+    c = augment(img, 2, AugmentConfig(), masking_rng(0, 1, 5))
+    assert a.size == img.size and np.array_equal(np.asarray(a), np.asarray(b))
+    assert not np.array_equal(np.asarray(a), np.asarray(c))
+    centre = augment(img, 2, AugmentConfig(), None)
+    want = img.crop((3, 3, 52, 52)).resize((56, 56), Image.BILINEAR)  # left tile: 0.875 of 56 = 49
+    assert np.array_equal(np.asarray(centre)[:, :56], np.asarray(want))
+
+
+def test_logits_processor_allows_only_digits_space_and_end():
+    import torch
+
+    from vla0_data.train.policy import action_logits_processor
+
+    proc = action_logits_processor((*range(15, 25), 220, 151645))
+    out = proc(torch.zeros(1, 1, dtype=torch.long), torch.zeros(2, 151936))
+    allowed = torch.isfinite(out[0]).nonzero().flatten().tolist()
+    assert allowed == [*range(15, 25), 220, 151645]
+
+
+@pytest.mark.slow
+def test_overfit_then_policy_decodes_the_training_actions(tiny_dataset, tmp_path):
+    from vla0_data.models.qwen import load_tokenizer, tiny_qwen25_vl
+    from vla0_data.train.policy import Vla0Policy
+    from vla0_data.train.recipe import TrainConfig, train
+
+    model_dir = tmp_path / "tiny"
+    tiny_qwen25_vl().save_pretrained(model_dir)
+    load_tokenizer().save_pretrained(model_dir)
+    cfg = TrainConfig(
+        model=str(model_dir),
+        learning_rate=3e-3,
+        effective_batch_size=6,
+        per_device_batch_size=6,
+        max_steps=100,
+        gradient_checkpointing=False,
+        masking=MaskingConfig(enabled=False),
+        augmentation=AugmentConfig(enabled=False),
+        logging_steps=25,
+        save_steps=10_000,
+        dataloader_workers=0,
+    )
+    out = train(tiny_dataset, tmp_path / "run", cfg)
+    assert (out / "vla0_manifest.json").exists()
+    policy = Vla0Policy.from_pretrained(out)
+    codec = manifest_codec(tiny_dataset)
+    rows = list(load_shards(tiny_dataset, masking=None))
+    preds = policy.predict_batch(
+        [{"front": np.asarray(r["images"][0])} for r in rows], [r["task"] for r in rows]
+    )
+    for r, p in zip(rows, preds, strict=True):
+        assert p.status.value == "ok", p.text
+        truth = np.array(r["actions"])
+        assert (np.abs(p.actions - truth) <= codec.bound * (1 + 1e-9) + 1e-12).all(), (
+            p.text,
+            r["action_text"],
+        )
+    from vla0_data.jobs.predict import predict_report
+
+    report = predict_report(out, tiny_dataset, n=3)
+    assert report["statuses"] == {"ok": 3} and report["split"] == "train"
+    assert all(
+        report["max_abs_error"][k] <= b * (1 + 1e-9) + 1e-12 for k, b in report["quantisation_bound"].items()
+    )
+    policy.reset()
+    first = policy.step({"front": np.asarray(rows[0]["images"][0])}, rows[0]["task"])
+    assert first.shape == (2,) and np.allclose(first, preds[0].actions[0])

@@ -1,0 +1,79 @@
+"""The official image augmentation, in PIL and numpy (no torchvision).
+
+Training: per camera tile, a random crop of 0.875 of each side, resized back, and colour jitter
+(brightness 0.2, contrast 0.2, saturation 0.2, hue 0.05) in random order. Evaluation and the
+policy: the matching centre crop. Seeded per (seed, epoch, sample), so it does not depend on
+workers.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from PIL import Image, ImageEnhance
+
+
+@dataclass(frozen=True)
+class AugmentConfig:
+    enabled: bool = True
+    crop_scale: float = 0.875
+    brightness: float = 0.2
+    contrast: float = 0.2
+    saturation: float = 0.2
+    hue: float = 0.05
+
+
+def _crop_box(w: int, h: int, scale: float, rng: np.random.Generator | None) -> tuple[int, int, int, int]:
+    cw, ch = max(1, round(w * scale)), max(1, round(h * scale))
+    if rng is None:
+        x, y = (w - cw) // 2, (h - ch) // 2
+    else:
+        x, y = int(rng.integers(0, w - cw + 1)), int(rng.integers(0, h - ch + 1))
+    return x, y, x + cw, y + ch
+
+
+def _hue_shift(img: Image.Image, shift: float) -> Image.Image:
+    hsv = np.asarray(img.convert("HSV")).copy()
+    hsv[..., 0] = (hsv[..., 0].astype(np.int16) + round(shift * 255)) % 256
+    return Image.fromarray(hsv, "HSV").convert("RGB")
+
+
+def _jitter(img: Image.Image, cfg: AugmentConfig, rng: np.random.Generator) -> Image.Image:
+    ops = rng.permutation(4)
+    factors = [
+        rng.uniform(1 - cfg.brightness, 1 + cfg.brightness),
+        rng.uniform(1 - cfg.contrast, 1 + cfg.contrast),
+        rng.uniform(1 - cfg.saturation, 1 + cfg.saturation),
+        rng.uniform(-cfg.hue, cfg.hue),
+    ]
+    for op in ops:
+        if op == 0:
+            img = ImageEnhance.Brightness(img).enhance(factors[0])
+        elif op == 1:
+            img = ImageEnhance.Contrast(img).enhance(factors[1])
+        elif op == 2:
+            img = ImageEnhance.Color(img).enhance(factors[2])
+        elif cfg.hue:
+            img = _hue_shift(img, factors[3])
+    return img
+
+
+def augment(
+    img: Image.Image, cameras: int, cfg: AugmentConfig, rng: np.random.Generator | None
+) -> Image.Image:
+    """Crop (random with ``rng``, centre without) and, in training, jitter each camera tile."""
+    if not cfg.enabled:
+        return img
+    img = img.convert("RGB")
+    w, h = img.size
+    n = max(cameras, 1)
+    tw = w // n
+    out = Image.new("RGB", (w, h))
+    for k in range(n):
+        tile = img.crop((k * tw, 0, (k + 1) * tw, h))
+        tile = tile.crop(_crop_box(tw, h, cfg.crop_scale, rng)).resize((tw, h), Image.BILINEAR)
+        if rng is not None:
+            tile = _jitter(tile, cfg, rng)
+        out.paste(tile, (k * tw, 0))
+    return out

@@ -1,0 +1,117 @@
+"""Shard rows to model inputs, the VLA-0 way, with one processor call per batch.
+
+The chat (system prompt, user image + instruction, assistant action text) goes through the
+model's own chat template and processor once. The action text starts right after the last
+``<|im_start|>assistant\\n`` and is one token per character, so its labels are placed by position,
+without a second processor call to measure the prompt (the official code makes one per sample).
+Labels are -100 except the action text and the closing ``<|im_end|>`` and newline (official).
+Masked characters become ``?`` in the input and -100 in the labels: positions a row carries
+(``load_shards(masking=...)``) are used as they are; otherwise the collator draws them from
+(seed, epoch, sample), with ``epoch`` kept current by :class:`EpochCallback`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+
+from vla0_data.core.masking import MaskingConfig, mask_positions, masking_rng
+from vla0_data.data.shards import sample_key
+from vla0_data.errors import Vla0Error
+from vla0_data.train.augment import AugmentConfig, augment
+from vla0_data.train.tokens import char_token_ids
+
+ASSISTANT = (151644, 77091, 198)  # "<|im_start|>assistant\n"
+IGNORE = -100
+
+
+@dataclass
+class Vla0Collator:
+    """``data_collator=`` for ``transformers.Trainer`` (and TRL's ``SFTTrainer``)."""
+
+    processor: Any
+    cameras: int = 1
+    masking: MaskingConfig | None = field(default_factory=MaskingConfig)
+    augmentation: AugmentConfig | None = field(default_factory=AugmentConfig)
+    train: bool = True
+    seed: int = 0
+    epoch: int = 0
+    end_in_loss: Literal["im_end+newline", "im_end", "none"] = "im_end+newline"
+
+    def __post_init__(self) -> None:
+        tok = self.processor.tokenizer
+        if self.masking is not None and self.masking.enabled:
+            self._mask_id = char_token_ids(tok, self.masking.mask_char)[self.masking.mask_char]
+        self._im_end = tok.convert_tokens_to_ids("<|im_end|>")
+
+    def _rng(self, row: dict[str, Any], salt: int) -> np.random.Generator:
+        return masking_rng(self.seed + salt, self.epoch, sample_key(row["episode"], row["frame"]))
+
+    def __call__(self, rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
+        texts, images = [], []
+        for row in rows:
+            messages = list(row["prompt"]) + list(row["completion"])
+            texts.append(
+                self.processor.apply_chat_template(messages, tokenize=False, add_generation_prompt=False)
+            )
+            for img in row["images"]:
+                rng = self._rng(row, 1) if self.train else None
+                images.append(
+                    augment(img, self.cameras, self.augmentation, rng) if self.augmentation else img
+                )
+        batch = self.processor(text=texts, images=images or None, return_tensors="pt", padding=True)
+        ids = batch["input_ids"]
+        labels = np.full(tuple(ids.shape), IGNORE, dtype=np.int64)
+        ids_np = ids.numpy().copy()
+        for b, row in enumerate(rows):
+            text = row["action_text"]
+            start = _after_last(ids_np[b], ASSISTANT)
+            n = len(text)
+            if start < 0 or start + n > ids_np.shape[1]:
+                raise Vla0Error(
+                    f"row (episode {row['episode']}, frame {row['frame']}): no assistant turn in the input"
+                )
+            labels[b, start : start + n] = ids_np[b, start : start + n]
+            end = start + n
+            if self.end_in_loss != "none" and end < ids_np.shape[1] and ids_np[b, end] == self._im_end:
+                k = 2 if self.end_in_loss == "im_end+newline" else 1
+                labels[b, end : min(end + k, ids_np.shape[1])] = ids_np[
+                    b, end : min(end + k, ids_np.shape[1])
+                ]
+            if self.masking is not None and self.masking.enabled:
+                pos = row.get("mask_positions")  # from load_shards(masking=...), when it drew them
+                if pos is None:
+                    pos = mask_positions(n, self._rng(row, 0), self.masking)
+                pos = np.asarray(pos, dtype=np.int64)
+                ids_np[b, start + pos] = self._mask_id
+                labels[b, start + pos] = IGNORE
+        import torch
+
+        batch["input_ids"] = torch.from_numpy(ids_np)
+        batch["labels"] = torch.from_numpy(labels)
+        return dict(batch)
+
+
+def _after_last(seq: np.ndarray, pattern: tuple[int, ...]) -> int:
+    k = len(pattern)
+    hits = np.flatnonzero(
+        np.all(np.lib.stride_tricks.sliding_window_view(seq, k) == np.asarray(pattern), axis=1)
+    )
+    return int(hits[-1]) + k if len(hits) else -1
+
+
+def epoch_callback(collator: Vla0Collator) -> Any:
+    """A ``TrainerCallback`` that tells the collator the epoch, so masks and crops change with it."""
+    from transformers import TrainerCallback
+
+    class EpochCallback(TrainerCallback):
+        def on_epoch_begin(self, args: Any, state: Any, control: Any, **kw: Any) -> None:
+            collator.epoch = int(state.epoch or 0)
+
+        def on_step_begin(self, args: Any, state: Any, control: Any, **kw: Any) -> None:
+            collator.epoch = int(state.epoch or 0)
+
+    return EpochCallback()

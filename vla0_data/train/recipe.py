@@ -1,0 +1,174 @@
+"""``vla0-data train``: the VLA-0 recipe on converted shards with ``transformers.Trainer``.
+
+Defaults are the paper's: full fine-tuning, AdamW at lr 5e-6 with a constant schedule, an
+effective batch of 192 by gradient accumulation, bf16 where supported, masked action
+augmentation and the official image augmentation. The known pitfalls of iterable datasets are
+handled here: ``max_steps`` is computed from the epochs, ``remove_unused_columns=False``, and
+``dispatch_batches=False`` (the images vary in size across batches).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import tomllib
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+from vla0_data.convert.manifest import MANIFEST, read_manifest
+from vla0_data.core.masking import MaskingConfig
+from vla0_data.errors import Vla0Error
+from vla0_data.io.schemas import validate
+from vla0_data.train.augment import AugmentConfig
+
+DEFAULT_MODEL = "Qwen/Qwen2.5-VL-3B-Instruct"
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    model: str = DEFAULT_MODEL  # a hub id, or a folder as save_pretrained writes it
+    learning_rate: float = 5e-6
+    effective_batch_size: int = 192
+    per_device_batch_size: int = 8
+    epochs: float = 64.0
+    max_steps: int = 0  # 0: from the epochs
+    bf16: bool | None = None  # None: where the hardware supports it
+    gradient_checkpointing: bool = True
+    lora: bool = False
+    lora_rank: int = 16
+    lora_alpha: int = 32
+    masking: MaskingConfig = field(default_factory=MaskingConfig)
+    augmentation: AugmentConfig = field(default_factory=AugmentConfig)
+    end_in_loss: str = "im_end+newline"
+    seed: int = 0
+    logging_steps: int = 10
+    save_steps: int = 500
+    save_total_limit: int = 2
+    dataloader_workers: int = 2
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> TrainConfig:
+        try:
+            doc = tomllib.loads(Path(path).read_text())
+        except FileNotFoundError:
+            raise Vla0Error(f"{path}: no such train config") from None
+        except tomllib.TOMLDecodeError as e:
+            raise Vla0Error(f"{path}: not valid TOML: {e}") from None
+        return cls.from_dict(doc, str(path))
+
+    @classmethod
+    def from_dict(cls, doc: dict[str, Any], where: str = "train config") -> TrainConfig:
+        validate(doc, "train", where)
+        kw = dict(doc)
+        if "masking" in kw:
+            kw["masking"] = MaskingConfig(**kw["masking"])
+        if "augmentation" in kw:
+            kw["augmentation"] = AugmentConfig(**kw["augmentation"])
+        return cls(**kw)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {k: v for k, v in asdict(self).items() if v is not None}
+
+    def with_overrides(self, **kw: Any) -> TrainConfig:
+        names = {f.name for f in fields(self)}
+        return type(self)(
+            **{
+                **asdict(self),
+                "masking": self.masking,
+                "augmentation": self.augmentation,
+                **{k: v for k, v in kw.items() if v is not None and k in names},
+            }
+        )
+
+
+def _world_size() -> int:
+    return int(os.environ.get("WORLD_SIZE", "1"))
+
+
+def plan_steps(cfg: TrainConfig, rows: int) -> tuple[int, int]:
+    """(gradient accumulation, max_steps) for the effective batch over all processes."""
+    per_step = cfg.per_device_batch_size * _world_size()
+    accum = max(1, math.ceil(cfg.effective_batch_size / per_step))
+    if cfg.max_steps:
+        return accum, cfg.max_steps
+    return accum, max(1, math.ceil(cfg.epochs * rows / (per_step * accum)))
+
+
+def train(shards: str | os.PathLike[str], output: str | os.PathLike[str], cfg: TrainConfig) -> Path:
+    import torch
+    from transformers import AutoModelForImageTextToText, Trainer, TrainingArguments
+
+    from vla0_data.data import load_shards
+    from vla0_data.models.qwen import build_processor, load_tokenizer
+    from vla0_data.train.collator import Vla0Collator, epoch_callback
+
+    shards, output = Path(shards), Path(output)
+    manifest = read_manifest(shards)
+    rows = manifest["counts"]["frames"].get("train", 0)
+    if not rows:
+        raise Vla0Error(f"{shards}: the train split has no rows")
+    img = manifest["image"]
+    pixels = max(img["width"] * img["height"], 28 * 28)
+    try:
+        model = AutoModelForImageTextToText.from_pretrained(cfg.model)
+        tokenizer = load_tokenizer(cfg.model)
+    except OSError as e:
+        raise Vla0Error(f"cannot load model {cfg.model!r}: {e}") from None
+    processor = build_processor(tokenizer, pixels, pixels)
+    if cfg.lora:
+        from peft import LoraConfig, get_peft_model
+
+        model = get_peft_model(
+            model, LoraConfig(r=cfg.lora_rank, lora_alpha=cfg.lora_alpha, target_modules="all-linear")
+        )
+    collator = Vla0Collator(
+        processor,
+        cameras=len(img["cameras"]),
+        masking=cfg.masking,
+        augmentation=cfg.augmentation,
+        train=True,
+        seed=cfg.seed,
+        end_in_loss=cfg.end_in_loss,  # type: ignore[arg-type]
+    )
+    accum, max_steps = plan_steps(cfg, rows)
+    bf16 = (
+        cfg.bf16 if cfg.bf16 is not None else (torch.cuda.is_available() and torch.cuda.is_bf16_supported())
+    )
+    args = TrainingArguments(
+        output_dir=str(output),
+        per_device_train_batch_size=cfg.per_device_batch_size,
+        gradient_accumulation_steps=accum,
+        learning_rate=cfg.learning_rate,
+        lr_scheduler_type="constant",
+        optim="adamw_torch",
+        max_steps=max_steps,
+        bf16=bool(bf16),
+        gradient_checkpointing=cfg.gradient_checkpointing,
+        logging_steps=cfg.logging_steps,
+        save_steps=cfg.save_steps,
+        save_total_limit=cfg.save_total_limit,
+        remove_unused_columns=False,
+        accelerator_config={"dispatch_batches": False},
+        dataloader_num_workers=cfg.dataloader_workers,
+        report_to=[],
+        seed=cfg.seed,
+        use_cpu=not torch.cuda.is_available(),
+    )
+    dataset = load_shards(shards, masking=None)  # the collator masks, epoch by epoch
+    trainer = Trainer(
+        model=model,
+        args=args,
+        train_dataset=dataset,
+        data_collator=collator,
+        callbacks=[epoch_callback(collator)],
+    )
+    resume = any(output.glob("checkpoint-*"))
+    trainer.train(resume_from_checkpoint=True if resume else None)
+    trainer.save_model(str(output))
+    tokenizer.save_pretrained(str(output))
+    shutil.copyfile(shards / MANIFEST, output / "vla0_manifest.json")
+    (output / "vla0_train_config.json").write_text(json.dumps(cfg.to_dict(), indent=2, default=str))
+    return output
