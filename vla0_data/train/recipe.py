@@ -137,6 +137,11 @@ def train(shards: str | os.PathLike[str], output: str | os.PathLike[str], cfg: T
     bf16 = (
         cfg.bf16 if cfg.bf16 is not None else (torch.cuda.is_available() and torch.cuda.is_bf16_supported())
     )
+    import inspect
+
+    # transformers renamed gradient_checkpointing to activation_checkpointing; take either.
+    params = inspect.signature(TrainingArguments).parameters
+    ckpt = "activation_checkpointing" if "activation_checkpointing" in params else "gradient_checkpointing"
     args = TrainingArguments(
         output_dir=str(output),
         per_device_train_batch_size=cfg.per_device_batch_size,
@@ -146,7 +151,7 @@ def train(shards: str | os.PathLike[str], output: str | os.PathLike[str], cfg: T
         optim="adamw_torch",
         max_steps=max_steps,
         bf16=bool(bf16),
-        gradient_checkpointing=cfg.gradient_checkpointing,
+        **{ckpt: cfg.gradient_checkpointing},
         logging_steps=cfg.logging_steps,
         save_steps=cfg.save_steps,
         save_total_limit=cfg.save_total_limit,
