@@ -172,3 +172,38 @@ def test_overfit_then_policy_decodes_the_training_actions(tiny_dataset, tmp_path
     policy.reset()
     first = policy.step({"front": np.asarray(rows[0]["images"][0])}, rows[0]["task"])
     assert first.shape == (2,) and np.allclose(first, preds[0].actions[0])
+
+
+@pytest.mark.parametrize("workers", [0, 2])
+def test_two_processes_see_each_sample_once_per_epoch(tmp_path, workers):
+    """torchrun with two CPU processes (gloo): the shards split by process, nothing dropped or doubled."""
+    import json
+    import subprocess
+    import sys
+
+    from tests.conftest import ROOT
+    from vla0_data.config.pipeline import PipelineSpec
+    from vla0_data.synth.recordings import SynthConfig, write_ros2_bag
+
+    bag = write_ros2_bag(tmp_path / "bag", SynthConfig(duration_s=3.0, image_size=(64, 48)))
+    spec = PipelineSpec.load(ROOT / "pipelines/so100_ros2.toml").with_overrides(fps=15.0)
+    shards = convert([bag], spec, tmp_path / "shards").out_dir
+    want = sorted([r["episode"], r["frame"]] for r in load_shards(shards, masking=None))
+    cmd = [
+        sys.executable,
+        "-m",
+        "torch.distributed.run",
+        "--nproc_per_node",
+        "2",
+        "--master_port",
+        str(29500 + workers),
+        str(ROOT / "tests/dist_epoch.py"),
+        str(shards),
+        str(tmp_path),
+        str(workers),
+    ]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    seen = [json.loads((tmp_path / f"rank-{k}.json").read_text()) for k in range(2)]
+    assert all(seen) and not {tuple(r) for r in seen[0]} & {tuple(r) for r in seen[1]}
+    assert sorted(seen[0] + seen[1]) == want

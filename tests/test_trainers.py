@@ -56,3 +56,38 @@ def test_sft_trainer_trains_on_the_action_text_only(shards, tmp_path):
     assert out.global_step == 3 and np.isfinite(out.training_loss)
     losses = [h["loss"] for h in trainer.state.log_history if "loss" in h]
     assert len(losses) == 3 and losses[-1] < losses[0]
+
+
+def test_sft_trainer_with_the_vla0_collator(shards, tmp_path):
+    """The VLA-0 collator (masking, official labels) drops into SFTTrainer as data_collator=."""
+    from trl import SFTConfig, SFTTrainer
+
+    from vla0_data.core.masking import MaskingConfig
+    from vla0_data.models.qwen import build_processor, load_tokenizer, tiny_qwen25_vl
+    from vla0_data.train.collator import Vla0Collator
+
+    processor = build_processor(load_tokenizer())
+    collator = Vla0Collator(processor, cameras=1, masking=MaskingConfig(p_none=0.0))
+    args = SFTConfig(
+        output_dir=str(tmp_path / "run"),
+        max_steps=2,
+        per_device_train_batch_size=2,
+        learning_rate=1e-3,
+        logging_steps=1,
+        report_to=[],
+        save_strategy="no",
+        use_cpu=True,
+        max_length=None,
+        dataloader_num_workers=0,
+        remove_unused_columns=False,
+        dataset_kwargs={"skip_prepare_dataset": True},
+    )
+    trainer = SFTTrainer(
+        model=tiny_qwen25_vl(),
+        args=args,
+        train_dataset=load_shards(shards, masking=None),
+        data_collator=collator,
+        processing_class=processor,
+    )
+    out = trainer.train()
+    assert out.global_step == 2 and np.isfinite(out.training_loss)

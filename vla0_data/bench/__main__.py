@@ -7,10 +7,10 @@ import platform
 import sys
 from pathlib import Path
 
-from vla0_data.bench import codec, convert, sources
+from vla0_data.bench import codec, convert, sources, train
 from vla0_data.bench.timing import markdown
 
-SECTIONS = {"codec": codec.run, "sources": sources.run, "convert": convert.run}
+SECTIONS = {"codec": codec.run, "sources": sources.run, "convert": convert.run, "train": train.run}
 
 
 def main(argv: list[str] | None = None) -> int:

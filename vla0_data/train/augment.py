@@ -1,13 +1,15 @@
 """The official image augmentation, in PIL and numpy (no torchvision).
 
 Training: per camera tile, a random crop of 0.875 of each side, resized back, and colour jitter
-(brightness 0.2, contrast 0.2, saturation 0.2, hue 0.05) in random order. Evaluation and the
+(brightness 0.2, contrast 0.2, saturation 0.2, hue 0.05, the hue as a rotation about the grey
+axis) in random order. Evaluation and the
 policy: the matching centre crop. Seeded per (seed, epoch, sample), so it does not depend on
 workers.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,9 +36,12 @@ def _crop_box(w: int, h: int, scale: float, rng: np.random.Generator | None) -> 
 
 
 def _hue_shift(img: Image.Image, shift: float) -> Image.Image:
-    hsv = np.asarray(img.convert("HSV")).copy()
-    hsv[..., 0] = (hsv[..., 0].astype(np.int16) + round(shift * 255)) % 256
-    return Image.fromarray(hsv, "HSV").convert("RGB")
+    """Rotate the hue by ``shift`` turns: a rotation of RGB about the grey axis, applied as one
+    colour matrix in C (the HSV round trip costs ten times more for the same visual effect)."""
+    a = 2 * math.pi * shift
+    c, s, t = math.cos(a), math.sin(a) / math.sqrt(3), (1 - math.cos(a)) / 3
+    m = (c + t, t - s, t + s, 0, t + s, c + t, t - s, 0, t - s, t + s, c + t, 0)
+    return img.convert("RGB", m)
 
 
 def _jitter(img: Image.Image, cfg: AugmentConfig, rng: np.random.Generator) -> Image.Image:

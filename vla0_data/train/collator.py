@@ -62,7 +62,10 @@ class Vla0Collator:
                 images.append(
                     augment(img, self.cameras, self.augmentation, rng) if self.augmentation else img
                 )
-        batch = self.processor(text=texts, images=images or None, return_tensors="pt", padding=True)
+        kwargs = {}
+        if images and all(im.size[0] % 28 == 0 and im.size[1] % 28 == 0 for im in images):
+            kwargs["do_resize"] = False  # already on the patch grid (the manifest's fixed size)
+        batch = self.processor(text=texts, images=images or None, return_tensors="pt", padding=True, **kwargs)
         ids = batch["input_ids"]
         labels = np.full(tuple(ids.shape), IGNORE, dtype=np.int64)
         ids_np = ids.numpy().copy()

@@ -1,0 +1,153 @@
+"""The collator against the official style, and the whole loader against the official pipeline."""
+
+from __future__ import annotations
+
+import itertools
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from vla0_data.bench.timing import Row
+
+
+def _official_collate(processor, rows, masking, mask_id: int):
+    """Per sample: one processor call for the whole chat, a second one for the prompt alone to
+    find where the answer starts (as the official code does), then pad."""
+    import torch
+
+    from vla0_data.core.masking import mask_positions, masking_rng
+
+    seqs, labs, pixels, grids = [], [], [], []
+    for k, row in enumerate(rows):
+        full = processor.apply_chat_template(list(row["prompt"]) + list(row["completion"]), tokenize=False)
+        prompt = processor.apply_chat_template(
+            list(row["prompt"]), tokenize=False, add_generation_prompt=True
+        )
+        a = processor(text=[full], images=list(row["images"]), return_tensors="pt")
+        b = processor(text=[prompt], images=list(row["images"]), return_tensors="pt")
+        ids = a["input_ids"][0].clone()
+        lab = ids.clone()
+        n = b["input_ids"].shape[1]
+        lab[:n] = -100
+        pos = torch.as_tensor(mask_positions(len(row["action_text"]), masking_rng(0, 0, k), masking)) + n
+        ids[pos], lab[pos] = mask_id, -100
+        seqs.append(ids)
+        labs.append(lab)
+        pixels.append(a["pixel_values"])
+        grids.append(a["image_grid_thw"])
+    pad = processor.tokenizer.pad_token_id
+    return {
+        "input_ids": torch.nn.utils.rnn.pad_sequence(seqs, batch_first=True, padding_value=pad),
+        "labels": torch.nn.utils.rnn.pad_sequence(labs, batch_first=True, padding_value=-100),
+        "pixel_values": torch.cat(pixels),
+        "image_grid_thw": torch.cat(grids),
+    }
+
+
+def run(frames: int = 256, batch: int = 8) -> list[Row]:
+    import av
+    from PIL import Image
+
+    from vla0_data.core.masking import MaskingConfig
+    from vla0_data.data import load_shards
+    from vla0_data.jobs.convert import convert
+    from vla0_data.models.qwen import build_processor, load_tokenizer
+    from vla0_data.sources import open_recording
+    from vla0_data.synth.lerobot import EpisodeData, write_lerobot_v3
+    from vla0_data.synth.recordings import camera_image
+    from vla0_data.train.augment import AugmentConfig, augment
+    from vla0_data.train.collator import Vla0Collator
+
+    with tempfile.TemporaryDirectory() as tmp_s:
+        tmp = Path(tmp_s)
+        rng = np.random.default_rng(0)
+        imgs = np.stack([camera_image(i, (256, 256)) for i in range(frames)])
+        ep = EpisodeData(
+            rng.normal(size=(frames, 6)),
+            rng.normal(size=(frames, 6)),
+            {"observation.images.front": imgs},
+            "pick up the cube",
+        )
+        root = write_lerobot_v3(tmp / "lerobot", [ep], fps=30, codec="h264")
+        convert([str(root)], open_recording(root).default_spec(), tmp / "shards")
+        processor = build_processor(load_tokenizer(), 224 * 224, 224 * 224)
+        masking = MaskingConfig()
+        rows = list(load_shards(tmp / "shards", masking=None))
+        collator = Vla0Collator(processor, cameras=1, masking=masking, augmentation=None)
+        mask_id = processor.tokenizer.convert_tokens_to_ids("?")
+        batches = [rows[i : i + batch] for i in range(0, len(rows), batch)]
+
+        def ours():
+            for b in batches:
+                collator(b)
+
+        def official():
+            for b in batches:
+                _official_collate(processor, b, masking, mask_id)
+
+        ours()
+        t0 = time.perf_counter()
+        ours()
+        t_ours = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        official()
+        t_off = time.perf_counter() - t0
+        rows_out = [
+            Row(
+                "collator",
+                len(rows) / t_ours,
+                len(rows) / t_off,
+                "samples/s",
+                1.8,
+                f"batch {batch}, 224x224, H=8 D=6; official: two processor calls per sample",
+            )
+        ]
+
+        aug = AugmentConfig()
+        full = Vla0Collator(processor, cameras=1, masking=masking, augmentation=aug)
+
+        def our_loader():
+            ds = load_shards(tmp / "shards", masking=None, verify=False)
+            it = iter(ds)
+            while chunk := list(itertools.islice(it, batch)):
+                full(chunk)
+
+        video = root / "videos/observation.images.front/chunk-000/file-000.mp4"
+        meta = rows  # the same frames, tasks and action strings
+
+        def official_loader():
+            order = np.random.default_rng(0).permutation(len(meta))
+            with av.open(str(video)) as c:
+                s = c.streams.video[0]
+                for i in range(0, len(order), batch):
+                    chunk = []
+                    for j in order[i : i + batch]:
+                        t = j / 30
+                        c.seek(int(t / s.time_base), stream=s, backward=True)
+                        frame = next(f for f in c.decode(s) if f.time is not None and f.time >= t - 1 / 60)
+                        img = Image.fromarray(frame.to_ndarray(format="rgb24")).resize(
+                            (224, 224), Image.BILINEAR
+                        )
+                        img = augment(img, 1, aug, np.random.default_rng(int(j)))
+                        chunk.append(dict(meta[j], images=[img]))
+                    _official_collate(processor, chunk, masking, mask_id)
+
+        t0 = time.perf_counter()
+        our_loader()
+        t_ours = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        official_loader()
+        t_off = time.perf_counter() - t0
+        rows_out.append(
+            Row(
+                "loader: shards -> augmented, masked, collated batch",
+                len(rows) / t_ours,
+                len(rows) / t_off,
+                "samples/s",
+                5.0,
+                "official: per-frame video seek + decode from a LeRobot dataset, double processing",
+            )
+        )
+        return rows_out
