@@ -207,3 +207,97 @@ def test_two_processes_see_each_sample_once_per_epoch(tmp_path, workers):
     seen = [json.loads((tmp_path / f"rank-{k}.json").read_text()) for k in range(2)]
     assert all(seen) and not {tuple(r) for r in seen[0]} & {tuple(r) for r in seen[1]}
     assert sorted(seen[0] + seen[1]) == want
+
+
+def test_train_cli_checkpoints_resumes_and_lora(tiny_dataset, tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    from vla0_data.models.qwen import load_tokenizer, tiny_qwen25_vl
+    from vla0_data.train.policy import Vla0Policy
+
+    model_dir = tmp_path / "tiny"
+    tiny_qwen25_vl().save_pretrained(model_dir)
+    load_tokenizer().save_pretrained(model_dir)
+    cfg = tmp_path / "train.toml"
+    cfg.write_text(
+        f'model = "{model_dir}"\nlearning_rate = 1e-3\neffective_batch_size = 3\nper_device_batch_size = 3\n'
+        "save_steps = 1\nlogging_steps = 1\ndataloader_workers = 0\ngradient_checkpointing = false\n"
+    )
+
+    def run(*extra):
+        cmd = [
+            sys.executable,
+            "-m",
+            "vla0_data",
+            "train",
+            str(tiny_dataset),
+            "--output",
+            str(tmp_path / "run"),
+            "--config",
+            str(cfg),
+            *extra,
+        ]
+        return subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+
+    first = run("--max-steps", "2")
+    assert first.returncode == 0, first.stderr[-2000:]
+    ckpt = tmp_path / "run/checkpoint-2/trainer_state.json"
+    state = json.loads(ckpt.read_text())
+    assert [h["step"] for h in state["log_history"] if "loss" in h] == [1, 2]
+    state["log_history"][0]["loss"] = 123.0  # a mark only a resumed run carries forward
+    ckpt.write_text(json.dumps(state))
+    second = run("--max-steps", "3")
+    assert second.returncode == 0, second.stderr[-2000:]
+    resumed = json.loads((tmp_path / "run/checkpoint-3/trainer_state.json").read_text())
+    assert resumed["global_step"] == 3 and resumed["log_history"][0]["loss"] == 123.0
+    assert Vla0Policy.from_pretrained(tmp_path / "run").codec.horizon == 2
+    pred = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "vla0_data",
+            "predict",
+            str(tmp_path / "run"),
+            "--shards",
+            str(tiny_dataset),
+            "--n",
+            "3",
+            "--report",
+            str(tmp_path / "r.json"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert pred.returncode == 0, pred.stderr[-2000:]
+    report = json.loads((tmp_path / "r.json").read_text())
+    assert report["rows"] == 3 and sum(report["statuses"].values()) == 3
+    bad = subprocess.run(
+        [sys.executable, "-m", "vla0_data", "train", str(tmp_path), "--output", str(tmp_path / "x")],
+        capture_output=True,
+        text=True,
+    )
+    assert bad.returncode == 2 and "no manifest.json" in bad.stderr
+    lora = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "vla0_data",
+            "train",
+            str(tiny_dataset),
+            "--output",
+            str(tmp_path / "lora"),
+            "--config",
+            str(cfg),
+            "--max-steps",
+            "1",
+            "--lora",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert lora.returncode == 0, lora.stderr[-2000:]
+    assert (tmp_path / "lora/adapter_config.json").exists()
