@@ -70,10 +70,18 @@ def ours(bags: list[Path], out: Path, workers: int) -> int:
     return res.manifest["counts"]["frames"]["train"]
 
 
-def _timed(fn, *args) -> tuple[float, int]:
-    t0 = time.perf_counter()
-    n = fn(*args)
-    return time.perf_counter() - t0, n
+def _timed(fn, *args, repeat: int = 2) -> tuple[float, int]:
+    """Fastest of ``repeat`` runs (the least disturbed by the other load on a shared machine).
+    A callable taking an output folder gets a fresh one each time."""
+    best, n = float("inf"), 0
+    for k in range(repeat):
+        call_args = [
+            a.with_name(f"{a.name}-{k}") if isinstance(a, Path) and not a.exists() else a for a in args
+        ]
+        t0 = time.perf_counter()
+        n = fn(*call_args)
+        best = min(best, time.perf_counter() - t0)
+    return best, n
 
 
 def _peak_convert_mb(bag: Path, out: Path) -> float:
@@ -164,8 +172,8 @@ def run(episodes: int = 4, seconds: float = 15.0) -> list[Row]:
         t1, n1 = _timed(ours, bags, tmp / "w1", 1)
         t2, n2 = _timed(ours, bags, tmp / "w2", 2)
         same = all(
-            (tmp / "w1" / "data" / p.name).read_bytes() == p.read_bytes()
-            for p in (tmp / "w2" / "data").iterdir()
+            (tmp / "w1-0" / "data" / p.name).read_bytes() == p.read_bytes()
+            for p in (tmp / "w2-0" / "data").iterdir()
         )
         note = f"{episodes} x {seconds:.0f} s ROS 2 bags, 640x480 JPEG 30 Hz -> 224x224 JPEG shards"
         rows = [

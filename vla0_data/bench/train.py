@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import itertools
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
 
-from vla0_data.bench.timing import Row
+from vla0_data.bench.timing import Row, best_of
 
 
 def _official_collate(processor, rows, masking, mask_id: int):
@@ -88,12 +87,7 @@ def run(frames: int = 256, batch: int = 8) -> list[Row]:
                 _official_collate(processor, b, masking, mask_id)
 
         ours()
-        t0 = time.perf_counter()
-        ours()
-        t_ours = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        official()
-        t_off = time.perf_counter() - t0
+        t_ours, t_off = best_of(ours, 2), best_of(official, 2)
         rows_out = [
             Row(
                 "collator",
@@ -134,12 +128,7 @@ def run(frames: int = 256, batch: int = 8) -> list[Row]:
                         chunk.append(dict(meta[j], images=[img]))
                     _official_collate(processor, chunk, masking, mask_id)
 
-        t0 = time.perf_counter()
-        our_loader()
-        t_ours = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        official_loader()
-        t_off = time.perf_counter() - t0
+        t_ours, t_off = best_of(our_loader, 2), best_of(official_loader, 2)
         rows_out.append(
             Row(
                 "loader: shards -> augmented, masked, collated batch",

@@ -6,12 +6,28 @@ from __future__ import annotations
 import multiprocessing
 import os
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Any, Literal
 
 from vla0_data.errors import Vla0Error
 
 Engine = Literal["local", "ray"]
+
+
+def make_pool(engine: Engine, workers: int) -> ProcessPoolExecutor | None:
+    """A process pool for the local engine with ``workers`` > 1, to reuse across phases (workers
+    keep their imports and caches warm); None otherwise.
+
+    Workers are forked from a fork server started from a clean process with the task module
+    preloaded: they start in milliseconds, and none inherits this process's threads and locks
+    (pyarrow, rosbags). As with any multiprocessing, a script calling this must guard its entry
+    point with ``if __name__ == "__main__":``.
+    """
+    if engine != "local" or workers <= 1:
+        return None
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(["vla0_data.convert.tasks"])
+    return ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
 
 
 def run_tasks(
@@ -20,6 +36,7 @@ def run_tasks(
     engine: Engine = "local",
     workers: int = 1,
     on_done: Callable[[int], None] | None = None,
+    pool: ProcessPoolExecutor | None = None,
 ) -> list[Any]:
     """``[fn(t) for t in tasks]``, in parallel; ``on_done(i)`` after each finished task."""
     if not tasks:
@@ -35,20 +52,20 @@ def run_tasks(
             if on_done:
                 on_done(i)
         return out
-    # A fork server started from a clean process with the task module preloaded: workers start in
-    # milliseconds, and none inherits this process's threads and locks (pyarrow, rosbags).
-    ctx = multiprocessing.get_context("forkserver")
-    ctx.set_forkserver_preload(["vla0_data.convert.tasks"])
+    own = pool is None
+    pool = pool or make_pool(engine, workers)
+    assert pool is not None
     results: list[Any] = [None] * len(tasks)
-    with ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=ctx) as pool:
+    try:
         futures = {pool.submit(fn, t): i for i, t in enumerate(tasks)}
-        from concurrent.futures import as_completed
-
         for fut in as_completed(futures):
             i = futures[fut]
             results[i] = fut.result()
             if on_done:
                 on_done(i)
+    finally:
+        if own:
+            pool.shutdown()
     return results
 
 

@@ -21,7 +21,7 @@ import numpy as np
 
 from vla0_data import __version__
 from vla0_data.config.pipeline import PipelineSpec
-from vla0_data.convert.engine import Engine, run_tasks
+from vla0_data.convert.engine import Engine, make_pool, run_tasks
 from vla0_data.convert.features import row_features
 from vla0_data.convert.manifest import (
     FORMAT,
@@ -99,7 +99,31 @@ def convert(
     if resumed is None:
         return ConvertResult(out, read_manifest(out), 0, True)
     work = out / WORK
+    pool = make_pool(engine, workers)
+    try:
+        return _convert(
+            srcs,
+            fmts,
+            fingerprints,
+            fingerprint,
+            spec,
+            spec_toml,
+            out,
+            work,
+            workers,
+            engine,
+            stats,
+            progress,
+            pool,
+        )
+    finally:
+        if pool is not None:
+            pool.shutdown()
 
+
+def _convert(
+    srcs, fmts, fingerprints, fingerprint, spec, spec_toml, out, work, workers, engine, stats, progress, pool
+) -> ConvertResult:
     # 1. scan
     infos_per_source = run_tasks(
         _scan,
@@ -144,7 +168,7 @@ def convert(
         if progress:
             progress("write", n_resumed + finished[0], len(tasks))
 
-    for r in run_tasks(_write, todo, engine, workers, on_done=tick):
+    for r in run_tasks(_write, todo, engine, workers, on_done=tick, pool=pool):
         write_json_atomic(done_meta[r.episode_id], {"rows": r.rows, "drops": r.drops, "clipped": r.clipped})
     results = {gid: read_json(p) for gid, p in done_meta.items()}
 
@@ -158,7 +182,7 @@ def convert(
             continue
         parts = [Path(tasks[i].part_path) for i in ids if results[i]["rows"] > 0]
         jobs = plan_shards(parts, out, name, schema, spec.output.shard_size_mb * 1e6)
-        shards = run_tasks(write_shard, jobs, engine, workers)
+        shards = run_tasks(write_shard, jobs, engine, workers, pool=pool)
         splits[name] = {"episodes": ids, "shards": [s.to_dict() for s in shards]}
         if progress:
             progress(f"shards:{name}", len(shards), len(shards))
