@@ -84,6 +84,34 @@ def _timed(fn, *args, repeat: int = 2) -> tuple[float, int]:
     return best, n
 
 
+def _ref_work(n: int) -> int:
+    """Pure CPU work (resize + JPEG encode) for the machine's own 2-process scaling."""
+    img = Image.fromarray(camera_image(0, (640, 480)))
+    for _ in range(n):
+        img.resize((224, 224), Image.BILINEAR).save(io.BytesIO(), format="JPEG")
+    return n
+
+
+def machine_scaling(n: int = 300) -> float:
+    """How much faster two processes do embarrassingly parallel work than one, right now: the
+    ceiling for any 2-worker speed-up on this (shared) machine."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    from vla0_data.convert.engine import make_pool
+
+    t1, _ = _timed(_ref_work, n)
+    pool = make_pool("local", 2)
+    assert isinstance(pool, ProcessPoolExecutor)
+    with pool:
+        list(pool.map(_ref_work, [2, 2]))
+        best = float("inf")
+        for _ in range(2):
+            t0 = time.perf_counter()
+            list(pool.map(_ref_work, [n // 2, n // 2]))
+            best = min(best, time.perf_counter() - t0)
+    return t1 / best
+
+
 def _peak_convert_mb(bag: Path, out: Path) -> float:
     code = (
         "import resource, sys; from pathlib import Path; from vla0_data.bench.convert import _spec; "
@@ -194,7 +222,13 @@ def run(episodes: int = 4, seconds: float = 15.0) -> list[Row]:
                 "naive: full-size decode + resize + PNG encode per frame",
             ),
             Row(
-                "convert, 2 workers vs 1", n2 / t2, n1 / t1, "frames/s", 1.8, f"byte-identical output: {same}"
+                "convert, 2 workers vs 1",
+                n2 / t2,
+                n1 / t1,
+                "frames/s",
+                1.8,
+                f"byte-identical output: {same}; this machine's own 2-process scaling of pure JPEG work "
+                f"in this run: {machine_scaling():.2f}x",
             ),
             reading(tmp),
         ]

@@ -27,7 +27,15 @@ def make_pool(engine: Engine, workers: int) -> ProcessPoolExecutor | None:
         return None
     ctx = multiprocessing.get_context("forkserver")
     ctx.set_forkserver_preload(["vla0_data.convert.tasks"])
-    return ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+    return ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_one_thread_each)
+
+
+def _one_thread_each() -> None:
+    """Workers are the parallelism: keep pyarrow's own thread pools from oversubscribing cores."""
+    import pyarrow as pa
+
+    pa.set_cpu_count(1)
+    pa.set_io_thread_count(1)
 
 
 def run_tasks(
