@@ -82,6 +82,11 @@ def scan_source(path: str, spec_toml: str) -> list[tuple[EpisodeInfo, Episode]]:
     return out
 
 
+def scan_task(args: tuple[str, str]) -> list[tuple[EpisodeInfo, Episode]]:
+    """:func:`scan_source` on one (path, spec TOML) pair, the form the engines submit."""
+    return scan_source(*args)
+
+
 @dataclass(frozen=True)
 class WriteTask:
     episode: Episode

@@ -33,7 +33,7 @@ from vla0_data.convert.manifest import (
     write_manifest,
 )
 from vla0_data.convert.shards import plan_shards, write_shard
-from vla0_data.convert.tasks import EpisodeInfo, WriteTask, scan_source, write_episode
+from vla0_data.convert.tasks import EpisodeInfo, WriteTask, scan_task, write_episode
 from vla0_data.core.prompt import system_prompt
 from vla0_data.core.stats import ActionStats
 from vla0_data.errors import Vla0Error
@@ -126,7 +126,7 @@ def _convert(
 ) -> ConvertResult:
     # 1. scan
     infos_per_source = run_tasks(
-        _scan,
+        scan_task,
         [(s, spec_toml) for s in srcs],
         engine,
         workers,
@@ -168,7 +168,7 @@ def _convert(
         if progress:
             progress("write", n_resumed + finished[0], len(tasks))
 
-    for r in run_tasks(_write, todo, engine, workers, on_done=tick, pool=pool):
+    for r in run_tasks(write_episode, todo, engine, workers, on_done=tick, pool=pool):
         write_json_atomic(done_meta[r.episode_id], {"rows": r.rows, "drops": r.drops, "clipped": r.clipped})
     results = {gid: read_json(p) for gid, p in done_meta.items()}
 
@@ -237,14 +237,6 @@ def _convert(
     write_manifest(out, manifest)
     shutil.rmtree(work, ignore_errors=True)
     return ConvertResult(out, manifest, n_resumed, False)
-
-
-def _scan(args: tuple[str, str]) -> list[tuple[EpisodeInfo, Any]]:
-    return scan_source(*args)
-
-
-def _write(task: WriteTask):
-    return write_episode(task)
 
 
 def _check_consistent(infos: list[EpisodeInfo]) -> None:

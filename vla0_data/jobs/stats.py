@@ -75,19 +75,14 @@ def stats_of_recordings(
     """Action stats over the training episodes of recordings, exactly as ``convert`` computes
     them: per-episode stats (computed in parallel, one task per source) merged in order."""
     from vla0_data.convert.engine import run_tasks
+    from vla0_data.convert.tasks import scan_task
     from vla0_data.jobs.convert import split_episodes
 
     toml = spec.dumps()
-    per_source = run_tasks(_scan_pair, [(str(s), toml) for s in sources], engine, workers)  # type: ignore[arg-type]
+    per_source = run_tasks(scan_task, [(str(s), toml) for s in sources], engine, workers)  # type: ignore[arg-type]
     infos = [info for per in per_source for info, _ in per]
     train, _ = split_episodes(len(infos), spec.output.val_fraction, spec.output.split_seed)
     parts = [ActionStats.from_dict(infos[i].stats) for i in train if infos[i].stats]
     if not parts:
         raise StatsError(f"no actions in the training episodes of {', '.join(map(str, sources))}")
     return ActionStats.merge_all(parts)
-
-
-def _scan_pair(args: tuple[str, str]):
-    from vla0_data.convert.tasks import scan_source
-
-    return scan_source(*args)
