@@ -71,6 +71,14 @@ def _is_array_file(p: Path) -> bool:
 
 
 Repeat = list[str] | None
+# Options shared by stats and convert: how to read recordings, from a spec or from topic flags.
+PipelineOpt = Annotated[
+    Path | None, typer.Option("--pipeline", "-p", help="Pipeline spec (TOML) for recordings.")
+]
+CameraOpt = Annotated[Repeat, typer.Option("--camera", help="Camera topic (repeatable), without a spec.")]
+StateOpt = Annotated[str | None, typer.Option("--state", help="State topic, without a spec.")]
+ActionOpt = Annotated[str | None, typer.Option("--action", help="Action topic (absent: the next state).")]
+FpsOpt = Annotated[float | None, typer.Option("--fps", help="Control rate (Hz).")]
 
 
 @app.command()
@@ -82,17 +90,11 @@ def stats(
         ),
     ] = None,
     out_path: Annotated[Path | None, typer.Option("--out", "-o", help="Write the stats JSON here.")] = None,
-    pipeline: Annotated[
-        Path | None, typer.Option("--pipeline", "-p", help="Pipeline spec (TOML) for recordings.")
-    ] = None,
-    camera: Annotated[
-        Repeat, typer.Option("--camera", help="Camera topic (repeatable), without a spec.")
-    ] = None,
-    state: Annotated[str | None, typer.Option("--state", help="State topic, without a spec.")] = None,
-    action: Annotated[
-        str | None, typer.Option("--action", help="Action topic (absent: the next state).")
-    ] = None,
-    fps: Annotated[float | None, typer.Option("--fps", help="Control rate (Hz).")] = None,
+    pipeline: PipelineOpt = None,
+    camera: CameraOpt = None,
+    state: StateOpt = None,
+    action: ActionOpt = None,
+    fps: FpsOpt = None,
     val_fraction: Annotated[
         float | None,
         typer.Option("--val-fraction", help="Leave this share of episodes out, as convert does."),
@@ -147,7 +149,7 @@ def convert(
         list[Path], typer.Argument(help="Recordings: ROS bags, .mcap files, LeRobot datasets.")
     ],
     out_dir: Annotated[Path, typer.Option("--out", "-o", help="Output folder for shards and manifest.json.")],
-    pipeline: Annotated[Path | None, typer.Option("--pipeline", "-p", help="Pipeline spec (TOML).")] = None,
+    pipeline: PipelineOpt = None,
     horizon: Annotated[int | None, typer.Option("--horizon", "-H", help="Action chunk length H.")] = None,
     bins: Annotated[int | None, typer.Option("--bins", "-B", help="Quantisation levels B.")] = None,
     workers: Annotated[int, typer.Option("--workers", "-w", help="Parallel worker processes.")] = 1,
@@ -165,14 +167,10 @@ def convert(
     stats_path: Annotated[
         Path | None, typer.Option("--stats", help="Use these stats instead of computing them.")
     ] = None,
-    camera: Annotated[
-        Repeat, typer.Option("--camera", help="Camera topic (repeatable), without a spec.")
-    ] = None,
-    state: Annotated[str | None, typer.Option("--state", help="State topic, without a spec.")] = None,
-    action: Annotated[
-        str | None, typer.Option("--action", help="Action topic (absent: the next state).")
-    ] = None,
-    fps: Annotated[float | None, typer.Option("--fps", help="Control rate (Hz).")] = None,
+    camera: CameraOpt = None,
+    state: StateOpt = None,
+    action: ActionOpt = None,
+    fps: FpsOpt = None,
     task: Annotated[str | None, typer.Option("--task", help="The instruction for every episode.")] = None,
     overwrite: Annotated[
         bool, typer.Option("--overwrite", help="Replace a conversion with another config.")
