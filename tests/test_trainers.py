@@ -12,25 +12,12 @@ from vla0_data.synth.recordings import SynthConfig, write_ros2_bag
 pytest.importorskip("trl")  # the train extra; CI installs it
 
 
-@pytest.fixture(scope="module")
-def shards(tmp_path_factory):
-    root = tmp_path_factory.mktemp("trl")
-    bag = write_ros2_bag(root / "bag", SynthConfig(duration_s=1.0, image_size=(128, 96)))
-    spec = PipelineSpec.load(ROOT / "pipelines/so100_ros2.toml").with_overrides(fps=10.0, horizon=4)
-    return convert([bag], spec, root / "out").out_dir
+def _sft_args(tmp_path, **kw):
+    """A few CPU steps of SFTTrainer, nothing saved or reported."""
+    from trl import SFTConfig
 
-
-def test_sft_trainer_trains_on_the_action_text_only(shards, tmp_path):
-    from trl import SFTConfig, SFTTrainer
-
-    from vla0_data.models.qwen import build_processor, load_tokenizer, tiny_qwen25_vl
-
-    tok = load_tokenizer()
-    processor = build_processor(tok)
-    dataset = load_shards(shards, masking=None)  # streaming; TRL reads images/prompt/completion
-    args = SFTConfig(
+    base = dict(
         output_dir=str(tmp_path / "run"),
-        max_steps=3,
         per_device_train_batch_size=2,
         learning_rate=1e-3,
         logging_steps=1,
@@ -40,6 +27,26 @@ def test_sft_trainer_trains_on_the_action_text_only(shards, tmp_path):
         max_length=None,
         dataloader_num_workers=0,
     )
+    return SFTConfig(**(base | kw))
+
+
+@pytest.fixture(scope="module")
+def shards(tmp_path_factory):
+    root = tmp_path_factory.mktemp("trl")
+    bag = write_ros2_bag(root / "bag", SynthConfig(duration_s=1.0, image_size=(128, 96)))
+    spec = PipelineSpec.load(ROOT / "pipelines/so100_ros2.toml").with_overrides(fps=10.0, horizon=4)
+    return convert([bag], spec, root / "out").out_dir
+
+
+def test_sft_trainer_trains_on_the_action_text_only(shards, tmp_path):
+    from trl import SFTTrainer
+
+    from vla0_data.models.qwen import build_processor, load_tokenizer, tiny_qwen25_vl
+
+    tok = load_tokenizer()
+    processor = build_processor(tok)
+    dataset = load_shards(shards, masking=None)  # streaming; TRL reads images/prompt/completion
+    args = _sft_args(tmp_path, max_steps=3)
     trainer = SFTTrainer(model=tiny_qwen25_vl(), args=args, train_dataset=dataset, processing_class=processor)
     batch = trainer.data_collator([next(iter(dataset)), next(iter(dataset))])
     row = next(iter(dataset))
@@ -60,7 +67,7 @@ def test_sft_trainer_trains_on_the_action_text_only(shards, tmp_path):
 
 def test_sft_trainer_with_the_vla0_collator(shards, tmp_path):
     """The VLA-0 collator (masking, official labels) drops into SFTTrainer as data_collator=."""
-    from trl import SFTConfig, SFTTrainer
+    from trl import SFTTrainer
 
     from vla0_data.core.masking import MaskingConfig
     from vla0_data.models.qwen import build_processor, load_tokenizer, tiny_qwen25_vl
@@ -68,19 +75,8 @@ def test_sft_trainer_with_the_vla0_collator(shards, tmp_path):
 
     processor = build_processor(load_tokenizer())
     collator = Vla0Collator(processor, cameras=1, masking=MaskingConfig(p_none=0.0))
-    args = SFTConfig(
-        output_dir=str(tmp_path / "run"),
-        max_steps=2,
-        per_device_train_batch_size=2,
-        learning_rate=1e-3,
-        logging_steps=1,
-        report_to=[],
-        save_strategy="no",
-        use_cpu=True,
-        max_length=None,
-        dataloader_num_workers=0,
-        remove_unused_columns=False,
-        dataset_kwargs={"skip_prepare_dataset": True},
+    args = _sft_args(
+        tmp_path, max_steps=2, remove_unused_columns=False, dataset_kwargs={"skip_prepare_dataset": True}
     )
     trainer = SFTTrainer(
         model=tiny_qwen25_vl(),
