@@ -1,30 +1,33 @@
-"""Write the embedded sample: two short SO-100-style episodes as ROS 2 bags (MCAP storage).
+"""Write the embedded sample: a scripted pick-and-place on the embedded MuJoCo arm, rendered offscreen.
 
-Written with rosbags' own writer at realistic rates (camera 30 Hz JPEG, follower and leader
-joint states 200 Hz, jittered timestamps), small enough to ship (about 1 MB). Deterministic:
-rerunning it reproduces the same bags.
+Three episodes (the cube starts somewhere else each time), each written three ways under
+examples/data/sim/: a ROS 2 bag with MCAP storage (ros2/episode_K), a ROS 1 bag
+(ros1/episode_K.bag) and one LeRobot v3.0 dataset (lerobot/, AV1 video). Joint states at 200 Hz,
+the camera at 30 Hz, with capture jitter and transport latency. Deterministic: rerunning it
+reproduces the same episodes.
 
-    python examples/make_sample.py            # writes examples/data/so100/episode_{0,1}
+    MUJOCO_GL=egl python examples/make_sample.py
 """
 
 from __future__ import annotations
 
+import os
 import shutil
 from pathlib import Path
 
-from vla0_data.synth.recordings import SynthConfig, write_ros2_bag
+os.environ.setdefault("MUJOCO_GL", "egl")
 
-OUT = Path(__file__).parent / "data" / "so100"
+from vla0_data.synth.sim_sample import SampleConfig, write_sample  # noqa: E402
+
+OUT = Path(__file__).parent / "data" / "sim"
 
 
 def main(out: Path = OUT) -> None:
     if out.exists():
         shutil.rmtree(out)
-    out.mkdir(parents=True)
-    for i in range(2):
-        cfg = SynthConfig(duration_s=3.0, image_size=(320, 240), seed=i)
-        bag = write_ros2_bag(out / f"episode_{i}", cfg)
-        print(f"wrote {bag} ({sum(p.stat().st_size for p in bag.iterdir()) / 1e6:.2f} MB)")
+    for fmt, path in write_sample(out, SampleConfig()).items():
+        size = sum(p.stat().st_size for p in path.rglob("*") if p.is_file())
+        print(f"wrote {path} ({fmt}, {size / 1e6:.2f} MB)")
 
 
 if __name__ == "__main__":

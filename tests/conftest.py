@@ -6,6 +6,8 @@ from pathlib import Path
 import pytest
 from hypothesis import HealthCheck, settings
 
+os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen rendering of the sample, headless
+
 ROOT = Path(__file__).resolve().parent.parent
 SHARED_REAL = Path(os.environ.get("VLA0_SHARED_REAL", ROOT.parent / "shared" / "data" / "real"))
 

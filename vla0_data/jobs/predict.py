@@ -25,16 +25,9 @@ def predict_report(
     rows = list(itertools.islice(load_shards(shards, split=split, masking=None), n))
     statuses: Counter[str] = Counter()
     errors = []
-    cams = policy.cameras
     for i in range(0, len(rows), batch_size):
         chunk = rows[i : i + batch_size]
-        images = [{cams[0]: np.asarray(r["images"][0])} if cams else {} for r in chunk]
-        if len(cams) > 1:  # a tiled shard image: split it back into the cameras it was made of
-            w = policy.tile[0]
-            images = [
-                {c: np.asarray(r["images"][0])[:, k * w : (k + 1) * w] for k, c in enumerate(cams)}
-                for r in chunk
-            ]
+        images = [policy.split_tiles(r["images"][0]) for r in chunk]
         for r, p in zip(chunk, policy.predict_batch(images, [r["task"] for r in chunk]), strict=True):
             statuses[p.status.value] += 1
             errors.append(np.abs(p.actions - np.asarray(r["actions"])))

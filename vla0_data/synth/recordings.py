@@ -10,12 +10,15 @@ from __future__ import annotations
 
 import io
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from PIL import Image
 
+MessageSource = Callable[[Any], list[tuple[str, str, int, Any]]]
 SO100_JOINTS = ("shoulder_pan", "shoulder_lift", "elbow_flex", "wrist_flex", "wrist_roll", "gripper")
 START_NS = 1_700_000_000_000_000_000
 
@@ -169,6 +172,24 @@ def _ros_stamp(types, t_s: float):
     return types["builtin_interfaces/msg/Time"](sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
+def joint_state_msg(typestore, stamp_s: float, names: tuple[str, ...], position: np.ndarray, ros1: bool):
+    T = typestore.types
+    h = T["std_msgs/msg/Header"](stamp=_ros_stamp(T, stamp_s), frame_id="base", **({"seq": 0} if ros1 else {}))
+    return T["sensor_msgs/msg/JointState"](
+        header=h,
+        name=list(names),
+        position=np.asarray(position, dtype=np.float64),
+        velocity=np.zeros(0, np.float64),
+        effort=np.zeros(0, np.float64),
+    )
+
+
+def compressed_image_msg(typestore, stamp_s: float, frame_id: str, data: bytes, fmt: str, ros1: bool):
+    T = typestore.types
+    h = T["std_msgs/msg/Header"](stamp=_ros_stamp(T, stamp_s), frame_id=frame_id, **({"seq": 0} if ros1 else {}))
+    return T["sensor_msgs/msg/CompressedImage"](header=h, format=fmt, data=np.frombuffer(data, np.uint8))
+
+
 def _ros_messages(cfg: SynthConfig, typestore, ros1: bool):
     """(topic, msgtype, log_ns, message) in log-time order."""
     T = typestore.types
@@ -188,14 +209,7 @@ def _ros_messages(cfg: SynthConfig, typestore, ros1: bool):
             follower[1] = np.nan
         stamp_t = t - 0.03 if back_every and i % back_every == back_every - 1 else t
         for topic, values in (("/follower/joint_states", follower), ("/leader/joint_states", lead[i])):
-            h = T["std_msgs/msg/Header"](stamp=_ros_stamp(T, stamp_t), frame_id="base", **header_kw)
-            msg = T["sensor_msgs/msg/JointState"](
-                header=h,
-                name=list(cfg.joints),
-                position=values.astype(np.float64),
-                velocity=np.zeros(0, np.float64),
-                effort=np.zeros(0, np.float64),
-            )
+            msg = joint_state_msg(typestore, stamp_t, cfg.joints, values, ros1)
             out.append((topic, "sensor_msgs/msg/JointState", int(log), msg))
     compressed = cfg.image_encoding in ("jpeg", "png")
     for ci, cam in enumerate(cfg.cameras):
@@ -205,9 +219,7 @@ def _ros_messages(cfg: SynthConfig, typestore, ros1: bool):
                 data = data[: len(data) // 3]  # cut short: undecodable
             h = T["std_msgs/msg/Header"](stamp=_ros_stamp(T, t), frame_id=cam, **header_kw)
             if compressed:
-                msg = T["sensor_msgs/msg/CompressedImage"](
-                    header=h, format=fmt, data=np.frombuffer(data, np.uint8)
-                )
+                msg = compressed_image_msg(typestore, t, cam, data, fmt, ros1)
                 out.append(
                     (f"/camera/{cam}/image/compressed", "sensor_msgs/msg/CompressedImage", int(log) + ci, msg)
                 )
@@ -234,6 +246,15 @@ def write_ros2_bag(
     path: str | os.PathLike[str], cfg: SynthConfig = SynthConfig(), storage: str = "mcap"
 ) -> Path:
     """A ROS 2 bag folder (``storage`` mcap or sqlite3); ``path`` must not exist."""
+    return write_ros2_messages(path, lambda ts: _ros_messages(cfg, ts, ros1=False), storage)
+
+
+def write_ros1_bag(path: str | os.PathLike[str], cfg: SynthConfig = SynthConfig()) -> Path:
+    return write_ros1_messages(path, lambda ts: _ros_messages(cfg, ts, ros1=True))
+
+
+def write_ros2_messages(path: str | os.PathLike[str], messages: MessageSource, storage: str = "mcap") -> Path:
+    """Write ``messages(typestore)`` -- (topic, msgtype, log_ns, message) in log order -- as a ROS 2 bag."""
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
 
@@ -241,21 +262,21 @@ def write_ros2_bag(
     plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
     with Writer(Path(path), version=9, storage_plugin=plugin) as w:
         conns = {}
-        for topic, msgtype, log, msg in _ros_messages(cfg, ts, ros1=False):
+        for topic, msgtype, log, msg in messages(ts):
             if topic not in conns:
                 conns[topic] = w.add_connection(topic, msgtype, typestore=ts)
             w.write(conns[topic], log, ts.serialize_cdr(msg, msgtype))
     return Path(path)
 
 
-def write_ros1_bag(path: str | os.PathLike[str], cfg: SynthConfig = SynthConfig()) -> Path:
+def write_ros1_messages(path: str | os.PathLike[str], messages: MessageSource) -> Path:
     from rosbags.rosbag1 import Writer
     from rosbags.typesys import Stores, get_typestore
 
     ts = get_typestore(Stores.ROS1_NOETIC)
     with Writer(Path(path)) as w:
         conns = {}
-        for topic, msgtype, log, msg in _ros_messages(cfg, ts, ros1=True):
+        for topic, msgtype, log, msg in messages(ts):
             if topic not in conns:
                 conns[topic] = w.add_connection(topic, msgtype, typestore=ts)
             w.write(conns[topic], log, ts.serialize_ros1(msg, msgtype))

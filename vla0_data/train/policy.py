@@ -81,6 +81,14 @@ class Vla0Policy:
         self._processor = action_logits_processor((*DIGIT_IDS, SPACE_ID, *self.end_ids))
         self.ensembler: TemporalEnsembler | None = None
 
+    def split_tiles(self, image: Any) -> dict[str, np.ndarray]:
+        """A shard image (cameras tiled left to right) back into one image per camera."""
+        arr = np.asarray(image)
+        if not self.cameras:
+            return {}
+        w = self.tile[0]
+        return {c: arr[:, k * w : (k + 1) * w] for k, c in enumerate(self.cameras)}
+
     @classmethod
     def from_pretrained(cls, path: str | os.PathLike[str], device: str | None = None) -> Vla0Policy:
         """A folder written by ``vla0-data train``: weights, tokenizer, and the shards' manifest."""

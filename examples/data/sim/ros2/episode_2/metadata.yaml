@@ -3,23 +3,23 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 2999300723
+    nanoseconds: 6499141867
   files:
   - duration:
-      nanoseconds: 2999300723
-    message_count: 1293
-    path: episode_0.mcap
+      nanoseconds: 6499141867
+    message_count: 2798
+    path: episode_2.mcap
     starting_time:
-      nanoseconds_since_epoch: 1700000000005454895
-  message_count: 1293
+      nanoseconds_since_epoch: 1700000200004858603
+  message_count: 2798
   relative_file_paths:
-  - episode_0.mcap
+  - episode_2.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1700000000005454895
+    nanoseconds_since_epoch: 1700000200004858603
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 601
+  - message_count: 1301
     topic_metadata:
       name: /follower/joint_states
       offered_qos_profiles: []
@@ -27,7 +27,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 601
+  - message_count: 1301
     topic_metadata:
       name: /leader/joint_states
       offered_qos_profiles: []
@@ -35,7 +35,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 91
+  - message_count: 196
     topic_metadata:
       name: /camera/front/image/compressed
       offered_qos_profiles: []

@@ -3,23 +3,23 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 3000655093
+    nanoseconds: 6499652124
   files:
   - duration:
-      nanoseconds: 3000655093
-    message_count: 1293
+      nanoseconds: 6499652124
+    message_count: 2798
     path: episode_1.mcap
     starting_time:
-      nanoseconds_since_epoch: 1700000000005457543
-  message_count: 1293
+      nanoseconds_since_epoch: 1700000100005243698
+  message_count: 2798
   relative_file_paths:
   - episode_1.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1700000000005457543
+    nanoseconds_since_epoch: 1700000100005243698
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 601
+  - message_count: 1301
     topic_metadata:
       name: /follower/joint_states
       offered_qos_profiles: []
@@ -27,7 +27,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 601
+  - message_count: 1301
     topic_metadata:
       name: /leader/joint_states
       offered_qos_profiles: []
@@ -35,7 +35,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 91
+  - message_count: 196
     topic_metadata:
       name: /camera/front/image/compressed
       offered_qos_profiles: []
