@@ -7,10 +7,16 @@ import platform
 import sys
 from pathlib import Path
 
-from vla0_data.bench import codec, convert, sources, train
+from vla0_data.bench import codec, convert, jumpstart, sources, train
 from vla0_data.bench.timing import markdown
 
-SECTIONS = {"codec": codec.run, "sources": sources.run, "convert": convert.run, "train": train.run}
+SECTIONS = {
+    "codec": codec.run,
+    "sources": sources.run,
+    "convert": convert.run,
+    "train": train.run,
+    "jumpstart": jumpstart.run,
+}
 
 
 def main(argv: list[str] | None = None) -> int:

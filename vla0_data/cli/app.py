@@ -364,7 +364,9 @@ def validate(
     eps = _ints(episodes, "--episodes")
     if len(sources) == 1 and (sources[0] / "manifest.json").exists():
         if pipeline or camera or state or action:
-            raise Vla0Error("a shards folder carries its own spec: --pipeline/--camera/--state/--action do not apply")
+            raise Vla0Error(
+                "a shards folder carries its own spec: --pipeline/--camera/--state/--action do not apply"
+            )
         inp = v.from_shards(sources[0], eps)
     else:
         spec = resolve_spec(sources, pipeline, camera or (), state, action, fps)
@@ -394,18 +396,40 @@ def validate(
 
     check_schema(rep, "validation", "validation report")
     t = Table(title=f"{rep['frames']} frames of {len(rep['episodes'])} episode(s) on {rep['robot']['model']}")
-    for col in ("B", "ee max mm", "ee mean mm", "ori max deg", "joint max", "gripper max", "threshold mm", ""):
+    for col in (
+        "B",
+        "ee max mm",
+        "ee mean mm",
+        "ori max deg",
+        "joint max",
+        "gripper max",
+        "threshold mm",
+        "",
+    ):
         t.add_column(col, justify="right")
     for r in rep["rows"]:
         t.add_row(
-            str(r["bins"]), f"{r['ee_max_mm']:.4g}", f"{r['ee_mean_mm']:.4g}", f"{r['ori_max_deg']:.3g}",
-            f"{r['joint_max']:.3g}", f"{r.get('gripper_max', float('nan')):.3g}", f"{r['threshold_mm']:.3g}",
+            str(r["bins"]),
+            f"{r['ee_max_mm']:.4g}",
+            f"{r['ee_mean_mm']:.4g}",
+            f"{r['ori_max_deg']:.3g}",
+            f"{r['joint_max']:.3g}",
+            f"{r.get('gripper_max', float('nan')):.3g}",
+            f"{r['threshold_mm']:.3g}",
             "ok" if r["pass"] else "FAIL",
         )
     if "predicted" in rep:
         p = rep["predicted"]
-        t.add_row("pred", f"{p['ee_max_mm']:.4g}", f"{p['ee_mean_mm']:.4g}", f"{p['ori_max_deg']:.3g}",
-                  f"{p['joint_max']:.3g}", f"{p.get('gripper_max', float('nan')):.3g}", "", "")
+        t.add_row(
+            "pred",
+            f"{p['ee_max_mm']:.4g}",
+            f"{p['ee_mean_mm']:.4g}",
+            f"{p['ori_max_deg']:.3g}",
+            f"{p['joint_max']:.3g}",
+            f"{p.get('gripper_max', float('nan')):.3g}",
+            "",
+            "",
+        )
     out.print(t)
     for c in rep["checks"]:
         if c["level"] == "warning":
@@ -420,6 +444,77 @@ def validate(
         for f in rep["failures"]:
             err.print(f"vla0-data: validation failed: {f}", markup=False, highlight=False, soft_wrap=True)
         raise typer.Exit(1)
+
+
+@app.command()
+def jumpstart(
+    teacher: Annotated[
+        str, typer.Option("--teacher", help="'scripted' (IK with noise and lag) or a trained policy folder.")
+    ] = "scripted",
+    env: Annotated[str, typer.Option("--env", help="Environment: reach.")] = "reach",
+    steps: Annotated[int, typer.Option("--steps", help="Environment steps per run.")] = 60_000,
+    seeds: Annotated[
+        int, typer.Option("--seeds", help="Seeds 0..K-1, each run with and without guidance.")
+    ] = 3,
+    target: Annotated[
+        float, typer.Option("--target", help="Success rate whose step count is compared.")
+    ] = 0.6,
+    cap: Annotated[
+        float, typer.Option("--cap", help="Largest share of rollout steps the teacher is asked on.")
+    ] = 0.2,
+    report: Annotated[Path | None, typer.Option("--report", help="Write the report JSON here.")] = None,
+    plot: Annotated[Path | None, typer.Option("--plot", help="Write the success curves (PNG) here.")] = None,
+) -> None:
+    """PPO alone vs PPO with a VLA-0 policy as a sparse, transient teacher (VLAJS)."""
+    from dataclasses import replace
+
+    from vla0_data.io.jsonfile import write_json_atomic
+    from vla0_data.io.schemas import validate as check_schema
+    from vla0_data.jumpstart.experiment import JumpstartConfig, compare, plot_curves
+    from vla0_data.jumpstart.guidance import ScheduleConfig
+
+    if seeds < 1 or steps < 1:
+        raise Vla0Error("--seeds and --steps must be >= 1")
+    cfg = JumpstartConfig(env=env, steps=steps, seeds=tuple(range(seeds)), target_success=target)
+    cfg = replace(cfg, schedule=replace(ScheduleConfig(), cap=cap))
+    if teacher == "scripted":
+        from vla0_data.jumpstart.teachers import ScriptedReachTeacher
+
+        def factory(seed: int):
+            return ScriptedReachTeacher(seed=seed)
+    else:
+        if not (Path(teacher) / "vla0_manifest.json").exists():
+            raise Vla0Error(f"{teacher}: not 'scripted' and not a folder written by vla0-data train")
+        from vla0_data.jumpstart.teachers import PolicyTeacher
+
+        policy_teacher = PolicyTeacher(teacher)
+        cfg = replace(cfg, image=True)
+
+        def factory(seed: int):
+            return policy_teacher
+
+    rep = compare(cfg, factory, teacher, progress=lambda m: Console(stderr=True).print(m, markup=False))
+    check_schema(rep, "jumpstart", "jumpstart report")
+    t = Table(title=f"{env}: {steps} steps x {seeds} seeds, target success {target}")
+    for col in ("", "reached target", "median steps to target", "final success", "max query share"):
+        t.add_column(col, justify="right")
+    for name, key in (("PPO alone", "ppo"), ("PPO + guidance", "ppo_guided")):
+        r = rep[key]
+        t.add_row(
+            name,
+            f"{r['reached_target']}/{r['runs']}",
+            f"{r['steps_to_target_median']:.0f}",
+            f"{r['final_success_mean']:.2f}",
+            f"{r['query_share_max']:.3f}",
+        )
+    out.print(t)
+    out.print(f"steps to target, guided / alone: {rep['steps_ratio_guided_over_alone']:.2f}")
+    if report is not None:
+        write_json_atomic(report, rep)
+        out.print(f"wrote {report}")
+    if plot is not None:
+        plot_curves(rep, plot)
+        out.print(f"wrote {plot}")
 
 
 @app.command()

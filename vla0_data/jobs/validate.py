@@ -81,7 +81,9 @@ def from_shards(path: str | os.PathLike[str], episodes: Sequence[int] | None = N
                 if episodes is not None and int(e) not in episodes:
                     continue
                 k = ep == e
-                cols.setdefault(int(e), []).append((fr[k], acts[k], states[k] if states is not None else None))
+                cols.setdefault(int(e), []).append(
+                    (fr[k], acts[k], states[k] if states is not None else None)
+                )
     if episodes is not None:
         missing = sorted(set(episodes) - set(cols))
         if missing:
@@ -126,7 +128,9 @@ def from_recordings(
         for ep in open_recording(src, spec.format, spec.msg_files).episodes(spec):
             if episodes is None or k in episodes:
                 st = ep.states()
-                eps.append(EpisodeActions(k, np.asarray(ep.actions(), np.float64), st, np.arange(ep.n_frames)))
+                eps.append(
+                    EpisodeActions(k, np.asarray(ep.actions(), np.float64), st, np.arange(ep.n_frames))
+                )
                 names, state_names = ep.action_names, ep.state_names
             k += 1
     if not eps:
@@ -227,13 +231,20 @@ def _absolute_targets(s: Setup, actions: np.ndarray) -> np.ndarray:
     dims = list(d.dims) + ([d.gripper_dim] if d.gripper is not None else [])
     units = tuple(s.units[i] for i in dims)
     inv = np.array([_inverted(s, k) for k in range(len(joints))])
-    return to_joint(actions[:, dims], units, np.array([j.lo for j in joints]), np.array([j.hi for j in joints]), inv)
+    return to_joint(
+        actions[:, dims], units, np.array([j.lo for j in joints]), np.array([j.hi for j in joints]), inv
+    )
 
 
 def _joint_steps(s: Setup, codec: ActionCodec) -> np.ndarray:
     """Quantisation step (bound) of each arm joint in joint units."""
     d = s.drive
-    return np.array([codec.bound[i] * abs(scale_offset(s.units[i], j.lo, j.hi)[0]) for i, j in zip(d.dims, d.joints, strict=True)])
+    return np.array(
+        [
+            codec.bound[i] * abs(scale_offset(s.units[i], j.lo, j.hi)[0])
+            for i, j in zip(d.dims, d.joints, strict=True)
+        ]
+    )
 
 
 def row_threshold(s: Setup, codec: ActionCodec, traj: Trajectory, steps: int) -> float:
@@ -263,7 +274,9 @@ def validate(
     all_actions = np.concatenate([e.actions for e in inp.episodes])
     findings = _findings(s, inp, all_actions)
     grip = s.drive.gripper is not None
-    per_bins: dict[int, list[tuple[dict[str, Any], float, np.ndarray, np.ndarray, np.ndarray]]] = {b: [] for b in sweep}
+    per_bins: dict[int, list[tuple[dict[str, Any], float, np.ndarray, np.ndarray, np.ndarray]]] = {
+        b: [] for b in sweep
+    }
     pred_rows: list[tuple[dict[str, Any], int]] = []
     statuses: dict[str, int] = {}
     first_plot: dict[str, Any] = {}
@@ -351,7 +364,8 @@ def validate(
 def _blame(row: dict[str, Any], names: tuple[str, ...]) -> str:
     clipped = {n: c for n, c in zip(names, row["clipped"], strict=True) if c}
     if clipped:
-        return f"; values were clipped to the stats range in {', '.join(clipped)}: the stats do not fit the actions"
+        dims = ", ".join(clipped)
+        return f"; values were clipped to the stats range in {dims}: the stats do not fit the actions"
     return ""
 
 
@@ -366,8 +380,12 @@ def _findings(s: Setup, inp: ValidationInput, actions: np.ndarray) -> list[check
         states = [e.states for e in inp.episodes]
         if all(st is not None and len(st) for st in states):
             out += checks.check_order(
-                actions, list(inp.names), dims, [j.name for j in d.all_joints],
-                np.concatenate(states), _state_cols(s, inp),
+                actions,
+                list(inp.names),
+                dims,
+                [j.name for j in d.all_joints],
+                np.concatenate(states),
+                _state_cols(s, inp),
             )
     return out
 
@@ -378,9 +396,14 @@ def _mapping(s: Setup, inp: ValidationInput) -> list[dict[str, Any]]:
         labels = ("x", "y", "z", "roll", "pitch", "yaw")
         out = [{"dim": inp.names[k], "target": f"ee.{labels[k]}", "unit": s.units[k]} for k in d.dims]
     else:
-        out = [{"dim": inp.names[i], "target": j.name, "unit": s.units[i]} for i, j in zip(d.dims, d.joints, strict=True)]
+        out = [
+            {"dim": inp.names[i], "target": j.name, "unit": s.units[i]}
+            for i, j in zip(d.dims, d.joints, strict=True)
+        ]
     if d.gripper is not None:
-        out.append({"dim": inp.names[d.gripper_dim], "target": d.gripper.name, "unit": s.units[d.gripper_dim]})
+        out.append(
+            {"dim": inp.names[d.gripper_dim], "target": d.gripper.name, "unit": s.units[d.gripper_dim]}
+        )
     return out
 
 
@@ -449,7 +472,10 @@ def read_predictions(path: str | os.PathLike[str], episodes: Sequence[int]) -> d
 
 
 def policy_predictions(
-    policy_dir: str | os.PathLike[str], shards: str | os.PathLike[str], inp: ValidationInput, batch_size: int = 8
+    policy_dir: str | os.PathLike[str],
+    shards: str | os.PathLike[str],
+    inp: ValidationInput,
+    batch_size: int = 8,
 ) -> dict[int, list[str]]:
     """Run a trained policy on every frame of the chosen episodes (their shard images)."""
     import io

@@ -44,7 +44,8 @@ def check_stats(actions: np.ndarray, names: list[str], stats: ActionStats) -> li
     bad = [i for i in range(len(names)) if outside[i] > 0.001]
     if bad:
         detail = ", ".join(
-            f"{names[i]} {100 * outside[i]:.1f}% (values {actions[:, i].min():.4g}..{actions[:, i].max():.4g}, "
+            f"{names[i]} {100 * outside[i]:.1f}% "
+            f"(values {actions[:, i].min():.4g}..{actions[:, i].max():.4g}, "
             f"stats {lo[i]:.4g}..{hi[i]:.4g})"
             for i in bad
         )
@@ -58,7 +59,9 @@ def check_stats(actions: np.ndarray, names: list[str], stats: ActionStats) -> li
             )
         )
     span = actions.max(axis=0) - actions.min(axis=0)
-    wide = [i for i in range(len(names)) if stats.range[i] > 0 and span[i] < 0.05 * stats.range[i] and span[i] > 0]
+    wide = [
+        i for i in range(len(names)) if stats.range[i] > 0 and span[i] < 0.05 * stats.range[i] and span[i] > 0
+    ]
     if wide:
         out.append(
             Finding(
@@ -73,8 +76,12 @@ def check_stats(actions: np.ndarray, names: list[str], stats: ActionStats) -> li
 
 
 def check_units(
-    actions: np.ndarray, names: list[str], units: tuple[str, ...], ranges: list[tuple[str, float, float]],
-    dims: list[int], invert: list[bool],
+    actions: np.ndarray,
+    names: list[str],
+    units: tuple[str, ...],
+    ranges: list[tuple[str, float, float]],
+    dims: list[int],
+    invert: list[bool],
 ) -> list[Finding]:
     """Absolute joint values must lie inside their joint's range in the declared unit."""
     out = []
@@ -99,14 +106,17 @@ def check_units(
             Finding(
                 "error",
                 "unit_mismatch" if alt else "out_of_joint_range",
-                f"dimension {names[d]!r} (unit {units[d]!r}, driving {joint!r}): {100 * (1 - share):.0f}% of its "
-                f"values ({v.min():.4g}..{v.max():.4g}) fall outside the joint range [{lo:.3g}, {hi:.3g}] rad; {hint}",
+                f"dimension {names[d]!r} (unit {units[d]!r}, driving {joint!r}): "
+                f"{100 * (1 - share):.0f}% of its values ({v.min():.4g}..{v.max():.4g}) fall outside "
+                f"the joint range [{lo:.3g}, {hi:.3g}] rad; {hint}",
             )
         )
     # The reverse mistake (radians declared as degrees) keeps every value in range but makes
     # every joint barely move, while another unit would make them move.
     if small and not out and all(tiny and alt for _, tiny, alt in small):
-        alts = sorted(set.intersection(*(set(alt) for _, _, alt in small))) or sorted({u for *_, a in small for u in a})
+        alts = sorted(set.intersection(*(set(alt) for _, _, alt in small))) or sorted(
+            {u for *_, a in small for u in a}
+        )
         out.append(
             Finding(
                 "error",
@@ -119,7 +129,11 @@ def check_units(
 
 
 def check_order(
-    actions: np.ndarray, names: list[str], dims: list[int], joints: list[str], states: np.ndarray,
+    actions: np.ndarray,
+    names: list[str],
+    dims: list[int],
+    joints: list[str],
+    states: np.ndarray,
     state_cols: list[int],
 ) -> list[Finding]:
     """An absolute joint command follows its own joint's measured state more closely than any
@@ -139,7 +153,11 @@ def check_order(
         if own is None or not np.isfinite(corr[k]).any():
             continue
         best = int(np.nanargmax(corr[k]))
-        if best != own and corr[k, best] > 0.8 and corr[k, best] - np.nan_to_num(corr[k, own], nan=-1.0) > 0.2:
+        if (
+            best != own
+            and corr[k, best] > 0.8
+            and corr[k, best] - np.nan_to_num(corr[k, own], nan=-1.0) > 0.2
+        ):
             other = joints[state_cols.index(cols[best])]
             wrong.append(
                 f"{names[d]!r} drives {joints[k]!r} but follows the recorded state of {other!r} "
@@ -151,7 +169,8 @@ def check_order(
         Finding(
             "error",
             "dimension_order",
-            "the action dimensions look out of order: " + "; ".join(wrong)
+            "the action dimensions look out of order: "
+            + "; ".join(wrong)
             + ". Map dimensions to actuators with robot.actuators (or fix the names in the recording)",
         )
     ]

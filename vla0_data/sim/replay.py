@@ -81,7 +81,8 @@ def make_drive(
     pose_dims = d - (1 if gi >= 0 else 0)
     if pose_dims not in (3, 6):
         raise Vla0Error(
-            f"ee_delta actions need 3 or 6 pose dimensions (+ gripper), got {d} dimensions ({', '.join(names)})"
+            f"ee_delta actions need 3 or 6 pose dimensions (+ gripper), "
+            f"got {d} dimensions ({', '.join(names)})"
         )
     try:
         hand = arm.actuator(gripper_name)
@@ -93,7 +94,9 @@ def make_drive(
         u = units[k]
         ok = LINEAR_UNITS if k < 3 else ("rad", "deg")
         if u not in ok:
-            raise Vla0Error(f"ee_delta dimension {k} ({names[k] if names else k}) has unit {u!r}; use {'/'.join(ok)}")
+            raise Vla0Error(
+                f"ee_delta dimension {k} ({names[k] if names else k}) has unit {u!r}; use {'/'.join(ok)}"
+            )
     return Drive("ee_delta", joints, tuple(range(pose_dims)), units, gripper, gi, gripper_invert)
 
 
@@ -149,7 +152,10 @@ def _targets(arm: Arm, drive: Drive, actions: np.ndarray, q0: np.ndarray) -> np.
         g = drive.gripper
         gu = (drive.units[drive.gripper_dim],)
         out[:, -1] = to_joint(
-            actions[:, [drive.gripper_dim]], gu, np.array([g.lo]), np.array([g.hi]),
+            actions[:, [drive.gripper_dim]],
+            gu,
+            np.array([g.lo]),
+            np.array([g.hi]),
             np.array([drive.gripper_invert]),
         )[:, 0]
     dims = list(drive.dims)

@@ -117,7 +117,9 @@ class Arm:
             sid = mj.mj_name2id(m, mj.mjtObj.mjOBJ_SITE, ee_site)
             if sid < 0:
                 names = [mj.mj_id2name(m, mj.mjtObj.mjOBJ_SITE, i) for i in range(m.nsite)]
-                raise Vla0Error(f"{self.path}: no site {ee_site!r}; sites: {', '.join(map(str, names)) or 'none'}")
+                raise Vla0Error(
+                    f"{self.path}: no site {ee_site!r}; sites: {', '.join(map(str, names)) or 'none'}"
+                )
             return sid, -1
         for name in EE_SITES:
             sid = mj.mj_name2id(m, mj.mjtObj.mjOBJ_SITE, name)

@@ -47,7 +47,9 @@ class Script:
         return float(self.times[-1])
 
 
-def pick_and_place(arm: Arm, cube_xy: tuple[float, float], cube_half: float = 0.015, speed: float = 1.0) -> Script:
+def pick_and_place(
+    arm: Arm, cube_xy: tuple[float, float], cube_half: float = 0.015, speed: float = 1.0
+) -> Script:
     """Keyframes: rest, above the cube, down, grasp, lift, above the pad, down, release, up."""
     joints = [arm.actuator(n) for n in ARM_JOINTS]
     scratch = arm.data()
@@ -69,7 +71,9 @@ def pick_and_place(arm: Arm, cube_xy: tuple[float, float], cube_half: float = 0.
     times = [0.0]
     for x, y, z, g, dt in plan:
         yaw = float(np.arctan2(y, x))
-        q = solve_ik(arm, scratch, joints, q, np.array([x, y, z]), down_rotation(yaw), iters=200, rot_weight=0.5)
+        q = solve_ik(
+            arm, scratch, joints, q, np.array([x, y, z]), down_rotation(yaw), iters=200, rot_weight=0.5
+        )
         keys.append(np.append(q, g))
         times.append(times[-1] + dt / speed)
     keys.append(keys[-1])

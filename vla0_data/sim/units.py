@@ -19,7 +19,9 @@ def per_dim_units(units: tuple[str, ...], dims: int) -> tuple[str, ...]:
     if len(units) == 1:
         return units * dims
     if len(units) != dims:
-        raise Vla0Error(f"robot.units has {len(units)} entries for {dims} action dimensions: give 1 or {dims}")
+        raise Vla0Error(
+            f"robot.units has {len(units)} entries for {dims} action dimensions: give 1 or {dims}"
+        )
     return tuple(units)
 
 
@@ -42,8 +44,13 @@ def scale_offset(unit: str, lo: float, hi: float, invert: bool = False) -> tuple
     return a, b
 
 
-def to_joint(values: np.ndarray, units: tuple[str, ...], lo: np.ndarray, hi: np.ndarray,
-             invert: np.ndarray | None = None) -> np.ndarray:
+def to_joint(
+    values: np.ndarray,
+    units: tuple[str, ...],
+    lo: np.ndarray,
+    hi: np.ndarray,
+    invert: np.ndarray | None = None,
+) -> np.ndarray:
     """(T, D) action values -> joint positions, one unit per dimension."""
     a, b = _affine(units, lo, hi, invert)
     return np.asarray(values, dtype=np.float64) * a + b

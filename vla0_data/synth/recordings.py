@@ -174,7 +174,9 @@ def _ros_stamp(types, t_s: float):
 
 def joint_state_msg(typestore, stamp_s: float, names: tuple[str, ...], position: np.ndarray, ros1: bool):
     T = typestore.types
-    h = T["std_msgs/msg/Header"](stamp=_ros_stamp(T, stamp_s), frame_id="base", **({"seq": 0} if ros1 else {}))
+    h = T["std_msgs/msg/Header"](
+        stamp=_ros_stamp(T, stamp_s), frame_id="base", **({"seq": 0} if ros1 else {})
+    )
     return T["sensor_msgs/msg/JointState"](
         header=h,
         name=list(names),
@@ -186,7 +188,9 @@ def joint_state_msg(typestore, stamp_s: float, names: tuple[str, ...], position:
 
 def compressed_image_msg(typestore, stamp_s: float, frame_id: str, data: bytes, fmt: str, ros1: bool):
     T = typestore.types
-    h = T["std_msgs/msg/Header"](stamp=_ros_stamp(T, stamp_s), frame_id=frame_id, **({"seq": 0} if ros1 else {}))
+    h = T["std_msgs/msg/Header"](
+        stamp=_ros_stamp(T, stamp_s), frame_id=frame_id, **({"seq": 0} if ros1 else {})
+    )
     return T["sensor_msgs/msg/CompressedImage"](header=h, format=fmt, data=np.frombuffer(data, np.uint8))
 
 

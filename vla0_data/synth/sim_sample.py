@@ -89,7 +89,7 @@ def simulate_episode(cfg: SampleConfig, index: int, offset_s: float) -> SimEpiso
     dur = script.duration
     joint_t = _times(cfg.joint_hz, dur, cfg.jitter_ms, rng)
     cam_t = _times(cfg.camera_hz, dur, cfg.jitter_ms, rng)
-    steps = int(round(dur / cfg.physics_dt)) + 1
+    steps = round(dur / cfg.physics_dt) + 1
     qadr = [a.qpos for a in acts]
     q_hist = np.zeros((steps, len(acts)))
     w, h = cfg.image_size
@@ -119,7 +119,14 @@ def simulate_episode(cfg: SampleConfig, index: int, offset_s: float) -> SimEpiso
         return START_NS + np.round((offset_s + t + lat / 1e3) * 1e9).astype(np.int64)
 
     return SimEpisode(
-        joint_t + offset_s, log_of(joint_t), follower, leader, cam_t + offset_s, log_of(cam_t), jpegs, cube_xy,
+        joint_t + offset_s,
+        log_of(joint_t),
+        follower,
+        leader,
+        cam_t + offset_s,
+        log_of(cam_t),
+        jpegs,
+        cube_xy,
         cube_end,
     )
 
@@ -127,13 +134,31 @@ def simulate_episode(cfg: SampleConfig, index: int, offset_s: float) -> SimEpiso
 def _messages(ep: SimEpisode, typestore, ros1: bool) -> list:
     out = []
     for t, log, f, ld in zip(ep.joint_t, ep.joint_log, ep.follower, ep.leader, strict=True):
-        out.append(("/follower/joint_states", "sensor_msgs/msg/JointState", int(log),
-                    joint_state_msg(typestore, t, JOINTS, f, ros1)))
-        out.append(("/leader/joint_states", "sensor_msgs/msg/JointState", int(log),
-                    joint_state_msg(typestore, t, JOINTS, ld, ros1)))
+        out.append(
+            (
+                "/follower/joint_states",
+                "sensor_msgs/msg/JointState",
+                int(log),
+                joint_state_msg(typestore, t, JOINTS, f, ros1),
+            )
+        )
+        out.append(
+            (
+                "/leader/joint_states",
+                "sensor_msgs/msg/JointState",
+                int(log),
+                joint_state_msg(typestore, t, JOINTS, ld, ros1),
+            )
+        )
     for t, log, data in zip(ep.cam_t, ep.cam_log, ep.jpegs, strict=True):
-        out.append((CAMERA_TOPIC, "sensor_msgs/msg/CompressedImage", int(log),
-                    compressed_image_msg(typestore, t, "front", data, "jpeg", ros1)))
+        out.append(
+            (
+                CAMERA_TOPIC,
+                "sensor_msgs/msg/CompressedImage",
+                int(log),
+                compressed_image_msg(typestore, t, "front", data, "jpeg", ros1),
+            )
+        )
     out.sort(key=lambda m: m[2])
     return out
 
@@ -151,7 +176,9 @@ def hold_frames(ep: SimEpisode, fps: float, max_age_ms: tuple[float, float] = (2
     return ep.leader[ji[ok]], ep.follower[ji[ok]], images
 
 
-def write_sample(out: str | os.PathLike[str], cfg: SampleConfig = SampleConfig(), fps: float = 30.0) -> dict[str, Path]:
+def write_sample(
+    out: str | os.PathLike[str], cfg: SampleConfig = SampleConfig(), fps: float = 30.0
+) -> dict[str, Path]:
     """Write ``ros2/episode_K`` (MCAP storage), ``ros1/episode_K.bag`` and ``lerobot/`` under ``out``."""
     from vla0_data.synth.lerobot import EpisodeData, write_lerobot_v3
 
@@ -166,6 +193,13 @@ def write_sample(out: str | os.PathLike[str], cfg: SampleConfig = SampleConfig()
         a, s, img = hold_frames(ep, fps)
         lerobot_eps.append(EpisodeData(a, s, {"observation.images.front": img}, TASK))
     names = [f"{j}.pos" for j in JOINTS]
-    write_lerobot_v3(out / "lerobot", lerobot_eps, fps=int(fps), action_names=names, state_names=names,
-                     codec="av1", robot_type="so100_follower")
+    write_lerobot_v3(
+        out / "lerobot",
+        lerobot_eps,
+        fps=int(fps),
+        action_names=names,
+        state_names=names,
+        codec="av1",
+        robot_type="so100_follower",
+    )
     return {"ros2": out / "ros2", "ros1": out / "ros1", "lerobot": out / "lerobot"}
