@@ -25,9 +25,9 @@ from vla0_data.core.stats import ActionStats
 from vla0_data.errors import Vla0Error
 from vla0_data.sim import checks
 from vla0_data.sim.metrics import DYNAMICS_FACTOR, compare, ee_bound_mm
-from vla0_data.sim.replay import Drive, Trajectory, make_drive, replay
+from vla0_data.sim.replay import Drive, Trajectory, absolute_targets, make_drive, replay
 from vla0_data.sim.robot import Arm, load_arm, map_dims, norm_name
-from vla0_data.sim.units import per_dim_units, scale_offset, to_joint
+from vla0_data.sim.units import per_dim_units, scale_offset
 
 REPORT_VERSION = 1
 
@@ -74,7 +74,9 @@ def from_shards(path: str | os.PathLike[str], episodes: Sequence[int] | None = N
             t = pq.read_table(f, columns=["episode", "frame", "actions", "state"])
             ep = t["episode"].to_numpy()
             fr = t["frame"].to_numpy()
-            acts = np.array(t["actions"].to_pylist(), dtype=np.float64)[:, 0, :]
+            h, d = int(m["action"]["horizon"]), int(m["action"]["dims"])
+            flat = t["actions"].combine_chunks().flatten().flatten().to_numpy()
+            acts = flat.reshape(len(ep), h, d)[:, 0, :].astype(np.float64)
             st = t["state"].to_pylist()
             states = np.array(st, dtype=np.float64) if st and len(st[0]) else None
             for e in np.unique(ep):
@@ -171,7 +173,6 @@ class Setup:
     arm: Arm
     drive: Drive
     joint_names: list[str]
-    units: tuple[str, ...]
 
 
 def make_setup(inp: ValidationInput, arm: Arm) -> Setup:
@@ -179,7 +180,7 @@ def make_setup(inp: ValidationInput, arm: Arm) -> Setup:
     units = per_dim_units(r.units, len(inp.names))
     mapped = map_dims(inp.names, arm, r.actuators) if r.action != "ee_delta" else None
     drive = make_drive(arm, r.action, mapped, units, r.gripper, r.gripper_invert, inp.names)
-    return Setup(arm, drive, [j.name for j in drive.all_joints], units)
+    return Setup(arm, drive, [j.name for j in drive.all_joints])
 
 
 def initial_state(s: Setup, inp: ValidationInput, ep: EpisodeActions) -> np.ndarray:
@@ -192,28 +193,23 @@ def initial_state(s: Setup, inp: ValidationInput, ep: EpisodeActions) -> np.ndar
     if ep.states is not None and len(ep.states):
         for k, c in enumerate(cols):
             if c >= 0 and unit_of[k] is not None:
-                a, b = scale_offset(unit_of[k], joints[k].lo, joints[k].hi, _inverted(s, k))
+                a, b = scale_offset(unit_of[k], joints[k].lo, joints[k].hi, bool(s.drive.inverts[k]))
                 q0[k] = ep.states[0, c] * a + b
         if all(c >= 0 for c in cols):
             return q0
     if s.drive.kind == "absolute":
-        first = _absolute_targets(s, ep.actions[:1])[0]
+        first = absolute_targets(s.drive, ep.actions[:1])[0]
         missing = [k for k, c in enumerate(cols) if c < 0 or ep.states is None]
         q0[missing] = first[missing]
     return q0
 
 
-def _inverted(s: Setup, k: int) -> bool:
-    return s.drive.gripper is not None and k == len(s.drive.all_joints) - 1 and s.drive.gripper_invert
-
-
 def _joint_units(s: Setup) -> list[str | None]:
     """The unit of the action dimension driving each joint (None for ee_delta arm joints)."""
     d = s.drive
-    out: list[str | None] = [s.units[i] for i in d.dims] if d.kind != "ee_delta" else [None] * len(d.joints)
-    if d.gripper is not None:
-        out.append(s.units[d.gripper_dim])
-    return out
+    if d.kind != "ee_delta":
+        return [d.units[i] for i in d.joint_dims]
+    return [None] * len(d.joints) + ([d.units[d.gripper_dim]] if d.gripper is not None else [])
 
 
 def _state_cols(s: Setup, inp: ValidationInput) -> list[int]:
@@ -225,23 +221,12 @@ def _state_cols(s: Setup, inp: ValidationInput) -> list[int]:
     return out
 
 
-def _absolute_targets(s: Setup, actions: np.ndarray) -> np.ndarray:
-    d = s.drive
-    joints = d.all_joints
-    dims = list(d.dims) + ([d.gripper_dim] if d.gripper is not None else [])
-    units = tuple(s.units[i] for i in dims)
-    inv = np.array([_inverted(s, k) for k in range(len(joints))])
-    return to_joint(
-        actions[:, dims], units, np.array([j.lo for j in joints]), np.array([j.hi for j in joints]), inv
-    )
-
-
 def _joint_steps(s: Setup, codec: ActionCodec) -> np.ndarray:
     """Quantisation step (bound) of each arm joint in joint units."""
     d = s.drive
     return np.array(
         [
-            codec.bound[i] * abs(scale_offset(s.units[i], j.lo, j.hi)[0])
+            codec.bound[i] * abs(scale_offset(d.units[i], j.lo, j.hi)[0])
             for i, j in zip(d.dims, d.joints, strict=True)
         ]
     )
@@ -250,7 +235,7 @@ def _joint_steps(s: Setup, codec: ActionCodec) -> np.ndarray:
 def row_threshold(s: Setup, codec: ActionCodec, traj: Trajectory, steps: int) -> float:
     d = s.drive
     if d.kind == "ee_delta":
-        scale = np.array([scale_offset(s.units[k], 0.0, 1.0)[0] for k in d.dims[:3]])
+        scale = np.array([scale_offset(d.units[k], 0.0, 1.0)[0] for k in d.dims[:3]])
         return float(1000.0 * DYNAMICS_FACTOR * steps * np.linalg.norm(codec.bound[list(d.dims[:3])] * scale))
     lever = traj.lever[: len(d.joints)]
     return ee_bound_mm(_joint_steps(s, codec), lever, steps if d.kind == "delta" else 1)
@@ -373,10 +358,9 @@ def _findings(s: Setup, inp: ValidationInput, actions: np.ndarray) -> list[check
     out = checks.check_stats(actions, list(inp.names), inp.stats)
     d = s.drive
     if d.kind == "absolute":
-        dims = list(d.dims) + ([d.gripper_dim] if d.gripper is not None else [])
+        dims = list(d.joint_dims)
         ranges = [(j.name, j.lo, j.hi) for j in d.all_joints]
-        inv = [False] * len(d.joints) + ([d.gripper_invert] if d.gripper is not None else [])
-        out += checks.check_units(actions, list(inp.names), s.units, ranges, dims, inv)
+        out += checks.check_units(actions, list(inp.names), d.units, ranges, dims, list(d.inverts))
         states = [e.states for e in inp.episodes]
         if all(st is not None and len(st) for st in states):
             out += checks.check_order(
@@ -394,15 +378,15 @@ def _mapping(s: Setup, inp: ValidationInput) -> list[dict[str, Any]]:
     d = s.drive
     if d.kind == "ee_delta":
         labels = ("x", "y", "z", "roll", "pitch", "yaw")
-        out = [{"dim": inp.names[k], "target": f"ee.{labels[k]}", "unit": s.units[k]} for k in d.dims]
+        out = [{"dim": inp.names[k], "target": f"ee.{labels[k]}", "unit": d.units[k]} for k in d.dims]
     else:
         out = [
-            {"dim": inp.names[i], "target": j.name, "unit": s.units[i]}
+            {"dim": inp.names[i], "target": j.name, "unit": d.units[i]}
             for i, j in zip(d.dims, d.joints, strict=True)
         ]
     if d.gripper is not None:
         out.append(
-            {"dim": inp.names[d.gripper_dim], "target": d.gripper.name, "unit": s.units[d.gripper_dim]}
+            {"dim": inp.names[d.gripper_dim], "target": d.gripper.name, "unit": d.units[d.gripper_dim]}
         )
     return out
 
@@ -419,7 +403,7 @@ def _aggregate(ms: list[dict[str, Any]], weights: list[int]) -> dict[str, Any]:
                 }
                 for j in ms[0][k]
             }
-        elif k.endswith("max") or "_max" in k:
+        elif "_max" in k:
             out[k] = max(m[k] for m in ms)
         else:
             out[k] = float(np.average([m[k] for m in ms], weights=w))

@@ -66,14 +66,13 @@ def run_one(cfg: JumpstartConfig, seed: int, teacher: Teacher | None) -> dict[st
     """One PPO run; ``teacher=None`` is PPO alone."""
     import torch
 
-    from vla0_data.jumpstart.env import ReachEnv
     from vla0_data.jumpstart.ppo import GuidedPPO, TeacherCallback
 
     torch.manual_seed(seed)
     sched_cfg = cfg.schedule if teacher is not None else replace(cfg.schedule, cap=0.0, coef=0.0)
     schedule = GuidanceSchedule(sched_cfg)
     env = make_env(cfg, seed)
-    scale = ReachEnv().action_scale
+    scale = env.get_attr("action_scale", indices=[0])[0]
     adapter = TeacherAdapter(teacher or (lambda obs: np.zeros((1, len(scale)))), scale)
     model = GuidedPPO(
         "MlpPolicy",

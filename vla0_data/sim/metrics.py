@@ -22,8 +22,11 @@ def rotation_angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.degrees(np.arccos(np.clip(c, -1.0, 1.0)))
 
 
-def compare(ref: Trajectory, other: Trajectory, joint_names: list[str], gripper: bool) -> dict[str, Any]:
-    """Per-joint, end-effector and gripper error of ``other`` against ``ref``.
+def compare(
+    ref: Trajectory, other: Trajectory, joint_names: list[str], gripper: bool
+) -> tuple[dict[str, Any], np.ndarray]:
+    """Per-joint, end-effector and gripper error of ``other`` against ``ref``, and the (T,)
+    end-effector error in mm over time.
 
     ``joint_names`` names the columns of ``joints``; with ``gripper`` the last one is the gripper,
     reported on its own and left out of ``joint_max``/``joint_mean``."""

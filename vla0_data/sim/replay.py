@@ -48,6 +48,16 @@ class Drive:
     def all_joints(self) -> tuple[Actuator, ...]:
         return self.joints + ((self.gripper,) if self.gripper is not None else ())
 
+    @property
+    def inverts(self) -> np.ndarray:
+        """Per joint of ``all_joints``: whether its dimension is flipped over the joint's range."""
+        return np.array([False] * len(self.joints) + ([self.gripper_invert] if self.gripper else []))
+
+    @property
+    def joint_dims(self) -> tuple[int, ...]:
+        """The action dimension driving each joint of ``all_joints`` (absolute/delta only)."""
+        return self.dims + ((self.gripper_dim,) if self.gripper is not None else ())
+
 
 def make_drive(
     arm: Arm,
@@ -147,27 +157,39 @@ def _targets(arm: Arm, drive: Drive, actions: np.ndarray, q0: np.ndarray) -> np.
     lo = np.array([j.lo for j in joints])
     hi = np.array([j.hi for j in joints])
     n_arm = len(drive.joints)
+    if drive.kind == "absolute":
+        return absolute_targets(drive, actions)
     out = np.zeros((len(actions), len(joints)))
-    if drive.gripper is not None:
+    if drive.gripper is not None:  # absolute in every mode
         g = drive.gripper
-        gu = (drive.units[drive.gripper_dim],)
         out[:, -1] = to_joint(
             actions[:, [drive.gripper_dim]],
-            gu,
+            (drive.units[drive.gripper_dim],),
             np.array([g.lo]),
             np.array([g.hi]),
             np.array([drive.gripper_invert]),
         )[:, 0]
     dims = list(drive.dims)
     units = tuple(drive.units[d] for d in dims)
-    if drive.kind == "absolute":
-        out[:, :n_arm] = to_joint(actions[:, dims], units, lo[:n_arm], hi[:n_arm])
-    elif drive.kind == "delta":
+    if drive.kind == "delta":
         steps = to_joint_delta(actions[:, dims], units, lo[:n_arm], hi[:n_arm])
         out[:, :n_arm] = q0[:n_arm] + np.cumsum(steps, axis=0)
     else:
         out[:, :n_arm] = _ee_targets(arm, drive, actions, q0[:n_arm])
     return out
+
+
+def absolute_targets(drive: Drive, actions: np.ndarray) -> np.ndarray:
+    """(T, J) targets of ``drive.all_joints`` from absolute actions (T, D)."""
+    joints = drive.all_joints
+    dims = list(drive.joint_dims)
+    return to_joint(
+        actions[:, dims],
+        tuple(drive.units[d] for d in dims),
+        np.array([j.lo for j in joints]),
+        np.array([j.hi for j in joints]),
+        drive.inverts,
+    )
 
 
 def _ee_targets(arm: Arm, drive: Drive, actions: np.ndarray, q0: np.ndarray) -> np.ndarray:

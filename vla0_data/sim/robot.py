@@ -62,6 +62,7 @@ def norm_name(name: str) -> str:
 class Actuator:
     name: str
     joint: str
+    jid: int  # joint id
     qpos: int  # address of the joint's position in qpos
     dof: int  # address in qvel
     lo: float
@@ -98,6 +99,7 @@ class Arm:
                 Actuator(
                     name=mj.mj_id2name(m, mj.mjtObj.mjOBJ_ACTUATOR, i) or f"actuator{i}",
                     joint=mj.mj_id2name(m, mj.mjtObj.mjOBJ_JOINT, j) or f"joint{j}",
+                    jid=j,
                     qpos=int(m.jnt_qposadr[j]),
                     dof=int(m.jnt_dofadr[j]),
                     lo=lo,
@@ -126,7 +128,7 @@ class Arm:
             if sid >= 0:
                 return sid, -1
         # The deepest body moved by an actuated joint.
-        bodies = [int(m.jnt_bodyid[mj.mj_name2id(m, mj.mjtObj.mjOBJ_JOINT, a.joint)]) for a in self.actuators]
+        bodies = [int(m.jnt_bodyid[a.jid]) for a in self.actuators]
         return -1, max(bodies, key=lambda b: (self._depth(b), b))
 
     def _depth(self, body: int) -> int:
@@ -177,13 +179,10 @@ class Arm:
     def lever_arms(self, data: Any, actuators: list[Actuator]) -> np.ndarray:
         """Distance from each joint's axis anchor to the end-effector now (m)."""
         ee, _ = self.ee_pose(data)
-        mj = _mujoco()
-        out = []
-        for a in actuators:
-            j = mj.mj_name2id(self.model, mj.mjtObj.mjOBJ_JOINT, a.joint)
-            revolute = int(self.model.jnt_type[j]) == int(mj.mjtJoint.mjJNT_HINGE)
-            out.append(float(np.linalg.norm(ee - data.xanchor[j])) if revolute else 0.0)
-        return np.array(out)
+        hinge = int(_mujoco().mjtJoint.mjJNT_HINGE)
+        ids = [a.jid for a in actuators]
+        dist = np.linalg.norm(data.xanchor[ids] - ee, axis=1)
+        return np.where(self.model.jnt_type[ids] == hinge, dist, 0.0)
 
 
 def load_arm(model: str = "embedded", ee_site: str = "") -> Arm:

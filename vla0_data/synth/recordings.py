@@ -265,11 +265,7 @@ def write_ros2_messages(path: str | os.PathLike[str], messages: MessageSource, s
     ts = get_typestore(Stores.ROS2_HUMBLE)
     plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
     with Writer(Path(path), version=9, storage_plugin=plugin) as w:
-        conns = {}
-        for topic, msgtype, log, msg in messages(ts):
-            if topic not in conns:
-                conns[topic] = w.add_connection(topic, msgtype, typestore=ts)
-            w.write(conns[topic], log, ts.serialize_cdr(msg, msgtype))
+        _write_all(w, ts, ts.serialize_cdr, messages)
     return Path(path)
 
 
@@ -279,12 +275,17 @@ def write_ros1_messages(path: str | os.PathLike[str], messages: MessageSource) -
 
     ts = get_typestore(Stores.ROS1_NOETIC)
     with Writer(Path(path)) as w:
-        conns = {}
-        for topic, msgtype, log, msg in messages(ts):
-            if topic not in conns:
-                conns[topic] = w.add_connection(topic, msgtype, typestore=ts)
-            w.write(conns[topic], log, ts.serialize_ros1(msg, msgtype))
+        _write_all(w, ts, ts.serialize_ros1, messages)
     return Path(path)
+
+
+def _write_all(writer: Any, ts: Any, serialize: Callable[[Any, str], Any], messages: MessageSource) -> None:
+    """One connection per topic (in order of first use), then every message serialised."""
+    conns = {}
+    for topic, msgtype, log, msg in messages(ts):
+        if topic not in conns:
+            conns[topic] = writer.add_connection(topic, msgtype, typestore=ts)
+        writer.write(conns[topic], log, serialize(msg, msgtype))
 
 
 def write_foxglove_mcap(

@@ -99,8 +99,10 @@ def simulate_episode(cfg: SampleConfig, index: int, offset_s: float) -> SimEpiso
     cam_step = np.round(cam_t / cfg.physics_dt).astype(int)
     jpegs: list[bytes] = []
     ci = 0
+    ctrl = script.at(np.arange(steps) * cfg.physics_dt)  # the leader arm at every physics step
+    ctrl_idx = [a.index for a in acts]
     for k in range(steps):
-        d.ctrl[[a.index for a in acts]] = script.at(np.array([k * cfg.physics_dt]))[0]
+        d.ctrl[ctrl_idx] = ctrl[k]
         q_hist[k] = d.qpos[qadr]
         while ci < len(cam_step) and cam_step[ci] <= k:
             renderer.update_scene(d, camera="front")
