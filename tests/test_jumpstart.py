@@ -182,3 +182,9 @@ def test_schedule_config_rejects_bad_values():
         ScheduleConfig(cap=1.5)
     with pytest.raises(Vla0Error, match="history"):
         replace(ScheduleConfig(), history=1)
+    from vla0_data.jumpstart.experiment import JumpstartConfig
+
+    with pytest.raises(Vla0Error, match="unknown environment 'push'"):
+        JumpstartConfig(env="push")
+    with pytest.raises(Vla0Error, match="at least one seed"):
+        JumpstartConfig(seeds=())

@@ -473,8 +473,6 @@ def jumpstart(
     from vla0_data.jumpstart.experiment import JumpstartConfig, compare, plot_curves
     from vla0_data.jumpstart.guidance import ScheduleConfig
 
-    if seeds < 1 or steps < 1:
-        raise Vla0Error("--seeds and --steps must be >= 1")
     cfg = JumpstartConfig(env=env, steps=steps, seeds=tuple(range(seeds)), target_success=target)
     cfg = replace(cfg, schedule=replace(ScheduleConfig(), cap=cap))
     if teacher == "scripted":

@@ -13,7 +13,10 @@ from typing import Any
 
 import numpy as np
 
+from vla0_data.errors import Vla0Error
 from vla0_data.jumpstart.guidance import GuidanceSchedule, ScheduleConfig, Teacher, TeacherAdapter
+
+ENVS = ("reach",)
 
 
 @dataclass(frozen=True)
@@ -31,15 +34,20 @@ class JumpstartConfig:
     image: bool = False  # render the camera for the teacher (a VLA needs it; the script does not)
     schedule: ScheduleConfig = field(default_factory=ScheduleConfig)
 
+    def __post_init__(self) -> None:
+        if self.env not in ENVS:
+            raise Vla0Error(f"unknown environment {self.env!r}; available: {', '.join(ENVS)}")
+        if self.steps < 1 or not self.seeds:
+            raise Vla0Error(
+                f"need at least one seed and one step, got {len(self.seeds)} seeds, {self.steps} steps"
+            )
+
 
 def make_env(cfg: JumpstartConfig, seed: int) -> Any:
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    from vla0_data.errors import Vla0Error
     from vla0_data.jumpstart.env import ReachEnv
 
-    if cfg.env != "reach":
-        raise Vla0Error(f"unknown environment {cfg.env!r}; available: reach")
     venv = DummyVecEnv([ReachEnv for _ in range(cfg.n_envs)])
     venv.seed(seed)
     return venv
