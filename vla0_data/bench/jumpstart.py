@@ -21,14 +21,17 @@ def run() -> list[Row]:
     cfg = JumpstartConfig(steps=steps, seeds=(0, 1, 2))
     rep = compare(cfg, lambda seed: ScriptedReachTeacher(noise=0.3, lag=2, seed=seed))
     a, g = rep["ppo"], rep["ppo_guided"]
+    # When no run of either arm reached the target, both medians are the budget: not a measurement.
+    measured = a["reached_target"] or g["reached_target"]
     return [
         Row(
             f"jump-start: env steps to {cfg.target_success:.0%} success (3 seeds, median)",
-            a["steps_to_target_median"],
+            a["steps_to_target_median"] if measured else float("nan"),
             g["steps_to_target_median"],
             "steps",
             1.0,
-            f"PPO alone / PPO + guidance; guided/alone = {rep['steps_ratio_guided_over_alone']:.2f}; "
+            ("" if measured else f"NOT MEASURED: no run reached the target in {steps} steps; ")
+            + f"PPO alone / PPO + guidance; guided/alone = {rep['steps_ratio_guided_over_alone']:.2f}; "
             f"reached: alone {a['reached_target']}/3, guided {g['reached_target']}/3; "
             f"final success {a['final_success_mean']:.2f} vs {g['final_success_mean']:.2f}; "
             f"max query share {g['query_share_max']:.3f}",

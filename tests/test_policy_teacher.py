@@ -1,0 +1,77 @@
+"""A trained-policy folder (here: an untrained tiny Qwen2.5-VL with the sample's manifest) as the
+model behind `validate --policy` and as the jump-start teacher: the plumbing, not the skill."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+pytest.importorskip("transformers")  # the train extra; CI installs it
+
+from tests.conftest import ROOT
+from vla0_data.config.pipeline import PipelineSpec
+from vla0_data.jobs.convert import convert
+
+SPEC = PipelineSpec.load(ROOT / "pipelines" / "so100_ros2.toml").with_overrides(
+    fps=5.0, horizon=2, bins=100, image_width=56, image_height=56
+)
+
+
+@pytest.fixture(scope="module")
+def policy_and_shards(tmp_path_factory):
+    from vla0_data.models.qwen import load_tokenizer, tiny_qwen25_vl
+
+    root = tmp_path_factory.mktemp("policy")
+    shards = convert([str(ROOT / "examples/data/sim/ros2/episode_0")], SPEC, root / "shards").out_dir
+    run = root / "run"
+    tiny_qwen25_vl().save_pretrained(run)
+    load_tokenizer().save_pretrained(run)
+    shutil.copyfile(shards / "manifest.json", run / "vla0_manifest.json")  # as `vla0-data train` does
+    return run, shards
+
+
+def test_validate_replays_what_a_policy_predicts(policy_and_shards, tmp_path):
+    run, shards = policy_and_shards
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "vla0_data",
+            "validate",
+            shards,
+            "--policy",
+            run,
+            "--report",
+            tmp_path / "r.json",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
+    rep = json.loads((tmp_path / "r.json").read_text())
+    # Every frame was predicted and decoded; an untrained model's strings are counted by status.
+    assert sum(rep["predicted"]["statuses"].values()) == rep["frames"] > 20
+    assert rep["predicted"]["ee_max_mm"] > 0
+    assert r.returncode in (0, 1), r.stderr  # the codec rows pass or fail on their own; no crash
+
+
+def test_policy_teacher_drives_the_guided_run(policy_and_shards):
+    from vla0_data.jumpstart.env import ReachEnv
+    from vla0_data.jumpstart.experiment import JumpstartConfig, run_one
+    from vla0_data.jumpstart.teachers import PolicyTeacher
+
+    run, _ = policy_and_shards
+    teacher = PolicyTeacher(run)
+    env = ReachEnv(image_size=56)
+    env.reset(seed=0)
+    chunk = teacher(env.teacher_observation())
+    assert chunk.shape == (2, 6) and np.isfinite(chunk).all()
+    cfg = JumpstartConfig(steps=2 * 32, n_envs=2, n_steps=32, batch_size=32, n_epochs=1, image=True)
+    out = run_one(cfg, 0, teacher)
+    assert 0 < out["teacher_queries"] <= 0.2 * 64
+    assert out["directional"][0]["coef"] > 0
