@@ -1,6 +1,7 @@
 """A gymnasium reach task on the embedded arm, with a sparse success reward.
 
-The learner sees the state (joint positions, end-effector and target positions) and commands
+The learner sees the state (joint positions, end-effector and target positions, and the vector
+from one to the other) and commands
 joint increments in [-1, 1] (times ``action_scale`` radians per step) for the five arm joints and
 the gripper. Reward is 1 on the step the end-effector comes within ``success_radius`` of the target,
 which ends the episode; 0 otherwise. ``teacher_observation()`` adds a camera image and the
@@ -51,7 +52,7 @@ class ReachEnv(gym.Env):
         self.render_mode = render_mode
         self._renderer: Any = None
         self.action_space = gym.spaces.Box(-1.0, 1.0, (len(JOINTS),), np.float32)
-        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (len(JOINTS) + 6,), np.float32)
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (len(JOINTS) + 9,), np.float32)
         self.q0 = np.array([0.0, -0.3, 0.6, 0.9, 0.0, 0.2])
 
     # -- gymnasium -------------------------------------------------------------------------------
@@ -124,4 +125,5 @@ class ReachEnv(gym.Env):
         return obs
 
     def _obs(self) -> np.ndarray:
-        return np.concatenate([self.joints(), self.ee(), self.target]).astype(np.float32)
+        ee = self.ee()
+        return np.concatenate([self.joints(), ee, self.target, self.target - ee]).astype(np.float32)
