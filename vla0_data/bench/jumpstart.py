@@ -17,10 +17,14 @@ def run() -> list[Row]:
     from vla0_data.jumpstart.experiment import JumpstartConfig, compare
     from vla0_data.jumpstart.teachers import ScriptedReachTeacher
 
-    steps = int(os.environ.get("VLA0_BENCH_JUMPSTART_STEPS", "80000"))
+    steps = int(os.environ.get("VLA0_BENCH_JUMPSTART_STEPS", "200000"))
     cfg = JumpstartConfig(steps=steps, seeds=(0, 1, 2))
     rep = compare(cfg, lambda seed: ScriptedReachTeacher(noise=0.3, lag=2, seed=seed))
     a, g = rep["ppo"], rep["ppo_guided"]
+    per_seed = {
+        label: [r["steps_to_target"] for r in rep["runs"] if r["guided"] == guided]
+        for label, guided in (("alone", False), ("guided", True))
+    }
     # When no run of either arm reached the target, both medians are the budget: not a measurement.
     measured = a["reached_target"] or g["reached_target"]
     return [
@@ -34,6 +38,6 @@ def run() -> list[Row]:
             + f"PPO alone / PPO + guidance; guided/alone = {rep['steps_ratio_guided_over_alone']:.2f}; "
             f"reached: alone {a['reached_target']}/3, guided {g['reached_target']}/3; "
             f"final success {a['final_success_mean']:.2f} vs {g['final_success_mean']:.2f}; "
-            f"max query share {g['query_share_max']:.3f}",
+            f"max query share {g['query_share_max']:.3f}; per seed: {per_seed}",
         )
     ]
