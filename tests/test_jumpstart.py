@@ -117,6 +117,31 @@ def test_scripted_teacher_points_towards_the_target():
     assert np.linalg.norm(env.ee() - env.target) < 0.5 * d0
 
 
+def test_scripted_teacher_lags_per_environment_and_episode():
+    from vla0_data.jumpstart.env import ReachEnv
+    from vla0_data.jumpstart.teachers import ScriptedReachTeacher
+
+    env = ReachEnv()
+    env.reset(seed=1)
+    lagged, fresh = ScriptedReachTeacher(noise=0.0, lag=1), ScriptedReachTeacher(noise=0.0, lag=0)
+    first = env.teacher_observation(image=False)
+    lagged(first)
+    for _ in range(5):
+        env.step(np.ones(6))
+    now = env.teacher_observation(image=False)
+    # The lagged teacher advises the move that was right one query ago, applied from now.
+    move = lambda c, o: c[-1, :5] - o["joints"][:5]  # noqa: E731
+    advised = move(lagged(now), now)  # (each call is a query: it enters the history)
+    assert np.allclose(advised, move(fresh(first), first), atol=1e-6)
+    assert not np.allclose(advised, move(fresh(now), now), atol=1e-3)
+    # Another environment, or a new episode, starts without history.
+    other = now | {"env": 1}
+    assert np.allclose(lagged(other), fresh(other))
+    env.reset(seed=2)
+    new = env.teacher_observation(image=False)
+    assert np.allclose(lagged(new), fresh(new))
+
+
 def test_short_run_mechanics_cap_switch_off_and_loss():
     """A short CPU run: the teacher is asked on at most the cap of every rollout's steps, the
     directional term is in the loss while guidance is on, and gone once it is switched off."""

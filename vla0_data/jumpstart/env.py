@@ -54,6 +54,7 @@ class ReachEnv(gym.Env):
         self.action_space = gym.spaces.Box(-1.0, 1.0, (len(JOINTS),), np.float32)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (len(JOINTS) + 9,), np.float32)
         self.q0 = np.array([0.0, -0.3, 0.6, 0.9, 0.0, 0.2])
+        self.episode = -1
 
     # -- gymnasium -------------------------------------------------------------------------------
 
@@ -70,6 +71,7 @@ class ReachEnv(gym.Env):
             self.data.ctrl[a.index] = v
         mj.mj_forward(self.arm.model, self.data)
         self.t = 0
+        self.episode += 1
         return self._obs(), {"is_success": False}
 
     def step(self, action):
@@ -118,6 +120,7 @@ class ReachEnv(gym.Env):
             "joints": self.q_target.copy(),
             "ee": self.ee(),
             "target": self.target.copy(),
+            "episode": self.episode,
             "instruction": INSTRUCTION,
         }
         if image:

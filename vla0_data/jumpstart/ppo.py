@@ -87,7 +87,7 @@ class TeacherCallback(BaseCallback):
         for i in range(self.training_env.num_envs):
             if self.window_left[i] > 0 or self.queries >= self.budget:
                 continue
-            obs = self.training_env.env_method("teacher_observation", self.image, indices=[i])[0]
+            obs = self.training_env.env_method("teacher_observation", self.image, indices=[i])[0] | {"env": i}
             delta = self.adapter.delta(obs, np.asarray(obs["joints"]))
             steps = discretize(delta, self.schedule.config.window)
             self.pending[i] = steps

@@ -30,21 +30,22 @@ class ScriptedReachTeacher:
         self.noise = noise
         self.rng = np.random.default_rng(seed)
         self.lag = lag
-        self._past: deque[Mapping[str, Any]] = deque(maxlen=lag + 1)
+        # Per environment: (its episode, the observations it showed this episode, newest last).
+        self._past: dict[int, tuple[int, deque[Mapping[str, Any]]]] = {}
 
     def __call__(self, obs: Mapping[str, Any]) -> np.ndarray:
-        self._past.append(obs)
-        seen = self._past[0]  # the oldest kept: ``lag`` queries old
+        """The move the teacher would have advised ``lag`` queries ago in this episode (the right
+        direction then, not now), plus noise, as a chunk from the current joints."""
+        env, episode = int(obs.get("env", 0)), int(obs.get("episode", 0))
+        if env not in self._past or self._past[env][0] != episode:
+            self._past[env] = (episode, deque(maxlen=self.lag + 1))
+        history = self._past[env][1]
+        history.append(obs)
+        seen = history[0]
         q = np.asarray(obs["joints"], dtype=np.float64)
-        goal = solve_ik(
-            self.arm,
-            self.scratch,
-            self.joints,
-            np.asarray(seen["joints"])[:5],
-            np.asarray(seen["target"]),
-            iters=30,
-        )
-        direction = goal - q[:5]
+        q_seen = np.asarray(seen["joints"], dtype=np.float64)[:5]
+        goal = solve_ik(self.arm, self.scratch, self.joints, q_seen, np.asarray(seen["target"]), iters=30)
+        direction = goal - q_seen
         n = np.linalg.norm(direction)
         if n > 0:
             direction = direction + self.noise * n * self.rng.standard_normal(5) / np.sqrt(5)
