@@ -203,3 +203,60 @@ def test_chunked_episode_round_trip():
     decoded, statuses = codec.decode_array(codec.encode_batch(chunks))
     assert set(statuses) == {DecodeStatus.OK}
     assert (np.abs(decoded - chunks) <= codec.bound * (1 + 1e-9)).all()
+
+
+@pytest.mark.parametrize("bins", [7, 999, 1000, 4000, 123_456])
+def test_large_batches_match_the_per_value_formula_across_blocks(bins):
+    """Batches span several internal blocks and mix 1..len(str(B))-digit values in one row."""
+    rng = np.random.default_rng(bins)
+    h, d, n = 3, 4, 2500
+    lo, hi = np.array([-1.0, 0.0, 5.0, -3.0]), np.array([1.0, 2.0, 5.5, 3.0])
+    codec = ActionCodec(make_stats(lo, hi), horizon=h, bins=bins)
+    chunks = lo + rng.uniform(0, 1, (n, h, d)) ** 3 * (hi - lo)  # many small values: short tokens
+    chunks[::97, 1, 2] = hi[2]  # rows holding B itself, which has more digits than 999
+    texts = codec.encode_batch(chunks)
+    assert texts[:300] == [reference_encode(c, lo, hi, bins) for c in chunks[:300]]
+    assert texts == codec.text_from_values(codec.quantize(chunks).values)
+    assert texts[1::97] == [reference_encode(c, lo, hi, bins) for c in chunks[1::97]]
+    decoded, statuses = codec.decode_array(texts)
+    assert statuses == [DecodeStatus.OK] * n
+    per_sample = np.stack([codec._decode_one(t).actions for t in texts])
+    assert np.array_equal(decoded, per_sample)
+    assert codec._parse_uniform("\n".join(texts[:512]), 512) is not None  # the fast parse took them
+
+
+def test_one_bad_string_in_a_large_batch_changes_nothing_else(codec):
+    rng = np.random.default_rng(1)
+    values = rng.integers(0, 1001, (3000, 2, 3))
+    texts = codec.text_from_values(values)
+    bad = {5: "", 1500: "1 2 3\n4 5 6", 2999: "0012 7 1000 0 0 0", 2000: "1 2 3 4 5 6 7"}
+    for i, t in bad.items():
+        texts[i] = t
+    decoded, statuses = codec.decode_array(texts)
+    keep = np.setdiff1d(np.arange(3000), list(bad))
+    assert np.array_equal(decoded[keep], codec.dequantize(values[keep]))
+    assert [statuses[i] for i in sorted(bad)] == [
+        DecodeStatus.INVALID,
+        DecodeStatus.OK,  # a newline is whitespace
+        DecodeStatus.TRUNCATED,
+        DecodeStatus.OK,  # leading zeros parse as int() does
+    ]
+    assert np.array_equal(decoded[2999], codec.dequantize(np.array([[12, 7, 1000], [0, 0, 0]])))
+    assert all(np.array_equal(decoded[i], codec.decode(t).actions) for i, t in bad.items())
+
+
+@given(st.lists(st.text(alphabet="0123456789 \n", max_size=20), min_size=1, max_size=40))
+def test_fast_and_per_sample_decoding_agree_on_digit_text(texts):
+    codec = ActionCodec(make_stats([0.0, 0.0], [1.0, 1.0]), horizon=2, bins=1000)
+    decoded, statuses = codec.decode_array(texts)
+    for i, t in enumerate(texts):
+        r = codec._decode_one(t)
+        assert np.array_equal(decoded[i], r.actions), t
+        assert statuses[i] is r.status
+
+
+def test_tokens_out_of_range_are_refused_by_text_from_values(codec):
+    with pytest.raises(CodecError, match=r"0\.\.1000"):
+        codec.text_from_values(np.full((1, 2, 3), 1001))
+    with pytest.raises(CodecError, match="shape"):
+        codec.text_from_values(np.zeros((1, 5)))

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vla0_data.bench.timing import Row, best_of
+from vla0_data.bench.timing import Row, best_of_pair
 from vla0_data.core.chunking import chunk_actions
 from vla0_data.core.codec import ActionCodec
 from vla0_data.core.stats import ActionStats
@@ -31,7 +31,9 @@ def _python_decode(texts: list[str], lo: list, span: list, bins: int, dims: int)
     return out
 
 
-def run(n_chunks: int = 20_000, horizon: int = 8, dims: int = 7, bins: int = 1000) -> list[Row]:
+def run(
+    n_chunks: int = 20_000, horizon: int = 8, dims: int = 7, bins: int = 1000, repeat: int = 7
+) -> list[Row]:
     rng = np.random.default_rng(0)
     actions = np.cumsum(rng.normal(size=(n_chunks, dims)), axis=0)
     stats = ActionStats.from_array(actions)
@@ -42,10 +44,12 @@ def run(n_chunks: int = 20_000, horizon: int = 8, dims: int = 7, bins: int = 100
     as_lists = chunks.tolist()
     assert _python_encode(as_lists[:50], lo, span, bins) == texts[:50], "baseline disagrees with the codec"
 
-    t_enc = best_of(lambda: codec.encode_batch(chunks))
-    t_enc_py = best_of(lambda: _python_encode(as_lists, lo, span, bins))
-    t_dec = best_of(lambda: codec.decode_array(texts))
-    t_dec_py = best_of(lambda: _python_decode(texts, lo, span, bins, dims))
+    t_enc, t_enc_py = best_of_pair(
+        lambda: codec.encode_batch(chunks), lambda: _python_encode(as_lists, lo, span, bins), repeat
+    )
+    t_dec, t_dec_py = best_of_pair(
+        lambda: codec.decode_array(texts), lambda: _python_decode(texts, lo, span, bins, dims), repeat
+    )
     note = f"{n_chunks} chunks, H={horizon}, D={dims}, B={bins}"
     return [
         Row("codec encode", n_chunks / t_enc, n_chunks / t_enc_py, "chunks/s", 20, note),

@@ -37,6 +37,19 @@ def best_of(fn: Callable[[], object], repeat: int = 3) -> float:
     return best
 
 
+def best_of_pair(
+    ours: Callable[[], object], baseline: Callable[[], object], repeat: int = 5
+) -> tuple[float, float]:
+    """Fastest wall times of both, timed alternately so that both meet the same disturbances."""
+    best = [float("inf"), float("inf")]
+    for _ in range(repeat):
+        for i, fn in enumerate((ours, baseline)):
+            t0 = time.perf_counter()
+            fn()
+            best[i] = min(best[i], time.perf_counter() - t0)
+    return best[0], best[1]
+
+
 def markdown(rows: list[Row]) -> str:
     lines = [
         "| benchmark | ours | baseline | unit | ratio | target | met | note |",

@@ -10,7 +10,7 @@ sample, and never raises: model output is untrusted text, so every string yields
 from __future__ import annotations
 
 import re
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from enum import StrEnum
 from typing import Literal
@@ -22,6 +22,54 @@ from vla0_data.errors import CodecError
 
 DEFAULT_BINS = 1000
 _INT_TOKEN = re.compile(r"[+-]?\d+")
+# Chunks per vectorised step: small enough that a block's temporaries stay in cache.
+_BLOCK = 512
+
+
+def _records(top: int, dtype: type[np.unsignedinteger]) -> np.ndarray:
+    """Each integer 0..top as one NUL-padded record ending in its separator: [space, newline].
+
+    Writing a batch is then one gather, one NUL deletion and one split, with no per-value Python
+    work. Values of up to three digits fit 4-byte records, which carry few NULs to delete; a
+    value too long for the record width gets just its separator, and its row is written again wide.
+    """
+    width = np.dtype(dtype).itemsize
+    table = np.zeros((2, top + 1, width), dtype=np.uint8)
+    table[0, :, 0], table[1, :, 0] = ord(" "), ord("\n")
+    for v in range(min(top + 1, 10 ** (width - 1))):
+        for i, sep in enumerate((" ", "\n")):
+            rec = f"{v}{sep}".encode()
+            table[i, v, : len(rec)] = np.frombuffer(rec, np.uint8)
+    return table.view(dtype)[..., 0]
+
+
+def _write(records: np.ndarray, v: np.ndarray) -> list[str]:
+    """(n, K) tokens -> n strings, by the records of :func:`_records`."""
+    recs = np.take(records[0], v)
+    recs[:, -1] = np.take(records[1], v[:, -1])
+    return recs.tobytes().replace(b"\0", b"").decode("ascii").split("\n")[:-1]
+
+
+def _keep_masks(dtype: np.dtype) -> np.ndarray:
+    """For a token of L characters ending a little-endian word: the mask of its digits' low nibbles."""
+    width = np.dtype(dtype).itemsize
+    nibbles = int("0F" * width, 16)
+    return np.array([nibbles & ~((1 << 8 * (width - n)) - 1) for n in range(width + 1)], dtype=dtype)
+
+
+def _digits_value(x: np.ndarray) -> np.ndarray:
+    """Words holding one decimal digit per byte, most significant first -> their values.
+
+    Adjacent lanes are merged pairwise (SWAR): bytes to 2-digit values, those to 4-digit values,
+    and so on, so a word of W digits takes log2(W) multiply-shift-mask steps.
+    """
+    bits = x.dtype.itemsize * 8
+    lane, mult = 8, 10
+    while lane < bits:
+        keep = int(("0" * (lane // 4) + "F" * (lane // 4)) * (bits // (2 * lane)), 16)
+        x = (x * x.dtype.type(mult) + (x >> x.dtype.type(lane))) & x.dtype.type(keep)
+        lane, mult = lane * 2, mult * mult
+    return x
 
 
 class DecodeStatus(StrEnum):
@@ -98,14 +146,17 @@ class ActionCodec:
         self._safe_span = np.where(self._span > 0, self._span, 1.0)
         self._bins_or_zero = np.where(self._span > 0, float(bins), 0.0)
         self._step = self._span / bins
-        # Each integer 0..B as an 8-byte, NUL-padded record ending in a separator (one uint64): a
-        # batch is written by one gather and one bytes.translate, with no per-value Python work.
-        table = np.zeros((2, bins + 1, 8), dtype=np.uint8)
-        for v in range(bins + 1):
-            for i, sep in enumerate((" ", "\n")):
-                rec = f"{v}{sep}".encode()
-                table[i, v, : len(rec)] = np.frombuffer(rec, np.uint8)
-        self._table = table.view(np.uint64)[..., 0]
+        # The same per-dimension constants tiled over a flattened chunk, so that every numpy loop
+        # runs over H*D contiguous values instead of D at a time.
+        k = horizon * self.dims
+        self._lo_k = np.tile(self._lo, horizon)
+        self._span_k = np.tile(self._safe_span, horizon)
+        self._bins_k = np.tile(self._bins_or_zero, horizon)
+        self._step_k = np.tile(self._step, horizon)
+        self._narrow = _records(bins, np.uint32)
+        self._wide = _records(bins, np.uint64) if bins > 999 else None
+        self._k = k
+        self._keep = _keep_masks(np.dtype("<u4" if len(str(bins)) <= 4 else "<u8"))  # words are little-endian
         self._midrange = self.dequantize(np.full((horizon, self.dims), bins // 2))
 
     @property
@@ -122,6 +173,15 @@ class ActionCodec:
 
     def quantize(self, chunks: np.ndarray) -> Quantized:
         """(N, H, D) or (H, D) floats -> integer tokens 0..B, with out-of-range counts."""
+        x = self._check_chunks(chunks)
+        values = np.empty(x.shape, dtype=np.int32)
+        clipped = np.zeros(self.dims, dtype=np.int64)
+        for start, q, c in self._quantized_blocks(x):
+            values[start : start + len(q)] = q.reshape(-1, self.horizon, self.dims)
+            clipped += c
+        return Quantized(values=values, clipped=clipped)
+
+    def _check_chunks(self, chunks: np.ndarray) -> np.ndarray:
         x = np.asarray(chunks, dtype=np.float64)
         if x.ndim == 2:
             x = x[None]
@@ -129,30 +189,44 @@ class ActionCodec:
             raise CodecError(
                 f"expected action chunks of shape (N, {self.horizon}, {self.dims}), got {np.shape(chunks)}"
             )
-        # Scaled to 0..B in place; NaN/Inf show up in the min or max, so no extra pass finds them.
-        scaled = np.subtract(x, self._lo)
-        np.divide(scaled, self._safe_span, out=scaled)
-        np.multiply(scaled, self._bins_or_zero, out=scaled)
-        lo, hi = (scaled.min(), scaled.max()) if scaled.size else (0.0, 0.0)
-        if not (np.isfinite(lo) and np.isfinite(hi)):
-            n, h, d = (int(i) for i in np.argwhere(~np.isfinite(x))[0])
-            raise CodecError(
-                f"non-finite action {x[n, h, d]!r} in chunk {n}, step {h}, "
-                f"dimension {d} ({self.stats.names[d]!r})"
-            )
-        clipped = np.zeros(self.dims, dtype=np.int64)
-        if lo < 0.0 or hi > self.bins:
-            out = (scaled < 0.0) | (scaled > self.bins)
-            if self.out_of_range == "error":
-                n, h, d = (int(i) for i in np.argwhere(out)[0])
+        return x
+
+    def _quantized_blocks(self, x: np.ndarray) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
+        """Per block of (n, H, D) chunks: its start, (n, H*D) int32 tokens and clip counts.
+
+        The token array is scratch reused by the next block: use it before advancing.
+        """
+        scaled_buf = np.empty((min(len(x), _BLOCK), self._k))
+        tokens_buf = np.empty(scaled_buf.shape, dtype=np.int32)
+        for start in range(0, len(x), _BLOCK):
+            block = x[start : start + _BLOCK]
+            scaled, tokens = scaled_buf[: len(block)], tokens_buf[: len(block)]
+            # Scaled to 0..B in place; NaN/Inf show up in the min or max, so no extra pass finds them.
+            np.subtract(block.reshape(len(block), self._k), self._lo_k, out=scaled)
+            np.divide(scaled, self._span_k, out=scaled)
+            np.multiply(scaled, self._bins_k, out=scaled)
+            lo, hi = scaled.min(), scaled.max()
+            if not (np.isfinite(lo) and np.isfinite(hi)):
+                n, h, d = (int(i) for i in np.argwhere(~np.isfinite(block))[0])
                 raise CodecError(
-                    f"action {x[n, h, d]!r} in chunk {n}, step {h}, dimension {d} ({self.stats.names[d]!r}) "
-                    f"lies outside the stats range [{self._lo[d]!r}, {self.stats.max[d]!r}]"
+                    f"non-finite action {block[n, h, d]!r} in chunk {start + n}, step {h}, "
+                    f"dimension {d} ({self.stats.names[d]!r})"
                 )
-            clipped = out.sum(axis=(0, 1)).astype(np.int64)
-            np.clip(scaled, 0.0, self.bins, out=scaled)
-        q = np.rint(scaled, out=scaled).astype(np.int32)
-        return Quantized(values=q, clipped=clipped)
+            clipped = np.zeros(self.dims, dtype=np.int64)
+            if lo < 0.0 or hi > self.bins:
+                out = (scaled < 0.0) | (scaled > self.bins)
+                if self.out_of_range == "error":
+                    n, j = (int(i) for i in np.argwhere(out)[0])
+                    h, d = divmod(j, self.dims)
+                    raise CodecError(
+                        f"action {block[n, h, d]!r} in chunk {start + n}, step {h}, dimension {d} "
+                        f"({self.stats.names[d]!r}) lies outside the stats range "
+                        f"[{self._lo[d]!r}, {self.stats.max[d]!r}]"
+                    )
+                clipped = out.reshape(-1, self.dims).sum(axis=0, dtype=np.int64)
+                np.clip(scaled, 0.0, self.bins, out=scaled)
+            np.copyto(tokens, np.rint(scaled, out=scaled), casting="unsafe")
+            yield start, tokens, clipped
 
     def dequantize(self, values: np.ndarray) -> np.ndarray:
         """Integer tokens (any shape ending in D) -> physical units."""
@@ -160,14 +234,36 @@ class ActionCodec:
         out += self._lo
         return out
 
+    def _dequantize_flat(self, values: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """(n, H*D) tokens -> (n, H*D) physical units, by loops over whole chunks."""
+        if out is None:
+            out = np.empty(values.shape, dtype=np.float64)
+        out[...] = values
+        out *= self._step_k
+        out += self._lo_k
+        return out
+
     def text_from_values(self, values: np.ndarray) -> list[str]:
-        """(N, H, D) integer tokens -> one action string per chunk."""
-        v = np.asarray(values).reshape(len(values), -1)
-        if v.size == 0:
-            return [""] * len(v)
-        recs = self._table[0][v]
-        recs[:, -1] = self._table[1][v[:, -1]]
-        return recs.tobytes().translate(None, b"\0").decode("ascii").split("\n")[:-1]
+        """(N, H, D) integer tokens in 0..B -> one action string per chunk."""
+        v = np.asarray(values)
+        if v.ndim < 1 or v.size != len(v) * self._k:
+            raise CodecError(f"expected tokens of shape (N, {self.horizon}, {self.dims}), got {v.shape}")
+        v = v.reshape(len(v), self._k)
+        if v.size and (v.min() < 0 or v.max() > self.bins):
+            raise CodecError(f"tokens must lie in 0..{self.bins}, got {v.min()}..{v.max()}")
+        texts: list[str] = []
+        for start in range(0, len(v), _BLOCK):
+            texts += self._text_block(v[start : start + _BLOCK])
+        return texts
+
+    def _text_block(self, v: np.ndarray) -> list[str]:
+        """(n, H*D) tokens -> strings; the rare rows with a 4+ digit value are rewritten wide."""
+        texts = _write(self._narrow, v)
+        if self._wide is not None and v.max() > 999:
+            wide = np.unique(np.flatnonzero(v > 999) // v.shape[1])
+            for i, text in zip(wide.tolist(), _write(self._wide, v[wide]), strict=True):
+                texts[i] = text
+        return texts
 
     def encode(self, chunk: np.ndarray) -> str:
         chunk = np.asarray(chunk)
@@ -176,7 +272,10 @@ class ActionCodec:
         return self.encode_batch(chunk[None])[0]
 
     def encode_batch(self, chunks: np.ndarray) -> list[str]:
-        return self.text_from_values(self.quantize(chunks).values)
+        texts: list[str] = []
+        for _, q, _ in self._quantized_blocks(self._check_chunks(chunks)):
+            texts += self._text_block(q)
+        return texts
 
     # -- decode ---------------------------------------------------------------------------------
 
@@ -185,50 +284,88 @@ class ActionCodec:
 
     def decode_batch(self, texts: Sequence[str]) -> list[DecodeResult]:
         """One result per string; one bad string never changes another's result."""
-        texts = [t if isinstance(t, str) else "" for t in texts]
-        fast = self._parse_uniform(texts)
-        if fast is None:
-            return [self._decode_one(t) for t in texts]
-        actions = self.dequantize(fast)
-        n = self.horizon * self.dims
-        return [DecodeResult(actions[i], DecodeStatus.OK, (), n, t) for i, t in enumerate(texts)]
+        results: list[DecodeResult] = []
+        for block, values in self._parse_blocks(texts):
+            if values is None:
+                results += [self._decode_one(t) for t in block]
+            else:
+                actions = self._dequantize_flat(values).reshape(-1, self.horizon, self.dims)
+                ok = DecodeStatus.OK
+                results += [DecodeResult(a, ok, (), self._k, t) for a, t in zip(actions, block, strict=True)]
+        return results
 
     def decode_array(self, texts: Sequence[str]) -> tuple[np.ndarray, list[DecodeStatus]]:
         """(N, H, D) actions and one status per string, without per-sample result objects."""
-        texts = [t if isinstance(t, str) else "" for t in texts]
-        fast = self._parse_uniform(texts)
-        if fast is not None:
-            return self.dequantize(fast), [DecodeStatus.OK] * len(texts)
-        results = [self._decode_one(t) for t in texts]
-        actions = (
-            np.stack([r.actions for r in results]) if results else np.zeros((0, self.horizon, self.dims))
-        )
-        return actions, [r.status for r in results]
+        actions = np.empty((len(texts), self.horizon, self.dims), dtype=np.float64)
+        statuses = [DecodeStatus.OK] * len(texts)
+        start = 0
+        for block, values in self._parse_blocks(texts):
+            dest = actions[start : start + len(block)]
+            if values is None:
+                for i, t in enumerate(block):
+                    r = self._decode_one(t)
+                    dest[i], statuses[start + i] = r.actions, r.status
+            else:
+                self._dequantize_flat(values, out=dest.reshape(len(block), self._k))
+            start += len(block)
+        return actions, statuses
 
-    def _parse_uniform(self, texts: Sequence[str]) -> np.ndarray | None:
-        """Parse a batch in one C call when every string is clean and complete, else None.
+    def _parse_blocks(self, texts: Sequence[str]) -> Iterator[tuple[list[str], np.ndarray | None]]:
+        """Blocks of strings, each with its (n, H*D) tokens when the fast parse took it, else None."""
+        for start in range(0, len(texts), _BLOCK):
+            block = list(texts[start : start + _BLOCK])
+            try:
+                joined = "\n".join(block)
+            except TypeError:  # not a string: decoded like empty model output
+                block = [t if isinstance(t, str) else "" for t in block]
+                joined = "\n".join(block)
+            yield block, self._parse_uniform(joined, len(block))
 
-        Clean means: only digits separated by single spaces, exactly H*D values each, each in
-        0..B. The checks are whole-buffer byte operations; anything unusual takes the per-sample
-        path, so this path only has to be right, not forgiving.
+    def _parse_uniform(self, joined: str, n: int) -> np.ndarray | None:
+        """Parse a block with whole-buffer numpy operations when every string is clean, else None.
+
+        Clean means: only digits separated by single spaces, exactly H*D values each, each in 0..B
+        and at most W characters long. ``joined`` is the n strings joined by newlines; each value is read
+        as the W-byte word that ends at its separator, masked to its length, and converted by
+        :func:`_digits_value`. Anything unusual takes the per-sample path, so this path only has
+        to be right, not forgiving.
         """
-        k, n = self.horizon * self.dims, len(texts)
-        if n == 0:
-            return np.zeros((0, self.horizon, self.dims), np.int64)
-        if not all(t.count(" ") == k - 1 for t in texts):
-            return None
+        k = self._k
         try:
-            raw = " ".join(texts).encode("ascii")
+            raw = joined.encode("ascii")
         except UnicodeEncodeError:
             return None
-        # With k - 1 spaces in each string, k values each means: no empty token anywhere.
-        if raw.translate(None, b"0123456789 ") or b"  " in raw or raw[:1] == b" " or raw[-1:] == b" ":
+        width = self._keep.dtype.itemsize
+        buf = np.zeros(len(raw) + width, dtype=np.uint8)
+        body = buf[width:]
+        body[:] = np.frombuffer(raw, dtype=np.uint8)
+        # n - 1 newlines, n * (k - 1) spaces, and no byte that is neither those nor a digit ...
+        if np.count_nonzero(body == 10) != n - 1 or np.count_nonzero(body == 32) != n * (k - 1):
             return None
-        # Overlong tokens saturate at the int64 maximum and so fail the range check below.
-        values = np.fromstring(raw, dtype=np.int64, sep=" ")  # text mode (sep) is not deprecated
-        if values.size != k * n or values.max() > self.bins:
+        if (body > ord("9")).any():
             return None
-        return values.reshape(n, self.horizon, self.dims)
+        seps = np.flatnonzero(body < ord("0"))
+        if len(seps) != n * k - 1:
+            return None
+        # ... with every k-th separator a newline: k values per string.
+        if not (body[seps[k - 1 :: k]] == 10).all():
+            return None
+        ends = np.empty(n * k, dtype=np.intp)
+        ends[:-1], ends[-1] = seps, len(raw)
+        lens = np.empty_like(ends)
+        lens[0] = ends[0]
+        np.subtract(ends[1:], ends[:-1], out=lens[1:])
+        lens[1:] -= 1
+        if lens.min() < 1 or lens.max() > width:
+            return None
+        # words[i] is the (unaligned) word buf[i : i + width], that is body[i - width : i].
+        words = np.ndarray((len(raw) + 1,), dtype=self._keep.dtype, buffer=buf, strides=(1,))
+        keys = np.take(words, ends)
+        keys &= np.take(self._keep, lens)
+        values = _digits_value(keys)
+        if values.max() > self.bins:
+            return None
+        return values.reshape(n, k)
 
     def _token_value(self, token: str) -> int:
         """int(token), saturated just outside 0..B so that huge numbers clip instead of overflowing."""
