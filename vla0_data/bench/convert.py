@@ -197,11 +197,16 @@ def run(episodes: int = 4, seconds: float = 15.0) -> list[Row]:
         ours([warm, warm], tmp / "warm2", 2)
         t_limit, n_limit = _timed(limit, bags)
         t_naive, n_naive = _timed(naive, bags)
-        t1, n1 = _timed(ours, bags, tmp / "w1", 1)
-        t2, n2 = _timed(ours, bags, tmp / "w2", 2)
+        # One worker and two, alternately, so that both meet the same disturbances.
+        t1, t2, n1, n2 = float("inf"), float("inf"), 0, 0
+        for k in range(3):
+            t, n1 = _timed(ours, bags, tmp / f"w1-{k}", 1, repeat=1)
+            t1 = min(t1, t)
+            t, n2 = _timed(ours, bags, tmp / f"w2-{k}", 2, repeat=1)
+            t2 = min(t2, t)
         same = all(
-            (tmp / "w1-0" / "data" / p.name).read_bytes() == p.read_bytes()
-            for p in (tmp / "w2-0" / "data").iterdir()
+            (tmp / "w1-0-0" / "data" / p.name).read_bytes() == p.read_bytes()
+            for p in (tmp / "w2-0-0" / "data").iterdir()
         )
         note = f"{episodes} x {seconds:.0f} s ROS 2 bags, 640x480 JPEG 30 Hz -> 224x224 JPEG shards"
         rows = [

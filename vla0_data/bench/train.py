@@ -71,7 +71,9 @@ def run(frames: int = 256, batch: int = 8) -> list[Row]:
         )
         root = write_lerobot_v3(tmp / "lerobot", [ep], fps=30, codec="h264")
         convert([str(root)], open_recording(root).default_spec(), tmp / "shards")
-        processor = build_processor(load_tokenizer(), 224 * 224, 224 * 224)
+        tokenizer = load_tokenizer()
+        processor = build_processor(tokenizer, 224 * 224, 224 * 224)
+        stock = build_processor(tokenizer, 224 * 224, 224 * 224, batched=False)  # as the official code
         masking = MaskingConfig()
         rows = list(load_shards(tmp / "shards", masking=None))
         collator = Vla0Collator(processor, cameras=1, masking=masking, augmentation=None)
@@ -84,7 +86,7 @@ def run(frames: int = 256, batch: int = 8) -> list[Row]:
 
         def official():
             for b in batches:
-                _official_collate(processor, b, masking, mask_id)
+                _official_collate(stock, b, masking, mask_id)
 
         ours()
         t_ours, t_off = best_of(ours, 2), best_of(official, 2)
@@ -95,7 +97,7 @@ def run(frames: int = 256, batch: int = 8) -> list[Row]:
                 len(rows) / t_off,
                 "samples/s",
                 1.8,
-                f"batch {batch}, 224x224, H=8 D=6; official: two processor calls per sample",
+                f"batch {batch}, 224x224, H=8 D=6; official: two stock processor calls per sample",
             )
         ]
 
@@ -126,7 +128,7 @@ def run(frames: int = 256, batch: int = 8) -> list[Row]:
                         )
                         img = augment(img, 1, aug, np.random.default_rng(int(j)))
                         chunk.append(dict(meta[j], images=[img]))
-                    _official_collate(processor, chunk, masking, mask_id)
+                    _official_collate(stock, chunk, masking, mask_id)
 
         t_ours, t_off = best_of(our_loader, 2), best_of(official_loader, 2)
         rows_out.append(
@@ -136,7 +138,7 @@ def run(frames: int = 256, batch: int = 8) -> list[Row]:
                 len(rows) / t_off,
                 "samples/s",
                 5.0,
-                "official: per-frame video seek + decode from a LeRobot dataset, double processing",
+                "official: per-frame video seek + decode from a LeRobot dataset, double stock processing",
             )
         )
         return rows_out

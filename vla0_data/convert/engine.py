@@ -12,6 +12,17 @@ from typing import Any, Literal
 from vla0_data.errors import Vla0Error
 
 Engine = Literal["local", "ray"]
+# Imported once in the fork server rather than in every worker's first task (the ROS type stores
+# alone take a tenth of a second to import); a module that is not installed is skipped.
+PRELOAD = [
+    "vla0_data.convert.tasks",
+    "rosbags.highlevel",
+    "rosbags.typesys.stores.ros2_humble",
+    "rosbags.typesys.stores.ros1_noetic",
+    "mcap.reader",
+    "PIL.JpegImagePlugin",
+    "PIL.PngImagePlugin",
+]
 
 
 def make_pool(engine: Engine, workers: int) -> ProcessPoolExecutor | None:
@@ -26,7 +37,7 @@ def make_pool(engine: Engine, workers: int) -> ProcessPoolExecutor | None:
     if engine != "local" or workers <= 1:
         return None
     ctx = multiprocessing.get_context("forkserver")
-    ctx.set_forkserver_preload(["vla0_data.convert.tasks"])
+    ctx.set_forkserver_preload(PRELOAD)
     return ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_one_thread_each)
 
 

@@ -58,16 +58,17 @@ def load_tokenizer(path: str | os.PathLike[str] | None = None) -> Any:
     return tok
 
 
-def build_processor(tokenizer: Any, min_pixels: int = 224 * 224, max_pixels: int = 224 * 224 * 2) -> Any:
-    """A Qwen2.5-VL processor from a tokenizer and the PIL image processor (no torchvision)."""
+def build_processor(
+    tokenizer: Any, min_pixels: int = 224 * 224, max_pixels: int = 224 * 224 * 2, batched: bool = True
+) -> Any:
+    """A Qwen2.5-VL processor from a tokenizer and the PIL image processor (no torchvision).
+
+    ``batched``: batches of same-size images take the bit-identical fast path of
+    :mod:`vla0_data.models.patches`; False gives the stock image processor.
+    """
     from transformers import Qwen2_5_VLProcessor
 
-    try:
-        from transformers.models.qwen2_vl.image_processing_pil_qwen2_vl import (
-            Qwen2VLImageProcessorPil as ImageProcessor,
-        )
-    except ImportError:  # older transformers: the slow processor is PIL/numpy based
-        from transformers import Qwen2VLImageProcessor as ImageProcessor
+    from vla0_data.models.patches import image_processor as make_image_processor
 
     class ImageOnlyProcessor(Qwen2_5_VLProcessor):
         """Qwen2.5-VL's processor with no video processor, which needs torchvision."""
@@ -81,9 +82,12 @@ def build_processor(tokenizer: Any, min_pixels: int = 224 * 224, max_pixels: int
         ):
             super().__init__(image_processor, tokenizer, None, chat_template=chat_template, **kw)
 
-    image_processor = ImageProcessor(min_pixels=min_pixels, max_pixels=max_pixels)
     template = tokenizer.chat_template or QWEN25_VL_CHAT_TEMPLATE
-    return ImageOnlyProcessor(image_processor=image_processor, tokenizer=tokenizer, chat_template=template)
+    return ImageOnlyProcessor(
+        image_processor=make_image_processor(min_pixels, max_pixels, batched),
+        tokenizer=tokenizer,
+        chat_template=template,
+    )
 
 
 def tiny_qwen25_vl(vocab_size: int = 151936, seed: int = 0) -> Any:
