@@ -11,9 +11,12 @@ import struct
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from vla0_data.errors import Vla0Error
+
+if TYPE_CHECKING:
+    from vla0_data.sources.fastcdr import JointStateColumns
 
 
 @dataclass(frozen=True)
@@ -49,6 +52,11 @@ class Backend:
         from vla0_data.sources.extract import stamp_ns
 
         return stamp_ns(self.decode(topic, raw))
+
+    def joint_state_columns(self, topic: str, raws: Sequence[Any]) -> JointStateColumns | None:
+        """Many JointState messages of ``topic`` decoded at once, or None where this backend or
+        these messages do not allow it (the caller then decodes them one by one)."""
+        return None
 
     def close(self) -> None:
         pass
@@ -149,6 +157,15 @@ class RosbagsBackend(Backend):
             raise RecordingError(
                 f"{self.path}: topic {topic!r}: cannot decode a {conn.msgtype} message: {_short(e)}"
             ) from None
+
+    def joint_state_columns(self, topic, raws):
+        from vla0_data.sources.fastcdr import joint_state_columns
+
+        if not raws or raws[0][0].msgtype != "sensor_msgs/msg/JointState":
+            return None
+        if any(conn is not raws[0][0] for conn, _ in raws):
+            return None  # one connection at a time: a split bag may differ in layout between them
+        return joint_state_columns([data for _, data in raws], self._ros1)
 
     def header_stamp(self, topic, raw):
         conn, data = raw

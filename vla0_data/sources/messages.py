@@ -29,6 +29,8 @@ from vla0_data.sources.extract import detect_kind, is_image_type, make_extractor
 from vla0_data.sources.images import ImageDecodeError, Size
 from vla0_data.sources.model import Drops, Episode, Frame, StreamInfo, rate_of
 
+JOINT_BATCH = 4096  # JointState messages held raw at a time (bounded memory)
+
 
 @dataclass
 class _Numeric:
@@ -160,6 +162,12 @@ def _plan(rec: MessageRecording, spec: PipelineSpec, decode_size: Size | None) -
     for c in cams.values():
         by_topic_cam[c.topic].append(c)
 
+    # JointState topics are decoded in bounded batches, column-wise where the layout allows.
+    batched = {
+        topic: []
+        for topic, roles in by_topic_num.items()
+        if all(_kind(rec, n) == "joint_state" for _, n in roles)
+    }
     for topic, t_log, raw in rec.backend.iter_raw(topics):
         if topic == marker:
             markers.append(t_log if not header else (rec.backend.header_stamp(topic, raw) or t_log))
@@ -169,10 +177,18 @@ def _plan(rec: MessageRecording, spec: PipelineSpec, decode_size: Size | None) -
                 raise Vla0Error(f'{rec.path}: topic {topic!r} has no header stamp; use timeline = "log"')
             c.times.append(stamp)
             c.log.append(t_log)
-        if topic in by_topic_num:
+        pending = batched.get(topic)
+        if pending is not None:
+            pending.append((t_log, raw))
+            if len(pending) == JOINT_BATCH:
+                _take_joint_states(rec, by_topic_num[topic], topic, pending, header, drops)
+                pending.clear()
+        elif topic in by_topic_num:
             msg = rec.backend.decode(topic, raw)
             for role, n in by_topic_num[topic]:
                 _take_numeric(rec, role, n, msg, t_log, header, drops)
+    for topic, pending in batched.items():
+        _take_joint_states(rec, by_topic_num[topic], topic, pending, header, drops)
 
     for role, n in numeric.items():
         if not n.times:
@@ -180,28 +196,75 @@ def _plan(rec: MessageRecording, spec: PipelineSpec, decode_size: Size | None) -
     return _episodes_from_streams(rec, spec, numeric, cams, markers, drops, decode_size)
 
 
+def _kind(rec: MessageRecording, n: _Numeric) -> str:
+    if n.spec.kind != "auto":
+        return n.spec.kind
+    return detect_kind(rec.backend.topics()[n.spec.topic].msgtype) or "fields"
+
+
+def _take_joint_states(rec, roles, topic: str, items: list, header: bool, drops: Drops) -> None:
+    """A batch of (log time, raw) JointState messages into each role's stream.
+
+    Column-wise when the backend can decode them so (one layout): the extractor, a selection of
+    joints by name or order, is then applied once to a message whose values are their indices.
+    Otherwise message by message; both give the same streams and drop counts.
+    """
+    cols = rec.backend.joint_state_columns(topic, [raw for _, raw in items]) if items else None
+    if cols is None:
+        for t_log, raw in items:
+            msg = rec.backend.decode(topic, raw)
+            for role, n in roles:
+                _take_numeric(rec, role, n, msg, t_log, header, drops)
+        return
+    from vla0_data.sources.fastcdr import Header, JointStateView, Time
+
+    t = cols.stamp_ns if header else np.fromiter((t for t, _ in items), dtype=np.int64, count=len(items))
+    arrays = (cols.position, cols.velocity, cols.effort)
+    for role, n in roles:
+        if n.extractor is None:
+            first = JointStateView(
+                Header(Time(0, 0), cols.frame_id), cols.name, *(a[0].copy() for a in arrays)
+            )
+            _build_extractor(rec, n, first)
+        indices = JointStateView(
+            Header(Time(0, 0), cols.frame_id),
+            cols.name,
+            *(np.arange(a.shape[1], dtype=np.float64) for a in arrays),
+        )
+        order = n.extractor(indices).astype(np.intp)
+        if len(order) != len(n.names):
+            raise Vla0Error(
+                f"{rec.path}: topic {n.spec.topic!r}: a message has {len(order)} values, "
+                f"expected {len(n.names)}"
+            )
+        values = getattr(cols, n.spec.field or "position")[:, order]
+        ok = np.isfinite(values).all(axis=1)
+        drops.add(role, "non_finite_message", int(len(ok) - ok.sum()))
+        n.times.frombytes(np.ascontiguousarray(t[ok], dtype=np.int64).tobytes())
+        n.values.frombytes(np.ascontiguousarray(values[ok], dtype=np.float64).tobytes())
+
+
+def _build_extractor(rec: MessageRecording, n: _Numeric, msg: Any) -> None:
+    n.extractor, names = make_extractor(
+        _kind(rec, n),
+        msg,
+        n.spec.topic,
+        joints=n.spec.joints,
+        field=n.spec.field,
+        paths=n.spec.paths,
+        indices=n.spec.indices,
+        rotation=n.spec.rotation,
+    )
+    if n.spec.names and len(n.spec.names) != len(names):
+        raise Vla0Error(f"topic {n.spec.topic!r}: {len(n.spec.names)} names given for {len(names)} values")
+    n.names = list(n.spec.names or names)
+
+
 def _take_numeric(rec, role: str, n: _Numeric, msg: Any, t_log: int, header: bool, drops: Drops) -> None:
     from vla0_data.sources.extract import stamp_ns
 
     if n.extractor is None:
-        kind = n.spec.kind
-        if kind == "auto":
-            kind = detect_kind(rec.backend.topics()[n.spec.topic].msgtype) or "fields"
-        n.extractor, names = make_extractor(
-            kind,
-            msg,
-            n.spec.topic,
-            joints=n.spec.joints,
-            field=n.spec.field,
-            paths=n.spec.paths,
-            indices=n.spec.indices,
-            rotation=n.spec.rotation,
-        )
-        if n.spec.names and len(n.spec.names) != len(names):
-            raise Vla0Error(
-                f"topic {n.spec.topic!r}: {len(n.spec.names)} names given for {len(names)} values"
-            )
-        n.names = list(n.spec.names or names)
+        _build_extractor(rec, n, msg)
     vec = n.extractor(msg)
     if len(vec) != len(n.names):
         raise Vla0Error(
