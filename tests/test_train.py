@@ -7,6 +7,7 @@ pytest.importorskip("transformers")  # the train extra; CI installs it
 
 from vla0_data import Vla0Error
 from vla0_data.core.masking import MaskingConfig
+from vla0_data.core.prompt import completion_messages
 from vla0_data.data import load_shards, manifest_codec
 from vla0_data.jobs.convert import convert
 from vla0_data.sources import open_recording
@@ -68,6 +69,33 @@ def test_collator_labels_and_masks_token_by_token(tiny_dataset, processor):
             198,
         ]  # official: stays in the loss
         assert all(lab == -100 for lab in labels[end + 2 :])
+
+
+def test_collator_renders_each_prompt_once_and_the_same_text(tiny_dataset, processor, monkeypatch):
+    from vla0_data.train.collator import Vla0Collator
+
+    rows = list(load_shards(tiny_dataset, masking=None))
+    rows += [
+        dict(r, action_text=t, completion=completion_messages(t))
+        for r, t in zip(rows, ["1 2 3 4", "0 0 0 0", "7 7 7 7"], strict=True)
+    ]
+    col = Vla0Collator(processor, cameras=1, masking=None, augmentation=None)
+    calls = []
+    real = processor.apply_chat_template
+    monkeypatch.setattr(processor, "apply_chat_template", lambda *a, **k: calls.append(1) or real(*a, **k))
+    texts = [col._render(r) for r in rows]
+    expected = [real(list(r["prompt"]) + list(r["completion"]), tokenize=False) for r in rows]
+    assert texts == expected
+    assert len(calls) == 2 * len(TASKS)  # a full render and the prompt's, once per distinct prompt
+
+    # A template whose assistant turn does not split around the text is rendered for every row.
+    calls.clear()
+    backwards = Vla0Collator(processor, cameras=1, masking=None, augmentation=None)
+    monkeypatch.setattr(
+        processor, "apply_chat_template", lambda m, **k: calls.append(1) or real(m, **k)[::-1]
+    )
+    assert [backwards._render(r) for r in rows] == [t[::-1] for t in expected]
+    assert len(calls) == len(rows) + len(TASKS)
 
 
 def test_refuses_a_tokenizer_that_merges_digits():

@@ -182,7 +182,7 @@ def reading(tmp: Path) -> Row:
     )
 
 
-def run(episodes: int = 4, seconds: float = 15.0) -> list[Row]:
+def run(episodes: int = 4, seconds: float = 15.0, repeat: int = 5) -> list[Row]:
     with tempfile.TemporaryDirectory() as tmp_s:
         tmp = Path(tmp_s)
         bags = [
@@ -195,11 +195,12 @@ def run(episodes: int = 4, seconds: float = 15.0) -> list[Row]:
         warm = write_ros2_bag(tmp / "warm", SynthConfig(duration_s=0.5, image_size=(64, 48)))
         ours([warm, warm], tmp / "warm1", 1)
         ours([warm, warm], tmp / "warm2", 2)
-        t_limit, n_limit = _timed(limit, bags)
         t_naive, n_naive = _timed(naive, bags)
-        # One worker and two, alternately, so that both meet the same disturbances.
-        t1, t2, n1, n2 = float("inf"), float("inf"), 0, 0
-        for k in range(3):
+        # The limit, one worker and two, in turn, so that all three meet the same disturbances.
+        t_limit, t1, t2, n_limit, n1, n2 = float("inf"), float("inf"), float("inf"), 0, 0, 0
+        for k in range(repeat):
+            t, n_limit = _timed(limit, bags, repeat=1)
+            t_limit = min(t_limit, t)
             t, n1 = _timed(ours, bags, tmp / f"w1-{k}", 1, repeat=1)
             t1 = min(t1, t)
             t, n2 = _timed(ours, bags, tmp / f"w2-{k}", 2, repeat=1)

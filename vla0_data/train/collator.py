@@ -41,6 +41,8 @@ class Vla0Collator:
     epoch: int = 0
     end_in_loss: Literal["im_end+newline", "im_end", "none"] = "im_end+newline"
 
+    _chat: dict[str, tuple[str, str] | None] = field(default_factory=dict, init=False, repr=False)
+
     def __post_init__(self) -> None:
         tok = self.processor.tokenizer
         if self.masking is not None and self.masking.enabled:
@@ -53,10 +55,7 @@ class Vla0Collator:
     def __call__(self, rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
         texts, images = [], []
         for row in rows:
-            messages = list(row["prompt"]) + list(row["completion"])
-            texts.append(
-                self.processor.apply_chat_template(messages, tokenize=False, add_generation_prompt=False)
-            )
+            texts.append(self._render(row))
             for img in row["images"]:
                 rng = self._rng(row, 1) if self.train else None
                 images.append(
@@ -96,6 +95,29 @@ class Vla0Collator:
         batch["input_ids"] = torch.from_numpy(ids_np)
         batch["labels"] = torch.from_numpy(labels)
         return dict(batch)
+
+    def _render(self, row: dict[str, Any]) -> str:
+        """The chat template's text for a row, rendered once per distinct prompt.
+
+        A row's text is then the prompt's render up to the assistant turn, the action text, and
+        the turn's closing, as the first full render of that prompt showed; a template whose
+        render does not split so is applied to every row.
+        """
+        prompt, text = list(row["prompt"]), row["action_text"]
+        key = repr(prompt)
+        if key in self._chat:
+            parts = self._chat[key]
+            if parts is not None:
+                return parts[0] + text + parts[1]
+        template = self.processor.apply_chat_template
+        full = template(prompt + list(row["completion"]), tokenize=False, add_generation_prompt=False)
+        if key not in self._chat:
+            if len(self._chat) >= 4096:  # bounded: one entry per instruction seen
+                self._chat.clear()
+            head = template(prompt, tokenize=False, add_generation_prompt=True)
+            ok = full.startswith(head) and full[len(head) :].startswith(text)
+            self._chat[key] = (head, full[len(head) + len(text) :]) if ok else None
+        return full
 
 
 def _after_last(seq: np.ndarray, pattern: tuple[int, ...]) -> int:
