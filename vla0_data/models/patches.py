@@ -47,7 +47,9 @@ def channel_tables(
     return np.ascontiguousarray(x, dtype=np.float32)
 
 
-def patchify_batch(images: list[np.ndarray], tables: np.ndarray, patch: int, merge: int, temporal: int):
+def patchify_batch(
+    images: list[np.ndarray], tables: np.ndarray, patch: int, merge: int, temporal: int
+) -> tuple[np.ndarray, np.ndarray]:
     """Same-shape (C, H, W) uint8 images -> (pixel_values, image_grid_thw) as the stock processor.
 
     Each image goes through the tables (one gather per channel), then one strided copy puts it in
