@@ -7,12 +7,11 @@ import io
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 from PIL import Image
 
-from vla0_data.bench.timing import Row
+from vla0_data.bench.timing import Row, best_of_pair
 from vla0_data.config.pipeline import ActionSpec, AlignSpec, CameraSpec, PipelineSpec, VectorSpec
 from vla0_data.sources import open_recording
 from vla0_data.synth.recordings import SynthConfig, write_ros2_bag
@@ -64,13 +63,9 @@ def _peak_rss_mb(bag: Path) -> float:
 def run(short_s: float = 30.0, long_s: float = 300.0) -> list[Row]:
     with tempfile.TemporaryDirectory() as tmp:
         short = write_ros2_bag(Path(tmp) / "short", SynthConfig(duration_s=short_s, image_size=(640, 480)))
-        read_raw(short)  # warm the page cache for both
-        t0 = time.perf_counter()
+        n_raw = read_raw(short)  # warms the page cache for both
         n_ours = read_ours(short)
-        t_ours = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        n_raw = read_raw(short)
-        t_raw = time.perf_counter() - t0
+        t_ours, t_raw = best_of_pair(lambda: read_ours(short), lambda: read_raw(short), 3)
         rows = [
             Row(
                 "read+align+decode ROS 2 bag",

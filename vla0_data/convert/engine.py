@@ -17,6 +17,10 @@ Engine = Literal["local", "ray"]
 PRELOAD = [
     "vla0_data.convert.tasks",
     "rosbags.highlevel",
+    "rosbags.rosbag1",
+    "rosbags.rosbag2",
+    "rosbags.rosbag2.storage_mcap",
+    "ruamel.yaml",
     "rosbags.typesys.stores.ros2_humble",
     "rosbags.typesys.stores.ros1_noetic",
     "mcap.reader",
@@ -38,7 +42,14 @@ def make_pool(engine: Engine, workers: int) -> ProcessPoolExecutor | None:
         return None
     ctx = multiprocessing.get_context("forkserver")
     ctx.set_forkserver_preload(PRELOAD)
-    return ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_one_thread_each)
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_one_thread_each)
+    for _ in range(workers):  # start every worker now, while the caller prepares the first tasks
+        pool.submit(_started)
+    return pool
+
+
+def _started() -> None:
+    """A task that does nothing: submitting it makes the pool start a worker."""
 
 
 def _one_thread_each() -> None:
