@@ -209,6 +209,7 @@ def run(episodes: int = 4, seconds: float = 15.0, repeat: int = 5) -> list[Row]:
             (tmp / "w1-0-0" / "data" / p.name).read_bytes() == p.read_bytes()
             for p in (tmp / "w2-0-0" / "data").iterdir()
         )
+        scaling = machine_scaling()
         note = f"{episodes} x {seconds:.0f} s ROS 2 bags, 640x480 JPEG 30 Hz -> 224x224 JPEG shards"
         rows = [
             Row(
@@ -234,7 +235,7 @@ def run(episodes: int = 4, seconds: float = 15.0, repeat: int = 5) -> list[Row]:
                 "frames/s",
                 1.8,
                 f"byte-identical output: {same}; this machine's own 2-process scaling of pure JPEG work "
-                f"in this run: {machine_scaling():.2f}x",
+                f"in this run: {scaling:.2f}x (ours / the machine's: {(n2 / t2) / (n1 / t1) / scaling:.2f})",
             ),
             reading(tmp),
         ]
