@@ -9,6 +9,7 @@ sample, and never raises: model output is untrusted text, so every string yields
 
 from __future__ import annotations
 
+import functools
 import re
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
@@ -26,21 +27,29 @@ _INT_TOKEN = re.compile(r"[+-]?\d+")
 _BLOCK = 512
 
 
-def _records(top: int, dtype: type[np.unsignedinteger]) -> np.ndarray:
-    """Each integer 0..top as one NUL-padded record ending in its separator: [space, newline].
+@functools.lru_cache(maxsize=8)
+def _records(top: int, width: int) -> np.ndarray:
+    """Each integer 0..top as one NUL-padded record of ``width`` (4 or 8) bytes ending in its
+    separator, as (2, top + 1) unsigned words: [space-ended, newline-ended]. Read-only, cached.
 
     Writing a batch is then one gather, one NUL deletion and one split, with no per-value Python
     work. Values of up to three digits fit 4-byte records, which carry few NULs to delete; a
     value too long for the record width gets just its separator, and its row is written again wide.
     """
-    width = np.dtype(dtype).itemsize
-    table = np.zeros((2, top + 1, width), dtype=np.uint8)
-    table[0, :, 0], table[1, :, 0] = ord(" "), ord("\n")
-    for v in range(min(top + 1, 10 ** (width - 1))):
-        for i, sep in enumerate((" ", "\n")):
-            rec = f"{v}{sep}".encode()
-            table[i, v, : len(rec)] = np.frombuffer(rec, np.uint8)
-    return table.view(dtype)[..., 0]
+    if width == 4:  # the first 4 bytes of the 8-byte records, where the whole record fits
+        wide = _records(top, 8).view(np.uint8).reshape(2, top + 1, 8)
+        table = wide[..., :4].copy()
+        table[:, 1000:] = 0
+        table[0, 1000:, 0], table[1, 1000:, 0] = ord(" "), ord("\n")
+    else:
+        table = np.zeros((2, top + 1, width), dtype=np.uint8)
+        for v in range(top + 1):
+            for i, sep in enumerate((" ", "\n")):
+                rec = f"{v}{sep}".encode()
+                table[i, v, : len(rec)] = np.frombuffer(rec, np.uint8)
+    words = table.view(np.uint32 if width == 4 else np.uint64)[..., 0]
+    words.flags.writeable = False
+    return words
 
 
 def _write(records: np.ndarray, v: np.ndarray) -> list[str]:
@@ -153,8 +162,8 @@ class ActionCodec:
         self._span_k = np.tile(self._safe_span, horizon)
         self._bins_k = np.tile(self._bins_or_zero, horizon)
         self._step_k = np.tile(self._step, horizon)
-        self._narrow = _records(bins, np.uint32)
-        self._wide = _records(bins, np.uint64) if bins > 999 else None
+        self._narrow = _records(bins, 4)
+        self._wide = _records(bins, 8) if bins > 999 else None
         self._k = k
         self._keep = _keep_masks(np.dtype("<u4" if len(str(bins)) <= 4 else "<u8"))  # words are little-endian
         self._midrange = self.dequantize(np.full((horizon, self.dims), bins // 2))
