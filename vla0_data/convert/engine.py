@@ -6,7 +6,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, as_completed, wait
 from typing import Any, Literal
 
 from vla0_data.errors import Vla0Error
@@ -16,6 +16,7 @@ Engine = Literal["local", "ray"]
 # alone take a tenth of a second to import); a module that is not installed is skipped.
 PRELOAD = [
     "vla0_data.convert.tasks",
+    "vla0_data.convert.shards",
     "rosbags.highlevel",
     "rosbags.rosbag1",
     "rosbags.rosbag2",
@@ -42,7 +43,7 @@ def make_pool(engine: Engine, workers: int) -> ProcessPoolExecutor | None:
         return None
     ctx = multiprocessing.get_context("forkserver")
     ctx.set_forkserver_preload(PRELOAD)
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_one_thread_each)
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init)
     for _ in range(workers):  # start every worker now, while the caller prepares the first tasks
         pool.submit(_started)
     return pool
@@ -52,9 +53,17 @@ def _started() -> None:
     """A task that does nothing: submitting it makes the pool start a worker."""
 
 
-def _one_thread_each() -> None:
-    """Workers are the parallelism: keep pyarrow's own thread pools from oversubscribing cores."""
+def _worker_init() -> None:
+    """Workers are the parallelism: keep pyarrow's own thread pools from oversubscribing cores.
+
+    Everything the fork server preloaded is frozen out of the garbage collector: a full
+    collection writes to every object it tracks, which in a forked worker copies every inherited
+    page (tens of MB, as page faults that tripled a scan's time)."""
+    import gc
+
     import pyarrow as pa
+
+    gc.freeze()
 
     pa.set_cpu_count(1)
     pa.set_io_thread_count(1)
@@ -99,7 +108,90 @@ def run_tasks(
     return results
 
 
-def _run_ray(fn, tasks, workers, on_done):
+def run_chained(
+    first: Callable[[Any], Any],
+    tasks: Sequence[Any],
+    follow: Callable[[int, Any], Sequence[Any]],
+    then: Callable[[Any], Any],
+    engine: Engine = "local",
+    workers: int = 1,
+    on_first: Callable[[int], None] | None = None,
+    on_then: Callable[[], None] | None = None,
+    pool: ProcessPoolExecutor | None = None,
+) -> list[Any]:
+    """``first`` on every task, and ``then`` on every task of ``follow(i, first(tasks[i]))`` as
+    soon as that result is in, so the second stage of early tasks overlaps the first stage of
+    later ones (no worker waits for the slowest first-stage task). Returns the first-stage
+    results in task order; ``then``'s results are not kept (it writes its own output).
+
+    In one process the first stage runs to the end before any ``then``: a bad input among the
+    first tasks is reported before any long second-stage work starts."""
+    if engine == "ray":
+        return _chained_ray(first, tasks, follow, then, workers, on_first, on_then)
+    if engine != "local":
+        raise Vla0Error(f"unknown engine {engine!r}; use 'local' or 'ray'")
+    if workers <= 1:
+        firsts = run_tasks(first, tasks, on_done=on_first)
+        for i, r in enumerate(firsts):
+            for t in follow(i, r):
+                then(t)
+                if on_then:
+                    on_then()
+        return firsts
+    own = pool is None
+    pool = pool or make_pool(engine, workers)
+    assert pool is not None
+    results: list[Any] = [None] * len(tasks)
+    pending = {pool.submit(first, t): i for i, t in enumerate(tasks)}
+    try:
+        while pending:
+            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in done:
+                i = pending.pop(fut)
+                if i < 0:  # a second-stage task
+                    fut.result()
+                    if on_then:
+                        on_then()
+                    continue
+                results[i] = fut.result()
+                if on_first:
+                    on_first(i)
+                for t in follow(i, results[i]):
+                    pending[pool.submit(then, t)] = -1
+    except BaseException:
+        for fut in pending:
+            fut.cancel()
+        raise
+    finally:
+        if own:
+            pool.shutdown()
+    return results
+
+
+def _chained_ray(first, tasks, follow, then, workers, on_first, on_then):
+    ray = _ray(workers)
+    first_r, then_r = ray.remote(first), ray.remote(then)
+    index = {first_r.remote(t): i for i, t in enumerate(tasks)}
+    results: list[Any] = [None] * len(tasks)
+    pending = list(index)
+    while pending:
+        done, pending = ray.wait(pending, num_returns=1)
+        for ref in done:
+            value = ray.get(ref)
+            i = index.pop(ref, -1)
+            if i < 0:
+                if on_then:
+                    on_then()
+                continue
+            results[i] = value
+            if on_first:
+                on_first(i)
+            pending += [then_r.remote(t) for t in follow(i, value)]
+    return results
+
+
+def _ray(workers: int):
+    """The ``ray`` module, initialised: on RAY_ADDRESS's cluster when set, else locally."""
     try:
         import ray
     except ImportError:
@@ -115,6 +207,11 @@ def _run_ray(fn, tasks, workers, on_done):
             ray.init(address=address, **kwargs)
         else:
             ray.init(num_cpus=max(workers, 1), **kwargs)
+    return ray
+
+
+def _run_ray(fn, tasks, workers, on_done):
+    ray = _ray(workers)
     remote = ray.remote(fn)
     refs = [remote.remote(t) for t in tasks]
     index = {r: i for i, r in enumerate(refs)}

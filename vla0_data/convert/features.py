@@ -7,6 +7,7 @@ yields PIL images, and in TRL's conversational prompt-completion form (``images`
 
 from __future__ import annotations
 
+import pyarrow as pa
 from datasets import Features, Image, List, Value
 
 _MESSAGES = List(
@@ -31,3 +32,14 @@ def row_features(horizon: int, dims: int) -> Features:
             "source": Value("string"),
         }
     )
+
+
+# Columns that depend on the stats or on the episode's place among all sources: known only once
+# every source is scanned, so they are added at assembly rather than stored in the parts.
+LATE = ("completion", "action_text", "episode")
+
+
+def part_schema(horizon: int, dims: int) -> pa.Schema:
+    """The row schema less the LATE columns: what a per-episode part file holds."""
+    full = row_features(horizon, dims).arrow_schema
+    return pa.schema([f for f in full if f.name not in LATE])

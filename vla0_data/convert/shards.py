@@ -1,7 +1,8 @@
 """Assemble per-episode part files into shards: contiguous, even row counts, written atomically.
 
 Rows keep episode order, so the shards depend only on the parts, never on which worker wrote
-which part or when; shards are independent jobs, written in parallel like the parts.
+which part or when; shards are independent jobs, written in parallel like the parts. Assembly
+adds the columns that need the stats (the action text) or the episode's global id.
 """
 
 from __future__ import annotations
@@ -12,9 +13,15 @@ import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
+
+from vla0_data.core.codec import ActionCodec
+from vla0_data.core.prompt import completion_messages
+from vla0_data.core.stats import ActionStats
 
 # Shard counts that divide evenly among typical process x dataloader-worker counts.
 SHARD_COUNTS = (1, 2, 4, 8, 16, 48, 96, 192, 384, 768, 1536, 3072)
@@ -53,21 +60,32 @@ def sha256_of(path: str | os.PathLike[str]) -> str:
 
 @dataclass(frozen=True)
 class ShardJob:
-    """One shard: which row ranges of which parts it holds, in order."""
+    """One shard: which row ranges of which parts it holds, in order, and how to encode them."""
 
     out_dir: str
     path: str  # relative
-    pieces: tuple[tuple[str, int, int], ...]  # (part file, first row, row count)
+    pieces: tuple[tuple[str, int, int, int], ...]  # (part file, first row, row count, episode id)
     schema: pa.Schema
+    stats: dict[str, Any]  # ActionStats.to_dict()
+    horizon: int
+    bins: int
 
 
 def plan_shards(
-    parts: Sequence[Path], out_dir: Path, split: str, schema: pa.Schema, shard_bytes: float
+    parts: Sequence[tuple[Path, int]],
+    out_dir: Path,
+    split: str,
+    schema: pa.Schema,
+    shard_bytes: float,
+    stats: dict[str, Any],
+    horizon: int,
+    bins: int,
 ) -> list[ShardJob]:
-    """Cut the concatenated rows of ``parts`` into shards of equal row counts (+-1)."""
-    rows = [pq.ParquetFile(p).metadata.num_rows for p in parts]
+    """Cut the concatenated rows of ``parts`` ((part file, episode id) pairs) into shards of
+    equal row counts (+-1)."""
+    rows = [pq.ParquetFile(p).metadata.num_rows for p, _ in parts]
     total = sum(rows)
-    n = shard_count(total, sum(p.stat().st_size for p in parts), shard_bytes)
+    n = shard_count(total, sum(p.stat().st_size for p, _ in parts), shard_bytes)
     starts = [0]
     for r in rows:
         starts.append(starts[-1] + r)
@@ -75,29 +93,46 @@ def plan_shards(
     for k in range(n):
         lo, hi = k * total // n, (k + 1) * total // n
         pieces = []
-        for p, s0, r in zip(parts, starts, rows, strict=False):
+        for (p, episode), s0, r in zip(parts, starts, rows, strict=False):
             a, b = max(lo, s0), min(hi, s0 + r)
             if a < b:
-                pieces.append((str(p), a - s0, b - a))
-        jobs.append(ShardJob(str(out_dir), f"data/{split}-{k:05d}-of-{n:05d}.parquet", tuple(pieces), schema))
+                pieces.append((str(p), a - s0, b - a, episode))
+        path = f"data/{split}-{k:05d}-of-{n:05d}.parquet"
+        jobs.append(ShardJob(str(out_dir), path, tuple(pieces), schema, stats, horizon, bins))
     return jobs
+
+
+def complete_rows(part_rows: pa.Table, episode: int, codec: ActionCodec, schema: pa.Schema) -> pa.Table:
+    """A part's rows with the LATE columns added, in the shard schema's column order."""
+    n = part_rows.num_rows
+    chunks = part_rows.column("actions").combine_chunks().flatten().flatten().to_numpy()
+    texts = codec.encode_batch(chunks.reshape(n, codec.horizon, codec.dims))
+    late = {
+        "completion": pa.array([completion_messages(t) for t in texts], type=schema.field("completion").type),
+        "action_text": pa.array(texts, type=pa.string()),
+        "episode": pa.array(np.full(n, episode, dtype=np.int64)),
+    }
+    columns = [late[f.name] if f.name in late else part_rows.column(f.name) for f in schema]
+    return pa.Table.from_arrays(columns, schema=schema)
 
 
 def write_shard(job: ShardJob) -> ShardInfo:
     """Write one shard atomically and hash it; memory holds one part row group at a time."""
+    codec = ActionCodec(ActionStats.from_dict(job.stats), job.horizon, job.bins)
     out = Path(job.out_dir) / job.path
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.name + ".tmp")
     rows = 0
     with pq.ParquetWriter(tmp, job.schema, compression="snappy") as w:
-        for part, first, count in job.pieces:
+        for part, first, count, episode in job.pieces:
             f = pq.ParquetFile(part)
             group_start = 0
             for g in range(f.num_row_groups):
                 g_rows = f.metadata.row_group(g).num_rows
                 a, b = max(first, group_start), min(first + count, group_start + g_rows)
                 if a < b:
-                    w.write_table(f.read_row_group(g).slice(a - group_start, b - a), row_group_size=ROW_GROUP)
+                    piece = f.read_row_group(g).slice(a - group_start, b - a)
+                    w.write_table(complete_rows(piece, episode, codec, job.schema), row_group_size=ROW_GROUP)
                     rows += b - a
                 group_start += g_rows
     os.replace(tmp, out)

@@ -4,7 +4,7 @@ and Ray alike): scan one source, write one episode's rows to a part file."""
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -13,12 +13,11 @@ import pyarrow.parquet as pq
 
 from vla0_data.config.pipeline import OutputSpec, PipelineSpec
 from vla0_data.convert.chunks import episode_chunks
-from vla0_data.convert.features import row_features
+from vla0_data.convert.features import part_schema
 from vla0_data.convert.images import compose, encode
-from vla0_data.core.codec import ActionCodec
-from vla0_data.core.prompt import completion_messages, prompt_messages, system_prompt
+from vla0_data.core.prompt import prompt_messages, system_prompt
 from vla0_data.core.stats import ActionStats
-from vla0_data.errors import Vla0Error
+from vla0_data.io.jsonfile import write_json_atomic
 from vla0_data.sources import Episode, open_recording
 
 ROWS_PER_BATCH = 64
@@ -90,37 +89,36 @@ def scan_task(args: tuple[str, str]) -> list[tuple[EpisodeInfo, Episode]]:
 @dataclass(frozen=True)
 class WriteTask:
     episode: Episode
-    episode_id: int  # global, across sources
     output: OutputSpec
-    stats: dict[str, Any]
     part_path: str
 
 
-@dataclass
+@dataclass(frozen=True)
 class PartResult:
-    episode_id: int
     rows: int
-    drops: dict[str, dict[str, int]] = field(default_factory=dict)
-    clipped: list[int] = field(default_factory=list)
+    drops: dict[str, dict[str, int]]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"rows": self.rows, "drops": self.drops}
+
+
+def part_meta_path(part_path: str | os.PathLike[str]) -> Path:
+    """Where a part's :class:`PartResult` lies; written after the part, so its presence means
+    the part is complete."""
+    return Path(part_path).with_suffix(".json")
 
 
 def write_episode(task: WriteTask) -> PartResult:
-    """Encode one episode's frames into rows and write them, atomically, to ``task.part_path``."""
+    """Encode one episode's frames into rows and write them, atomically, to ``task.part_path``.
+
+    A part holds everything that does not depend on the stats, so it can be written while other
+    sources are still being scanned; the action text (which does) is added at assembly."""
     out = task.output
     ep = task.episode
-    stats = ActionStats.from_dict(task.stats)
-    codec = ActionCodec(stats, out.horizon, out.bins)
     actions = ep.actions()
-    if actions.shape[1] != stats.dims:
-        raise Vla0Error(
-            f"{ep.source} episode {ep.index}: actions have {actions.shape[1]} dimensions, "
-            f"the stats {stats.dims}"
-        )
     chunks, pad, usable = episode_chunks(actions, ep.ticks(), out.horizon, out.end)
-    texts = codec.encode_batch(chunks)  # clips values outside the stats (counted below)
-    system = system_prompt(out.horizon, stats.dims, out.bins)
-    features = row_features(out.horizon, stats.dims)
-    schema = features.arrow_schema
+    system = system_prompt(out.horizon, actions.shape[1], out.bins)
+    schema = part_schema(out.horizon, actions.shape[1])
     cams = list(ep.camera_names)
     size = (out.image_width, out.image_height)
     tmp = Path(task.part_path + ".tmp")
@@ -148,12 +146,9 @@ def write_episode(task: WriteTask) -> PartResult:
                 {
                     "images": images,
                     "prompt": prompt_messages(system, ep.task, n_images=len(images)),
-                    "completion": completion_messages(texts[i]),
-                    "action_text": texts[i],
                     "actions": chunks[i].tolist(),
                     "action_pad": pad[i].tolist(),
                     "state": frame.state.tolist() if frame.state is not None else [],
-                    "episode": task.episode_id,
                     "frame": i,
                     "timestamp": frame.timestamp_ns / 1e9,
                     "task": ep.task,
@@ -171,5 +166,6 @@ def write_episode(task: WriteTask) -> PartResult:
     drops = ep.drops.to_dict()
     if not_usable:
         drops.setdefault("chunk", {})["end_of_run"] = not_usable
-    clipped = ((actions < stats.min) | (actions > stats.max)).sum(axis=0)
-    return PartResult(task.episode_id, rows, drops, clipped.astype(int).tolist())
+    result = PartResult(rows, drops)
+    write_json_atomic(part_meta_path(task.part_path), result.to_dict())
+    return result

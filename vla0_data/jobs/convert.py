@@ -1,11 +1,13 @@
 """``vla0-data convert``: recordings to chunked (image, prompt, action text) SFT shards.
 
-Three steps. *Scan* every source (no image decoded) to list episodes, split them into train and
-validation deterministically, and compute the stats over the training episodes. *Write* each
-episode's rows to a part file in ``DIR/.work`` (in parallel; a part is written atomically, so a
-killed run resumes from the parts it finished). *Assemble* the parts, in episode order, into
-shards of equal row counts and write the manifest last. The output depends only on the inputs and
-the config, never on the worker count or engine.
+Three steps. *Scan* every source (no image decoded) to list its episodes and their actions'
+stats. *Write* each episode's rows, less the action text, to a part file in ``DIR/.work`` as soon
+as its source is scanned, so writing overlaps the other sources' scans (in parallel; a part is
+written atomically, so a killed run resumes from the parts it finished). Once every source is
+scanned, the episodes are split into train and validation deterministically and the stats are
+merged over the training episodes. *Assemble* the parts, in episode order, into shards of equal
+row counts, adding the action text, and write the manifest last. The output depends only on the
+inputs and the config, never on the worker count or engine.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ import numpy as np
 
 from vla0_data import __version__
 from vla0_data.config.pipeline import PipelineSpec
-from vla0_data.convert.engine import Engine, make_pool, run_tasks
+from vla0_data.convert.engine import Engine, make_pool, run_chained, run_tasks
 from vla0_data.convert.features import row_features
 from vla0_data.convert.manifest import (
     FORMAT,
@@ -33,12 +35,12 @@ from vla0_data.convert.manifest import (
     write_manifest,
 )
 from vla0_data.convert.shards import plan_shards, write_shard
-from vla0_data.convert.tasks import EpisodeInfo, WriteTask, scan_task, write_episode
+from vla0_data.convert.tasks import EpisodeInfo, WriteTask, part_meta_path, scan_task, write_episode
 from vla0_data.core.prompt import system_prompt
 from vla0_data.core.stats import ActionStats
 from vla0_data.errors import Vla0Error
-from vla0_data.io.jsonfile import read_json, write_json_atomic
-from vla0_data.sources import detect_format
+from vla0_data.io.jsonfile import read_json
+from vla0_data.sources import Episode, detect_format
 from vla0_data.sources.model import Drops
 
 WORK = ".work"
@@ -116,22 +118,45 @@ def convert(
         )
     finally:
         if pool is not None:
-            pool.shutdown()
+            pool.shutdown(cancel_futures=True)
 
 
 def _convert(
     srcs, fmts, fingerprints, fingerprint, spec, spec_toml, out, work, workers, engine, stats, progress, pool
 ) -> ConvertResult:
-    # 1. scan
-    infos_per_source = run_tasks(
+    # 1 + 2. scan each source; write its episodes' parts as soon as it is scanned
+    count = {"scanned": 0, "episodes": 0, "resumed": 0, "written": 0}
+
+    def parts_of(k: int, scanned: list[tuple[EpisodeInfo, Episode]]) -> list[WriteTask]:
+        tasks = [WriteTask(ep, spec.output, str(_part_path(work, k, i))) for i, (_, ep) in enumerate(scanned)]
+        todo = [t for t in tasks if not _part_done(t.part_path)]  # a resumed run keeps its parts
+        count["episodes"] += len(tasks)
+        count["resumed"] += len(tasks) - len(todo)
+        return todo
+
+    def scanned_one(_: int) -> None:
+        count["scanned"] += 1
+        if progress:
+            progress("scan", count["scanned"], len(srcs))
+
+    def wrote_one() -> None:
+        count["written"] += 1
+        if progress:
+            progress("write", count["resumed"] + count["written"], count["episodes"])
+
+    per_source = run_chained(
         scan_task,
         [(s, spec_toml) for s in srcs],
+        parts_of,
+        write_episode,
         engine,
         workers,
-        on_done=(lambda i: progress("scan", i + 1, len(srcs))) if progress else None,
+        on_first=scanned_one,
+        on_then=wrote_one,
+        pool=pool,
     )
-    scanned = [e for per in infos_per_source for e in per]
-    infos: list[EpisodeInfo] = [info for info, _ in scanned]
+    scanned = [(k, i, info, ep) for k, per in enumerate(per_source) for i, (info, ep) in enumerate(per)]
+    infos: list[EpisodeInfo] = [info for _, _, info, _ in scanned]
     if not infos:
         raise Vla0Error(f"no episodes in {', '.join(srcs)}")
     _check_consistent(infos)
@@ -150,25 +175,9 @@ def _convert(
                 f"({', '.join(infos[0].action_names)})"
             )
     stats_doc = stats.to_dict()
-
-    # 2. write parts
-    tasks = [
-        WriteTask(ep, gid, spec.output, stats_doc, str(work / f"ep-{gid:06d}.parquet"))
-        for gid, (_, ep) in enumerate(scanned)
-    ]
-    done_meta = {t.episode_id: work / f"ep-{t.episode_id:06d}.json" for t in tasks}
-    todo = [t for t in tasks if not (Path(t.part_path).exists() and done_meta[t.episode_id].exists())]
-    n_resumed = len(tasks) - len(todo)
-    finished = [0]
-
-    def tick(_: int) -> None:
-        finished[0] += 1
-        if progress:
-            progress("write", n_resumed + finished[0], len(tasks))
-
-    for r in run_tasks(write_episode, todo, engine, workers, on_done=tick, pool=pool):
-        write_json_atomic(done_meta[r.episode_id], {"rows": r.rows, "drops": r.drops, "clipped": r.clipped})
-    results = {gid: read_json(p) for gid, p in done_meta.items()}
+    part_paths = [_part_path(work, k, i) for k, i, _, _ in scanned]
+    results = {gid: read_json(part_meta_path(p)) for gid, p in enumerate(part_paths)}
+    clipped = {gid: _clipped(ep.actions(), stats) for gid, (_, _, _, ep) in enumerate(scanned)}
 
     # 3. assemble
     schema = row_features(spec.output.horizon, stats.dims).arrow_schema
@@ -178,8 +187,17 @@ def _convert(
     for name, ids in (("train", train_ids), ("val", val_ids)):
         if not ids:
             continue
-        parts = [Path(tasks[i].part_path) for i in ids if results[i]["rows"] > 0]
-        jobs = plan_shards(parts, out, name, schema, spec.output.shard_size_mb * 1e6)
+        parts = [(part_paths[i], i) for i in ids if results[i]["rows"] > 0]
+        jobs = plan_shards(
+            parts,
+            out,
+            name,
+            schema,
+            spec.output.shard_size_mb * 1e6,
+            stats_doc,
+            spec.output.horizon,
+            spec.output.bins,
+        )
         shards = run_tasks(write_shard, jobs, engine, workers, pool=pool)
         splits[name] = {"episodes": ids, "shards": [s.to_dict() for s in shards]}
         if progress:
@@ -221,7 +239,7 @@ def _convert(
             },
             "dropped": drops.to_dict(),
             "clipped": {
-                k: np.sum([results[i]["clipped"] for i in v], axis=0).astype(int).tolist() if v else []
+                k: np.sum([clipped[i] for i in v], axis=0).astype(int).tolist() if v else []
                 for k, v in (("train", train_ids), ("val", val_ids))
             },
         },
@@ -234,7 +252,20 @@ def _convert(
     }
     write_manifest(out, manifest)
     shutil.rmtree(work, ignore_errors=True)
-    return ConvertResult(out, manifest, n_resumed, False)
+    return ConvertResult(out, manifest, count["resumed"], False)
+
+
+def _part_path(work: Path, source: int, episode: int) -> Path:
+    return work / f"ep-{source:05d}-{episode:06d}.parquet"
+
+
+def _part_done(part_path: str) -> bool:
+    return Path(part_path).exists() and part_meta_path(part_path).exists()
+
+
+def _clipped(actions: np.ndarray, stats: ActionStats) -> np.ndarray:
+    """Values per dimension outside the stats: what the codec clips when it writes them."""
+    return ((actions < stats.min) | (actions > stats.max)).sum(axis=0)
 
 
 def _check_consistent(infos: list[EpisodeInfo]) -> None:
