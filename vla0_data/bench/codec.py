@@ -32,7 +32,7 @@ def _python_decode(texts: list[str], lo: list, span: list, bins: int, dims: int)
 
 
 def run(
-    n_chunks: int = 20_000, horizon: int = 8, dims: int = 7, bins: int = 1000, repeat: int = 7
+    n_chunks: int = 20_000, horizon: int = 8, dims: int = 7, bins: int = 1000, repeat: int = 15
 ) -> list[Row]:
     rng = np.random.default_rng(0)
     actions = np.cumsum(rng.normal(size=(n_chunks, dims)), axis=0)

@@ -95,14 +95,10 @@ def _ref_work(n: int) -> int:
 def machine_scaling(n: int = 300) -> float:
     """How much faster two processes do embarrassingly parallel work than one, right now: the
     ceiling for any 2-worker speed-up on this (shared) machine."""
-    from concurrent.futures import ProcessPoolExecutor
-
-    from vla0_data.convert.engine import make_pool
+    from vla0_data.convert.engine import new_pool
 
     t1, _ = _timed(_ref_work, n)
-    pool = make_pool("local", 2)
-    assert isinstance(pool, ProcessPoolExecutor)
-    with pool:
+    with new_pool(2) as pool:
         list(pool.map(_ref_work, [2, 2]))
         best = float("inf")
         for _ in range(2):

@@ -14,7 +14,10 @@ from vla0_data.errors import Vla0Error
 Engine = Literal["local", "ray"]
 # Imported once in the fork server rather than in every worker's first task (the ROS type stores
 # alone take a tenth of a second to import); a module that is not installed is skipped.
+# "__main__" (multiprocessing's own default) imports the calling script there once, instead of in
+# every worker (the ``vla0-data`` command's script imports the whole command line).
 PRELOAD = [
+    "__main__",
     "vla0_data.convert.tasks",
     "vla0_data.convert.shards",
     "rosbags.highlevel",
@@ -30,23 +33,57 @@ PRELOAD = [
 ]
 
 
-def make_pool(engine: Engine, workers: int) -> ProcessPoolExecutor | None:
-    """A process pool for the local engine with ``workers`` > 1, to reuse across phases (workers
-    keep their imports and caches warm); None otherwise.
+# The pools of this process, by (pid, workers): a later conversion in the same process (a
+# notebook, ``stats`` then ``convert``) reuses warm workers instead of starting new ones.
+_POOLS: dict[tuple[int, int], ProcessPoolExecutor] = {}
 
-    Workers are forked from a fork server started from a clean process with the task module
+
+def make_pool(engine: Engine, workers: int) -> ProcessPoolExecutor | None:
+    """The process pool for the local engine with ``workers`` > 1; None otherwise.
+
+    A pool is kept for the life of the process and handed to every later caller asking for as
+    many workers: its workers keep their imports and caches warm across phases and conversions.
+    :func:`discard_pool` drops one after a failure, :func:`shutdown_pools` ends them all (they
+    also end when the process exits).
+
+    Workers are forked from a fork server started from a clean process with the task modules
     preloaded: they start in milliseconds, and none inherits this process's threads and locks
     (pyarrow, rosbags). As with any multiprocessing, a script calling this must guard its entry
     point with ``if __name__ == "__main__":``.
     """
     if engine != "local" or workers <= 1:
         return None
+    key = (os.getpid(), workers)
+    if key not in _POOLS:
+        _POOLS[key] = new_pool(workers)
+    return _POOLS[key]
+
+
+def new_pool(workers: int) -> ProcessPoolExecutor:
+    """A pool like :func:`make_pool`'s that the caller owns (and shuts down)."""
     ctx = multiprocessing.get_context("forkserver")
     ctx.set_forkserver_preload(PRELOAD)
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init)
     for _ in range(workers):  # start every worker now, while the caller prepares the first tasks
         pool.submit(_started)
     return pool
+
+
+def discard_pool(pool: ProcessPoolExecutor | None) -> None:
+    """End a pool whose work failed or was interrupted (its queue may still hold that work, or a
+    worker may have died), so that the next caller gets a fresh one."""
+    if pool is None:
+        return
+    for key in [k for k, p in _POOLS.items() if p is pool]:
+        del _POOLS[key]
+    pool.shutdown(wait=False, cancel_futures=True)
+
+
+def shutdown_pools() -> None:
+    """End every pool of this process and wait for its workers to exit."""
+    while _POOLS:
+        _, pool = _POOLS.popitem()
+        pool.shutdown(cancel_futures=True)
 
 
 def _started() -> None:
@@ -91,7 +128,6 @@ def run_tasks(
             if on_done:
                 on_done(i)
         return out
-    own = pool is None
     pool = pool or make_pool(engine, workers)
     assert pool is not None
     results: list[Any] = [None] * len(tasks)
@@ -102,9 +138,9 @@ def run_tasks(
             results[i] = fut.result()
             if on_done:
                 on_done(i)
-    finally:
-        if own:
-            pool.shutdown()
+    except BaseException:
+        discard_pool(pool)
+        raise
     return results
 
 
@@ -138,12 +174,11 @@ def run_chained(
                 if on_then:
                     on_then()
         return firsts
-    own = pool is None
     pool = pool or make_pool(engine, workers)
     assert pool is not None
     results: list[Any] = [None] * len(tasks)
-    pending = {pool.submit(first, t): i for i, t in enumerate(tasks)}
     try:
+        pending = {pool.submit(first, t): i for i, t in enumerate(tasks)}
         while pending:
             done, _ = wait(pending, return_when=FIRST_COMPLETED)
             for fut in done:
@@ -159,12 +194,8 @@ def run_chained(
                 for t in follow(i, results[i]):
                     pending[pool.submit(then, t)] = -1
     except BaseException:
-        for fut in pending:
-            fut.cancel()
+        discard_pool(pool)
         raise
-    finally:
-        if own:
-            pool.shutdown()
     return results
 
 

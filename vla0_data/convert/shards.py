@@ -10,7 +10,7 @@ from __future__ import annotations
 import hashlib
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -117,23 +117,38 @@ def complete_rows(part_rows: pa.Table, episode: int, codec: ActionCodec, schema:
 
 
 def write_shard(job: ShardJob) -> ShardInfo:
-    """Write one shard atomically and hash it; memory holds one part row group at a time."""
+    """Write one shard atomically and hash it, in row groups of ROW_GROUP rows; memory holds one
+    part row group and at most one shard row group at a time."""
     codec = ActionCodec(ActionStats.from_dict(job.stats), job.horizon, job.bins)
     out = Path(job.out_dir) / job.path
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.name + ".tmp")
     rows = 0
+    pending: list[pa.Table] = []
     with pq.ParquetWriter(tmp, job.schema, compression="snappy") as w:
-        for part, first, count, episode in job.pieces:
-            f = pq.ParquetFile(part)
-            group_start = 0
-            for g in range(f.num_row_groups):
-                g_rows = f.metadata.row_group(g).num_rows
-                a, b = max(first, group_start), min(first + count, group_start + g_rows)
-                if a < b:
-                    piece = f.read_row_group(g).slice(a - group_start, b - a)
-                    w.write_table(complete_rows(piece, episode, codec, job.schema), row_group_size=ROW_GROUP)
-                    rows += b - a
-                group_start += g_rows
+        for piece in _pieces(job, codec):
+            pending.append(piece)
+            rows += piece.num_rows
+            if sum(t.num_rows for t in pending) >= ROW_GROUP:
+                group = pa.concat_tables(pending)
+                w.write_table(group.slice(0, ROW_GROUP), row_group_size=ROW_GROUP)
+                pending = [group.slice(ROW_GROUP)] if group.num_rows > ROW_GROUP else []
+        if pending:
+            w.write_table(pa.concat_tables(pending), row_group_size=ROW_GROUP)
     os.replace(tmp, out)
     return ShardInfo(job.path, rows, out.stat().st_size, sha256_of(out))
+
+
+def _pieces(job: ShardJob, codec: ActionCodec) -> Iterator[pa.Table]:
+    """The shard's rows, completed, one part row group (or less) at a time."""
+    for part, first, count, episode in job.pieces:
+        f = pq.ParquetFile(part)
+        group_start = 0
+        for g in range(f.num_row_groups):
+            g_rows = f.metadata.row_group(g).num_rows
+            a, b = max(first, group_start), min(first + count, group_start + g_rows)
+            if a < b:
+                yield complete_rows(
+                    f.read_row_group(g).slice(a - group_start, b - a), episode, codec, job.schema
+                )
+            group_start += g_rows

@@ -25,6 +25,9 @@ DEFAULT_BINS = 1000
 _INT_TOKEN = re.compile(r"[+-]?\d+")
 # Chunks per vectorised step: small enough that a block's temporaries stay in cache.
 _BLOCK = 512
+# For 0 <= x < 2**51, x + 1.5 * 2**52 is exactly 1.5 * 2**52 + round(x) (ties to even).
+_ROUNDER = 1.5 * 2.0**52
+_ROUNDER_BITS = np.float64(_ROUNDER).view(np.int64)
 
 
 @functools.lru_cache(maxsize=8)
@@ -201,15 +204,14 @@ class ActionCodec:
         return x
 
     def _quantized_blocks(self, x: np.ndarray) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
-        """Per block of (n, H, D) chunks: its start, (n, H*D) int32 tokens and clip counts.
+        """Per block of (n, H, D) chunks: its start, (n, H*D) int64 tokens and clip counts.
 
         The token array is scratch reused by the next block: use it before advancing.
         """
         scaled_buf = np.empty((min(len(x), _BLOCK), self._k))
-        tokens_buf = np.empty(scaled_buf.shape, dtype=np.int32)
         for start in range(0, len(x), _BLOCK):
             block = x[start : start + _BLOCK]
-            scaled, tokens = scaled_buf[: len(block)], tokens_buf[: len(block)]
+            scaled = scaled_buf[: len(block)]
             # Scaled to 0..B in place; NaN/Inf show up in the min or max, so no extra pass finds them.
             np.subtract(block.reshape(len(block), self._k), self._lo_k, out=scaled)
             np.divide(scaled, self._span_k, out=scaled)
@@ -234,7 +236,12 @@ class ActionCodec:
                     )
                 clipped = out.reshape(-1, self.dims).sum(axis=0, dtype=np.int64)
                 np.clip(scaled, 0.0, self.bins, out=scaled)
-            np.copyto(tokens, np.rint(scaled, out=scaled), casting="unsafe")
+            # Rounded (half to even, as np.rint) and made integers in two in-place passes: adding
+            # 1.5 * 2**52 leaves round(x) in the low mantissa bits, and subtracting the constant's
+            # bit pattern leaves it alone; the int64 tokens are what np.take wants as indices.
+            np.add(scaled, _ROUNDER, out=scaled)
+            tokens = scaled.view(np.int64)
+            tokens -= _ROUNDER_BITS
             yield start, tokens, clipped
 
     def dequantize(self, values: np.ndarray) -> np.ndarray:

@@ -86,39 +86,35 @@ def convert(
         raise Vla0Error("no sources given")
     srcs = [str(s) for s in sources]
     out = Path(out_dir)
-    pool = make_pool(engine, workers)  # its workers start while the sources are fingerprinted
-    try:
-        fmts = _resolve_format(spec, srcs)
-        fingerprints = [source_fingerprint(s) for s in srcs]
-        fingerprint = canonical_sha256(
-            {
-                "config": spec.to_dict(),
-                "sources": list(zip(srcs, fingerprints, strict=True)),
-                "stats": stats.to_dict() if stats else None,
-                "tool": __version__,
-            }
-        )
-        resumed = _prepare_dir(out, fingerprint, overwrite)
-        if resumed is None:
-            return ConvertResult(out, read_manifest(out), 0, True)
-        return _convert(
-            srcs,
-            fmts,
-            fingerprints,
-            fingerprint,
-            spec,
-            spec.dumps(),
-            out,
-            out / WORK,
-            workers,
-            engine,
-            stats,
-            progress,
-            pool,
-        )
-    finally:
-        if pool is not None:
-            pool.shutdown(cancel_futures=True)
+    pool = make_pool(engine, workers)  # new workers start while the sources are fingerprinted
+    fmts = _resolve_format(spec, srcs)
+    fingerprints = [source_fingerprint(s) for s in srcs]
+    fingerprint = canonical_sha256(
+        {
+            "config": spec.to_dict(),
+            "sources": list(zip(srcs, fingerprints, strict=True)),
+            "stats": stats.to_dict() if stats else None,
+            "tool": __version__,
+        }
+    )
+    resumed = _prepare_dir(out, fingerprint, overwrite)
+    if resumed is None:
+        return ConvertResult(out, read_manifest(out), 0, True)
+    return _convert(
+        srcs,
+        fmts,
+        fingerprints,
+        fingerprint,
+        spec,
+        spec.dumps(),
+        out,
+        out / WORK,
+        workers,
+        engine,
+        stats,
+        progress,
+        pool,
+    )
 
 
 def _convert(

@@ -1,0 +1,86 @@
+"""The engines: results in task order, the chained second stage, and the process pools' life."""
+
+from __future__ import annotations
+
+import gc
+import importlib.util
+import os
+
+import pytest
+
+from vla0_data.convert.engine import discard_pool, make_pool, run_chained, run_tasks
+
+ENGINES = [("local", 1), ("local", 2)] + ([("ray", 2)] if importlib.util.find_spec("ray") else [])
+
+
+def square(x: int) -> int:
+    return x * x
+
+
+def record(path_and_value: tuple[str, int]) -> int:
+    """A second-stage task: leaves its value where the test can see it (its result is not kept)."""
+    path, value = path_and_value
+    with open(path, "a") as f:
+        f.write(f"{value}\n")
+    return value
+
+
+def fail_on_three(x: int) -> int:
+    if x == 3:
+        raise ValueError("three")
+    return x
+
+
+def worker_state(_: int) -> tuple[int, int]:
+    return os.getpid(), gc.get_freeze_count()
+
+
+@pytest.mark.parametrize("engine,workers", ENGINES)
+def test_run_chained_runs_every_follow_up_and_keeps_task_order(engine, workers, tmp_path):
+    log = tmp_path / "log.txt"
+    seen_first: list[int] = []
+    then_done = [0]
+
+    def follow(i: int, r: int) -> list[tuple[str, int]]:
+        assert r == i * i  # each result arrives with its own task index
+        return [(str(log), 100 * i + j) for j in range(i % 3)]
+
+    out = run_chained(
+        square,
+        list(range(7)),
+        follow,
+        record,
+        engine,
+        workers,
+        on_first=seen_first.append,
+        on_then=lambda: then_done.__setitem__(0, then_done[0] + 1),
+    )
+    assert out == [i * i for i in range(7)]
+    assert sorted(seen_first) == list(range(7))
+    expected = sorted(100 * i + j for i in range(7) for j in range(i % 3))
+    assert sorted(int(v) for v in log.read_text().split()) == expected
+    assert then_done[0] == len(expected)
+
+
+def test_a_pool_is_kept_between_calls_and_replaced_after_a_failure():
+    pool = make_pool("local", 2)
+    assert make_pool("local", 2) is pool
+    assert make_pool("local", 1) is None and make_pool("ray", 2) is None
+    assert run_tasks(square, [1, 2, 3], "local", 2) == [1, 4, 9]
+    assert make_pool("local", 2) is pool  # run_tasks used the kept pool and left it running
+    with pytest.raises(ValueError, match="three"):
+        run_tasks(fail_on_three, [1, 2, 3, 4], "local", 2)
+    fresh = make_pool("local", 2)
+    assert fresh is not pool
+    assert run_tasks(square, [5], "local", 2, pool=fresh) == [25]
+    with pytest.raises(ValueError, match="three"):
+        run_chained(fail_on_three, [1, 3], lambda i, r: [], square, "local", 2)
+    assert make_pool("local", 2) is not fresh
+    discard_pool(make_pool("local", 2))
+
+
+def test_workers_freeze_what_they_inherit_out_of_the_collector():
+    pool = make_pool("local", 2)
+    states = run_tasks(worker_state, list(range(8)), "local", 2, pool=pool)
+    assert all(pid != os.getpid() for pid, _ in states)
+    assert all(frozen > 1000 for _, frozen in states)  # the preloaded modules' objects
