@@ -92,20 +92,31 @@ def _ref_work(n: int) -> int:
     return n
 
 
-def machine_scaling(n: int = 300) -> float:
-    """How much faster two processes do embarrassingly parallel work than one, right now: the
-    ceiling for any 2-worker speed-up on this (shared) machine."""
-    from vla0_data.convert.engine import new_pool
+class MachineScaling:
+    """How much faster two processes do embarrassingly parallel work than one: the ceiling for
+    any 2-worker speed-up on this (shared) machine, sampled beside each timed conversion so that
+    both meet the same load; the best of each side over the samples."""
 
-    t1, _ = _timed(_ref_work, n)
-    with new_pool(2) as pool:
-        list(pool.map(_ref_work, [2, 2]))
-        best = float("inf")
-        for _ in range(2):
-            t0 = time.perf_counter()
-            list(pool.map(_ref_work, [n // 2, n // 2]))
-            best = min(best, time.perf_counter() - t0)
-    return t1 / best
+    def __init__(self, n: int = 300) -> None:
+        from vla0_data.convert.engine import new_pool
+
+        self.n, self.t1, self.t2 = n, float("inf"), float("inf")
+        self.pool = new_pool(2)
+        list(self.pool.map(_ref_work, [2, 2]))
+
+    def sample(self) -> None:
+        t0 = time.perf_counter()
+        _ref_work(self.n)
+        t1 = time.perf_counter()
+        list(self.pool.map(_ref_work, [self.n // 2, self.n // 2]))
+        self.t1, self.t2 = min(self.t1, t1 - t0), min(self.t2, time.perf_counter() - t1)
+
+    @property
+    def ratio(self) -> float:
+        return self.t1 / self.t2
+
+    def close(self) -> None:
+        self.pool.shutdown()
 
 
 def _peak_convert_mb(bag: Path, out: Path) -> float:
@@ -178,7 +189,7 @@ def reading(tmp: Path) -> Row:
     )
 
 
-def run(episodes: int = 4, seconds: float = 15.0, repeat: int = 5) -> list[Row]:
+def run(episodes: int = 4, seconds: float = 15.0, repeat: int = 8) -> list[Row]:
     with tempfile.TemporaryDirectory() as tmp_s:
         tmp = Path(tmp_s)
         bags = [
@@ -192,8 +203,11 @@ def run(episodes: int = 4, seconds: float = 15.0, repeat: int = 5) -> list[Row]:
         ours([warm, warm], tmp / "warm1", 1)
         ours([warm, warm], tmp / "warm2", 2)
         t_naive, n_naive = _timed(naive, bags)
-        # The limit, one worker and two, in turn, so that all three meet the same disturbances.
+        # The limit, one worker, two, and the machine's own scaling, in turn, so that all meet
+        # the same disturbances (a second core shared with other load slows only the 2-process
+        # runs, hence more rounds than the other sections take).
         t_limit, t1, t2, n_limit, n1, n2 = float("inf"), float("inf"), float("inf"), 0, 0, 0
+        machine = MachineScaling()
         for k in range(repeat):
             t, n_limit = _timed(limit, bags, repeat=1)
             t_limit = min(t_limit, t)
@@ -201,11 +215,13 @@ def run(episodes: int = 4, seconds: float = 15.0, repeat: int = 5) -> list[Row]:
             t1 = min(t1, t)
             t, n2 = _timed(ours, bags, tmp / f"w2-{k}", 2, repeat=1)
             t2 = min(t2, t)
+            machine.sample()
+        machine.close()
+        scaling = machine.ratio
         same = all(
             (tmp / "w1-0-0" / "data" / p.name).read_bytes() == p.read_bytes()
             for p in (tmp / "w2-0-0" / "data").iterdir()
         )
-        scaling = machine_scaling()
         note = f"{episodes} x {seconds:.0f} s ROS 2 bags, 640x480 JPEG 30 Hz -> 224x224 JPEG shards"
         rows = [
             Row(
