@@ -205,19 +205,24 @@ def _chained_ray(first, tasks, follow, then, workers, on_first, on_then):
     index = {first_r.remote(t): i for i, t in enumerate(tasks)}
     results: list[Any] = [None] * len(tasks)
     pending = list(index)
-    while pending:
-        done, pending = ray.wait(pending, num_returns=1)
-        for ref in done:
-            value = ray.get(ref)
-            i = index.pop(ref, -1)
-            if i < 0:
-                if on_then:
-                    on_then()
-                continue
-            results[i] = value
-            if on_first:
-                on_first(i)
-            pending += [then_r.remote(t) for t in follow(i, value)]
+    try:
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            for ref in done:
+                value = ray.get(ref)
+                i = index.pop(ref, -1)
+                if i < 0:
+                    if on_then:
+                        on_then()
+                    continue
+                results[i] = value
+                if on_first:
+                    on_first(i)
+                pending += [then_r.remote(t) for t in follow(i, value)]
+    except BaseException:
+        for ref in pending:
+            ray.cancel(ref)
+        raise
     return results
 
 

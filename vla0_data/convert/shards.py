@@ -131,8 +131,10 @@ def write_shard(job: ShardJob) -> ShardInfo:
             rows += piece.num_rows
             if sum(t.num_rows for t in pending) >= ROW_GROUP:
                 group = pa.concat_tables(pending)
-                w.write_table(group.slice(0, ROW_GROUP), row_group_size=ROW_GROUP)
-                pending = [group.slice(ROW_GROUP)] if group.num_rows > ROW_GROUP else []
+                while group.num_rows >= ROW_GROUP:
+                    w.write_table(group.slice(0, ROW_GROUP), row_group_size=ROW_GROUP)
+                    group = group.slice(ROW_GROUP)
+                pending = [group] if group.num_rows else []
         if pending:
             w.write_table(pa.concat_tables(pending), row_group_size=ROW_GROUP)
     os.replace(tmp, out)

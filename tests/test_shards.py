@@ -1,0 +1,72 @@
+"""Assembly: parts (rows without the stats-dependent columns) into shards of equal row counts."""
+
+from __future__ import annotations
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from vla0_data import ActionCodec, ActionStats
+from vla0_data.convert.features import LATE, part_schema, row_features
+from vla0_data.convert.shards import ROW_GROUP, plan_shards, write_shard
+from vla0_data.core.prompt import completion_messages, prompt_messages
+
+H, D = 4, 3
+
+
+def _part(path, rows: int, seed: int) -> np.ndarray:
+    """A part file of ``rows`` rows in 64-row groups, as write_episode writes them; its chunks."""
+    rng = np.random.default_rng(seed)
+    chunks = rng.uniform(-1, 1, (rows, H, D))
+    schema = part_schema(H, D)
+    table = pa.Table.from_pylist(
+        [
+            {
+                "images": [],
+                "prompt": prompt_messages("sys", "task", n_images=0),
+                "actions": c.tolist(),
+                "action_pad": [False] * H,
+                "state": [],
+                "frame": i,
+                "timestamp": i / 10,
+                "task": "task",
+                "source": f"src{seed}",
+            }
+            for i, c in enumerate(chunks)
+        ],
+        schema=schema,
+    )
+    pq.write_table(table, path, row_group_size=64)
+    return chunks
+
+
+def test_shards_add_the_late_columns_and_come_in_full_row_groups(tmp_path):
+    assert set(LATE) <= set(row_features(H, D).arrow_schema.names)
+    assert not set(LATE) & set(part_schema(H, D).names)
+    sizes, ids = [1500, 1700, 1400], [7, 3, 11]  # episode ids need not follow the part order
+    chunks = [_part(tmp_path / f"p{k}.parquet", n, k) for k, n in enumerate(sizes)]
+    stats = ActionStats.from_array(np.concatenate(chunks).reshape(-1, D))
+    codec = ActionCodec(stats, H, 1000)
+    schema = row_features(H, D).arrow_schema
+    parts = [(tmp_path / f"p{k}.parquet", ids[k]) for k in range(3)]
+    jobs = plan_shards(parts, tmp_path / "out", "train", schema, 1e9, stats.to_dict(), H, 1000)
+    infos = [write_shard(j) for j in jobs]
+    assert len(infos) == 16 and sum(i.rows for i in infos) == sum(sizes)
+    assert max(i.rows for i in infos) - min(i.rows for i in infos) <= 1
+    tables = []
+    for info in infos:
+        f = pq.ParquetFile(tmp_path / "out" / info.path)
+        groups = [f.metadata.row_group(g).num_rows for g in range(f.num_row_groups)]
+        assert groups[:-1] == [ROW_GROUP] * (len(groups) - 1) and 0 < groups[-1] <= ROW_GROUP
+        tables.append(f.read())
+    rows = pa.concat_tables(tables)
+    assert rows.schema.names == schema.names
+    all_chunks = np.concatenate(chunks)
+    got = np.asarray(rows.column("actions").to_pylist())
+    assert np.array_equal(got, all_chunks)  # every row once, in part order
+    texts = rows.column("action_text").to_pylist()
+    assert texts == codec.encode_batch(all_chunks)
+    assert rows.column("completion").to_pylist() == [completion_messages(t) for t in texts]
+    expected_ids = [i for i, n in zip(ids, sizes, strict=True) for _ in range(n)]
+    assert rows.column("episode").to_pylist() == expected_ids
+    assert rows.column("frame").to_pylist() == [f for n in sizes for f in range(n)]
