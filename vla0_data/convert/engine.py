@@ -6,7 +6,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 from collections.abc import Callable, Sequence
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, as_completed, wait
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any, Literal
 
 from vla0_data.errors import Vla0Error
@@ -117,38 +117,16 @@ def run_tasks(
     """``[fn(t) for t in tasks]``, in parallel; ``on_done(i)`` after each finished task."""
     if not tasks:
         return []
-    if engine == "ray":
-        return _run_ray(fn, tasks, workers, on_done)
-    if engine != "local":
-        raise Vla0Error(f"unknown engine {engine!r}; use 'local' or 'ray'")
-    if workers <= 1 or len(tasks) == 1:
-        out = []
-        for i, t in enumerate(tasks):
-            out.append(fn(t))
-            if on_done:
-                on_done(i)
-        return out
-    pool = pool or make_pool(engine, workers)
-    assert pool is not None
-    results: list[Any] = [None] * len(tasks)
-    try:
-        futures = {pool.submit(fn, t): i for i, t in enumerate(tasks)}
-        for fut in as_completed(futures):
-            i = futures[fut]
-            results[i] = fut.result()
-            if on_done:
-                on_done(i)
-    except BaseException:
-        discard_pool(pool)
-        raise
-    return results
+    if len(tasks) == 1:  # nothing to run beside it: no pool, and the result needs no pickling
+        workers = 1
+    return run_chained(fn, tasks, lambda i, r: (), None, engine, workers, on_first=on_done, pool=pool)
 
 
 def run_chained(
     first: Callable[[Any], Any],
     tasks: Sequence[Any],
     follow: Callable[[int, Any], Sequence[Any]],
-    then: Callable[[Any], Any],
+    then: Callable[[Any], Any] | None,
     engine: Engine = "local",
     workers: int = 1,
     on_first: Callable[[int], None] | None = None,
@@ -158,16 +136,22 @@ def run_chained(
     """``first`` on every task, and ``then`` on every task of ``follow(i, first(tasks[i]))`` as
     soon as that result is in, so the second stage of early tasks overlaps the first stage of
     later ones (no worker waits for the slowest first-stage task). Returns the first-stage
-    results in task order; ``then``'s results are not kept (it writes its own output).
+    results in task order; ``then``'s results are not kept (it writes its own output). Without
+    ``then``, ``follow`` must return no tasks.
 
     In one process the first stage runs to the end before any ``then``: a bad input among the
     first tasks is reported before any long second-stage work starts."""
     if engine == "ray":
         return _chained_ray(first, tasks, follow, then, workers, on_first, on_then)
+    then = then or _no_then
     if engine != "local":
         raise Vla0Error(f"unknown engine {engine!r}; use 'local' or 'ray'")
     if workers <= 1:
-        firsts = run_tasks(first, tasks, on_done=on_first)
+        firsts = []
+        for i, t in enumerate(tasks):
+            firsts.append(first(t))
+            if on_first:
+                on_first(i)
         for i, r in enumerate(firsts):
             for t in follow(i, r):
                 then(t)
@@ -199,9 +183,13 @@ def run_chained(
     return results
 
 
+def _no_then(task: Any) -> None:
+    raise AssertionError(f"run_chained: follow gave {task!r} but no second-stage function")
+
+
 def _chained_ray(first, tasks, follow, then, workers, on_first, on_then):
     ray = _ray(workers)
-    first_r, then_r = ray.remote(first), ray.remote(then)
+    first_r, then_r = ray.remote(first), ray.remote(then) if then else None
     index = {first_r.remote(t): i for i, t in enumerate(tasks)}
     results: list[Any] = [None] * len(tasks)
     pending = list(index)
@@ -244,19 +232,3 @@ def _ray(workers: int):
         else:
             ray.init(num_cpus=max(workers, 1), **kwargs)
     return ray
-
-
-def _run_ray(fn, tasks, workers, on_done):
-    ray = _ray(workers)
-    remote = ray.remote(fn)
-    refs = [remote.remote(t) for t in tasks]
-    index = {r: i for i, r in enumerate(refs)}
-    results: list[Any] = [None] * len(tasks)
-    pending = list(refs)
-    while pending:
-        done, pending = ray.wait(pending, num_returns=1)
-        for r in done:
-            results[index[r]] = ray.get(r)
-            if on_done:
-                on_done(index[r])
-    return results
