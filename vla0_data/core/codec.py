@@ -188,7 +188,7 @@ class ActionCodec:
         x = self._check_chunks(chunks)
         values = np.empty(x.shape, dtype=np.int32)
         clipped = np.zeros(self.dims, dtype=np.int64)
-        for start, q, c in self._quantized_blocks(x):
+        for start, q, c, _ in self._quantized_blocks(x):
             values[start : start + len(q)] = q.reshape(-1, self.horizon, self.dims)
             clipped += c
         return Quantized(values=values, clipped=clipped)
@@ -203,8 +203,9 @@ class ActionCodec:
             )
         return x
 
-    def _quantized_blocks(self, x: np.ndarray) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
-        """Per block of (n, H, D) chunks: its start, (n, H*D) int64 tokens and clip counts.
+    def _quantized_blocks(self, x: np.ndarray) -> Iterator[tuple[int, np.ndarray, np.ndarray, int]]:
+        """Per block of (n, H, D) chunks: its start, (n, H*D) int64 tokens, clip counts and its
+        largest token (the rounded maximum, as rounding keeps order).
 
         The token array is scratch reused by the next block: use it before advancing.
         """
@@ -242,7 +243,7 @@ class ActionCodec:
             np.add(scaled, _ROUNDER, out=scaled)
             tokens = scaled.view(np.int64)
             tokens -= _ROUNDER_BITS
-            yield start, tokens, clipped
+            yield start, tokens, clipped, int(np.rint(min(hi, self.bins)))
 
     def dequantize(self, values: np.ndarray) -> np.ndarray:
         """Integer tokens (any shape ending in D) -> physical units."""
@@ -272,10 +273,11 @@ class ActionCodec:
             texts += self._text_block(v[start : start + _BLOCK])
         return texts
 
-    def _text_block(self, v: np.ndarray) -> list[str]:
-        """(n, H*D) tokens -> strings; the rare rows with a 4+ digit value are rewritten wide."""
+    def _text_block(self, v: np.ndarray, top: int | None = None) -> list[str]:
+        """(n, H*D) tokens -> strings; the rare rows with a 4+ digit value are rewritten wide.
+        ``top``, the block's largest token where the caller knows it, saves a pass."""
         texts = _write(self._narrow, v)
-        if self._wide is not None and v.max() > 999:
+        if self._wide is not None and (v.max() if top is None else top) > 999:
             wide = np.unique(np.flatnonzero(v > 999) // v.shape[1])
             for i, text in zip(wide.tolist(), _write(self._wide, v[wide]), strict=True):
                 texts[i] = text
@@ -289,8 +291,8 @@ class ActionCodec:
 
     def encode_batch(self, chunks: np.ndarray) -> list[str]:
         texts: list[str] = []
-        for _, q, _ in self._quantized_blocks(self._check_chunks(chunks)):
-            texts += self._text_block(q)
+        for _, q, _, top in self._quantized_blocks(self._check_chunks(chunks)):
+            texts += self._text_block(q, top)
         return texts
 
     # -- decode ---------------------------------------------------------------------------------
