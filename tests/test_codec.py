@@ -260,3 +260,34 @@ def test_tokens_out_of_range_are_refused_by_text_from_values(codec):
         codec.text_from_values(np.full((1, 2, 3), 1001))
     with pytest.raises(CodecError, match="shape"):
         codec.text_from_values(np.zeros((1, 5)))
+
+
+@pytest.mark.parametrize("bins", [7, 1000, 123_456])
+def test_an_episodes_chunks_encode_as_the_per_value_formula(bins):
+    """An episode's chunks overlap, and a block of them is written from each action once: the
+    text must equal the per-value formula's, also where the overlap is broken, a value is out of
+    range (both take the per-chunk path) or a value has more digits than 999 (B itself)."""
+    rng = np.random.default_rng(bins)
+    actions = np.cumsum(rng.normal(size=(1500, 5)), axis=0)
+    stats = ActionStats.from_array(actions[:1000])  # later actions fall outside: clipped
+    lo, hi = stats.min, stats.max
+    codec = ActionCodec(stats, horizon=6, bins=bins)
+    chunks, _ = chunk_actions(actions, 6)
+    chunks[700, 2, 1] += 1e-9  # the overlap broken inside the second block
+    used = [codec._run_texts(chunks[s : s + 512]) is not None for s in range(0, len(chunks), 512)]
+    assert used == [True, False, False]  # the first block was written as one run
+    texts = codec.encode_batch(chunks)
+    assert texts == [reference_encode(np.clip(c, lo, hi), lo, hi, bins) for c in chunks]
+    assert sum(str(bins) in t.split() for t in texts[:512]) > 0  # the run held B itself
+    assert codec.text_from_values(codec.quantize(chunks).values) == texts
+
+
+def test_an_episodes_chunks_with_a_non_finite_action_are_refused_by_name():
+    actions = np.cumsum(np.random.default_rng(0).normal(size=(100, 3)), axis=0)
+    codec = ActionCodec(ActionStats.from_array(actions, ["a", "b", "c"]), horizon=4)
+    for bad in (np.inf, -np.inf, np.nan):
+        broken = actions.copy()
+        broken[50, 2] = bad
+        chunks, _ = chunk_actions(broken, 4)
+        with pytest.raises(CodecError, match=r"non-finite action .* chunk 47, step 3, dimension 2 \('c'\)"):
+            codec.encode_batch(chunks)

@@ -50,7 +50,7 @@ def run(
     t_dec, t_dec_py = best_of_pair(
         lambda: codec.decode_array(texts), lambda: _python_decode(texts, lo, span, bins, dims), repeat
     )
-    note = f"{n_chunks} chunks, H={horizon}, D={dims}, B={bins}"
+    note = f"{n_chunks} chunks of one episode, H={horizon}, D={dims}, B={bins}"
     return [
         Row("codec encode", n_chunks / t_enc, n_chunks / t_enc_py, "chunks/s", 20, note),
         Row("codec decode", n_chunks / t_dec, n_chunks / t_dec_py, "chunks/s", 20, note),

@@ -55,11 +55,29 @@ def _records(top: int, width: int) -> np.ndarray:
     return words
 
 
+def _to_tokens(scaled: np.ndarray) -> np.ndarray:
+    """Values in 0..B -> int64 tokens rounded half to even (as np.rint), in place, in two passes:
+    adding 1.5 * 2**52 leaves round(x) in the low mantissa bits, and subtracting the constant's
+    bit pattern leaves it alone. int64 is what np.take wants as indices."""
+    np.add(scaled, _ROUNDER, out=scaled)
+    tokens = scaled.view(np.int64)
+    tokens -= _ROUNDER_BITS
+    return tokens
+
+
 def _write(records: np.ndarray, v: np.ndarray) -> list[str]:
     """(n, K) tokens -> n strings, by the records of :func:`_records`."""
     recs = np.take(records[0], v)
     recs[:, -1] = np.take(records[1], v[:, -1])
     return recs.tobytes().replace(b"\0", b"").decode("ascii").split("\n")[:-1]
+
+
+@functools.lru_cache(maxsize=8)
+def _record_lengths(top: int) -> np.ndarray:
+    """The length of each 4-byte record of :func:`_records` once its NULs are deleted."""
+    lengths = (_records(top, 4)[0].view(np.uint8).reshape(top + 1, 4) != 0).sum(axis=1)
+    lengths.flags.writeable = False
+    return lengths
 
 
 def _keep_masks(dtype: np.dtype) -> np.ndarray:
@@ -211,39 +229,39 @@ class ActionCodec:
         """
         scaled_buf = np.empty((min(len(x), _BLOCK), self._k))
         for start in range(0, len(x), _BLOCK):
-            block = x[start : start + _BLOCK]
-            scaled = scaled_buf[: len(block)]
-            # Scaled to 0..B in place; NaN/Inf show up in the min or max, so no extra pass finds them.
-            np.subtract(block.reshape(len(block), self._k), self._lo_k, out=scaled)
-            np.divide(scaled, self._span_k, out=scaled)
-            np.multiply(scaled, self._bins_k, out=scaled)
-            lo, hi = scaled.min(), scaled.max()
-            if not (np.isfinite(lo) and np.isfinite(hi)):
-                n, h, d = (int(i) for i in np.argwhere(~np.isfinite(block))[0])
+            yield start, *self._quantize_block(x[start : start + _BLOCK], start, scaled_buf)
+
+    def _quantize_block(
+        self, block: np.ndarray, start: int, scaled_buf: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, int]:
+        """(tokens, clip counts, largest token) of chunks ``start``... of the batch; the tokens
+        are a view of ``scaled_buf``."""
+        scaled = scaled_buf[: len(block)]
+        # Scaled to 0..B in place; NaN/Inf show up in the min or max, so no extra pass finds them.
+        np.subtract(block.reshape(len(block), self._k), self._lo_k, out=scaled)
+        np.divide(scaled, self._span_k, out=scaled)
+        np.multiply(scaled, self._bins_k, out=scaled)
+        lo, hi = scaled.min(), scaled.max()
+        if not (np.isfinite(lo) and np.isfinite(hi)):
+            n, h, d = (int(i) for i in np.argwhere(~np.isfinite(block))[0])
+            raise CodecError(
+                f"non-finite action {block[n, h, d]!r} in chunk {start + n}, step {h}, "
+                f"dimension {d} ({self.stats.names[d]!r})"
+            )
+        clipped = np.zeros(self.dims, dtype=np.int64)
+        if lo < 0.0 or hi > self.bins:
+            out = (scaled < 0.0) | (scaled > self.bins)
+            if self.out_of_range == "error":
+                n, j = (int(i) for i in np.argwhere(out)[0])
+                h, d = divmod(j, self.dims)
                 raise CodecError(
-                    f"non-finite action {block[n, h, d]!r} in chunk {start + n}, step {h}, "
-                    f"dimension {d} ({self.stats.names[d]!r})"
+                    f"action {block[n, h, d]!r} in chunk {start + n}, step {h}, dimension {d} "
+                    f"({self.stats.names[d]!r}) lies outside the stats range "
+                    f"[{self._lo[d]!r}, {self.stats.max[d]!r}]"
                 )
-            clipped = np.zeros(self.dims, dtype=np.int64)
-            if lo < 0.0 or hi > self.bins:
-                out = (scaled < 0.0) | (scaled > self.bins)
-                if self.out_of_range == "error":
-                    n, j = (int(i) for i in np.argwhere(out)[0])
-                    h, d = divmod(j, self.dims)
-                    raise CodecError(
-                        f"action {block[n, h, d]!r} in chunk {start + n}, step {h}, dimension {d} "
-                        f"({self.stats.names[d]!r}) lies outside the stats range "
-                        f"[{self._lo[d]!r}, {self.stats.max[d]!r}]"
-                    )
-                clipped = out.reshape(-1, self.dims).sum(axis=0, dtype=np.int64)
-                np.clip(scaled, 0.0, self.bins, out=scaled)
-            # Rounded (half to even, as np.rint) and made integers in two in-place passes: adding
-            # 1.5 * 2**52 leaves round(x) in the low mantissa bits, and subtracting the constant's
-            # bit pattern leaves it alone; the int64 tokens are what np.take wants as indices.
-            np.add(scaled, _ROUNDER, out=scaled)
-            tokens = scaled.view(np.int64)
-            tokens -= _ROUNDER_BITS
-            yield start, tokens, clipped, int(np.rint(min(hi, self.bins)))
+            clipped = out.reshape(-1, self.dims).sum(axis=0, dtype=np.int64)
+            np.clip(scaled, 0.0, self.bins, out=scaled)
+        return _to_tokens(scaled), clipped, int(np.rint(min(hi, self.bins)))
 
     def dequantize(self, values: np.ndarray) -> np.ndarray:
         """Integer tokens (any shape ending in D) -> physical units."""
@@ -290,9 +308,54 @@ class ActionCodec:
         return self.encode_batch(chunk[None])[0]
 
     def encode_batch(self, chunks: np.ndarray) -> list[str]:
+        x = self._check_chunks(chunks)
         texts: list[str] = []
-        for _, q, _, top in self._quantized_blocks(self._check_chunks(chunks)):
-            texts += self._text_block(q, top)
+        scaled_buf = np.empty((min(len(x), _BLOCK), self._k))
+        for start in range(0, len(x), _BLOCK):
+            block = x[start : start + _BLOCK]
+            run = self._run_texts(block)
+            if run is None:
+                q, _, top = self._quantize_block(block, start, scaled_buf)
+                run = self._text_block(q, top)
+            texts += run
+        return texts
+
+    def _run_texts(self, block: np.ndarray) -> list[str] | None:
+        """The texts of chunks cut from one run of actions, as an episode's chunks are (each is
+        the last moved on one step), with each action written once: chunk i's text is a slice of
+        the text of the whole run. About a fifth less time than writing every chunk on its own.
+
+        None for any other block, and for one holding a value to clip or refuse (NaN never
+        compares equal, Inf fails the range check): the per-chunk path handles those.
+        """
+        n, h, d = block.shape
+        if n < 2 or h < 2 or not np.array_equal(block[1, :-1], block[0, 1:]):  # cheap refusal first
+            return None
+        if not np.array_equal(block[1:, :-1], block[:-1, 1:]):
+            return None
+        run = np.concatenate([block[:, 0], block[-1, 1:]])  # (n + H - 1, D) actions
+        # The same operations, in the same order, as the per-chunk path: the same tokens.
+        scaled = np.subtract(run, self._lo)
+        np.divide(scaled, self._safe_span, out=scaled)
+        np.multiply(scaled, self._bins_or_zero, out=scaled)
+        hi = scaled.max()
+        if not (scaled.min() >= 0.0 and hi <= self.bins):
+            return None
+        tokens = _to_tokens(scaled)
+        recs = np.take(self._narrow[0], tokens)  # every value space-ended
+        text = recs.tobytes().replace(b"\0", b"").decode("ascii")
+        # Where each step's text ends; chunk i runs from step i's start to step i + H - 1's end
+        # (less its last space).
+        ends = np.cumsum(np.take(_record_lengths(self.bins), tokens.ravel()))[d - 1 :: d]
+        bounds = [0, *ends.tolist()]
+        texts = [text[a : b - 1] for a, b in zip(bounds[:n], bounds[h:], strict=True)]
+        if self._wide is not None and np.rint(hi) > 999:  # chunks holding a value too long for 4 bytes
+            wide_steps = np.flatnonzero((tokens > 999).any(axis=1))
+            affected = np.unique((wide_steps[:, None] - np.arange(h)).ravel())
+            affected = affected[(affected >= 0) & (affected < n)]
+            window = affected[:, None] * d + np.arange(h * d)
+            for i, t in zip(affected.tolist(), _write(self._wide, tokens.ravel()[window]), strict=True):
+                texts[i] = t
         return texts
 
     # -- decode ---------------------------------------------------------------------------------
