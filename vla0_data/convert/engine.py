@@ -117,7 +117,7 @@ def run_tasks(
     """``[fn(t) for t in tasks]``, in parallel; ``on_done(i)`` after each finished task."""
     if not tasks:
         return []
-    if len(tasks) == 1:  # nothing to run beside it: no pool, and the result needs no pickling
+    if engine == "local" and len(tasks) == 1:  # nothing beside it: no pool, no pickled result
         workers = 1
     return run_chained(fn, tasks, lambda i, r: (), None, engine, workers, on_first=on_done, pool=pool)
 

@@ -55,6 +55,18 @@ def _records(top: int, width: int) -> np.ndarray:
     return words
 
 
+def _scale(
+    x: np.ndarray, lo: np.ndarray, span: np.ndarray, bins: np.ndarray, buf: np.ndarray | None = None
+) -> np.ndarray:
+    """(x - min) / (max - min) * B as the official code computes it, in this order (so that ties
+    round the same), into ``buf[:len(x)]`` or a new array. The one place that computes it, so that
+    every encoding path gives the same tokens bit for bit."""
+    out = np.subtract(x, lo) if buf is None else np.subtract(x, lo, out=buf[: len(x)])
+    np.divide(out, span, out=out)
+    np.multiply(out, bins, out=out)
+    return out
+
+
 def _to_tokens(scaled: np.ndarray) -> np.ndarray:
     """Values in 0..B -> int64 tokens rounded half to even (as np.rint), in place, in two passes:
     adding 1.5 * 2**52 leaves round(x) in the low mantissa bits, and subtracting the constant's
@@ -236,11 +248,9 @@ class ActionCodec:
     ) -> tuple[np.ndarray, np.ndarray, int]:
         """(tokens, clip counts, largest token) of chunks ``start``... of the batch; the tokens
         are a view of ``scaled_buf``."""
-        scaled = scaled_buf[: len(block)]
-        # Scaled to 0..B in place; NaN/Inf show up in the min or max, so no extra pass finds them.
-        np.subtract(block.reshape(len(block), self._k), self._lo_k, out=scaled)
-        np.divide(scaled, self._span_k, out=scaled)
-        np.multiply(scaled, self._bins_k, out=scaled)
+        # NaN/Inf show up in the min or max, so no extra pass finds them.
+        flat = block.reshape(len(block), self._k)
+        scaled = _scale(flat, self._lo_k, self._span_k, self._bins_k, scaled_buf)
         lo, hi = scaled.min(), scaled.max()
         if not (np.isfinite(lo) and np.isfinite(hi)):
             n, h, d = (int(i) for i in np.argwhere(~np.isfinite(block))[0])
@@ -334,10 +344,7 @@ class ActionCodec:
         if not np.array_equal(block[1:, :-1], block[:-1, 1:]):
             return None
         run = np.concatenate([block[:, 0], block[-1, 1:]])  # (n + H - 1, D) actions
-        # The same operations, in the same order, as the per-chunk path: the same tokens.
-        scaled = np.subtract(run, self._lo)
-        np.divide(scaled, self._safe_span, out=scaled)
-        np.multiply(scaled, self._bins_or_zero, out=scaled)
+        scaled = _scale(run, self._lo, self._safe_span, self._bins_or_zero)  # the per-chunk path's tokens
         hi = scaled.max()
         if not (scaled.min() >= 0.0 and hi <= self.bins):
             return None

@@ -220,17 +220,11 @@ def _take_joint_states(rec, roles, topic: str, items: list, header: bool, drops:
 
     t = cols.stamp_ns if header else np.fromiter((t for t, _ in items), dtype=np.int64, count=len(items))
     arrays = (cols.position, cols.velocity, cols.effort)
+    header0 = Header(Time(0, 0), cols.frame_id)
+    indices = JointStateView(header0, cols.name, *(np.arange(a.shape[1], dtype=np.float64) for a in arrays))
     for role, n in roles:
         if n.extractor is None:
-            first = JointStateView(
-                Header(Time(0, 0), cols.frame_id), cols.name, *(a[0].copy() for a in arrays)
-            )
-            _build_extractor(rec, n, first)
-        indices = JointStateView(
-            Header(Time(0, 0), cols.frame_id),
-            cols.name,
-            *(np.arange(a.shape[1], dtype=np.float64) for a in arrays),
-        )
+            _build_extractor(rec, n, JointStateView(header0, cols.name, *(a[0].copy() for a in arrays)))
         order = n.extractor(indices).astype(np.intp)
         if len(order) != len(n.names):
             raise Vla0Error(
