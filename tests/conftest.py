@@ -16,8 +16,28 @@ settings.register_profile("dev", max_examples=60, deadline=None, suppress_health
 settings.load_profile("ci" if os.environ.get("CI") else "dev")
 
 
+# CI sets VLA0_REQUIRE_REAL=1: there the real recordings must be present and every test on them
+# runs. From a clean clone elsewhere (no ../shared/) those tests skip, saying why.
+REQUIRE_REAL = os.environ.get("VLA0_REQUIRE_REAL") == "1"
+REAL_MISSING = f"real recordings not found at {SHARED_REAL} (set VLA0_SHARED_REAL)"
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    for item in items:
+        if "shared_real" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.real)
+    if SHARED_REAL.is_dir():
+        return
+    if REQUIRE_REAL:
+        raise pytest.UsageError(f"VLA0_REQUIRE_REAL=1 but the {REAL_MISSING}")
+    skip = pytest.mark.skip(reason=REAL_MISSING)
+    for item in items:
+        if item.get_closest_marker("real"):
+            item.add_marker(skip)
+
+
 @pytest.fixture(scope="session")
 def shared_real() -> Path:
-    """The real recordings beside the project; their absence is a failure, not a skip."""
-    assert SHARED_REAL.is_dir(), f"real recordings not found at {SHARED_REAL} (set VLA0_SHARED_REAL)"
+    """The real recordings beside the project (tests using it are marked ``real``)."""
+    assert SHARED_REAL.is_dir(), REAL_MISSING
     return SHARED_REAL

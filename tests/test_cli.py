@@ -1,5 +1,4 @@
 import json
-import subprocess
 import sys
 
 import numpy as np
@@ -7,11 +6,12 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
+from tests import procs
 from tests.conftest import ROOT
 
 
 def run(*args, cwd=None):
-    return subprocess.run(
+    return procs.run(
         [sys.executable, "-m", "vla0_data", *map(str, args)], capture_output=True, text=True, cwd=cwd
     )
 

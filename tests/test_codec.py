@@ -178,10 +178,35 @@ def test_decode_agrees_with_official_rules_where_those_succeed(text, h, d):
     if ref is None:
         return
     assume(text == " ".join(text.split()))  # the official split needs single spaces
+    if "+" in text:  # int() takes "+5"; valid action text is ASCII digits alone
+        assert r.status is DecodeStatus.INVALID
+        return
     assert np.allclose(r.actions, ref / 1000)
     assert (r.status is DecodeStatus.OK) == (
         len(text.split()) == h * d and all(0 <= int(v) <= 1000 for v in text.split())
     )
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        "٣٤٥ 1 2 3 4 5",  # Arabic-Indic digits
+        "１２３ 1 2 3 4 5",  # full-width digits
+        "+5 1 2 3 4 5",
+        "5 1 2 3 4 ５",
+        "5\u30001 2 3 4 5",  # an ideographic space is no separator
+        "5 1 2 3 4 5\u00a0",
+    ],
+)
+def test_decode_takes_ascii_digits_only(text):
+    codec = ActionCodec(make_stats([0.0, 0.0, 0.0], [1.0, 1.0, 1.0]), horizon=2)
+    assert codec.decode("5 1 2 3 4 5").status is DecodeStatus.OK
+    single = codec.decode(text)
+    assert single.status is DecodeStatus.INVALID
+    batch = codec.decode_batch([text, "5 1 2 3 4 5"])  # the fast path must agree
+    assert [r.status for r in batch] == [DecodeStatus.INVALID, DecodeStatus.OK]
+    _, statuses = codec.decode_array([text] * 3)
+    assert statuses == [DecodeStatus.INVALID] * 3
 
 
 def test_codec_rejects_bad_settings():

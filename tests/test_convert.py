@@ -12,6 +12,7 @@ import datasets
 import numpy as np
 import pytest
 
+from tests import procs
 from tests.conftest import ROOT
 from vla0_data import ActionStats, SchemaError, Vla0Error, chunk_actions, save_stats
 from vla0_data.config.pipeline import PipelineSpec
@@ -121,12 +122,15 @@ def test_resume_after_kill_loses_and_duplicates_nothing(bags, tmp_path, converte
     SPEC.save(spec_path)
     out = tmp_path / "killed"
     cmd = [sys.executable, "-m", "vla0_data", "convert", *bags, "-p", str(spec_path), "--out", str(out)]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.time() + 120
-    while time.time() < deadline and not list((out / ".work").glob("ep-*.json")):
-        time.sleep(0.05)
-    os.kill(proc.pid, signal.SIGKILL)
-    proc.wait()
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline and not list((out / ".work").glob("ep-*.json")):
+            time.sleep(0.05)
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+    finally:
+        procs.kill_group(proc.pid)
     assert not (out / "manifest.json").exists()
     assert list((out / ".work").glob("ep-*.json")), "the run was killed after writing at least one episode"
     res = convert(bags, SPEC, out)
@@ -193,34 +197,30 @@ def test_given_stats_clip_and_count(bags, tmp_path):
 
 def test_lerobot_dataset_without_spec_uses_info_json(shared_real, tmp_path):
     root = shared_real / "SamueleSandrini__record-test"
-    proc = subprocess.run(
+    proc = procs.run(
         [sys.executable, "-m", "vla0_data", "convert", str(root), "--out", str(tmp_path / "lr")],
         capture_output=True,
         text=True,
     )
     assert proc.returncode == 2 and "video for 'observation.images.front' is missing" in proc.stderr
     spec = replace(open_recording(root).default_spec(), cameras=())
-    res = convert([root], spec, tmp_path / "lr2")
-    assert res.manifest["counts"]["frames"]["train"] == 1492
-    assert res.manifest["image"]["cameras"] == []
+    with pytest.raises(Vla0Error, match="no camera selected"):  # rows need an image
+        convert([root], spec, tmp_path / "lr2")
     import pyarrow.parquet as pq
 
     table = pq.read_table(root / "data/chunk-000/file-000.parquet")
     actions = np.array(table.column("action").to_pylist())
-    assert res.manifest["stats"]["min"] == actions.min(axis=0).tolist()
-    codec = manifest_codec(tmp_path / "lr2")
     ep = np.array(table.column("episode_index").to_pylist())
-    for r in load_shards(tmp_path / "lr2", masking=None):
-        want, _ = chunk_actions(actions[ep == r["episode"]], 8)
-        assert (
-            np.abs(codec.decode(r["action_text"]).actions - want[r["frame"]]) <= codec.bound * (1 + 1e-9)
-        ).all()
+    episodes = open_recording(root).episodes(spec)
+    assert sum(e.n_frames for e in episodes) == 1492
+    for e in episodes:
+        assert np.array_equal(e.actions(), actions[ep == e.index])
 
 
 def test_two_cameras_tile_side_by_side(tmp_path):
     cfg = SynthConfig(duration_s=1.0, image_size=(128, 96), cameras=("front", "wrist"))
     bag = write_ros2_bag(tmp_path / "two", cfg)
-    proc = subprocess.run(
+    proc = procs.run(
         [
             sys.executable,
             "-m",

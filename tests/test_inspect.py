@@ -1,11 +1,11 @@
 """`vla0-data inspect` on recordings of every kind, including every real file we have."""
 
 import json
-import subprocess
 import sys
 
 import pytest
 
+from tests import procs
 from tests.conftest import SHARED_REAL
 from vla0_data.cli.app import main
 from vla0_data.config.pipeline import PipelineSpec
@@ -33,7 +33,7 @@ def bag(tmp_path_factory):
 
 def test_inspect_json_and_suggested_pipeline(bag, tmp_path):
     spec_path = tmp_path / "spec.toml"
-    proc = subprocess.run(
+    proc = procs.run(
         [
             sys.executable,
             "-m",
@@ -77,6 +77,7 @@ def real_recordings():
     return sorted(out)
 
 
+@pytest.mark.real
 def test_every_real_file_inspects_or_fails_in_one_line(capsys, monkeypatch):
     paths = real_recordings()
     assert len(paths) > 220
@@ -96,6 +97,7 @@ def test_every_real_file_inspects_or_fails_in_one_line(capsys, monkeypatch):
     assert len(failures) < len(paths) // 10, failures
 
 
+@pytest.mark.real
 def test_non_recordings_fail_in_one_line(capsys, monkeypatch, tmp_path):
     json_file = next((SHARED_REAL / "foxglove__mcap/tests/conformance/data/OneMessage").glob("*.json"))
     for p in (json_file, SHARED_REAL / "README.md", tmp_path / "missing.bag"):

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
 import sys
 from dataclasses import replace
 
@@ -11,6 +10,7 @@ import numpy as np
 import pytest
 import torch
 
+from tests import procs
 from tests.conftest import ROOT
 from vla0_data import Vla0Error
 from vla0_data.io.schemas import validate as check_schema
@@ -169,7 +169,7 @@ def test_short_run_mechanics_cap_switch_off_and_loss():
 
 
 def test_jumpstart_cli_writes_a_report_and_a_plot(tmp_path):
-    r = subprocess.run(
+    r = procs.run(
         [
             sys.executable,
             "-m",
@@ -193,7 +193,7 @@ def test_jumpstart_cli_writes_a_report_and_a_plot(tmp_path):
     check_schema(rep, "jumpstart", "report")
     assert {x["guided"] for x in rep["runs"]} == {False, True}
     assert (tmp_path / "c.png").stat().st_size > 1000
-    bad = subprocess.run(
+    bad = procs.run(
         [sys.executable, "-m", "vla0_data", "jumpstart", "--teacher", tmp_path, "--steps", "10"],
         capture_output=True,
         text=True,

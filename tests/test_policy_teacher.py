@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import shutil
-import subprocess
 import sys
 
 import numpy as np
@@ -13,6 +12,7 @@ import pytest
 
 pytest.importorskip("transformers")  # the train extra; CI installs it
 
+from tests import procs
 from tests.conftest import ROOT
 from vla0_data.config.pipeline import PipelineSpec
 from vla0_data.jobs.convert import convert
@@ -37,7 +37,7 @@ def policy_and_shards(tmp_path_factory):
 
 def test_validate_replays_what_a_policy_predicts(policy_and_shards, tmp_path):
     run, shards = policy_and_shards
-    r = subprocess.run(
+    r = procs.run(
         [
             sys.executable,
             "-m",

@@ -15,6 +15,8 @@ from vla0_data.config.pipeline import PipelineSpec, VectorSpec
 from vla0_data.sources import open_recording
 from vla0_data.sources.backends import McapBackend
 
+pytestmark = pytest.mark.real
+
 CONFORMANCE = sorted((SHARED_REAL / "foxglove__mcap/tests/conformance/data").glob("*/*.mcap"))
 
 

@@ -5,6 +5,7 @@ import pytest
 
 pytest.importorskip("transformers")  # the train extra; CI installs it
 
+from tests import procs
 from vla0_data import Vla0Error
 from vla0_data.core.masking import MaskingConfig
 from vla0_data.core.prompt import completion_messages
@@ -206,7 +207,6 @@ def test_overfit_then_policy_decodes_the_training_actions(tiny_dataset, tmp_path
 def test_two_processes_see_each_sample_once_per_epoch(tmp_path, workers):
     """torchrun with two CPU processes (gloo): the shards split by process, nothing dropped or doubled."""
     import json
-    import subprocess
     import sys
 
     from tests.conftest import ROOT
@@ -230,7 +230,7 @@ def test_two_processes_see_each_sample_once_per_epoch(tmp_path, workers):
         str(tmp_path),
         str(workers),
     ]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=ROOT)
+    proc = procs.run(cmd, capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert proc.returncode == 0, proc.stderr[-3000:]
     seen = [json.loads((tmp_path / f"rank-{k}.json").read_text()) for k in range(2)]
     assert all(seen) and not {tuple(r) for r in seen[0]} & {tuple(r) for r in seen[1]}
@@ -239,7 +239,6 @@ def test_two_processes_see_each_sample_once_per_epoch(tmp_path, workers):
 
 def test_train_cli_checkpoints_resumes_and_lora(tiny_dataset, tmp_path):
     import json
-    import subprocess
     import sys
 
     from vla0_data.models.qwen import load_tokenizer, tiny_qwen25_vl
@@ -267,7 +266,7 @@ def test_train_cli_checkpoints_resumes_and_lora(tiny_dataset, tmp_path):
             str(cfg),
             *extra,
         ]
-        return subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+        return procs.run(cmd, capture_output=True, text=True, timeout=600)
 
     first = run("--max-steps", "2")
     assert first.returncode == 0, first.stderr[-2000:]
@@ -281,7 +280,7 @@ def test_train_cli_checkpoints_resumes_and_lora(tiny_dataset, tmp_path):
     resumed = json.loads((tmp_path / "run/checkpoint-3/trainer_state.json").read_text())
     assert resumed["global_step"] == 3 and resumed["log_history"][0]["loss"] == 123.0
     assert Vla0Policy.from_pretrained(tmp_path / "run").codec.horizon == 2
-    pred = subprocess.run(
+    pred = procs.run(
         [
             sys.executable,
             "-m",
@@ -302,13 +301,13 @@ def test_train_cli_checkpoints_resumes_and_lora(tiny_dataset, tmp_path):
     assert pred.returncode == 0, pred.stderr[-2000:]
     report = json.loads((tmp_path / "r.json").read_text())
     assert report["rows"] == 3 and sum(report["statuses"].values()) == 3
-    bad = subprocess.run(
+    bad = procs.run(
         [sys.executable, "-m", "vla0_data", "train", str(tmp_path), "--output", str(tmp_path / "x")],
         capture_output=True,
         text=True,
     )
     assert bad.returncode == 2 and "no manifest.json" in bad.stderr
-    lora = subprocess.run(
+    lora = procs.run(
         [
             sys.executable,
             "-m",

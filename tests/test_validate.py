@@ -14,6 +14,7 @@ import pyarrow.parquet as pq
 import pytest
 from PIL import Image
 
+from tests import procs
 from tests.conftest import ROOT
 from vla0_data import ActionStats, Vla0Error, save_stats
 from vla0_data.config.pipeline import PipelineSpec, RobotSpec
@@ -36,7 +37,7 @@ CLI = [sys.executable, "-m", "vla0_data"]
 
 
 def cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([*CLI, *map(str, args)], capture_output=True, text=True, cwd=ROOT)
+    return procs.run([*CLI, *map(str, args)], capture_output=True, text=True, cwd=ROOT)
 
 
 @pytest.fixture(scope="module")

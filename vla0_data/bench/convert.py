@@ -4,6 +4,7 @@ against LeRobot-style per-frame video seeking; peak memory against recording len
 from __future__ import annotations
 
 import io
+import os
 import subprocess
 import sys
 import tempfile
@@ -218,6 +219,17 @@ def run(episodes: int = 4, seconds: float = 15.0, repeat: int = 8) -> list[Row]:
             machine.sample()
         machine.close()
         scaling = machine.ratio
+        # Durability's price: the same conversion with and without the fsyncs, in turn.
+        t_durable, t_loose = float("inf"), float("inf")
+        for k in range(3):
+            t, _ = _timed(ours, bags, tmp / f"d-{k}", 1, repeat=1)
+            t_durable = min(t_durable, t)
+            os.environ["VLA0_FSYNC"] = "0"
+            try:
+                t, _ = _timed(ours, bags, tmp / f"nd-{k}", 1, repeat=1)
+            finally:
+                del os.environ["VLA0_FSYNC"]
+            t_loose = min(t_loose, t)
         same = all(
             (tmp / "w1-0-0" / "data" / p.name).read_bytes() == p.read_bytes()
             for p in (tmp / "w2-0-0" / "data").iterdir()
@@ -248,6 +260,15 @@ def run(episodes: int = 4, seconds: float = 15.0, repeat: int = 8) -> list[Row]:
                 1.8,
                 f"byte-identical output: {same}; this machine's own 2-process scaling of pure JPEG work "
                 f"in this run: {scaling:.2f}x (ours / the machine's: {(n2 / t2) / (n1 / t1) / scaling:.2f})",
+            ),
+            Row(
+                "convert, durable writes vs no fsync",
+                n1 / t_durable,
+                n1 / t_loose,
+                "frames/s",
+                0.9,
+                "every part, shard and the manifest fsynced before its rename, its folder after; "
+                "baseline VLA0_FSYNC=0",
             ),
             reading(tmp),
         ]

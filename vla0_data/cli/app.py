@@ -18,6 +18,7 @@ from rich.console import Console
 from rich.table import Table
 
 from vla0_data import __version__
+from vla0_data.convert.manifest import RUN_MANIFEST, is_shards_folder
 from vla0_data.core.prompt import system_prompt
 from vla0_data.errors import Vla0Error
 from vla0_data.io.stats_file import load_stats, save_stats
@@ -114,6 +115,7 @@ def stats(
     ] = None,
 ) -> None:
     """Per-dimension count/min/max/mean/std of actions: exact, and mergeable across files."""
+    _writing(out_path)
     if merge:
         if sources:
             raise Vla0Error("give either SOURCES or --merge files, not both")
@@ -136,7 +138,18 @@ def stats(
             spec = resolve_spec(
                 sources, pipeline, camera or (), state, action, fps, val_fraction=val_fraction
             )
-            result = stats_of_recordings(sources, spec, workers)
+            rec = stats_of_recordings(sources, spec, workers)
+            result = rec.stats
+            if rec.dropped_total:
+                summary = ", ".join(
+                    f"{stream} {reason} {n}"
+                    for stream, reasons in rec.dropped.items()
+                    for reason, n in reasons.items()
+                )
+                out.print(
+                    f"{rec.episodes} episode(s); {rec.dropped_total} tick(s) dropped and not counted "
+                    f"({summary})"
+                )
     out.print(_stats_table(result, f"{result.count} action vectors, {result.dims} dimensions"))
     if out_path is not None:
         save_stats(result, out_path, origin)
@@ -199,9 +212,6 @@ def convert(
         image_format=image_format,
         shard_size_mb=shard_size_mb,
     )
-    from vla0_data.io.schemas import validate
-
-    validate(spec.to_dict(), "pipeline", "the resolved config (spec + options)")
     given = load_stats(stats_path) if stats_path else None
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
@@ -220,6 +230,7 @@ def convert(
                 ids[phase] = bar.add_task(phase, total=total)
             bar.update(ids[phase], completed=done)
 
+        _writing(out_dir)
         result = convert_recordings(sources, spec, out_dir, workers, engine, given, overwrite, progress)  # type: ignore[arg-type]
     m = result.manifest
     if result.up_to_date:
@@ -249,6 +260,13 @@ def convert(
         out.print(d)
     if result.resumed_parts:
         out.print(f"resumed: {result.resumed_parts} episode(s) were already written")
+    for stream, n in m["counts"].get("repeated", {}).items():
+        Console(stderr=True).print(
+            f"warning: {n} frame(s) repeat the previous {stream} message: --fps {m['config']['fps']:g} is "
+            f"above the {stream} stream's rate, so those vectors carry no new information",
+            markup=False,
+            highlight=False,
+        )
 
 
 @app.command()
@@ -272,8 +290,9 @@ def train(
 
     cfg = TrainConfig.load(config) if config else TrainConfig()
     cfg = cfg.with_overrides(model=model, max_steps=max_steps, lora=True if lora else None)
+    _writing(output)
     out_dir = run_training(shards, output, cfg)
-    out.print(f"wrote {out_dir} (weights, tokenizer, vla0_manifest.json)")
+    out.print(f"wrote {out_dir} (weights, tokenizer, {RUN_MANIFEST})")
 
 
 @app.command()
@@ -362,7 +381,8 @@ def validate(
     from vla0_data.jobs import validate as v
 
     eps = _ints(episodes, "--episodes")
-    if len(sources) == 1 and (sources[0] / "manifest.json").exists():
+    shards_in = len(sources) == 1 and is_shards_folder(sources[0])
+    if shards_in:
         if pipeline or camera or state or action:
             raise Vla0Error(
                 "a shards folder carries its own spec: --pipeline/--camera/--state/--action do not apply"
@@ -388,7 +408,7 @@ def validate(
     if predictions is not None:
         preds = v.read_predictions(predictions, [e.episode for e in inp.episodes])
     elif policy is not None:
-        if not (len(sources) == 1 and (sources[0] / "manifest.json").exists()):
+        if not shards_in:
             raise Vla0Error("--policy needs a shards folder (its images are what the policy sees)")
         preds = v.policy_predictions(policy, sources[0], inp)
     rep = v.validate(inp, _ints(bins_sweep, "--bins-sweep") or (), max_ee_error_mm, preds, plot)
@@ -481,7 +501,7 @@ def jumpstart(
         def factory(seed: int):
             return ScriptedReachTeacher(seed=seed)
     else:
-        if not (Path(teacher) / "vla0_manifest.json").exists():
+        if not (Path(teacher) / RUN_MANIFEST).exists():
             raise Vla0Error(f"{teacher}: not 'scripted' and not a folder written by vla0-data train")
         from vla0_data.jumpstart.teachers import PolicyTeacher
 
@@ -590,6 +610,8 @@ def main() -> None:
             sys.exit(rc)
     except Vla0Error as e:
         _fail(str(e))
+    except OSError as e:  # read-only output, disk full, a file-size limit: the OS said no
+        _fail(_os_error(e))
     except (typer.Abort, KeyboardInterrupt):
         _fail("aborted", code=130)
     except typer.Exit as e:
@@ -601,6 +623,23 @@ def main() -> None:
         if os.environ.get("VLA0_DEBUG"):
             raise
         _fail(f"internal error: {type(e).__name__}: {e} (set VLA0_DEBUG=1 for a traceback)", code=1)
+
+
+# The folder or file a command is writing, for OS errors that name no path (a failed write()).
+_WRITING: list[Path] = []
+
+
+def _writing(path: Path | None) -> None:
+    if path is not None:
+        _WRITING.append(path)
+
+
+def _os_error(e: OSError) -> str:
+    where = e.filename or (str(_WRITING[-1]) if _WRITING else None)
+    what = e.strerror or str(e)
+    if e.filename2:
+        where = f"{e.filename} -> {e.filename2}"
+    return f"{where}: {what}" if where else f"operating system error: {what}"
 
 
 def _fail(message: str, code: int = 2) -> None:

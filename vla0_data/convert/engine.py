@@ -63,7 +63,9 @@ def new_pool(workers: int) -> ProcessPoolExecutor:
     """A pool like :func:`make_pool`'s that the caller owns (and shuts down)."""
     ctx = multiprocessing.get_context("forkserver")
     ctx.set_forkserver_preload(PRELOAD)
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init)
+    pool = ProcessPoolExecutor(
+        max_workers=workers, mp_context=ctx, initializer=_worker_init, initargs=(os.getpid(),)
+    )
     for _ in range(workers):  # start every worker now, while the caller prepares the first tasks
         pool.submit(_started)
     return pool
@@ -90,8 +92,13 @@ def _started() -> None:
     """A task that does nothing: submitting it makes the pool start a worker."""
 
 
-def _worker_init() -> None:
+def _worker_init(owner: int) -> None:
     """Workers are the parallelism: keep pyarrow's own thread pools from oversubscribing cores.
+
+    A worker ends itself as soon as ``owner`` (the process that made the pool) has died, however
+    it died: after a ``kill -9`` nothing else would end it, since a pool worker only waits on its
+    task queue, whose write end the workers themselves hold (and the fork server lives as long as
+    any worker does), so orphans would hold the dead owner's stdout open forever.
 
     Everything the fork server preloaded is frozen out of the garbage collector: a full
     collection writes to every object it tracks, which in a forked worker copies every inherited
@@ -101,9 +108,41 @@ def _worker_init() -> None:
     import pyarrow as pa
 
     gc.freeze()
+    exit_with(owner)
 
     pa.set_cpu_count(1)
     pa.set_io_thread_count(1)
+
+
+def exit_with(owner: int) -> None:
+    """End this process (``os._exit``) when process ``owner`` ends: a daemon thread blocks on a
+    pidfd (Linux), or checks the parent pid twice a second elsewhere."""
+    import threading
+
+    try:
+        fd = os.pidfd_open(owner)
+    except ProcessLookupError:
+        os._exit(70)
+    except (AttributeError, OSError):  # no pidfds: not Linux, or a kernel older than 5.3
+        fd = None
+
+    def watch() -> None:
+        if fd is not None:
+            import select
+
+            poller = select.poll()
+            poller.register(fd, select.POLLIN)
+            while not poller.poll():
+                pass
+        else:
+            import time
+
+            while os.getppid() == parent:
+                time.sleep(0.5)
+        os._exit(70)
+
+    parent = os.getppid()
+    threading.Thread(target=watch, name="vla0-exit-with-owner", daemon=True).start()
 
 
 def run_tasks(
@@ -231,4 +270,29 @@ def _ray(workers: int):
             ray.init(address=address, **kwargs)
         else:
             ray.init(num_cpus=max(workers, 1), **kwargs)
+            _watch_local_ray()
     return ray
+
+
+def _watch_local_ray() -> None:
+    """Start :mod:`vla0_data.convert._reaper` for the local cluster this process just started,
+    so that nothing of it outlives this process (see there). Skipped where Ray does not say
+    where its session lies, or without pidfds."""
+    import subprocess
+    import sys
+
+    try:
+        from ray._private import worker
+
+        session = worker._global_node.get_session_dir_path()
+    except Exception:  # a private API: without it, Ray's own clean-up is all there is
+        return
+    if not hasattr(os, "pidfd_open") or not os.path.isdir("/proc"):
+        return
+    subprocess.Popen(
+        [sys.executable, "-m", "vla0_data.convert._reaper", str(os.getpid()), session],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )

@@ -22,6 +22,7 @@ import pyarrow.parquet as pq
 from vla0_data.core.codec import ActionCodec
 from vla0_data.core.prompt import completion_messages
 from vla0_data.core.stats import ActionStats
+from vla0_data.io.durable import replace_durably, temp_path
 
 # Shard counts that divide evenly among typical process x dataloader-worker counts.
 SHARD_COUNTS = (1, 2, 4, 8, 16, 48, 96, 192, 384, 768, 1536, 3072)
@@ -122,7 +123,7 @@ def write_shard(job: ShardJob) -> ShardInfo:
     codec = ActionCodec(ActionStats.from_dict(job.stats), job.horizon, job.bins)
     out = Path(job.out_dir) / job.path
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.name + ".tmp")
+    tmp = temp_path(out)
     rows = 0
     pending: list[pa.Table] = []
     with pq.ParquetWriter(tmp, job.schema, compression="snappy") as w:
@@ -137,7 +138,7 @@ def write_shard(job: ShardJob) -> ShardInfo:
                 pending = [group] if group.num_rows else []
         if pending:
             w.write_table(pa.concat_tables(pending), row_group_size=ROW_GROUP)
-    os.replace(tmp, out)
+    replace_durably(tmp, out)
     return ShardInfo(job.path, rows, out.stat().st_size, sha256_of(out))
 
 

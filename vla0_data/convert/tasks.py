@@ -17,8 +17,9 @@ from vla0_data.convert.features import part_schema
 from vla0_data.convert.images import compose, encode
 from vla0_data.core.prompt import prompt_messages, system_prompt
 from vla0_data.core.stats import ActionStats
+from vla0_data.io.durable import replace_durably, temp_path
 from vla0_data.io.jsonfile import write_json_atomic
-from vla0_data.sources import Episode, open_recording
+from vla0_data.sources import Episode, naming, open_recording
 
 ROWS_PER_BATCH = 64
 
@@ -36,6 +37,7 @@ class EpisodeInfo:
     camera_names: tuple[str, ...]
     stats: dict[str, Any] | None  # ActionStats.to_dict() of its actions, None if it has none
     drops: dict[str, dict[str, int]]
+    repeated: dict[str, int]  # stream -> ticks repeating the previous message (fps above its rate)
 
 
 def scan_source(path: str, spec_toml: str) -> list[tuple[EpisodeInfo, Episode]]:
@@ -47,6 +49,11 @@ def scan_source(path: str, spec_toml: str) -> list[tuple[EpisodeInfo, Episode]]:
     import tomllib
 
     spec = PipelineSpec.from_dict(tomllib.loads(spec_toml))
+    with naming(path):
+        return _scan(path, spec)
+
+
+def _scan(path: str, spec: PipelineSpec) -> list[tuple[EpisodeInfo, Episode]]:
     rec = open_recording(path, spec.format, spec.msg_files)
     size = (spec.output.image_width, spec.output.image_height)
     try:
@@ -71,6 +78,7 @@ def scan_source(path: str, spec_toml: str) -> list[tuple[EpisodeInfo, Episode]]:
                 camera_names=tuple(ep.camera_names),
                 stats=stats.to_dict() if stats is not None else None,
                 drops=ep.drops.to_dict(),
+                repeated=dict(ep.repeated),
             )
             out.append((info, ep))
     finally:
@@ -91,6 +99,7 @@ class WriteTask:
     episode: Episode
     output: OutputSpec
     part_path: str
+    source_name: str  # the source column: a name, not a path, so shards do not depend on where
 
 
 @dataclass(frozen=True)
@@ -121,12 +130,12 @@ def write_episode(task: WriteTask) -> PartResult:
     schema = part_schema(out.horizon, actions.shape[1])
     cams = list(ep.camera_names)
     size = (out.image_width, out.image_height)
-    tmp = Path(task.part_path + ".tmp")
+    tmp = temp_path(task.part_path)
     tmp.parent.mkdir(parents=True, exist_ok=True)
     rows = 0
     batch: list[dict[str, Any]] = []
     not_usable = 0
-    with pq.ParquetWriter(tmp, schema) as writer:
+    with pq.ParquetWriter(tmp, schema) as writer, naming(ep.source):
         for frame in ep.frames():
             i = frame.index
             if not usable[i]:
@@ -152,7 +161,7 @@ def write_episode(task: WriteTask) -> PartResult:
                     "frame": i,
                     "timestamp": frame.timestamp_ns / 1e9,
                     "task": ep.task,
-                    "source": ep.source,
+                    "source": task.source_name,
                 }
             )
             if len(batch) == ROWS_PER_BATCH:
@@ -162,7 +171,7 @@ def write_episode(task: WriteTask) -> PartResult:
         if batch:
             writer.write_table(pa.Table.from_pylist(batch, schema=schema))
             rows += len(batch)
-    os.replace(tmp, task.part_path)
+    replace_durably(tmp, task.part_path)
     drops = ep.drops.to_dict()
     if not_usable:
         drops.setdefault("chunk", {})["end_of_run"] = not_usable

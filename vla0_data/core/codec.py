@@ -22,7 +22,10 @@ from vla0_data.core.stats import ActionStats
 from vla0_data.errors import CodecError
 
 DEFAULT_BINS = 1000
-_INT_TOKEN = re.compile(r"[+-]?\d+")
+# ASCII digits only, with an optional minus (clipped to 0, as the official code's int() would
+# give a negative): \d would also take Arabic-Indic or full-width digits, int() a leading "+".
+_INT_TOKEN = re.compile(r"-?[0-9]+", re.ASCII)
+_SEPARATORS = re.compile(r"[ \t\r\n]+")
 # Chunks per vectorised step: small enough that a block's temporaries stay in cache.
 _BLOCK = 512
 # For 0 <= x < 2**51, x + 1.5 * 2**52 is exactly 1.5 * 2**52 + round(x) (ties to even).
@@ -457,14 +460,14 @@ class ActionCodec:
 
     def _token_value(self, token: str) -> int:
         """int(token), saturated just outside 0..B so that huge numbers clip instead of overflowing."""
-        digits = token.lstrip("+-").lstrip("0")
+        digits = token.lstrip("-").lstrip("0")
         if len(digits) > 18:
             return -1 if token.startswith("-") else self.bins + 1
         return int(token)
 
     def _decode_one(self, text: str) -> DecodeResult:
         h, d = self.horizon, self.dims
-        tokens = text.split()
+        tokens = [t for t in _SEPARATORS.split(text) if t]
         if not tokens or not all(_INT_TOKEN.fullmatch(t) for t in tokens):
             return DecodeResult(self._midrange.copy(), DecodeStatus.INVALID, (DecodeStatus.INVALID,), 0, text)
         vals = np.array([self._token_value(t) for t in tokens], dtype=np.int64)

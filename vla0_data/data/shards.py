@@ -12,7 +12,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pyarrow.parquet as pq
 
 from vla0_data.convert.manifest import read_manifest
 from vla0_data.convert.shards import sha256_of
@@ -34,7 +33,8 @@ def _stats_equal(a: ActionStats, b: ActionStats) -> bool:
 
 
 def shard_paths(path: str | os.PathLike[str], split: str = "train", verify: bool = True) -> list[str]:
-    """The split's shard files, each checked to exist (and, with ``verify``, its sha256)."""
+    """The split's shard files. The manifest is checked against itself and the shards' footers
+    (binding, rows) on reading; ``verify`` also hashes every shard against its sha256."""
     root = Path(path)
     m = read_manifest(root)
     if split not in m["splits"]:
@@ -46,9 +46,6 @@ def shard_paths(path: str | os.PathLike[str], split: str = "train", verify: bool
             raise Vla0Error(f"{p}: shard listed in the manifest is missing")
         if verify and sha256_of(p) != sh["sha256"]:
             raise Vla0Error(f"{p}: sha256 does not match the manifest (the shard was changed or is corrupt)")
-        meta = pq.read_schema(p).metadata or {}
-        if meta.get(b"vla0_data.stats_sha256", b"").decode() != m["stats_sha256"]:
-            raise Vla0Error(f"{p}: was encoded with other stats than the manifest's")
         out.append(str(p))
     return out
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from functools import cache
 from pathlib import Path
 from typing import Any
@@ -48,8 +49,26 @@ def validate(doc: Any, name: str, where: str) -> None:
 
     Schemas refer to each other by file name (the manifest embeds the stats and pipeline schemas).
     """
+    bad = _non_finite(doc)
+    if bad is not None:
+        raise SchemaError(
+            f"{where}: field {bad[0]!r}: {bad[1]} is not a finite number (schema {name}.schema.json)"
+        )
     validator = jsonschema.Draft202012Validator(load_schema(name), registry=_registry())
     error = jsonschema.exceptions.best_match(validator.iter_errors(doc))
     if error is not None:
         field = "/".join(str(p) for p in error.absolute_path) or "(top level)"
         raise SchemaError(f"{where}: field {field!r}: {error.message} (schema {name}.schema.json)")
+
+
+def _non_finite(doc: Any, path: str = "") -> tuple[str, float] | None:
+    """The first NaN or infinity in a document, with its path: JSON Schema's bounds let NaN through
+    (every comparison with it is false)."""
+    if isinstance(doc, float) and not math.isfinite(doc):
+        return path or "(top level)", doc
+    items = doc.items() if isinstance(doc, dict) else enumerate(doc) if isinstance(doc, list | tuple) else ()
+    for k, v in items:
+        found = _non_finite(v, f"{path}/{k}" if path else str(k))
+        if found is not None:
+            return found
+    return None

@@ -26,12 +26,18 @@ from vla0_data.config.pipeline import PipelineSpec
 from vla0_data.convert.engine import Engine, make_pool, run_chained, run_tasks
 from vla0_data.convert.features import row_features
 from vla0_data.convert.manifest import (
+    BINDING_KEY,
     FORMAT,
     MANIFEST,
+    STATS_KEY,
     USAGE,
+    VERSION,
+    WORK,
+    binding,
     canonical_sha256,
     read_manifest,
     source_fingerprint,
+    source_names,
     write_manifest,
 )
 from vla0_data.convert.shards import plan_shards, write_shard
@@ -39,11 +45,12 @@ from vla0_data.convert.tasks import EpisodeInfo, WriteTask, part_meta_path, scan
 from vla0_data.core.prompt import system_prompt
 from vla0_data.core.stats import ActionStats
 from vla0_data.errors import Vla0Error
+from vla0_data.io.durable import replace_durably, temp_path
 from vla0_data.io.jsonfile import read_json
+from vla0_data.io.lock import LOCK, FolderLock
 from vla0_data.sources import Episode, detect_format
 from vla0_data.sources.model import Drops
 
-WORK = ".work"
 Progress = Callable[[str, int, int], None]  # (phase, done, total)
 
 
@@ -67,9 +74,38 @@ def split_episodes(n: int, val_fraction: float, seed: int) -> tuple[list[int], l
     return [i for i in range(n) if i not in set(val)], val
 
 
+def check_run(spec: PipelineSpec, workers: int) -> None:
+    """Refuse absurd settings before any work: the schema's bounds, finite numbers, workers."""
+    from vla0_data.io.schemas import validate
+
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise Vla0Error(f"workers must be a whole number of at least 1, got {workers!r}")
+    validate(spec.to_dict(), "pipeline", "the pipeline spec (with the command-line options)")
+
+
 def _resolve_format(spec: PipelineSpec, sources: Sequence[str]) -> list[str]:
     fmts = [detect_format(s) if spec.format == "auto" else spec.format for s in sources]
     return fmts
+
+
+@dataclass(frozen=True)
+class _Plan:
+    """Everything a conversion run needs besides the data: resolved once, passed as one."""
+
+    sources: tuple[str, ...]
+    names: tuple[str, ...]  # what the shards' source column holds (see source_names)
+    formats: tuple[str, ...]
+    fingerprints: tuple[str, ...]
+    fingerprint: str
+    spec: PipelineSpec
+    out: Path
+    workers: int
+    engine: Engine
+    stats: ActionStats | None
+
+    @property
+    def work(self) -> Path:
+        return self.out / WORK
 
 
 def convert(
@@ -82,49 +118,50 @@ def convert(
     overwrite: bool = False,
     progress: Progress | None = None,
 ) -> ConvertResult:
+    """Convert ``sources`` into shards and a manifest in ``out_dir``, which this run locks."""
     if not sources:
         raise Vla0Error("no sources given")
-    srcs = [str(s) for s in sources]
+    check_run(spec, workers)
+    if not spec.cameras:
+        raise Vla0Error(
+            f"{sources[0]}{' ...' if len(sources) > 1 else ''}: no camera selected; VLA-0 rows need an "
+            "image (the system prompt says 'Analyze the input image'): name one with --camera or "
+            "[[cameras]] in the pipeline spec (vla0-data inspect lists the streams)"
+        )
+    srcs = tuple(str(s) for s in sources)
     out = Path(out_dir)
     pool = make_pool(engine, workers)  # new workers start while the sources are fingerprinted
-    fmts = _resolve_format(spec, srcs)
-    fingerprints = [source_fingerprint(s) for s in srcs]
+    fmts = tuple(_resolve_format(spec, srcs))
+    names = tuple(source_names(srcs))
+    fingerprints = tuple(source_fingerprint(s) for s in srcs)
     fingerprint = canonical_sha256(
         {
             "config": spec.to_dict(),
-            "sources": list(zip(srcs, fingerprints, strict=True)),
+            "sources": list(zip(names, fingerprints, strict=True)),
             "stats": stats.to_dict() if stats else None,
             "tool": __version__,
         }
     )
-    resumed = _prepare_dir(out, fingerprint, overwrite)
-    if resumed is None:
-        return ConvertResult(out, read_manifest(out), 0, True)
-    return _convert(
-        srcs,
-        fmts,
-        fingerprints,
-        fingerprint,
-        spec,
-        spec.dumps(),
-        out,
-        out / WORK,
-        workers,
-        engine,
-        stats,
-        progress,
-        pool,
-    )
+    plan = _Plan(srcs, names, fmts, fingerprints, fingerprint, spec, out, workers, engine, stats)
+    with FolderLock(out):
+        resumed = _prepare_dir(out, fingerprint, overwrite)
+        if resumed is None:
+            return ConvertResult(out, read_manifest(out), 0, True)
+        return _convert(plan, progress, pool)
 
 
-def _convert(
-    srcs, fmts, fingerprints, fingerprint, spec, spec_toml, out, work, workers, engine, stats, progress, pool
-) -> ConvertResult:
+def _convert(plan: _Plan, progress: Progress | None, pool: Any) -> ConvertResult:
+    spec, out, work = plan.spec, plan.out, plan.work
+    srcs, engine, workers = plan.sources, plan.engine, plan.workers
+    spec_toml = spec.dumps()
     # 1 + 2. scan each source; write its episodes' parts as soon as it is scanned
     count = {"scanned": 0, "episodes": 0, "resumed": 0, "written": 0}
 
     def parts_of(k: int, scanned: list[tuple[EpisodeInfo, Episode]]) -> list[WriteTask]:
-        tasks = [WriteTask(ep, spec.output, str(_part_path(work, k, i))) for i, (_, ep) in enumerate(scanned)]
+        tasks = [
+            WriteTask(ep, spec.output, str(_part_path(work, k, i)), plan.names[k])
+            for i, (_, ep) in enumerate(scanned)
+        ]
         todo = [t for t in tasks if not _part_done(t.part_path)]  # a resumed run keeps its parts
         count["episodes"] += len(tasks)
         count["resumed"] += len(tasks) - len(todo)
@@ -157,6 +194,7 @@ def _convert(
         raise Vla0Error(f"no episodes in {', '.join(srcs)}")
     _check_consistent(infos)
     train_ids, val_ids = split_episodes(len(infos), spec.output.val_fraction, spec.output.split_seed)
+    stats = plan.stats
     if stats is None:
         parts = [ActionStats.from_dict(infos[i].stats) for i in train_ids if infos[i].stats]
         if not parts:
@@ -173,12 +211,42 @@ def _convert(
     stats_doc = stats.to_dict()
     part_paths = [_part_path(work, k, i) for k, i, _, _ in scanned]
     results = {gid: read_json(part_meta_path(p)) for gid, p in enumerate(part_paths)}
+    drops = Drops()
+    for r in results.values():
+        for stream, reasons in r["drops"].items():
+            for reason, n in reasons.items():
+                drops.add(stream, reason, n)
+    if not any(r["rows"] for r in results.values()):
+        why = ", ".join(f"{st} {re} {n}" for (st, re), n in sorted(drops.counts.items())) or "none counted"
+        raise Vla0Error(f"{', '.join(srcs)}: no frame could be written; every tick was dropped ({why})")
     clipped = {gid: _clipped(ep.actions(), stats) for gid, (_, _, _, ep) in enumerate(scanned)}
+    cams = list(infos[0].camera_names)
+    decoder = {
+        "action": {
+            "horizon": spec.output.horizon,
+            "dims": stats.dims,
+            "bins": spec.output.bins,
+            "names": list(stats.names),
+            "state_names": list(infos[0].state_names),
+            "system_prompt": system_prompt(spec.output.horizon, stats.dims, spec.output.bins),
+        },
+        "image": {
+            "cameras": cams,
+            "width": spec.output.image_width * len(cams),
+            "height": spec.output.image_height if cams else 0,
+            "format": spec.output.image_format,
+            "layout": "tiled-horizontal",
+        },
+        "stats": stats_doc,
+    }
+    stats_sha = canonical_sha256(stats_doc)
+    binding_sha = canonical_sha256(binding(decoder))
 
     # 3. assemble
     schema = row_features(spec.output.horizon, stats.dims).arrow_schema
-    stats_sha = canonical_sha256(stats_doc)
-    schema = schema.with_metadata({**(schema.metadata or {}), b"vla0_data.stats_sha256": stats_sha.encode()})
+    schema = schema.with_metadata(
+        {**(schema.metadata or {}), STATS_KEY: stats_sha.encode(), BINDING_KEY: binding_sha.encode()}
+    )
     splits: dict[str, Any] = {}
     for name, ids in (("train", train_ids), ("val", val_ids)):
         if not ids:
@@ -198,35 +266,17 @@ def _convert(
         splits[name] = {"episodes": ids, "shards": [s.to_dict() for s in shards]}
         if progress:
             progress(f"shards:{name}", len(shards), len(shards))
-    drops = Drops()
-    for r in results.values():
-        for stream, reasons in r["drops"].items():
-            for reason, n in reasons.items():
-                drops.add(stream, reason, n)
-    cams = list(infos[0].camera_names)
     manifest = {
         "format": FORMAT,
-        "version": 1,
+        "version": VERSION,
         "tool_version": __version__,
-        "fingerprint": fingerprint,
+        "fingerprint": plan.fingerprint,
         "config": spec.to_dict(),
-        "action": {
-            "horizon": spec.output.horizon,
-            "dims": stats.dims,
-            "bins": spec.output.bins,
-            "names": list(stats.names),
-            "state_names": list(infos[0].state_names),
-            "system_prompt": system_prompt(spec.output.horizon, stats.dims, spec.output.bins),
-        },
-        "image": {
-            "cameras": cams,
-            "width": spec.output.image_width * len(cams),
-            "height": spec.output.image_height if cams else 0,
-            "format": spec.output.image_format,
-            "layout": "tiled-horizontal",
-        },
+        "action": decoder["action"],
+        "image": decoder["image"],
         "stats": stats_doc,
         "stats_sha256": stats_sha,
+        "binding_sha256": binding_sha,
         "stats_source": stats_source,
         "counts": {
             "episodes": {k: len(v) for k, v in (("train", train_ids), ("val", val_ids))},
@@ -234,6 +284,7 @@ def _convert(
                 k: sum(results[i]["rows"] for i in v) for k, v in (("train", train_ids), ("val", val_ids))
             },
             "dropped": drops.to_dict(),
+            "repeated": _repeated(infos),
             "clipped": {
                 k: np.sum([clipped[i] for i in v], axis=0).astype(int).tolist() if v else []
                 for k, v in (("train", train_ids), ("val", val_ids))
@@ -241,14 +292,28 @@ def _convert(
         },
         "splits": splits,
         "sources": [
-            {"path": s, "format": f, "fingerprint": fp, "episodes": sum(1 for e in infos if e.source == s)}
-            for s, f, fp in zip(srcs, fmts, fingerprints, strict=True)
+            {
+                "name": n,
+                "path": os.path.abspath(s),
+                "format": f,
+                "fingerprint": fp,
+                "episodes": sum(1 for e in infos if e.source == s),
+            }
+            for s, n, f, fp in zip(srcs, plan.names, plan.formats, plan.fingerprints, strict=True)
         ],
         "usage": USAGE,
     }
     write_manifest(out, manifest)
     shutil.rmtree(work, ignore_errors=True)
     return ConvertResult(out, manifest, count["resumed"], False)
+
+
+def _repeated(infos: list[EpisodeInfo]) -> dict[str, int]:
+    out: dict[str, int] = {}
+    for e in infos:
+        for stream, n in e.repeated.items():
+            out[stream] = out.get(stream, 0) + n
+    return out
 
 
 def _part_path(work: Path, source: int, episode: int) -> Path:
@@ -289,7 +354,7 @@ def _prepare_dir(out: Path, fingerprint: str, overwrite: bool) -> bool | None:
             elif p.exists():
                 p.unlink()
     if (out / MANIFEST).exists():
-        existing = read_json(out / MANIFEST).get("fingerprint")
+        existing = read_json(out / MANIFEST).get("fingerprint")  # checked in full when returned
         if existing == fingerprint:
             return None
         raise Vla0Error(
@@ -300,16 +365,16 @@ def _prepare_dir(out: Path, fingerprint: str, overwrite: bool) -> bool | None:
         raise Vla0Error(
             f"{out} holds an unfinished conversion with a different config; pass --overwrite to discard it"
         )
-    if out.exists() and any(p for p in out.iterdir() if p.name not in (WORK, "data")):
+    if out.exists() and any(p for p in out.iterdir() if p.name not in (WORK, "data", LOCK)):
         raise Vla0Error(
             f"{out} is not empty and holds no vla0-data conversion; choose an empty or new folder"
         )
     resuming = marker.exists()
     work.mkdir(parents=True, exist_ok=True)
     if not resuming:
-        tmp = work / "fingerprint.tmp"
+        tmp = temp_path(marker)
         tmp.write_text(fingerprint)
-        os.replace(tmp, marker)
+        replace_durably(tmp, marker)
     if (out / "data").exists():  # shards of an interrupted assembly: rebuilt from the parts
         shutil.rmtree(out / "data")
     return resuming

@@ -9,7 +9,7 @@ from typing import Any
 from vla0_data.config.pipeline import ActionSpec, CameraSpec, PipelineSpec, VectorSpec
 from vla0_data.errors import Vla0Error
 from vla0_data.jobs.spec import camera_name
-from vla0_data.sources import LeRobotRecording, Recording, open_recording
+from vla0_data.sources import LeRobotRecording, Recording, naming, open_recording
 from vla0_data.sources.model import StreamInfo
 
 _COMMAND = re.compile(r"(command|cmd|leader|action|target|goal)", re.IGNORECASE)
@@ -18,6 +18,11 @@ _STATE = re.compile(r"(joint|state|pose|position|odom|follower)", re.IGNORECASE)
 
 def inspect_recording(path: str | os.PathLike[str]) -> dict[str, Any]:
     """One JSON-ready summary: streams, episodes, detected cameras and joint topics, problems."""
+    with naming(path):
+        return _inspect(path)
+
+
+def _inspect(path: str | os.PathLike[str]) -> dict[str, Any]:
     rec = open_recording(path)
     try:
         streams = rec.streams()
@@ -39,6 +44,11 @@ def inspect_recording(path: str | os.PathLike[str]) -> dict[str, Any]:
 
 def suggest_spec(path: str | os.PathLike[str]) -> PipelineSpec:
     """A spec from what the recording holds, for the user to edit."""
+    with naming(path):
+        return _suggest(path)
+
+
+def _suggest(path: str | os.PathLike[str]) -> PipelineSpec:
     rec = open_recording(path)
     try:
         if isinstance(rec, LeRobotRecording):

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
+from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING, Any
 
 from vla0_data.core.stats import DEFAULT_ALPHA, ActionStats
 from vla0_data.errors import StatsError
@@ -66,23 +67,53 @@ def merge_stats_files(paths: Sequence[str | os.PathLike[str]]) -> ActionStats:
     return ActionStats.merge_all(loaded)
 
 
+@dataclass(frozen=True)
+class RecordingStats:
+    """Stats over recordings, with what was left out of them, as ``convert`` would count it."""
+
+    stats: ActionStats
+    episodes: int  # training episodes the stats cover
+    dropped: dict[str, dict[str, int]]  # stream -> reason -> ticks, over those episodes
+
+    @property
+    def dropped_total(self) -> int:
+        return sum(n for reasons in self.dropped.values() for n in reasons.values())
+
+
 def stats_of_recordings(
     sources: Sequence[str | os.PathLike[str]],
     spec: PipelineSpec,
     workers: int = 1,
     engine: str = "local",
-) -> ActionStats:
+) -> RecordingStats:
     """Action stats over the training episodes of recordings, exactly as ``convert`` computes
-    them: per-episode stats (computed in parallel, one task per source) merged in order."""
+    them: per-episode stats (computed in parallel, one task per source) merged in order.
+
+    No image is decoded, so a LeRobot dataset is read without its cameras: its videos need not
+    be there (whether a frame survives does not depend on them there, unlike a bag's camera
+    topics, whose message times decide which ticks are kept)."""
     from vla0_data.convert.engine import run_tasks
     from vla0_data.convert.tasks import scan_task
-    from vla0_data.jobs.convert import split_episodes
+    from vla0_data.jobs.convert import check_run, split_episodes
+    from vla0_data.sources import detect_format
+    from vla0_data.sources.model import Drops
 
-    toml = spec.dumps()
-    per_source = run_tasks(scan_task, [(str(s), toml) for s in sources], engine, workers)  # type: ignore[arg-type]
+    check_run(spec, workers)
+    plain = spec.dumps()
+    no_cameras = replace(spec, cameras=()).dumps()
+    tasks: list[Any] = []
+    for s in sources:
+        fmt = detect_format(s) if spec.format == "auto" else spec.format
+        tasks.append((str(s), no_cameras if fmt == "lerobot" else plain))
+    per_source = run_tasks(scan_task, tasks, engine, workers)  # type: ignore[arg-type]
     infos = [info for per in per_source for info, _ in per]
     train, _ = split_episodes(len(infos), spec.output.val_fraction, spec.output.split_seed)
     parts = [ActionStats.from_dict(infos[i].stats) for i in train if infos[i].stats]
     if not parts:
         raise StatsError(f"no actions in the training episodes of {', '.join(map(str, sources))}")
-    return ActionStats.merge_all(parts)
+    drops = Drops()
+    for i in train:
+        for stream, reasons in infos[i].drops.items():
+            for reason, n in reasons.items():
+                drops.add(stream, reason, n)
+    return RecordingStats(ActionStats.merge_all(parts), len(train), drops.to_dict())

@@ -7,7 +7,8 @@ in it) and ``episodes(spec)`` (lazily read, aligned episodes).
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 
 from vla0_data.errors import Vla0Error
@@ -19,12 +20,30 @@ from vla0_data.sources.model import Drops, Episode, Frame, StreamInfo
 Recording = MessageRecording | LeRobotRecording
 
 
+@contextmanager
+def naming(path: str | os.PathLike[str]) -> Iterator[None]:
+    """Every error raised while reading recording ``path`` names it (readers name the topic,
+    message or field; this adds the file where they did not)."""
+    try:
+        yield
+    except Vla0Error as e:
+        if str(path) in str(e):
+            raise
+        raise Vla0Error(f"{path}: {e}") from None
+
+
 def detect_format(path: str | os.PathLike[str]) -> str:
     """``lerobot``, ``rosbag`` or ``mcap`` (non-ROS MCAP), from the path and file header."""
     p = Path(path)
     if not p.exists():
         raise Vla0Error(f"{p}: no such file or folder")
     if p.is_dir():
+        from vla0_data.convert.manifest import MANIFEST, WORK  # names only: no import cycle at load
+
+        if (p / MANIFEST).exists():
+            raise Vla0Error(f"{p}: a vla0-data shards folder ({MANIFEST}), not a recording")
+        if (p / WORK).is_dir():
+            raise Vla0Error(f"{p}: conversion not finished: no {MANIFEST}; rerun convert (it resumes)")
         if (p / "meta" / "info.json").exists():
             return "lerobot"
         if (p / "metadata.yaml").exists() or any(p.glob("*.db3")) or any(p.glob("*.mcap")):

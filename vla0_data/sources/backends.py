@@ -133,11 +133,18 @@ class RosbagsBackend(Backend):
         conns = [c for t in topics for c in self._by_topic.get(t, [])]
         if not conns:
             return
+        read, last = 0, None
         try:
             for conn, t, raw in self._reader.messages(connections=conns, start=start_ns, stop=stop_ns):
+                read, last = read + 1, (conn.topic, int(t))
                 yield conn.topic, int(t), (conn, raw)
         except Exception as e:
-            raise RecordingError(f"{self.path}: unreadable after some messages: {_short(e)}") from None
+            after = (
+                f"after {read} message(s), the last on {last[0]!r} at {last[1] / 1e9:.6f} s"
+                if last
+                else "at its first message"
+            )
+            raise RecordingError(f"{self.path}: unreadable {after}: {_short(e)}") from None
 
     def decode(self, topic, raw):
         conn, data = raw
@@ -342,6 +349,11 @@ def _time_range(start_ns: int | None, stop_ns: int | None) -> dict[str, int]:
 
 
 def _short(e: BaseException) -> str:
-    """An exception as one line of at most 300 characters."""
-    text = " ".join(str(e).replace("\\n", " ").split()) or type(e).__name__
+    """An exception as one line of at most 300 characters. A reader's own error types pass as
+    their message; Python's (a KeyError's bare key, an empty AssertionError) keep their name,
+    which is often all that says what went wrong."""
+    text = " ".join(str(e).replace("\\n", " ").split())
+    if type(e).__module__ == "builtins":
+        text = f"{type(e).__name__}: {text}" if text else f"{type(e).__name__} (the file looks damaged)"
+    text = text or type(e).__name__
     return text if len(text) < 300 else text[:297] + "..."

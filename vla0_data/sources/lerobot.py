@@ -22,6 +22,7 @@ import pyarrow.parquet as pq
 
 from vla0_data.config.pipeline import ActionSpec, CameraSpec, PipelineSpec, VectorSpec
 from vla0_data.errors import Vla0Error
+from vla0_data.sources import lerobot_layout as layout
 from vla0_data.sources.images import ImageDecodeError, Size, decode_compressed
 from vla0_data.sources.model import Drops, Episode, Frame, StreamInfo
 
@@ -63,17 +64,18 @@ class LeRobotRecording:
             raise Vla0Error(f"{self.root}: not a LeRobot dataset (no meta/info.json)") from None
         except json.JSONDecodeError as e:
             raise Vla0Error(f"{info_path}: not valid JSON: {e.msg} at line {e.lineno}") from None
-        for key in ("codebase_version", "fps", "features"):
-            if key not in self.info:
-                raise Vla0Error(f"{info_path}: field {key!r} is missing")
+        self.info_path = info_path
+        odd = layout.check_info(self.info, str(info_path))
         self.version = str(self.info["codebase_version"])
         if not self.version.startswith(("v2", "v3")):
             raise Vla0Error(f"{info_path}: codebase_version {self.version!r} is not supported (v2.x or v3.0)")
         self.fps = float(self.info["fps"])
         self.features: dict[str, dict[str, Any]] = self.info["features"]
-        self._problems: list[str] = []
+        self._problems: list[str] = odd
+        self._video_hint = ""
         self.tasks = self._load_tasks()
         self.meta = self._load_episodes()
+        self._relocate_videos()
         self._check()
 
     # -- metadata ---------------------------------------------------------------------------------
@@ -102,33 +104,42 @@ class LeRobotRecording:
         return [k for k, f in self.features.items() if f.get("dtype") == "video"]
 
     def _load_episodes(self) -> list[_EpisodeMeta]:
-        chunks_size = int(self.info.get("chunks_size", 1000))
+        chunks_size = int(self.info.get("chunks_size") or 1000)
+        where = str(self.info_path)
+        v3 = self.version.startswith("v3")
+        data_tpl = layout.check_template(
+            self.info.get("data_path") or (layout.V3_DATA if v3 else layout.V2_DATA), "data_path", where
+        )
+        video_tpl = layout.check_template(
+            self.info.get("video_path") or (layout.V3_VIDEO if v3 else layout.V2_VIDEO), "video_path", where
+        )
+
+        def path(tpl: str, key: str, values: dict[str, int | str]) -> Path:
+            return layout.fill(self.root, tpl, values, key, where)
+
         out: list[_EpisodeMeta] = []
-        if self.version.startswith("v3"):
-            files = sorted((self.root / "meta" / "episodes").glob("chunk-*/file-*.parquet"))
+        if v3:
+            files = sorted((self.root / layout.V3_EPISODES).glob("chunk-*/file-*.parquet"))
             if not files:
-                raise Vla0Error(f"{self.root}: no episode metadata under meta/episodes/")
-            data_tpl = self.info.get(
-                "data_path", "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
-            )
-            video_tpl = (
-                self.info.get("video_path")
-                or "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4"
-            )
+                raise Vla0Error(f"{self.root}: no episode metadata under {layout.V3_EPISODES}/")
             for f in files:
                 cols = [c for c in pq.read_schema(f).names if not c.startswith("stats/")]
-                for row in pq.read_table(f, columns=cols).to_pylist():
-                    ep = _EpisodeMeta(
-                        index=int(row["episode_index"]),
-                        length=int(row["length"]),
-                        tasks=[str(t) for t in row.get("tasks") or []],
-                        data_file=self.root
-                        / data_tpl.format(
-                            chunk_index=row["data/chunk_index"], file_index=row["data/file_index"]
-                        ),
-                        from_index=int(row["dataset_from_index"]),
-                        to_index=int(row["dataset_to_index"]),
-                    )
+                for k, row in enumerate(pq.read_table(f, columns=cols).to_pylist()):
+                    at = f"{f} row {k}"
+                    try:
+                        i = layout.index(row["episode_index"], "episode_index", at)
+                        chunk = layout.index(row["data/chunk_index"], "data/chunk_index", at)
+                        file = layout.index(row["data/file_index"], "data/file_index", at)
+                        ep = _EpisodeMeta(
+                            index=i,
+                            length=layout.index(row["length"], "length", at),
+                            tasks=[str(t) for t in row.get("tasks") or []],
+                            data_file=path(data_tpl, "data_path", layout.fields(chunk, file, i)),
+                            from_index=layout.index(row["dataset_from_index"], "dataset_from_index", at),
+                            to_index=layout.index(row["dataset_to_index"], "dataset_to_index", at),
+                        )
+                    except KeyError as e:
+                        raise Vla0Error(f"{at}: column {e.args[0]!r} is missing") from None
                     for key in self._video_keys():
                         c, fi = row.get(f"videos/{key}/chunk_index"), row.get(f"videos/{key}/file_index")
                         if c is None or fi is None:
@@ -136,37 +147,74 @@ class LeRobotRecording:
                                 f"episode {ep.index}: no video location for {key!r} in meta/episodes"
                             )
                             continue
-                        path = self.root / video_tpl.format(video_key=key, chunk_index=c, file_index=fi)
-                        ep.videos[key] = (path, float(row.get(f"videos/{key}/from_timestamp") or 0.0))
+                        values = layout.fields(
+                            layout.index(c, f"videos/{key}/chunk_index", at),
+                            layout.index(fi, f"videos/{key}/file_index", at),
+                            i,
+                            key,
+                        )
+                        start = float(row.get(f"videos/{key}/from_timestamp") or 0.0)
+                        ep.videos[key] = (path(video_tpl, "video_path", values), start)
                     out.append(ep)
         else:
             p = self.root / "meta" / "episodes.jsonl"
             if not p.exists():
                 raise Vla0Error(f"{self.root}: meta/episodes.jsonl is missing")
-            data_tpl = self.info.get(
-                "data_path", "data/chunk-{episode_chunk:03d}/episode_{episode_index:06d}.parquet"
-            )
-            video_tpl = self.info.get("video_path") or (
-                "videos/chunk-{episode_chunk:03d}/{video_key}/episode_{episode_index:06d}.mp4"
-            )
-            for line in p.read_text().splitlines():
+            for n, line in enumerate(p.read_text().splitlines(), 1):
                 if not line.strip():
                     continue
-                d = json.loads(line)
-                i = int(d["episode_index"])
+                at = f"{p} line {n}"
+                try:
+                    d = json.loads(line)
+                    i = layout.index(d["episode_index"], "episode_index", at)
+                    length = layout.index(d["length"], "length", at)
+                except json.JSONDecodeError as e:
+                    raise Vla0Error(f"{at}: not valid JSON: {e.msg}") from None
+                except (KeyError, TypeError) as e:
+                    raise Vla0Error(f"{at}: field {e.args[0]!r} is missing") from None
+                values = layout.fields(i // chunks_size, i, i)
                 ep = _EpisodeMeta(
                     index=i,
-                    length=int(d["length"]),
+                    length=length,
                     tasks=[str(t) for t in d.get("tasks") or []],
-                    data_file=self.root / data_tpl.format(episode_chunk=i // chunks_size, episode_index=i),
+                    data_file=path(data_tpl, "data_path", values),
                 )
                 for key in self._video_keys():
-                    path = self.root / video_tpl.format(
-                        episode_chunk=i // chunks_size, video_key=key, episode_index=i
-                    )
-                    ep.videos[key] = (path, 0.0)
+                    ep.videos[key] = (path(video_tpl, "video_path", {**values, "video_key": key}), 0.0)
                 out.append(ep)
         return sorted(out, key=lambda e: e.index)
+
+    def _relocate_videos(self) -> None:
+        """Videos missing where ``video_path`` puts them but all present, with the same layout,
+        under another top-level folder (``video/`` beside the declared ``videos/``): read them
+        from there, and say so."""
+        missing = [(ep, k, p) for ep in self.meta for k, (p, _) in ep.videos.items() if not p.exists()]
+        if not missing:
+            return
+        declared = missing[0][2].relative_to(self.root).parts[0]
+        for folder in sorted(d for d in self.root.iterdir() if d.is_dir()):
+            if folder.name in (declared, "data", "meta"):
+                continue
+
+            def moved(p: Path, folder: Path = folder) -> Path:
+                return folder.joinpath(*p.relative_to(self.root).parts[1:])
+
+            if all(moved(p).is_file() for _, _, p in missing):
+                for ep, key, p in missing:
+                    ep.videos[key] = (moved(p), ep.videos[key][1])
+                self._problems.append(
+                    f"info.json's video_path puts videos under {declared}/, but {len(missing)} of them are "
+                    f"under {folder.name}/ (same layout): read from there"
+                )
+                return
+        self._video_hint = next(
+            (
+                f"; the dataset has .mp4 files under {d.name}/, not laid out as video_path says"
+                for d in sorted(self.root.iterdir())
+                if d.is_dir() and d.name != declared and next(d.rglob("*.mp4"), None) is not None
+            ),
+            "",
+        )
 
     def _check(self) -> None:
         """Collect every mismatch between info.json, the episode metadata and the files."""
@@ -209,7 +257,7 @@ class LeRobotRecording:
                     if path is not None and not path.exists():
                         ep.problems.append(
                             f"episode {ep.index}: video for {name!r} is missing "
-                            f"({path.relative_to(self.root)})"
+                            f"({path.relative_to(self.root)}){self._video_hint}"
                         )
                     continue
                 if name not in schema.names:

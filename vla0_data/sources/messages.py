@@ -250,16 +250,21 @@ def _build_extractor(rec: MessageRecording, n: _Numeric, msg: Any) -> None:
         rotation=n.spec.rotation,
     )
     if n.spec.names and len(n.spec.names) != len(names):
-        raise Vla0Error(f"topic {n.spec.topic!r}: {len(n.spec.names)} names given for {len(names)} values")
+        raise Vla0Error(
+            f"{rec.path}: topic {n.spec.topic!r}: {len(n.spec.names)} names given for {len(names)} values"
+        )
     n.names = list(n.spec.names or names)
 
 
 def _take_numeric(rec, role: str, n: _Numeric, msg: Any, t_log: int, header: bool, drops: Drops) -> None:
     from vla0_data.sources.extract import stamp_ns
 
-    if n.extractor is None:
-        _build_extractor(rec, n, msg)
-    vec = n.extractor(msg)
+    try:
+        if n.extractor is None:
+            _build_extractor(rec, n, msg)
+        vec = n.extractor(msg)
+    except Vla0Error as e:
+        raise Vla0Error(f"{rec.path}: {e} (the message logged at {t_log / 1e9:.6f} s)") from None
     if len(vec) != len(n.names):
         raise Vla0Error(
             f"{rec.path}: topic {n.spec.topic!r}: a message has {len(vec)} values, expected {len(n.names)}"
@@ -360,6 +365,12 @@ def _align_segment(rec, spec, arrays, cam_arrays, start, end, index, decode_size
         account(f"camera:{c.name}", r)
         cam_idx[c.name] = np.where(idx >= 0, ordinals[np.maximum(idx, 0)], -1)
     kept = np.flatnonzero(ok)
+    repeated = {}
+    for role, vec in (("state", spec.state), ("action", spec.action.vector)):
+        if role in arrays and vec is not None:
+            n = _repeated_ticks(ticks[kept], arrays[role][0], vec.align.policy(), spec.fps, start, end)
+            if n:
+                repeated[role] = n
     state_names = tuple(numeric["state"].names) if "state" in numeric else ()
     action_names = (
         tuple(numeric["action"].names)
@@ -382,7 +393,21 @@ def _align_segment(rec, spec, arrays, cam_arrays, start, end, index, decode_size
         action_names=action_names,
         drops=drops,
         decode_size=decode_size,
+        repeated=repeated,
     )
+
+
+def _repeated_ticks(ticks, times, policy, fps: float, start: int, end: int) -> int:
+    """Kept ticks served by the same message as the tick before, when ``fps`` is above the
+    stream's own rate over the segment (below it, a repeat is only jitter)."""
+    inside = times[(times >= start) & (times <= end)]
+    if len(inside) < 2 or len(ticks) < 2:
+        return 0
+    rate = (len(inside) - 1) / ((int(inside[-1]) - int(inside[0])) / 1e9)
+    if fps <= rate * 1.05:
+        return 0
+    idx, _ = al.align_indices(ticks, times, policy)
+    return int((idx[1:] == idx[:-1]).sum())
 
 
 class MessageEpisode(Episode):
@@ -403,6 +428,7 @@ class MessageEpisode(Episode):
         action_names,
         drops,
         decode_size,
+        repeated=None,
     ) -> None:
         self.recording: MessageRecording | None = recording
         self._reopen = (recording.path, recording.format, recording.msg_files)
@@ -422,6 +448,7 @@ class MessageEpisode(Episode):
         self.camera_names = tuple(cam_topics)
         self.drops = drops
         self.reordered: dict[str, int] = {}  # per stream: timestamps that ran backwards (sorted, kept)
+        self.repeated = dict(repeated or {})
         self._decode_size = decode_size
 
     @property

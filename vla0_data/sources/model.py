@@ -7,8 +7,9 @@ whatever was dropped on the way is counted in ``Episode.drops`` by stream and re
 from __future__ import annotations
 
 from collections import Counter
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
+from types import MappingProxyType
 
 import numpy as np
 
@@ -88,6 +89,9 @@ class Episode:
     action_names: tuple[str, ...]
     camera_names: tuple[str, ...]
     drops: Drops
+    # Per stream: kept ticks that reuse the previous tick's message because the output rate is
+    # above the stream's own (each vector repeated, not new information). Set by readers.
+    repeated: Mapping[str, int] = MappingProxyType({})
 
     @property
     def n_frames(self) -> int:

@@ -15,12 +15,12 @@ from typing import Any
 import numpy as np
 
 from vla0_data.convert.images import compose
+from vla0_data.convert.manifest import RUN_MANIFEST, read_manifest_file
 from vla0_data.core.codec import ActionCodec, DecodeStatus
 from vla0_data.core.ensemble import TemporalEnsembler, Weighting
 from vla0_data.core.prompt import prompt_messages
 from vla0_data.core.stats import ActionStats
 from vla0_data.errors import Vla0Error
-from vla0_data.io.jsonfile import read_json
 from vla0_data.train.augment import AugmentConfig, augment
 
 DIGIT_IDS = tuple(range(15, 25))
@@ -97,10 +97,10 @@ class Vla0Policy:
         from vla0_data.models.qwen import build_processor, load_tokenizer
 
         root = Path(path)
-        manifest_path = root / "vla0_manifest.json"
+        manifest_path = root / RUN_MANIFEST
         if not manifest_path.exists():
-            raise Vla0Error(f"{root}: no vla0_manifest.json; not a folder written by vla0-data train")
-        manifest = read_json(manifest_path, schema="manifest")
+            raise Vla0Error(f"{root}: no {RUN_MANIFEST}; not a folder written by vla0-data train")
+        manifest = read_manifest_file(manifest_path)
         img = manifest["image"]
         pixels = max(img["width"] * img["height"], 28 * 28)
         model = AutoModelForImageTextToText.from_pretrained(str(root))

@@ -12,15 +12,15 @@ from __future__ import annotations
 import json
 import math
 import os
-import shutil
 import tomllib
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-from vla0_data.convert.manifest import MANIFEST, read_manifest
+from vla0_data.convert.manifest import RUN_MANIFEST, read_manifest
 from vla0_data.core.masking import MaskingConfig
 from vla0_data.errors import Vla0Error
+from vla0_data.io.jsonfile import write_json_atomic
 from vla0_data.io.schemas import validate
 from vla0_data.train.augment import AugmentConfig
 
@@ -174,6 +174,8 @@ def train(shards: str | os.PathLike[str], output: str | os.PathLike[str], cfg: T
     trainer.train(resume_from_checkpoint=True if resume else None)
     trainer.save_model(str(output))
     tokenizer.save_pretrained(str(output))
-    shutil.copyfile(shards / MANIFEST, output / "vla0_manifest.json")
+    # the manifest as verified at the start (hashes recomputed, shards' binding checked), not
+    # whatever the file holds now
+    write_json_atomic(output / RUN_MANIFEST, manifest)
     (output / "vla0_train_config.json").write_text(json.dumps(cfg.to_dict(), indent=2, default=str))
     return output

@@ -1,0 +1,324 @@
+"""Output integrity: a manifest bound to its shards, one writer per folder, durable renames,
+no process outliving its owner, and conversions that give the same bytes wherever they run."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from tests import procs
+from tests.conftest import ROOT
+from vla0_data import Vla0Error
+from vla0_data.config.pipeline import PipelineSpec
+from vla0_data.convert.manifest import (
+    binding,
+    canonical_sha256,
+    read_manifest,
+    read_manifest_file,
+    source_names,
+)
+from vla0_data.data import load_shards, manifest_codec
+from vla0_data.io import durable
+from vla0_data.io.jsonfile import write_json_atomic
+from vla0_data.io.lock import FolderLock
+from vla0_data.jobs.convert import convert
+from vla0_data.synth.recordings import SynthConfig, write_ros1_bag, write_ros2_bag
+
+SPEC = PipelineSpec.load(ROOT / "pipelines/so100_ros2.toml").with_overrides(fps=15.0, val_fraction=0.0)
+CLI = [sys.executable, "-m", "vla0_data"]
+
+
+@pytest.fixture(scope="module")
+def bags(tmp_path_factory) -> list[Path]:
+    root = tmp_path_factory.mktemp("rec") / "site-a"
+    cfg = SynthConfig(duration_s=1.5, image_size=(64, 48))
+    return [write_ros2_bag(root / "ep0", cfg), write_ros1_bag(root / "ep1.bag", cfg)]
+
+
+@pytest.fixture(scope="module")
+def shards(bags, tmp_path_factory) -> Path:
+    return convert([str(b) for b in bags], SPEC, tmp_path_factory.mktemp("conv") / "out").out_dir
+
+
+def _copy(shards: Path, to: Path) -> Path:
+    shutil.copytree(shards, to)
+    return to
+
+
+def _edit(folder: Path, change) -> None:
+    doc = json.loads((folder / "manifest.json").read_text())
+    change(doc)
+    (folder / "manifest.json").write_text(json.dumps(doc))
+
+
+def _rehash(doc: dict, binding_too: bool = True) -> None:
+    """What a careful forger does: recompute the hashes the manifest carries."""
+    doc["stats_sha256"] = canonical_sha256(doc["stats"])
+    if binding_too:
+        doc["binding_sha256"] = canonical_sha256(binding(doc))
+
+
+def _double_max(doc: dict) -> None:
+    doc["stats"]["max"][0] *= 2
+
+
+def _bins_250(doc: dict) -> None:
+    doc["action"]["bins"] = 250
+
+
+def _bins_250_consistent(doc: dict) -> None:
+    from vla0_data.core.prompt import system_prompt
+
+    a = doc["action"]
+    a["bins"] = doc["config"]["output"]["bins"] = 250
+    a["system_prompt"] = system_prompt(a["horizon"], a["dims"], 250)
+    _rehash(doc)
+
+
+EDITS = {
+    "stats": (_double_max, "'stats' do not match 'stats_sha256'"),
+    "stats+sha": (lambda d: (_double_max(d), _rehash(d, False)), "do not match 'binding_sha256'"),
+    "stats+all hashes": (lambda d: (_double_max(d), _rehash(d)), "written for other decoder settings"),
+    "bins": (_bins_250, "'action.horizon'/'action.bins' differ from 'config.output'"),
+    "bins+prompt+hashes": (_bins_250_consistent, "written for other decoder settings"),
+    "names": (lambda d: d["action"]["names"].reverse(), "the stats' names disagree"),
+    "shard rows": (lambda d: d["splits"]["train"]["shards"][0].update(rows=1), "rows"),
+    "counts": (lambda d: d["counts"]["frames"].update(train=1), "'counts.frames'"),
+}
+
+
+@pytest.mark.parametrize("edit", list(EDITS), ids=list(EDITS))
+def test_an_edited_manifest_is_refused_everywhere(shards, tmp_path, edit):
+    change, message = EDITS[edit]
+    bad = _copy(shards, tmp_path / "bad")
+    _edit(bad, change)
+    for reader in (read_manifest, load_shards, manifest_codec):
+        with pytest.raises(Vla0Error, match=message):
+            reader(bad)
+    r = procs.run([*CLI, "validate", bad], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 2 and message.split("'")[0] in r.stderr, r.stderr
+
+
+def test_intact_manifest_and_its_run_copy_verify(shards, tmp_path):
+    m = read_manifest(shards)
+    assert m["binding_sha256"] == canonical_sha256(binding(m))
+    write_json_atomic(tmp_path / "vla0_manifest.json", m)
+    assert read_manifest_file(tmp_path / "vla0_manifest.json") == m
+    _double_max(m)
+    write_json_atomic(tmp_path / "vla0_manifest.json", m)
+    with pytest.raises(Vla0Error, match="'stats' do not match"):
+        read_manifest_file(tmp_path / "vla0_manifest.json")
+
+
+def test_train_refuses_an_edited_manifest_before_loading_a_model(shards, tmp_path):
+    pytest.importorskip("transformers")
+    from vla0_data.train.recipe import TrainConfig, train
+
+    cfg = TrainConfig(model=str(tmp_path / "no-model"))
+    with pytest.raises(Vla0Error, match="cannot load model"):  # the intact manifest passes
+        train(shards, tmp_path / "run", cfg)
+    bad = _copy(shards, tmp_path / "bad")
+    _edit(bad, lambda d: (_double_max(d), _rehash(d)))
+    with pytest.raises(Vla0Error, match="written for other decoder settings"):
+        train(bad, tmp_path / "run", cfg)
+
+
+def test_the_same_recordings_give_the_same_shards_wherever_they_are(bags, shards, tmp_path, monkeypatch):
+    elsewhere = tmp_path / "copied" / "somewhere-else"
+    elsewhere.mkdir(parents=True)
+    for b in bags:
+        (shutil.copytree if b.is_dir() else shutil.copy2)(b, elsewhere / b.name)
+    monkeypatch.chdir(elsewhere.parent)
+    relative = [str(Path(elsewhere.name) / b.name) for b in bags]  # spelled relative, not absolute
+    again = convert(relative, SPEC, tmp_path / "again").out_dir
+    a, b = read_manifest(shards), read_manifest(again)
+    assert [s["name"] for s in a["sources"]] == [s["name"] for s in b["sources"]] == ["ep0", "ep1.bag"]
+    assert [s["path"] for s in a["sources"]] != [s["path"] for s in b["sources"]]
+    assert a["fingerprint"] == b["fingerprint"]
+    files = sorted(p.name for p in (shards / "data").iterdir())
+    assert files == sorted(p.name for p in (again / "data").iterdir())
+    for name in files:
+        assert (shards / "data" / name).read_bytes() == (again / "data" / name).read_bytes(), name
+    assert {r["source"] for r in load_shards(again, masking=None)} == {"ep0", "ep1.bag"}
+
+
+def test_source_names_take_parents_only_to_tell_sources_apart():
+    assert source_names(["/x/day1/bag", "/y/day2/bag"]) == ["day1/bag", "day2/bag"]
+    assert source_names(["/a/ep0", "/b/ep1.bag"]) == ["ep0", "ep1.bag"]
+    assert source_names(["/r/s/run/bag", "/r/t/run/bag"]) == ["s/run/bag", "t/run/bag"]
+
+
+# -- one conversion per folder ------------------------------------------------------------------------
+
+
+def _holder(folder: Path) -> subprocess.Popen:
+    code = (
+        "import sys, time\n"
+        "from vla0_data.io.lock import FolderLock\n"
+        "FolderLock(sys.argv[1]).__enter__()\n"
+        "print('locked', flush=True)\n"
+        "time.sleep(120)\n"
+    )
+    p = subprocess.Popen(
+        [sys.executable, "-c", code, str(folder)],
+        stdout=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+        cwd=ROOT,
+    )
+    assert p.stdout is not None and p.stdout.readline().strip() == "locked"
+    return p
+
+
+def test_a_second_writer_is_refused_naming_the_pid_and_a_dead_ones_lock_is_taken_over(bags, tmp_path):
+    out = tmp_path / "out"
+    holder = _holder(out)
+    try:
+        with pytest.raises(Vla0Error, match=rf"{out}: another conversion .*\(pid {holder.pid}\)"):
+            convert([str(b) for b in bags], SPEC, out)
+        os.kill(holder.pid, signal.SIGKILL)
+        holder.wait()
+    finally:
+        procs.kill_group(holder.pid)
+    assert (out / ".lock").read_text().strip() == str(holder.pid)  # what a killed run leaves
+    res = convert([str(b) for b in bags], SPEC, out)
+    assert not res.up_to_date and not (out / ".lock").exists()
+    assert sorted(p.name for p in out.iterdir()) == ["data", "manifest.json"]
+    (out / ".lock").write_text("999999999\n")  # a stale pid, no flock held
+    with FolderLock(out) as lock:
+        assert lock.stale_pid == 999999999
+
+
+def test_two_conversions_at_once_into_one_folder(bags, tmp_path):
+    spec_path = tmp_path / "spec.toml"
+    SPEC.save(spec_path)
+    for attempt in range(2):
+        out = tmp_path / f"out{attempt}"
+        cmd = [*CLI, "convert", *map(str, bags), "-p", str(spec_path), "--out", str(out)]
+        runs = [
+            subprocess.Popen(
+                cmd,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+                text=True,
+                start_new_session=True,
+                cwd=ROOT,
+            )
+            for _ in range(2)
+        ]
+        try:
+            results = [(p.wait(timeout=300), p.communicate()[1]) for p in runs]
+        finally:
+            for p in runs:
+                procs.kill_group(p.pid)
+        assert all(rc in (0, 2) for rc, _ in results), results
+        assert any(rc == 0 for rc, _ in results), results
+        for rc, err in results:
+            if rc == 2:
+                assert "another conversion is writing into this folder (pid " in err, err
+                assert "internal error" not in err
+        assert not [p for p in out.rglob("*") if p.name.endswith(".tmp") or p.name == ".lock"]
+        assert len(list(load_shards(out, masking=None))) == read_manifest(out)["counts"]["frames"]["train"]
+
+
+def test_temporary_names_are_unique_to_the_process(tmp_path):
+    name = durable.temp_path(tmp_path / "x.parquet").name
+    assert name == f".x.parquet.{os.getpid()}.tmp"
+
+
+# -- no process outlives its owner --------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("engine", ["local", "ray"])
+def test_kill_9_of_a_parallel_conversion_leaves_no_process_behind(tmp_path, engine):
+    if engine == "ray":
+        pytest.importorskip("ray")
+    bag = write_ros2_bag(tmp_path / "long", SynthConfig(duration_s=20.0, image_size=(320, 240)))
+    spec_path = tmp_path / "spec.toml"
+    SPEC.save(spec_path)
+    out = tmp_path / "out"
+    cmd = [*CLI, "convert", str(bag), str(bag), "-p", str(spec_path), "--out", str(out), "--workers", "2"]
+    cmd += ["--engine", engine]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
+    eof = threading.Event()
+    threading.Thread(target=lambda: (proc.stdout.read(), eof.set()), daemon=True).start()  # type: ignore[union-attr]
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline and len(procs.session_members(proc.pid)) < 4:
+            time.sleep(0.05)  # local: main, fork server, resource tracker, a worker; ray: more
+        assert len(procs.session_members(proc.pid)) >= 4, "the pool never started"
+        while time.time() < deadline and not list((out / ".work").glob("ep-*")):
+            time.sleep(0.05)
+        time.sleep(0.3)  # inside the write phase
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+        deadline = time.time() + 30
+        while time.time() < deadline and procs.session_members(proc.pid):
+            time.sleep(0.1)
+        assert procs.session_members(proc.pid) == [], "workers outlived their killed owner"
+        assert eof.wait(10), "something still holds the killed command's stdout open"
+    finally:
+        procs.kill_group(proc.pid)
+
+
+def test_the_test_runner_kills_a_timed_out_commands_grandchildren():
+    code = "import subprocess, time; subprocess.Popen(['sleep', '300']); time.sleep(300)"
+    start = time.time()
+    with pytest.raises(subprocess.TimeoutExpired) as e:
+        procs.run([sys.executable, "-c", code], capture_output=True, timeout=2)
+    assert time.time() - start < 30  # the grandchild held the pipes: without the kill, forever
+    assert procs.session_members(e.value.pgid) == []  # type: ignore[attr-defined]
+
+
+# -- durability -----------------------------------------------------------------------------------------
+
+
+def test_every_final_file_is_flushed_before_its_rename_and_its_folder_after(bags, tmp_path, monkeypatch):
+    events: list[tuple[str, str]] = []
+    real_fsync, real_replace = os.fsync, os.replace
+
+    def fsync(fd: int) -> None:
+        events.append(("fsync", os.readlink(f"/proc/self/fd/{fd}")))
+        real_fsync(fd)
+
+    def replace(src, dst) -> None:
+        events.append(("replace", f"{os.path.realpath(src)} -> {os.path.realpath(dst)}"))
+        real_replace(src, dst)
+
+    monkeypatch.setattr(os, "fsync", fsync)
+    monkeypatch.setattr(os, "replace", replace)
+    out = convert([str(b) for b in bags], SPEC, tmp_path / "out").out_dir.resolve()
+    finals = [out / "manifest.json", *sorted((out / "data").iterdir())]
+    for final in finals:
+        i = next(k for k, (e, what) in enumerate(events) if e == "replace" and what.endswith(f"-> {final}"))
+        tmp = events[i][1].split(" -> ")[0]
+        assert ("fsync", tmp) in events[:i], final
+        assert ("fsync", str(final.parent)) in events[i + 1 :], final
+    events.clear()
+    monkeypatch.setenv("VLA0_FSYNC", "0")
+    write_json_atomic(tmp_path / "x.json", {"a": 1})
+    assert [e for e, _ in events] == ["replace"]
+
+
+# -- unfinished conversions -------------------------------------------------------------------------------
+
+
+def test_an_unfinished_conversion_says_so(tmp_path):
+    out = tmp_path / "half"
+    (out / ".work").mkdir(parents=True)
+    message = "conversion not finished: no manifest.json; rerun convert"
+    for reader in (read_manifest, load_shards):
+        with pytest.raises(Vla0Error, match=message):
+            reader(out)
+    for args in (["validate", out], ["inspect", out], ["stats", out]):
+        r = procs.run([*CLI, *args], capture_output=True, text=True, cwd=ROOT)
+        assert r.returncode == 2 and message in r.stderr, (args, r.stderr)
