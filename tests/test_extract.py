@@ -89,7 +89,7 @@ def test_twist_multiarray_fields_and_dicts():
         Vla0Error, match=r"field 'nope' of path 'grip\.nope' does not exist; fields here: width"
     ):
         make_extractor("fields", js, "/j", paths=("grip.nope",))
-    assert numeric_leaves(js) == ["positions", "grip.width"]
+    assert numeric_leaves(js) == ["grip.width", "positions"]  # JSON objects: in field-name order
     assert stamp_ns(js) == 1_000_000_002 and stamp_ns(tw) == 1_000_000_005
 
 

@@ -375,3 +375,243 @@ def test_every_error_from_a_damaged_file_names_it(tmp_path, kind):
                 assert str(p) in str(e), str(e)
                 assert "\n" not in str(e)
     assert failed, "no copy was damaged enough to fail: the test tests nothing"
+
+
+# -- ROS 2 CDR MCAP from non-ROS tools, custom types ------------------------------------------------------
+
+HEADER = (
+    "=" * 80
+    + "\nMSG: std_msgs/Header\nbuiltin_interfaces/Time stamp\nstring frame_id\n"
+    + "=" * 80
+    + "\nMSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n"
+)
+ARM = "std_msgs/Header header\nfloat64[] position\nstring[] name\n"
+JOINTS = "std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\nfloat64[] effort\n"
+
+
+def _mcap_ros2(path: Path, schema_name: str, definition: str, n: int = 50, stored: str | None = None) -> Path:
+    """An MCAP written by mcap's own ROS 2 CDR serializer (no ROS, no rosbags), as non-ROS tools
+    write; ``stored`` is the definition its schema record carries (default: the real one)."""
+    from mcap.writer import Writer
+    from mcap_ros2._dynamic import serialize_dynamic
+
+    encode = serialize_dynamic(schema_name, definition)[schema_name]
+    with open(path, "wb") as f:
+        w = Writer(f)
+        w.start(profile="ros2", library="test")
+        text = definition if stored is None else stored
+        schema_id = w.register_schema(schema_name, "ros2msg", text.encode())
+        channel = w.register_channel("/arm/state", "cdr", schema_id)
+        for i in range(n):
+            t = 1_000_000_000 + i * 20_000_000
+            msg = {
+                "header": {"stamp": {"sec": t // 10**9, "nanosec": t % 10**9}, "frame_id": "base"},
+                "name": ["a", "b", "c"],
+                "position": [0.01 * i, 0.2, -0.3],
+                "velocity": [],
+                "effort": [],
+            }
+            if "velocity" not in definition:
+                del msg["velocity"], msg["effort"]
+            w.add_message(channel, log_time=t, data=encode(msg), publish_time=t)
+        w.finish()
+    return path
+
+
+def _positions(path: Path, spec: PipelineSpec) -> np.ndarray:
+    (ep,) = open_recording(path, msg_files=spec.msg_files).episodes(spec)
+    return ep.states()
+
+
+def test_custom_types_come_from_the_files_own_schemas(tmp_path):
+    path = _mcap_ros2(tmp_path / "arm.mcap", "my_robot/ArmState", ARM + HEADER)
+    spec = PipelineSpec.from_dict(
+        {"fps": 10.0, "state": {"topic": "/arm/state", "kind": "fields", "paths": ["position"]}}
+    )
+    states = _positions(path, spec)
+    assert states.shape[1] == 3 and np.allclose(states[:, 1:], [0.2, -0.3])
+    assert np.allclose(np.diff(states[:, 0]), 0.05)  # 10 Hz over 50 Hz messages, 0.01 a message
+
+
+def test_msg_files_reach_a_file_whose_schema_lacks_the_definition(tmp_path):
+    path = _mcap_ros2(tmp_path / "arm.mcap", "my_robot/ArmState", ARM + HEADER, stored="")
+    spec = {"fps": 10.0, "state": {"topic": "/arm/state", "kind": "fields", "paths": ["position"]}}
+    with pytest.raises(Vla0Error, match="empty definition of my_robot/msg/ArmState: add its .msg file") as e:
+        _positions(path, PipelineSpec.from_dict(spec))
+    assert str(path) in str(e.value)
+    msg = tmp_path / "defs" / "my_robot" / "msg" / "ArmState.msg"
+    msg.parent.mkdir(parents=True)
+    msg.write_text(ARM)
+    states = _positions(path, PipelineSpec.from_dict({**spec, "msg_files": [str(msg)]}))
+    assert states.shape == (9, 3) and np.allclose(states[:, 1:], [0.2, -0.3])
+
+
+def test_joint_states_named_without_msg_are_joint_states(tmp_path):
+    path = _mcap_ros2(tmp_path / "js.mcap", "sensor_msgs/JointState", JOINTS + HEADER)
+    streams = {s.name: s for s in open_recording(path).streams()}
+    assert (
+        streams["/arm/state"].type == "sensor_msgs/msg/JointState" and streams["/arm/state"].role == "joints"
+    )
+    spec = PipelineSpec.from_dict({"fps": 10.0, "state": {"topic": "/arm/state", "joints": ["c", "a"]}})
+    states = _positions(path, spec)
+    assert np.allclose(states[:, 0], -0.3) and np.allclose(np.diff(states[:, 1]), 0.05)
+
+
+# -- a ROS 2 bag folder without metadata.yaml ----------------------------------------------------------------
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_a_killed_recording_without_metadata_yaml_reads_with_a_warning(tmp_path, storage):
+    cfg = SynthConfig(duration_s=1.0, image_size=(32, 24))
+    whole = write_ros2_bag(tmp_path / "whole" / "rec", cfg, storage=storage)
+    killed = tmp_path / "killed" / "rec"
+    shutil.copytree(whole, killed)
+    (killed / "metadata.yaml").unlink()
+    spec = tmp_path / "spec.toml"
+    SPEC.save(spec)
+    code, _, err = cli("convert", whole, "-p", spec, "--out", tmp_path / "a")
+    assert code == 0, err
+    code, _, err = cli("convert", killed, "-p", spec, "--out", tmp_path / "b")
+    assert code == 0, err
+    assert "vla0-data: warning:" in err and "no metadata.yaml" in err and str(killed) in err
+    for p in sorted((tmp_path / "a" / "data").iterdir()):
+        assert (tmp_path / "b" / "data" / p.name).read_bytes() == p.read_bytes()
+
+
+# -- suggesting a pipeline -------------------------------------------------------------------------------
+
+
+def _with_log_topics(cfg: SynthConfig):
+    """The synthetic recording's messages plus a busy /rosout (rcl_interfaces/msg/Log) and
+    /diagnostics, as a real robot's bag holds them."""
+    from vla0_data.synth.recordings import _ros_messages
+
+    def messages(ts):
+        T = ts.types
+        out = list(_ros_messages(cfg, ts, ros1=False))
+        t0 = out[0][2]
+        for i in range(int(cfg.duration_s * 500)):  # more messages than any other topic
+            t = t0 + i * 2_000_000
+            stamp = T["builtin_interfaces/msg/Time"](sec=t // 10**9, nanosec=t % 10**9)
+            log = T["rcl_interfaces/msg/Log"](
+                stamp=stamp, level=20, name="node", msg="hello", file="f.cpp", function="g", line=i
+            )
+            out.append(("/rosout", "rcl_interfaces/msg/Log", t, log))
+        return sorted(out, key=lambda m: m[2])
+
+    return messages
+
+
+def test_suggested_spec_ranks_joint_states_and_never_picks_logs(tmp_path):
+    from vla0_data.synth.recordings import write_ros2_messages
+
+    cfg = SynthConfig(duration_s=2.0, image_size=(32, 24))
+    bag = write_ros2_messages(tmp_path / "bag", _with_log_topics(cfg))
+    spec_path = tmp_path / "spec.toml"
+    code, _, err = cli("inspect", bag, "--suggest-pipeline", spec_path)
+    assert code == 0, err
+    spec = PipelineSpec.load(spec_path)
+    assert spec.state.topic == "/follower/joint_states"
+    assert spec.action.source == "topic" and spec.action.vector.topic == "/leader/joint_states"
+
+
+def test_the_suggested_spec_converts_as_written(tmp_path):
+    # a slow, jittery state stream: the default fps (the camera's 30 Hz) would repeat its messages,
+    # and the default 100 ms hold would drop ticks on its late messages
+    cfg = SynthConfig(duration_s=4.0, joint_hz=12.0, jitter_ms=25.0, image_size=(32, 24))
+    bag = write_ros2_bag(tmp_path / "bag", cfg)
+    spec_path = tmp_path / "spec.toml"
+    code, _, err = cli("inspect", bag, "--suggest-pipeline", spec_path)
+    assert code == 0, err
+    spec = PipelineSpec.load(spec_path)
+    assert spec.fps <= 12.0
+    assert spec.state.align.max_age_ms >= 1.5 * 1000 / 12
+    code, _, err = cli("convert", bag, "-p", spec_path, "--out", tmp_path / "o")
+    assert code == 0 and "warning" not in err, err
+    m = json.loads((tmp_path / "o" / "manifest.json").read_text())
+    frames = m["counts"]["frames"]["train"] + m["counts"]["frames"]["val"]
+    assert frames >= 0.9 * 4.0 * spec.fps and m["counts"]["repeated"] == {}
+    stale = sum(n for s, r in m["counts"]["dropped"].items() for k, n in r.items() if k == "stale")
+    assert stale == 0, m["counts"]["dropped"]
+
+
+def test_a_lerobot_dataset_without_an_action_named_action_still_gets_a_spec(dataset, tmp_path):
+    for name, expect in (("actions", "actions"), ("joint_commands", "joint_commands"), ("qpos", "FILL_IN")):
+        ds = _copy(dataset, tmp_path / name)
+        info = json.loads((ds / "meta/info.json").read_text())
+        info["features"][name] = info["features"].pop("action")
+        (ds / "meta/info.json").write_text(json.dumps(info))
+        f = ds / "data/chunk-000/file-000.parquet"
+        t = pq.read_table(f)
+        pq.write_table(t.rename_columns([name if c == "action" else c for c in t.column_names]), f)
+        spec_path = tmp_path / f"{name}.toml"
+        code, _, err = cli("inspect", ds, "--suggest-pipeline", spec_path)
+        assert code == 0, err
+        assert PipelineSpec.load(spec_path).action.vector.topic == expect
+        text = spec_path.read_text()
+        if expect == "FILL_IN":
+            assert text.startswith("# no feature is named like an action") and "FILL_IN" in err
+        if expect == "actions":  # LeRobot's other spelling converts without a spec at all
+            assert not text.startswith("#")
+            code, _, err = cli("convert", ds, "--out", tmp_path / f"{name}-out")
+            assert code == 0, err
+
+
+# -- protobuf and JSON give one vector -------------------------------------------------------------------
+
+
+def test_protobuf_and_json_encodings_of_one_message_give_the_same_vector(tmp_path):
+    from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
+    from google.protobuf import descriptor_pb2
+    from google.protobuf.json_format import MessageToDict
+    from mcap.writer import Writer
+
+    fds = descriptor_pb2.FileDescriptorSet()
+    seen: set[str] = set()
+
+    def add(fd) -> None:
+        if fd.name not in seen:
+            seen.add(fd.name)
+            for dep in fd.dependencies:
+                add(dep)
+            fd.CopyToProto(fds.file.add())
+
+    add(CameraCalibration.DESCRIPTOR.file)
+    files = {}
+    for enc in ("protobuf", "json"):
+        path = tmp_path / f"{enc}.mcap"
+        with open(path, "wb") as f:
+            w = Writer(f)
+            w.start(profile="", library="test")
+            if enc == "protobuf":
+                sid = w.register_schema(
+                    CameraCalibration.DESCRIPTOR.full_name, "protobuf", fds.SerializeToString()
+                )
+            else:
+                sid = w.register_schema("foxglove.CameraCalibration", "jsonschema", b'{"type": "object"}')
+            ch = w.register_channel("/calib", enc, sid)
+            for i in range(30):
+                m = CameraCalibration(width=640 + i, height=480, frame_id="cam", distortion_model="plumb_bob")
+                m.D.extend([0.1 * i, 0.2, 0.3, 0.4, 0.5])
+                m.K.extend([float(k + i) for k in range(9)])
+                m.R.extend([1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0])
+                m.P.extend([float(k) for k in range(12)])
+                m.timestamp.FromNanoseconds(1_000_000_000 + i * 50_000_000)
+                data = (
+                    m.SerializeToString()
+                    if enc == "protobuf"
+                    else json.dumps(MessageToDict(m, preserving_proto_field_name=True)).encode()
+                )
+                t = 1_000_000_000 + i * 50_000_000
+                w.add_message(ch, log_time=t, data=data, publish_time=t)
+            w.finish()
+        files[enc] = path
+    spec = PipelineSpec.from_dict({"format": "mcap", "fps": 5.0, "state": {"topic": "/calib"}})
+    got = {}
+    for enc, path in files.items():
+        (ep,) = open_recording(path).episodes(spec)
+        got[enc] = (ep.state_names, ep.states())
+    names, values = got["protobuf"]
+    assert len(names) == 2 + 5 + 9 + 9 + 12  # the scalars and every repeated field
+    assert names == got["json"][0]
+    assert np.array_equal(values, got["json"][1])

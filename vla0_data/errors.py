@@ -21,3 +21,8 @@ class CodecError(Vla0Error):
 
 class SchemaError(Vla0Error):
     """A file the toolkit reads does not match its JSON Schema."""
+
+
+class Vla0Warning(UserWarning):
+    """Input that was read, but not as it stands (repaired, guessed or partly unused): the
+    command line prints it as one line; Python code can filter it like any warning."""

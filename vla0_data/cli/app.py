@@ -10,6 +10,7 @@ import json
 import os
 import re
 import sys
+import warnings
 from pathlib import Path
 from typing import Annotated
 
@@ -20,7 +21,7 @@ from rich.table import Table
 from vla0_data import __version__
 from vla0_data.convert.manifest import RUN_MANIFEST, is_shards_folder
 from vla0_data.core.prompt import system_prompt
-from vla0_data.errors import Vla0Error
+from vla0_data.errors import Vla0Error, Vla0Warning
 from vla0_data.io.stats_file import load_stats, save_stats
 from vla0_data.jobs.convert import convert as convert_recordings
 from vla0_data.jobs.inspect import inspect_recording, suggest_spec
@@ -36,6 +37,20 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 out = Console()
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """Our warnings as one line each (``vla0-data: warning: ...``); others as Python shows them."""
+    if issubclass(category, Vla0Warning):
+        print(f"vla0-data: warning: {message}", file=sys.stderr, flush=True)
+    else:
+        _python_show(message, category, filename, lineno, file, line)
+
+
+# Set at import, so that worker processes (whose fork server imports this command's script)
+# print warnings the same way.
+_python_show = warnings.showwarning
+warnings.showwarning = _show_warning
 
 
 def _version(value: bool) -> None:
@@ -574,7 +589,10 @@ def inspect(
     """List streams (type, count, rate, span), episodes, cameras and joint topics of a recording."""
     info = inspect_recording(source)
     if suggest_pipeline is not None:
-        suggest_spec(source).save(suggest_pipeline)
+        suggestion = suggest_spec(source)
+        suggestion.save(suggest_pipeline)
+        for note in suggestion.notes:
+            Console(stderr=True).print(f"{suggest_pipeline}: {note}", markup=False, highlight=False)
     if as_json:
         typer.echo(json.dumps(info, indent=2))
         return

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from vla0_data.errors import Vla0Error
+from vla0_data.errors import Vla0Error, Vla0Warning
 
 if TYPE_CHECKING:
     from vla0_data.sources.fastcdr import JointStateColumns
@@ -71,6 +71,13 @@ class Backend:
 # -- rosbags ---------------------------------------------------------------------------------------
 
 
+def _ros2_name(msgtype: str) -> str:
+    """``pkg/Type`` (how non-ROS tools and ROS 1 name types) as rosbags registers it,
+    ``pkg/msg/Type``; other names as they are."""
+    parts = msgtype.split("/")
+    return f"{parts[0]}/msg/{parts[1]}" if len(parts) == 2 and all(parts) else msgtype
+
+
 def _register_msg_files(typestore: Any, msg_files: Sequence[str]) -> None:
     from rosbags.typesys import get_types_from_msg
 
@@ -102,6 +109,39 @@ def _fast_decoders() -> dict[str, tuple[Callable[[Any], Any], Callable[[Any], An
 _FAST = _fast_decoders()
 
 
+def _bag_files(path: Path) -> list[Path]:
+    """What to hand rosbags: the path itself, or for a ROS 2 bag folder without metadata.yaml
+    (rosbag2 writes it last, so a killed recording lacks it) its storage files, read directly."""
+    if not path.is_dir() or (path / "metadata.yaml").exists():
+        return [path]
+    files = sorted(path.glob("*.mcap")) or sorted(path.glob("*.db3"))
+    if not files:
+        return [path]
+    import warnings
+
+    warnings.warn(
+        f"{path}: no metadata.yaml (a recording killed before rosbag2 wrote it?); reading its "
+        f"{len(files)} {files[0].suffix} file(s) directly",
+        Vla0Warning,
+        stacklevel=3,
+    )
+    return files
+
+
+def _with_msg_files(typestore: Any, defaults: Any, msg_files: Sequence[str]) -> Any:
+    """The file's types (``typestore``) over the ``defaults``, with those of ``msg_files`` in
+    place of any of the same name: the user's definitions win over a file's (which may be empty
+    placeholders), and their dependencies come from the defaults where the file has none."""
+    from rosbags.typesys import Stores, get_typestore
+
+    ours = get_typestore(Stores.EMPTY)
+    _register_msg_files(ours, msg_files)
+    merged = get_typestore(Stores.EMPTY)
+    types = {**defaults.fielddefs, **typestore.fielddefs, **ours.fielddefs}
+    merged.register(types)
+    return merged
+
+
 class RosbagsBackend(Backend):
     """ROS 1 ``.bag``, ROS 2 bag folders (sqlite3 or MCAP storage, split), bare ``.db3``/``.mcap``."""
 
@@ -112,20 +152,31 @@ class RosbagsBackend(Backend):
         self.path = str(path)
         typestore = get_typestore(Stores.ROS2_HUMBLE)
         _register_msg_files(typestore, msg_files)
+        paths = _bag_files(Path(path))
         try:
-            self._reader = AnyReader([Path(path)], default_typestore=typestore)
+            self._reader = AnyReader(paths, default_typestore=typestore)
             self._reader.open()
         except Exception as e:  # rosbags raises many reader error types; all mean "cannot open"
             raise RecordingError(f"{path}: cannot open as a ROS bag: {_short(e)}") from None
         self._ros1 = not self._reader.is2
+        if msg_files and self._reader.is2:
+            # a bag that carries definitions gets a typestore of its own, built from them alone:
+            # the custom types must reach that one too
+            self._reader.typestore = _with_msg_files(self._reader.typestore, typestore, msg_files)
+        known = self._reader.typestore.fielddefs
+        self._type: dict[int, str] = {}  # per connection: the type name to decode with
         self._by_topic: dict[str, list[Any]] = {}
         for c in self._reader.connections:
+            name = c.msgtype
+            if name not in known and not self._ros1 and _ros2_name(name) in known:
+                name = _ros2_name(name)
+            self._type[id(c)] = name
             self._by_topic.setdefault(c.topic, []).append(c)
         self._header_first: dict[str, bool] = {}
 
     def topics(self) -> dict[str, TopicInfo]:
         return {
-            t: TopicInfo(t, cs[0].msgtype, sum(int(c.msgcount) for c in cs))
+            t: TopicInfo(t, self._type[id(cs[0])], sum(int(c.msgcount) for c in cs))
             for t, cs in sorted(self._by_topic.items())
         }
 
@@ -148,27 +199,35 @@ class RosbagsBackend(Backend):
 
     def decode(self, topic, raw):
         conn, data = raw
-        fast = _FAST.get(conn.msgtype)
+        msgtype = self._type[id(conn)]
+        fast = _FAST.get(msgtype)
         if fast is not None:
             view = fast[self._ros1](data)
             if view is not None:
                 return view
         try:
-            return self._reader.deserialize(data, conn.msgtype)
+            if msgtype != conn.msgtype:  # deserialize() looks the connection's own name up
+                return self._reader.typestore.deserialize_cdr(data, msgtype)
+            return self._reader.deserialize(data, msgtype)
         except KeyError as e:
             raise RecordingError(
                 f"{self.path}: topic {topic!r}: message type {e.args[0]!r} is unknown and the bag carries no "
                 "definition for it; add its .msg file to msg_files in the pipeline spec"
             ) from None
         except Exception as e:
+            msgdef = getattr(conn, "msgdef", None)
+            if msgdef is not None and not str(msgdef.data).strip() and msgdef.format.name != "NONE":
+                hint = f"; the file carries an empty definition of {msgtype}: add its .msg file to msg_files"
+            else:
+                hint = ""
             raise RecordingError(
-                f"{self.path}: topic {topic!r}: cannot decode a {conn.msgtype} message: {_short(e)}"
+                f"{self.path}: topic {topic!r}: cannot decode a {msgtype} message: {_short(e)}{hint}"
             ) from None
 
     def joint_state_columns(self, topic, raws):
         from vla0_data.sources.fastcdr import joint_state_columns
 
-        if not raws or raws[0][0].msgtype != "sensor_msgs/msg/JointState":
+        if not raws or self._type[id(raws[0][0])] != "sensor_msgs/msg/JointState":
             return None
         if any(conn is not raws[0][0] for conn, _ in raws):
             return None  # one connection at a time: a split bag may differ in layout between them
@@ -176,14 +235,15 @@ class RosbagsBackend(Backend):
 
     def header_stamp(self, topic, raw):
         conn, data = raw
-        first = self._header_first.get(conn.msgtype)
+        msgtype = self._type[id(conn)]
+        first = self._header_first.get(msgtype)
         if first is None:
             try:
-                fields = self._reader.typestore.fielddefs[conn.msgtype][1]
+                fields = self._reader.typestore.fielddefs[msgtype][1]
                 first = bool(fields) and fields[0][0] == "header"
             except KeyError:
                 first = False
-            self._header_first[conn.msgtype] = first
+            self._header_first[msgtype] = first
         if first and len(data) >= 12:
             if self._ros1:
                 sec, nsec = struct.unpack_from("<II", data, 4)  # after uint32 seq

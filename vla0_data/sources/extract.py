@@ -231,9 +231,18 @@ def detect_kind(msgtype: str) -> str | None:
 
 
 def numeric_leaves(msg: Any, prefix: str = "", depth: int = 0) -> list[str]:
-    """Dotted paths of every numeric field (scalars and numeric arrays), headers left out."""
+    """Dotted paths of every numeric field (scalars and numeric arrays or repeated fields),
+    headers left out.
+
+    ROS messages keep their definition's order. JSON objects and protobuf messages are walked in
+    field-name order: a JSON object's key order is its writer's choice, so this is the one order
+    that gives the JSON and the protobuf encoding of one message the same vector and names.
+    """
     out: list[str] = []
-    for name in field_names(msg):
+    names = field_names(msg)
+    if isinstance(msg, dict) or hasattr(msg, "DESCRIPTOR"):
+        names = sorted(names)
+    for name in names:
         if name in ("header", "stamp", "timestamp", "seq") or depth > 3:
             continue
         try:
@@ -242,10 +251,11 @@ def numeric_leaves(msg: Any, prefix: str = "", depth: int = 0) -> list[str]:
             continue
         path = f"{prefix}{name}"
         numeric_array = isinstance(v, np.ndarray) and v.dtype.kind in "biuf" and v.size
-        numeric_list = isinstance(v, list) and v and all(isinstance(x, int | float) for x in v)
+        sequence = isinstance(v, Sequence) and not isinstance(v, str | bytes | np.ndarray)
+        numeric_list = sequence and len(v) and all(isinstance(x, int | float) for x in v)
         if isinstance(v, bool | int | float | np.number) or numeric_array or numeric_list:
             out.append(path)
-        elif not isinstance(v, str | bytes | list | tuple | np.ndarray) and v is not None:
+        elif not sequence and not isinstance(v, str | bytes | np.ndarray) and v is not None:
             out += numeric_leaves(v, path + ".", depth + 1)
     return out
 

@@ -299,10 +299,17 @@ class LeRobotRecording:
             out.append(StreamInfo(name, f"{dtype}{list(f.get('shape', []))}", total, self.fps, 0, span, role))
         return out
 
-    def default_spec(self) -> PipelineSpec:
+    def default_spec(self, action: str | None = None, check: bool = True) -> PipelineSpec:
+        """The spec LeRobot's own conventions give: ``action`` (or ``actions``) as the action,
+        ``observation.state`` as the state, every video or image feature as a camera."""
         state = "observation.state" if "observation.state" in self.features else None
-        if "action" not in self.features:
-            raise Vla0Error(f"{self.root}: no 'action' feature; name the action feature in a pipeline spec")
+        if action is None:
+            action = next((k for k in ("action", "actions") if k in self.features), None)
+        if action is None or (check and action not in self.features):
+            raise Vla0Error(
+                f"{self.root}: no 'action' feature; name the action feature in a pipeline spec "
+                "(vla0-data inspect --suggest-pipeline writes one to edit)"
+            )
         cams = tuple(
             CameraSpec(k.removeprefix("observation.images.").removeprefix("observation."), k)
             for k, f in self.features.items()
@@ -314,7 +321,7 @@ class LeRobotRecording:
             fps=self.fps,
             cameras=cams,
             state=VectorSpec(state) if state else None,
-            action=ActionSpec("topic", VectorSpec("action")),
+            action=ActionSpec("topic", VectorSpec(action)),
         )
 
     def episodes(
