@@ -436,7 +436,7 @@ def test_custom_types_come_from_the_files_own_schemas(tmp_path):
 def test_msg_files_reach_a_file_whose_schema_lacks_the_definition(tmp_path):
     path = _mcap_ros2(tmp_path / "arm.mcap", "my_robot/ArmState", ARM + HEADER, stored="")
     spec = {"fps": 10.0, "state": {"topic": "/arm/state", "kind": "fields", "paths": ["position"]}}
-    with pytest.raises(Vla0Error, match="empty definition of my_robot/msg/ArmState: add its .msg file") as e:
+    with pytest.raises(Vla0Error, match=r"empty definition of my_robot/msg/ArmState: add its \.msg") as e:
         _positions(path, PipelineSpec.from_dict(spec))
     assert str(path) in str(e.value)
     msg = tmp_path / "defs" / "my_robot" / "msg" / "ArmState.msg"
