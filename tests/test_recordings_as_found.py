@@ -8,6 +8,7 @@ import json
 import shutil
 import signal
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -615,3 +616,74 @@ def test_protobuf_and_json_encodings_of_one_message_give_the_same_vector(tmp_pat
     assert len(names) == 2 + 5 + 9 + 9 + 12  # the scalars and every repeated field
     assert names == got["json"][0]
     assert np.array_equal(values, got["json"][1])
+
+
+def test_inspect_counts_from_the_data_and_lists_every_mismatch(dataset, tmp_path):
+    odd = _copy(dataset, tmp_path / "odd")
+    info = json.loads((odd / "meta/info.json").read_text())
+    info["total_frames"] = 27623
+    info["features"]["action"]["shape"] = [7]
+    info["features"]["observation.state"]["dtype"] = "complex128"
+    (odd / "meta/info.json").write_text(json.dumps(info))
+    code, out, err = cli("inspect", odd, "--json")
+    assert code == 0, err
+    doc = json.loads(out)
+    assert {s["name"]: s["count"] for s in doc["streams"]}["action"] == 44  # rows, not info.json's total
+    problems = "\n".join(doc["problems"])
+    assert "info.json declares total_frames=27623, the data files hold 44 rows" in problems
+    assert "feature 'action': info.json declares shape [7] (7 values)" in problems and "holds 6" in problems
+    assert "feature 'observation.state': dtype 'complex128' is not one LeRobot writes" in problems
+
+
+def test_every_episode_with_problems_names_an_episodes_problem(dataset, tmp_path):
+    bare = _copy(dataset, tmp_path / "bare")
+    shutil.rmtree(bare / "videos")
+    _edit_info(bare, total_frames=1)  # a dataset-wide problem listed first
+    spec = replace(open_recording(bare).default_spec(), strict=False)
+    with pytest.raises(Vla0Error, match=r"every episode has problems; the first: episode 0: video for"):
+        open_recording(bare).episodes(spec)
+
+
+def test_timestamps_drifting_from_a_one_frame_per_row_video_map_by_index(dataset, tmp_path):
+    from vla0_data.synth.recordings import camera_index
+
+    drifted = _copy(dataset, tmp_path / "drift")
+    f = drifted / "data/chunk-000/file-000.parquet"
+    t = pq.read_table(f)
+    ts = (
+        np.asarray(t.column("timestamp").to_numpy(), dtype=np.float64) * 1.075
+    )  # the recorder's clock ran fast
+    t = t.set_column(t.schema.get_field_index("timestamp"), "timestamp", pa.array(ts.astype(np.float32)))
+    pq.write_table(t, f)
+    rec = open_recording(drifted)
+    with pytest.warns(Warning, match="timestamps drift up to .* mapped by index"):
+        frames = [fr for ep in rec.episodes() for fr in ep.frames()]
+    assert len(frames) == 44  # every frame; before, the late rows were dropped as missing_video_frame
+    assert [camera_index(fr.images["front"]) for fr in frames] == list(range(44))
+
+
+def test_fps_on_a_lerobot_dataset_resamples_it(dataset, tmp_path):
+    """A 30 Hz dataset converted at 15 Hz gives frames 1/15 s apart, never 30 Hz frames under a
+    manifest that says 15."""
+    from vla0_data.synth.recordings import camera_index
+
+    rec = open_recording(dataset)
+    spec = rec.default_spec().with_overrides(fps=15.0)
+    table = pq.read_table(dataset / "data/chunk-000/file-000.parquet")
+    actions = np.array(table.column("action").to_pylist())
+    ep_col = np.array(table.column("episode_index").to_pylist())
+    base = 0
+    for ep in rec.episodes(spec):
+        rows = actions[ep_col == ep.index]
+        frames = list(ep.frames())
+        assert ep.n_frames == len(frames) == (len(rows) + 1) // 2
+        assert np.allclose(np.diff([f.timestamp_ns for f in frames]) / 1e9, 1 / 15, atol=1e-6)
+        assert np.array_equal(ep.actions(), rows[::2])  # hold: the row at each 1/15 s tick
+        assert [camera_index(f.images["front"]) for f in frames] == [base + k for k in range(0, len(rows), 2)]
+        base += len(rows)
+    code, _, err = cli("convert", dataset, "--fps", "15", "--out", tmp_path / "o15")
+    assert code == 0, err
+    m = json.loads((tmp_path / "o15" / "manifest.json").read_text())
+    assert m["config"]["fps"] == 15.0 and m["counts"]["frames"]["train"] + m["counts"]["frames"]["val"] == 22
+    code, _, err = cli("convert", dataset, "--fps", "60", "--out", tmp_path / "o60")
+    assert code == 0 and "repeat the previous state message" in err, err

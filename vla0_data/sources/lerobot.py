@@ -21,12 +21,14 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from vla0_data.config.pipeline import ActionSpec, CameraSpec, PipelineSpec, VectorSpec
-from vla0_data.errors import Vla0Error
+from vla0_data.core import align as al
+from vla0_data.errors import Vla0Error, Vla0Warning
 from vla0_data.sources import lerobot_layout as layout
 from vla0_data.sources.images import ImageDecodeError, Size, decode_compressed
 from vla0_data.sources.model import Drops, Episode, Frame, StreamInfo
 
 _NUMPY_OF = {"float32": "float", "float64": "double", "int64": "int64", "int32": "int32", "bool": "bool"}
+_LEROBOT_DTYPES = {*_NUMPY_OF, "video", "image", "string", "float16", "int8", "int16", "uint8"}
 
 
 def _flat_names(names: Any) -> list[str]:
@@ -48,6 +50,7 @@ class _EpisodeMeta:
     from_index: int | None = None  # v3: global row range in the data file
     to_index: int | None = None
     videos: dict[str, tuple[Path, float]] = field(default_factory=dict)  # key -> (file, from_timestamp)
+    video_ends: dict[str, float] = field(default_factory=dict)  # v3: key -> to_timestamp
     problems: list[str] = field(default_factory=list)
 
 
@@ -155,6 +158,9 @@ class LeRobotRecording:
                         )
                         start = float(row.get(f"videos/{key}/from_timestamp") or 0.0)
                         ep.videos[key] = (path(video_tpl, "video_path", values), start)
+                        end = row.get(f"videos/{key}/to_timestamp")
+                        if end is not None:
+                            ep.video_ends[key] = float(end)
                     out.append(ep)
         else:
             p = self.root / "meta" / "episodes.jsonl"
@@ -242,6 +248,8 @@ class LeRobotRecording:
                     )
                     continue
                 schemas[ep.data_file] = pf.schema_arrow
+                if not checked_files:
+                    self._check_values(pf, ep.data_file)
                 if ep.data_file not in checked_files:
                     rows_total += pf.metadata.num_rows
                     checked_files.add(ep.data_file)
@@ -269,11 +277,38 @@ class LeRobotRecording:
                 problem = _dtype_problem(feat, schema.field(name).type)
                 if problem:
                     self._note_once(f"feature {name!r}: {problem} in {ep.data_file.relative_to(self.root)}")
+        self._rows = rows_total
         declared_frames = self.info.get("total_frames")
         if declared_frames is not None and checked_files and rows_total != int(declared_frames):
             self._problems.append(
                 f"info.json declares total_frames={declared_frames}, the data files hold {rows_total} rows"
             )
+
+    def _check_values(self, pf: pq.ParquetFile, path: Path) -> None:
+        """Declared dtypes and shapes against the first data file's first row (variable-size
+        list columns say their length only in the data)."""
+        rel = path.relative_to(self.root)
+        if not pf.metadata.num_rows:
+            return
+        names = [n for n, f in self.features.items() if f.get("dtype") not in ("video", "image")]
+        present = [n for n in names if n in pf.schema_arrow.names]
+        first = pf.read_row_group(0, columns=present).slice(0, 1).to_pylist()[0] if present else {}
+        for name in names:
+            feat = self.features[name]
+            if str(feat.get("dtype")) not in _LEROBOT_DTYPES:
+                self._note_once(
+                    f"feature {name!r}: dtype {feat.get('dtype')!r} is not one LeRobot writes "
+                    f"({', '.join(sorted(_LEROBOT_DTYPES))})"
+                )
+            if name not in first:
+                continue
+            value, shape = first[name], feat.get("shape") or []
+            size = len(value) if isinstance(value, list) else 1
+            want = int(np.prod(shape)) if shape else 1
+            if size != want:
+                self._note_once(
+                    f"feature {name!r}: info.json declares shape {shape} ({want} values), {rel} holds {size}"
+                )
 
     def _note_once(self, text: str) -> None:
         if text not in self._problems:
@@ -286,7 +321,9 @@ class LeRobotRecording:
     # -- model -------------------------------------------------------------------------------------
 
     def streams(self) -> list[StreamInfo]:
-        total = int(self.info.get("total_frames", sum(e.length for e in self.meta)))
+        """Counts and spans from the data (the episode lengths), never from info.json's totals,
+        which other tools leave stale: mismatches are listed in :meth:`problems`."""
+        total = self._rows
         span = int(total / self.fps * 1e9) if self.fps else 0
         out = []
         for name, f in self.features.items():
@@ -359,7 +396,8 @@ class LeRobotRecording:
         if eps:
             eps[0].drops.update(skipped)
         elif skipped.total:
-            raise Vla0Error(f"{self.root}: every episode has problems; first: {self.problems()[0]}")
+            first = next(p for m in self.meta for p in m.problems)
+            raise Vla0Error(f"{self.root}: every episode has problems; the first: {first}")
         return eps
 
     def close(self) -> None:
@@ -394,7 +432,7 @@ class LeRobotEpisode(Episode):
         self.spec = spec
         self.source = rec.path
         self.index = meta.index
-        self.fps = rec.fps
+        self.fps = spec.fps
         self.task = spec.task or (meta.tasks[0] if meta.tasks else "")
         self.camera_names = tuple(c.name for c in spec.cameras)
         st = spec.state.topic if spec.state else None
@@ -438,7 +476,7 @@ class LeRobotEpisode(Episode):
             ts = (
                 t.column("timestamp").to_numpy().astype(np.float64).ravel()
                 if "timestamp" in t.column_names
-                else np.arange(n) / self.fps
+                else np.arange(n) / self.rec.fps
             )
             state = _matrix(t, self._state_key, self.meta.data_file) if self._state_key else None
             if self._action_key:
@@ -461,8 +499,67 @@ class LeRobotEpisode(Episode):
                     keep &= ~bad_state
             if len(ts) != self.meta.length:
                 self.drops.add("episode", "length_mismatch")
+            self._rows = np.arange(len(ts))
+            self._row_ts = ts
+            if abs(self.spec.fps - self.rec.fps) > 1e-9 and len(ts):
+                ts, state, action, keep = self._resample(ts, state, action, keep)
             self._arrays = (ts, state, action, keep)
         return self._arrays
+
+    def _resample(
+        self, ts: np.ndarray, state: np.ndarray | None, action: np.ndarray, keep: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray, np.ndarray]:
+        """The rows onto a ``spec.fps`` timeline, each stream by its own alignment policy, as a
+        bag's messages are: a 30 Hz dataset converted at 15 Hz gives frames 1/15 s apart.
+        ``self._rows`` maps each tick to the row whose images it shows."""
+        spec = self.spec
+        # LeRobot stores timestamps as float32 (off the frame grid by up to ~0.1 ms an hour in);
+        # on the grid within 1 ms they are taken as on it, and a row 1 us after a tick as at it,
+        # so that a 30 Hz row at exactly a 15 Hz tick serves that tick.
+        grid = np.round(ts * self.rec.fps) / self.rec.fps
+        on_grid = np.where(np.abs(ts - grid) < 1e-3, grid, ts)
+        exact = np.round(on_grid * 1e9).astype(np.int64)
+        ticks = al.make_ticks(int(exact[0]), int(exact[-1]), spec.fps)
+        t_ns = exact - 1_000
+        ok = np.ones(len(ticks), dtype=bool)
+
+        def account(stream: str, reason: np.ndarray) -> None:
+            nonlocal ok
+            for code, name in al.REASONS.items():
+                self.drops.add(stream, name, int(((reason == code) & ok).sum()))
+            ok &= reason == al.OK
+
+        def sampled(stream: str, values: np.ndarray, policy: al.AlignPolicy) -> np.ndarray:
+            good = np.isfinite(values).all(axis=1)
+            out, reason = al.sample(ticks, t_ns[good], values[good], policy)
+            account(stream, reason)
+            return out
+
+        new_state = sampled("state", state, spec.state.align.policy()) if state is not None else None
+        if self._action_key:
+            assert spec.action.vector is not None
+            new_action = sampled("action", action, spec.action.vector.align.policy())
+        else:
+            assert new_state is not None
+            nxt = np.vstack([new_state[1:], np.full((1, new_state.shape[1]), np.nan)])
+            new_action = nxt if spec.action.source == "next_state" else nxt - new_state
+            valid_next = np.append(ok[1:], False)
+            self.drops.add("action", "no_next_state", int((~valid_next & ok).sum()))
+            ok &= valid_next
+        rows = np.zeros(len(ticks), dtype=np.int64)
+        for c in spec.cameras:
+            idx, reason = al.align_indices(ticks, t_ns, c.align.policy())
+            account(f"camera:{c.name}", reason)
+            rows = np.where(idx >= 0, idx, rows)
+        if not spec.cameras:
+            rows, _ = al.align_indices(ticks, t_ns, al.AlignPolicy("nearest", 0, 1 << 62, 0))
+        kept_rows = rows[ok]
+        if spec.fps > self.rec.fps * 1.05 and len(kept_rows) > 1:
+            self.repeated = {
+                "state" if state is not None else "action": int((kept_rows[1:] == kept_rows[:-1]).sum())
+            }
+        self._rows = rows
+        return ticks / 1e9, new_state, new_action, ok
 
     @property
     def n_frames(self) -> int:
@@ -479,18 +576,46 @@ class LeRobotEpisode(Episode):
     def ticks(self) -> np.ndarray:
         return np.flatnonzero(self._vectors()[3])
 
+    def _video_times(self, key: str, ts: np.ndarray) -> np.ndarray:
+        """Where in the episode's video each row's frame is: its timestamp, or, when the
+        timestamps drift from ``frame_index / fps`` by more than half a frame while the video
+        holds exactly one frame per row, ``frame_index / fps`` (frames mapped by index, the drift
+        reported)."""
+        t = self._read()
+        idx = t.column("frame_index").to_numpy() if "frame_index" in t.column_names else np.arange(len(ts))
+        by_index = idx.astype(np.float64) / self.rec.fps
+        drift = float(np.abs(ts - by_index).max()) if len(ts) else 0.0
+        if drift <= 0.5 / self.rec.fps:
+            return ts
+        path, start = self.meta.videos[key]
+        end = self.meta.video_ends.get(key)
+        frames = round((end - start) * self.rec.fps) if end is not None else _video_frame_count(path)
+        if frames != len(ts):
+            return ts
+        import warnings
+
+        warnings.warn(
+            f"{self.meta.data_file}: episode {self.index}: timestamps drift up to {drift:.3f} s from "
+            f"frame_index / fps, while {path.name} holds exactly its {len(ts)} frames: mapped by index",
+            Vla0Warning,
+            stacklevel=2,
+        )
+        return by_index
+
     def frames(self) -> Iterator[Frame]:
         ts, state, action, keep = self._vectors()
+        rows = self._rows  # the row whose images each tick shows (itself, unless resampled)
         cams: dict[str, Iterator[np.ndarray | None]] = {}
         image_cols: dict[str, list[Any]] = {}
         for c in self.spec.cameras:
             feat = self.rec.features[c.topic]
             if feat.get("dtype") == "video":
                 path, offset = self.meta.videos[c.topic]
-                cams[c.name] = _video_frames(path, ts + offset, self.fps)
+                row_times = self._video_times(c.topic, self._row_ts)
+                cams[c.name] = _video_frames(path, row_times[rows] + offset, self.rec.fps)
             else:
                 image_cols[c.name] = self._read().column(c.topic).to_pylist()
-        planned = np.cumsum(keep) - 1  # position among the kept rows, as actions() and ticks() count
+        planned = np.cumsum(keep) - 1  # position among the kept ticks, as actions() and ticks() count
         for i in range(len(ts)):
             images: dict[str, np.ndarray] = {}
             bad = []
@@ -501,7 +626,7 @@ class LeRobotEpisode(Episode):
                 else:
                     images[name] = img
             for name, col in image_cols.items():
-                cell = col[i]
+                cell = col[rows[i]]
                 try:
                     images[name] = decode_compressed(
                         (cell or {}).get("bytes") or b"", "png", self._decode_size
@@ -522,6 +647,17 @@ class LeRobotEpisode(Episode):
                 state=state[i] if state is not None else None,
                 action=action[i],
             )
+
+
+def _video_frame_count(path: Path) -> int | None:
+    """Frames the container says its video stream holds (None when it does not say)."""
+    import av
+
+    try:
+        with av.open(str(path)) as c:
+            return int(c.streams.video[0].frames) or None
+    except Exception:  # unreadable: the frames themselves will say so, one by one
+        return None
 
 
 def _matrix(t: pa.Table, key: str, path: Path) -> np.ndarray:
