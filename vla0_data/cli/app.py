@@ -276,11 +276,11 @@ def convert(
     if result.resumed_parts:
         out.print(f"resumed: {result.resumed_parts} episode(s) were already written")
     for stream, n in m["counts"].get("repeated", {}).items():
-        Console(stderr=True).print(
-            f"warning: {n} frame(s) repeat the previous {stream} message: --fps {m['config']['fps']:g} is "
+        warnings.warn(
+            f"{n} frame(s) repeat the previous {stream} message: --fps {m['config']['fps']:g} is "
             f"above the {stream} stream's rate, so those vectors carry no new information",
-            markup=False,
-            highlight=False,
+            Vla0Warning,
+            stacklevel=1,
         )
 
 

@@ -116,7 +116,7 @@ def _worker_init(owner: int) -> None:
 
 def exit_with(owner: int) -> None:
     """End this process (``os._exit``) when process ``owner`` ends: a daemon thread blocks on a
-    pidfd (Linux), or checks the parent pid twice a second elsewhere."""
+    pidfd (Linux), or checks twice a second that ``owner`` still exists elsewhere."""
     import threading
 
     try:
@@ -137,11 +137,14 @@ def exit_with(owner: int) -> None:
         else:
             import time
 
-            while os.getppid() == parent:
+            while True:
+                try:
+                    os.kill(owner, 0)
+                except (ProcessLookupError, PermissionError):  # gone (or the pid reused by another user)
+                    break
                 time.sleep(0.5)
         os._exit(70)
 
-    parent = os.getppid()
     threading.Thread(target=watch, name="vla0-exit-with-owner", daemon=True).start()
 
 

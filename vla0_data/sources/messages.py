@@ -264,7 +264,8 @@ def _take_numeric(rec, role: str, n: _Numeric, msg: Any, t_log: int, header: boo
             _build_extractor(rec, n, msg)
         vec = n.extractor(msg)
     except Vla0Error as e:
-        raise Vla0Error(f"{rec.path}: {e} (the message logged at {t_log / 1e9:.6f} s)") from None
+        text = str(e) if rec.path in str(e) else f"{rec.path}: {e}"
+        raise Vla0Error(f"{text} (the message logged at {t_log / 1e9:.6f} s)") from None
     if len(vec) != len(n.names):
         raise Vla0Error(
             f"{rec.path}: topic {n.spec.topic!r}: a message has {len(vec)} values, expected {len(n.names)}"
