@@ -35,8 +35,10 @@ def _stats_equal(a: ActionStats, b: ActionStats) -> bool:
 def shard_paths(path: str | os.PathLike[str], split: str = "train", verify: bool = True) -> list[str]:
     """The split's shard files. The manifest is checked against itself and the shards' footers
     (binding, rows) on reading; ``verify`` also hashes every shard against its sha256."""
-    root = Path(path)
-    m = read_manifest(root)
+    return _split_files(Path(path), read_manifest(path), split, verify)
+
+
+def _split_files(root: Path, m: dict[str, Any], split: str, verify: bool) -> list[str]:
     if split not in m["splits"]:
         raise Vla0Error(f"{root}: no split {split!r}; it has {', '.join(sorted(m['splits'])) or 'none'}")
     out = []
@@ -76,7 +78,7 @@ def load_shards(
     m = read_manifest(path)
     if stats is not None and not _stats_equal(stats, ActionStats.from_dict(m["stats"])):
         raise Vla0Error(f"{path}: the shards were encoded with other stats than the ones given")
-    files = shard_paths(path, split, verify)
+    files = _split_files(Path(path), m, split, verify)
     ds = datasets.load_dataset("parquet", data_files=files, split="train", streaming=streaming)
     if masking is None:
         return ds
