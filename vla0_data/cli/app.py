@@ -23,11 +23,6 @@ from vla0_data.convert.manifest import RUN_MANIFEST, is_shards_folder
 from vla0_data.core.prompt import system_prompt
 from vla0_data.errors import Vla0Error, Vla0Warning
 from vla0_data.io.stats_file import load_stats, save_stats
-from vla0_data.jobs.convert import convert as convert_recordings
-from vla0_data.jobs.inspect import inspect_recording, suggest_spec
-from vla0_data.jobs.preview import encode_preview
-from vla0_data.jobs.spec import resolve_spec
-from vla0_data.jobs.stats import merge_stats_files, stats_of_files, stats_of_recordings
 
 app = typer.Typer(
     name="vla0-data",
@@ -130,6 +125,9 @@ def stats(
     ] = None,
 ) -> None:
     """Per-dimension count/min/max/mean/std of actions: exact, and mergeable across files."""
+    from vla0_data.jobs.spec import resolve_spec
+    from vla0_data.jobs.stats import merge_stats_files, stats_of_files, stats_of_recordings
+
     _writing(out_path)
     if merge:
         if sources:
@@ -205,6 +203,9 @@ def convert(
     ] = False,
 ) -> None:
     """Convert recordings into chunked (image, prompt, action text) SFT shards and a manifest."""
+    from vla0_data.jobs.convert import convert as convert_recordings
+    from vla0_data.jobs.spec import resolve_spec
+
     w = h = None
     if image_size:
         m = re.fullmatch(r"(\d+)[xX](\d+)", image_size)
@@ -394,6 +395,7 @@ def validate(
 
     from vla0_data.io.jsonfile import write_json_atomic
     from vla0_data.jobs import validate as v
+    from vla0_data.jobs.spec import resolve_spec
 
     eps = _ints(episodes, "--episodes")
     shards_in = len(sources) == 1 and is_shards_folder(sources[0])
@@ -562,6 +564,8 @@ def encode(
     head: Annotated[int, typer.Option(help="How many action strings to print.")] = 3,
 ) -> None:
     """Show the action strings a model would learn, and the round-trip error against the bound."""
+    from vla0_data.jobs.preview import encode_preview
+
     st = load_stats(stats_path)
     pv = encode_preview(source, st, horizon, bins, column)
     out.print(f"[bold]system prompt[/bold]: {system_prompt(horizon, st.dims, bins)}")
@@ -587,6 +591,8 @@ def inspect(
     ] = None,
 ) -> None:
     """List streams (type, count, rate, span), episodes, cameras and joint topics of a recording."""
+    from vla0_data.jobs.inspect import inspect_recording, suggest_spec
+
     info = inspect_recording(source)
     if suggest_pipeline is not None:
         suggestion = suggest_spec(source)

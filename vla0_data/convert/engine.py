@@ -20,6 +20,7 @@ PRELOAD = [
     "__main__",
     "vla0_data.convert.tasks",
     "vla0_data.convert.shards",
+    "datasets",  # the shard schema (Features) is imported lazily, but every part writer needs it
     "rosbags.highlevel",
     "rosbags.rosbag1",
     "rosbags.rosbag2",

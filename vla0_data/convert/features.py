@@ -7,20 +7,27 @@ yields PIL images, and in TRL's conversational prompt-completion form (``images`
 
 from __future__ import annotations
 
-import pyarrow as pa
-from datasets import Features, Image, List, Value
+from typing import TYPE_CHECKING
 
-_MESSAGES = List(
-    {"role": Value("string"), "content": List({"type": Value("string"), "text": Value("string")})}
-)
+import pyarrow as pa
+
+if TYPE_CHECKING:
+    from datasets import Features
 
 
 def row_features(horizon: int, dims: int) -> Features:
+    # datasets (with pandas) takes most of a second to import: only the commands that write or
+    # read shards pay for it, not --help, inspect or stats
+    from datasets import Features, Image, List, Value
+
+    messages = List(
+        {"role": Value("string"), "content": List({"type": Value("string"), "text": Value("string")})}
+    )
     return Features(
         {
             "images": List(Image()),
-            "prompt": _MESSAGES,
-            "completion": _MESSAGES,
+            "prompt": messages,
+            "completion": messages,
             "action_text": Value("string"),
             "actions": List(List(Value("float64"), length=dims), length=horizon),
             "action_pad": List(Value("bool"), length=horizon),
