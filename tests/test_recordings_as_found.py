@@ -249,7 +249,7 @@ def test_stats_report_what_they_dropped(tmp_path):
     code, out, err = cli("stats", bag, "-p", spec)
     assert code == 0, err
     rec = stats_of_recordings([bag], SPEC)
-    assert rec.dropped_total > 0 and f"{rec.dropped_total} tick(s) dropped and not counted" in out
+    assert rec.dropped.total > 0 and f"{rec.dropped.total} tick(s) dropped and not counted" in out
     assert "non_finite_message" in out
 
 

@@ -153,15 +153,10 @@ def stats(
             )
             rec = stats_of_recordings(sources, spec, workers)
             result = rec.stats
-            if rec.dropped_total:
-                summary = ", ".join(
-                    f"{stream} {reason} {n}"
-                    for stream, reasons in rec.dropped.items()
-                    for reason, n in reasons.items()
-                )
+            if rec.dropped.total:
                 out.print(
-                    f"{rec.episodes} episode(s); {rec.dropped_total} tick(s) dropped and not counted "
-                    f"({summary})"
+                    f"{rec.episodes} episode(s); {rec.dropped.total} tick(s) dropped and not counted "
+                    f"({rec.dropped.summary()})"
                 )
     out.print(_stats_table(result, f"{result.count} action vectors, {result.dims} dimensions"))
     if out_path is not None:

@@ -211,13 +211,9 @@ def _convert(plan: _Plan, progress: Progress | None, pool: Any) -> ConvertResult
     stats_doc = stats.to_dict()
     part_paths = [_part_path(work, k, i) for k, i, _, _ in scanned]
     results = {gid: read_json(part_meta_path(p)) for gid, p in enumerate(part_paths)}
-    drops = Drops()
-    for r in results.values():
-        for stream, reasons in r["drops"].items():
-            for reason, n in reasons.items():
-                drops.add(stream, reason, n)
+    drops = Drops.merged(r["drops"] for r in results.values())
     if not any(r["rows"] for r in results.values()):
-        why = ", ".join(f"{st} {re} {n}" for (st, re), n in sorted(drops.counts.items())) or "none counted"
+        why = drops.summary() or "none counted"
         raise Vla0Error(f"{', '.join(srcs)}: no frame could be written; every tick was dropped ({why})")
     clipped = {gid: _clipped(ep.actions(), stats) for gid, (_, _, _, ep) in enumerate(scanned)}
     cams = list(infos[0].camera_names)

@@ -14,6 +14,7 @@ from vla0_data.io.stats_file import load_stats
 
 if TYPE_CHECKING:
     from vla0_data.config.pipeline import PipelineSpec
+    from vla0_data.sources.model import Drops
 
 
 def stats_of_file(
@@ -73,11 +74,7 @@ class RecordingStats:
 
     stats: ActionStats
     episodes: int  # training episodes the stats cover
-    dropped: dict[str, dict[str, int]]  # stream -> reason -> ticks, over those episodes
-
-    @property
-    def dropped_total(self) -> int:
-        return sum(n for reasons in self.dropped.values() for n in reasons.values())
+    dropped: Drops  # ticks by stream and reason, over those episodes
 
 
 def stats_of_recordings(
@@ -111,9 +108,5 @@ def stats_of_recordings(
     parts = [ActionStats.from_dict(infos[i].stats) for i in train if infos[i].stats]
     if not parts:
         raise StatsError(f"no actions in the training episodes of {', '.join(map(str, sources))}")
-    drops = Drops()
-    for i in train:
-        for stream, reasons in infos[i].drops.items():
-            for reason, n in reasons.items():
-                drops.add(stream, reason, n)
-    return RecordingStats(ActionStats.merge_all(parts), len(train), drops.to_dict())
+    drops = Drops.merged(infos[i].drops for i in train)
+    return RecordingStats(ActionStats.merge_all(parts), len(train), drops)

@@ -7,7 +7,7 @@ whatever was dropped on the way is counted in ``Episode.drops`` by stream and re
 from __future__ import annotations
 
 from collections import Counter
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
 
@@ -64,6 +64,20 @@ class Drops:
         for (stream, reason), n in sorted(self.counts.items()):
             out.setdefault(stream, {})[reason] = n
         return out
+
+    @classmethod
+    def merged(cls, docs: Iterable[Mapping[str, Mapping[str, int]]]) -> Drops:
+        """The sum of several :meth:`to_dict` documents (per episode, per part)."""
+        out = cls()
+        for doc in docs:
+            for stream, reasons in doc.items():
+                for reason, n in reasons.items():
+                    out.add(stream, reason, n)
+        return out
+
+    def summary(self) -> str:
+        """One line: ``stream reason count, ...``."""
+        return ", ".join(f"{stream} {reason} {n}" for (stream, reason), n in sorted(self.counts.items()))
 
 
 @dataclass(frozen=True, eq=False)
