@@ -277,7 +277,7 @@ class LeRobotRecording:
                 problem = _dtype_problem(feat, schema.field(name).type)
                 if problem:
                     self._note_once(f"feature {name!r}: {problem} in {ep.data_file.relative_to(self.root)}")
-        self._rows = rows_total
+        self._data_rows = rows_total
         declared_frames = self.info.get("total_frames")
         if declared_frames is not None and checked_files and rows_total != int(declared_frames):
             self._problems.append(
@@ -323,7 +323,7 @@ class LeRobotRecording:
     def streams(self) -> list[StreamInfo]:
         """Counts and spans from the data (the episode lengths), never from info.json's totals,
         which other tools leave stale: mismatches are listed in :meth:`problems`."""
-        total = self._rows
+        total = self._data_rows
         span = int(total / self.fps * 1e9) if self.fps else 0
         out = []
         for name, f in self.features.items():
@@ -473,6 +473,9 @@ class LeRobotEpisode(Episode):
         if self._arrays is None:
             t = self._read()
             n = t.num_rows
+            self._frame_index = (
+                t.column("frame_index").to_numpy() if "frame_index" in t.column_names else np.arange(n)
+            )
             ts = (
                 t.column("timestamp").to_numpy().astype(np.float64).ravel()
                 if "timestamp" in t.column_names
@@ -581,9 +584,7 @@ class LeRobotEpisode(Episode):
         timestamps drift from ``frame_index / fps`` by more than half a frame while the video
         holds exactly one frame per row, ``frame_index / fps`` (frames mapped by index, the drift
         reported)."""
-        t = self._read()
-        idx = t.column("frame_index").to_numpy() if "frame_index" in t.column_names else np.arange(len(ts))
-        by_index = idx.astype(np.float64) / self.rec.fps
+        by_index = self._frame_index.astype(np.float64) / self.rec.fps  # read once, in _vectors
         drift = float(np.abs(ts - by_index).max()) if len(ts) else 0.0
         if drift <= 0.5 / self.rec.fps:
             return ts
