@@ -82,5 +82,7 @@ def test_a_pool_is_kept_between_calls_and_replaced_after_a_failure():
 def test_workers_freeze_what_they_inherit_out_of_the_collector():
     pool = make_pool("local", 2)
     states = run_tasks(worker_state, list(range(8)), "local", 2, pool=pool)
-    assert all(pid != os.getpid() for pid, _ in states)
-    assert all(frozen > 1000 for _, frozen in states)  # the preloaded modules' objects
+    # the first task runs in this process while the workers start, every other in a worker
+    assert states[0][0] == os.getpid()
+    assert all(pid != os.getpid() for pid, _ in states[1:])
+    assert all(frozen > 1000 for _, frozen in states[1:])  # the preloaded modules' objects

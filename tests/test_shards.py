@@ -7,7 +7,9 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from vla0_data import ActionCodec, ActionStats
-from vla0_data.convert.features import LATE, part_schema, row_features
+import pytest
+
+from vla0_data.convert.features import LATE, part_schema, row_schema
 from vla0_data.convert.shards import ROW_GROUP, plan_shards, write_shard
 from vla0_data.core.prompt import completion_messages, prompt_messages
 
@@ -40,14 +42,46 @@ def _part(path, rows: int, seed: int) -> np.ndarray:
     return chunks
 
 
+def _datasets_features(horizon: int, dims: int):
+    """The shard row as ``datasets.Features``, written out independently of ``row_schema``."""
+    from datasets import Features, Image, List, Value
+
+    messages = List(
+        {"role": Value("string"), "content": List({"type": Value("string"), "text": Value("string")})}
+    )
+    return Features(
+        {
+            "images": List(Image()),
+            "prompt": messages,
+            "completion": messages,
+            "action_text": Value("string"),
+            "actions": List(List(Value("float64"), length=dims), length=horizon),
+            "action_pad": List(Value("bool"), length=horizon),
+            "state": List(Value("float64")),
+            "episode": Value("int64"),
+            "frame": Value("int64"),
+            "timestamp": Value("float64"),
+            "task": Value("string"),
+            "source": Value("string"),
+        }
+    )
+
+
+@pytest.mark.parametrize(("horizon", "dims"), [(1, 1), (4, 3), (16, 6), (50, 14)])
+def test_row_schema_is_what_datasets_builds_without_importing_it(horizon, dims):
+    ours, theirs = row_schema(horizon, dims), _datasets_features(horizon, dims).arrow_schema
+    assert ours.equals(theirs, check_metadata=True)
+    assert ours.metadata == theirs.metadata  # byte for byte: it is written into every shard
+
+
 def test_shards_add_the_late_columns_and_come_in_full_row_groups(tmp_path):
-    assert set(LATE) <= set(row_features(H, D).arrow_schema.names)
+    assert set(LATE) <= set(row_schema(H, D).names)
     assert not set(LATE) & set(part_schema(H, D).names)
     sizes, ids = [1500, 1700, 1400], [7, 3, 11]  # episode ids need not follow the part order
     chunks = [_part(tmp_path / f"p{k}.parquet", n, k) for k, n in enumerate(sizes)]
     stats = ActionStats.from_array(np.concatenate(chunks).reshape(-1, D))
     codec = ActionCodec(stats, H, 1000)
-    schema = row_features(H, D).arrow_schema
+    schema = row_schema(H, D)
     parts = [(tmp_path / f"p{k}.parquet", ids[k]) for k in range(3)]
     jobs = plan_shards(parts, tmp_path / "out", "train", schema, 1e9, stats.to_dict(), H, 1000)
     infos = [write_shard(j) for j in jobs]

@@ -19,10 +19,8 @@ from rich.console import Console
 from rich.table import Table
 
 from vla0_data import __version__
-from vla0_data.convert.manifest import RUN_MANIFEST, is_shards_folder
 from vla0_data.core.prompt import system_prompt
 from vla0_data.errors import Vla0Error, Vla0Warning
-from vla0_data.io.stats_file import load_stats, save_stats
 
 app = typer.Typer(
     name="vla0-data",
@@ -30,6 +28,9 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    # plain click help: rich-rendered help imports rich.markdown and typer.rich_utils, a third
+    # of `--help`'s time
+    rich_markup_mode=None,
 )
 out = Console()
 
@@ -90,6 +91,18 @@ CameraOpt = Annotated[Repeat, typer.Option("--camera", help="Camera topic (repea
 StateOpt = Annotated[str | None, typer.Option("--state", help="State topic, without a spec.")]
 ActionOpt = Annotated[str | None, typer.Option("--action", help="Action topic (absent: the next state).")]
 FpsOpt = Annotated[float | None, typer.Option("--fps", help="Control rate (Hz).")]
+WorkersOpt = Annotated[
+    int | None,
+    typer.Option(
+        "--workers",
+        "-w",
+        help=(
+            "Parallel worker processes (default: every CPU this process may use); the output is "
+            "the same for any count."
+        ),
+        show_default=False,
+    ),
+]
 
 
 @app.command()
@@ -110,9 +123,7 @@ def stats(
         float | None,
         typer.Option("--val-fraction", help="Leave this share of episodes out, as convert does."),
     ] = None,
-    workers: Annotated[
-        int, typer.Option("--workers", "-w", help="Parallel processes (one source each).")
-    ] = 1,
+    workers: WorkersOpt = None,
     column: Annotated[
         str, typer.Option(help="Parquet column that holds the action vectors (array files).")
     ] = "action",
@@ -160,6 +171,8 @@ def stats(
                 )
     out.print(_stats_table(result, f"{result.count} action vectors, {result.dims} dimensions"))
     if out_path is not None:
+        from vla0_data.io.stats_file import save_stats
+
         save_stats(result, out_path, origin)
         out.print(f"wrote {out_path}")
 
@@ -173,7 +186,7 @@ def convert(
     pipeline: PipelineOpt = None,
     horizon: Annotated[int | None, typer.Option("--horizon", "-H", help="Action chunk length H.")] = None,
     bins: Annotated[int | None, typer.Option("--bins", "-B", help="Quantisation levels B.")] = None,
-    workers: Annotated[int, typer.Option("--workers", "-w", help="Parallel worker processes.")] = 1,
+    workers: WorkersOpt = None,
     engine: Annotated[str, typer.Option("--engine", help="local (process pool) or ray.")] = "local",
     val_fraction: Annotated[
         float | None, typer.Option("--val-fraction", help="Share of episodes for validation.")
@@ -198,6 +211,10 @@ def convert(
     ] = False,
 ) -> None:
     """Convert recordings into chunked (image, prompt, action text) SFT shards and a manifest."""
+    from vla0_data.convert.engine import make_pool, resolve_workers
+
+    workers = resolve_workers(workers)
+    make_pool(engine, workers)  # type: ignore[arg-type]  # its workers start while the spec is read
     from vla0_data.jobs.convert import convert as convert_recordings
     from vla0_data.jobs.spec import resolve_spec
 
@@ -223,6 +240,8 @@ def convert(
         image_format=image_format,
         shard_size_mb=shard_size_mb,
     )
+    from vla0_data.io.stats_file import load_stats
+
     given = load_stats(stats_path) if stats_path else None
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
@@ -270,7 +289,7 @@ def convert(
                 d.add_row(stream, reason, str(n))
         out.print(d)
     if result.resumed_parts:
-        out.print(f"resumed: {result.resumed_parts} episode(s) were already written")
+        out.print(f"resumed: {result.resumed_parts} part(s) were already written")
     for stream, n in m["counts"].get("repeated", {}).items():
         warnings.warn(
             f"{n} frame(s) repeat the previous {stream} message: --fps {m['config']['fps']:g} is "
@@ -303,6 +322,8 @@ def train(
     cfg = cfg.with_overrides(model=model, max_steps=max_steps, lora=True if lora else None)
     _writing(output)
     out_dir = run_training(shards, output, cfg)
+    from vla0_data.convert.manifest import RUN_MANIFEST
+
     out.print(f"wrote {out_dir} (weights, tokenizer, {RUN_MANIFEST})")
 
 
@@ -393,6 +414,8 @@ def validate(
     from vla0_data.jobs.spec import resolve_spec
 
     eps = _ints(episodes, "--episodes")
+    from vla0_data.convert.manifest import is_shards_folder
+
     shards_in = len(sources) == 1 and is_shards_folder(sources[0])
     if shards_in:
         if pipeline or camera or state or action:
@@ -413,6 +436,8 @@ def validate(
     )
     inp = replace(inp, robot=rb, fps=fps or inp.fps)
     if stats_file is not None:
+        from vla0_data.io.stats_file import load_stats
+
         inp = replace(inp, stats=load_stats(stats_file))
     preds = None
     if predictions is not None and policy is not None:
@@ -513,6 +538,8 @@ def jumpstart(
         def factory(seed: int):
             return ScriptedReachTeacher(seed=seed)
     else:
+        from vla0_data.convert.manifest import RUN_MANIFEST
+
         if not (Path(teacher) / RUN_MANIFEST).exists():
             raise Vla0Error(f"{teacher}: not 'scripted' and not a folder written by vla0-data train")
         from vla0_data.jumpstart.teachers import PolicyTeacher
@@ -559,6 +586,7 @@ def encode(
     head: Annotated[int, typer.Option(help="How many action strings to print.")] = 3,
 ) -> None:
     """Show the action strings a model would learn, and the round-trip error against the bound."""
+    from vla0_data.io.stats_file import load_stats
     from vla0_data.jobs.preview import encode_preview
 
     st = load_stats(stats_path)
@@ -622,7 +650,28 @@ def prompt(
     typer.echo(system_prompt(horizon, dims, bins))
 
 
+def _will_pool(argv: list[str]) -> bool:
+    """Whether this command line will run a local process pool: ``convert`` with more than one
+    worker (the default on a machine with several CPUs). A guess from the raw arguments, made
+    before parsing them so that the fork server can start a second earlier; a wrong guess
+    costs one idle process, never a wrong result."""
+    if not argv or argv[0] != "convert" or {"--help", "--engine"} & set(argv):
+        return False
+    for flag, value in zip(argv, [*argv[1:], ""], strict=True):
+        if flag in ("-w", "--workers"):
+            return value != "1"
+        if flag.startswith("--workers="):
+            return flag != "--workers=1"
+    from vla0_data.convert.engine import usable_cpus
+
+    return usable_cpus() > 1
+
+
 def main() -> None:
+    if _will_pool(sys.argv[1:]):
+        from vla0_data.convert.engine import start_fork_server
+
+        start_fork_server()
     try:
         rc = app(standalone_mode=False)  # click returns, not raises, an Exit's code in this mode
         if isinstance(rc, int) and rc:

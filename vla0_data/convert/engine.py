@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import threading
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any, Literal
@@ -20,7 +21,6 @@ PRELOAD = [
     "__main__",
     "vla0_data.convert.tasks",
     "vla0_data.convert.shards",
-    "datasets",  # the shard schema (Features) is imported lazily, but every part writer needs it
     "rosbags.highlevel",
     "rosbags.rosbag1",
     "rosbags.rosbag2",
@@ -37,6 +37,20 @@ PRELOAD = [
 # The pools of this process, by (pid, workers): a later conversion in the same process (a
 # notebook, ``stats`` then ``convert``) reuses warm workers instead of starting new ones.
 _POOLS: dict[tuple[int, int], ProcessPoolExecutor] = {}
+
+
+def usable_cpus() -> int:
+    """The CPUs this process may run on (its affinity mask: a container's or taskset's share,
+    not the machine's count)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+def resolve_workers(workers: int | None) -> int:
+    """``None`` means every usable CPU; a number is taken as given (checked by the caller)."""
+    return usable_cpus() if workers is None else workers
 
 
 def make_pool(engine: Engine, workers: int) -> ProcessPoolExecutor | None:
@@ -60,6 +74,16 @@ def make_pool(engine: Engine, workers: int) -> ProcessPoolExecutor | None:
     return _POOLS[key]
 
 
+def start_fork_server() -> None:
+    """Start the fork server now, without waiting for it: it spends about a second importing
+    PRELOAD, on another core while this process goes on (parsing its command line, reading the
+    spec). Every pool of this process forks its workers from it."""
+    from multiprocessing import forkserver
+
+    multiprocessing.get_context("forkserver").set_forkserver_preload(PRELOAD)
+    forkserver.ensure_running()
+
+
 def new_pool(workers: int) -> ProcessPoolExecutor:
     """A pool like :func:`make_pool`'s that the caller owns (and shuts down)."""
     ctx = multiprocessing.get_context("forkserver")
@@ -67,8 +91,15 @@ def new_pool(workers: int) -> ProcessPoolExecutor:
     pool = ProcessPoolExecutor(
         max_workers=workers, mp_context=ctx, initializer=_worker_init, initargs=(os.getpid(),)
     )
-    for _ in range(workers):  # start every worker now, while the caller prepares the first tasks
-        pool.submit(_started)
+
+    def start() -> None:
+        for _ in range(workers):
+            pool.submit(_started)
+
+    # Start every worker now, from a thread: the first start waits for the fork server's preload
+    # (about a second), which this process spends preparing the first tasks instead. A submit
+    # from the caller meanwhile waits for the thread (both take the pool's own lock).
+    threading.Thread(target=start, name="vla0-pool-start", daemon=True).start()
     return pool
 
 
@@ -118,8 +149,6 @@ def _worker_init(owner: int) -> None:
 def exit_with(owner: int) -> None:
     """End this process (``os._exit``) when process ``owner`` ends: a daemon thread blocks on a
     pidfd (Linux), or checks twice a second that ``owner`` still exists elsewhere."""
-    import threading
-
     try:
         fd = os.pidfd_open(owner)
     except ProcessLookupError:
@@ -205,7 +234,15 @@ def run_chained(
     assert pool is not None
     results: list[Any] = [None] * len(tasks)
     try:
-        pending = {pool.submit(first, t): i for i, t in enumerate(tasks)}
+        # The first task runs here, while the pool's workers may still be starting (the fork
+        # server's preload takes about a second): the other first-stage tasks are queued for the
+        # workers, and the second stage of the first task follows as soon as it is done.
+        pending = {pool.submit(first, t): i for i, t in enumerate(tasks) if i > 0}
+        results[0] = first(tasks[0])
+        if on_first:
+            on_first(0)
+        for t in follow(0, results[0]):
+            pending[pool.submit(then, t)] = -1
         while pending:
             done, _ = wait(pending, return_when=FIRST_COMPLETED)
             for fut in done:

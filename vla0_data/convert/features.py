@@ -1,44 +1,75 @@
-"""The row schema of the shards, as ``datasets.Features``.
+"""The row schema of the shards: an Arrow schema carrying ``datasets.Features`` metadata.
 
 Written with the ``huggingface`` schema metadata, so ``datasets.load_dataset("parquet", ...)``
 yields PIL images, and in TRL's conversational prompt-completion form (``images``, ``prompt``,
 ``completion``) so that ``SFTTrainer`` trains on the action text alone.
+
+Built with pyarrow alone: importing ``datasets`` (and pandas with it) costs most of a second,
+which every conversion would pay at start-up. ``tests/shards`` checks that this schema equals
+``datasets.Features(...).arrow_schema`` field for field and byte for byte in its metadata.
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+import json
+from typing import Any
 
 import pyarrow as pa
 
-if TYPE_CHECKING:
-    from datasets import Features
+
+def _value(dtype: str) -> dict[str, Any]:
+    return {"dtype": dtype, "_type": "Value"}
 
 
-def row_features(horizon: int, dims: int) -> Features:
-    # datasets (with pandas) takes most of a second to import: only the commands that write or
-    # read shards pay for it, not --help, inspect or stats
-    from datasets import Features, Image, List, Value
+def _list(feature: Any, length: int | None = None) -> dict[str, Any]:
+    out: dict[str, Any] = {"feature": feature}
+    if length is not None:
+        out["length"] = length
+    out["_type"] = "List"
+    return out
 
-    messages = List(
-        {"role": Value("string"), "content": List({"type": Value("string"), "text": Value("string")})}
+
+def _features(horizon: int, dims: int) -> dict[str, Any]:
+    """The ``datasets`` feature dict, in the exact key order ``Features.to_dict()`` gives."""
+    messages = _list(
+        {"role": _value("string"), "content": _list({"type": _value("string"), "text": _value("string")})}
     )
-    return Features(
-        {
-            "images": List(Image()),
-            "prompt": messages,
-            "completion": messages,
-            "action_text": Value("string"),
-            "actions": List(List(Value("float64"), length=dims), length=horizon),
-            "action_pad": List(Value("bool"), length=horizon),
-            "state": List(Value("float64")),
-            "episode": Value("int64"),
-            "frame": Value("int64"),
-            "timestamp": Value("float64"),
-            "task": Value("string"),
-            "source": Value("string"),
-        }
-    )
+    return {
+        "images": _list({"_type": "Image"}),
+        "prompt": messages,
+        "completion": messages,
+        "action_text": _value("string"),
+        "actions": _list(_list(_value("float64"), dims), horizon),
+        "action_pad": _list(_value("bool"), horizon),
+        "state": _list(_value("float64")),
+        "episode": _value("int64"),
+        "frame": _value("int64"),
+        "timestamp": _value("float64"),
+        "task": _value("string"),
+        "source": _value("string"),
+    }
+
+
+def row_schema(horizon: int, dims: int) -> pa.Schema:
+    s = pa.string()
+    part = pa.struct([("type", s), ("text", s)])
+    messages = pa.list_(pa.struct([("role", s), ("content", pa.list_(part))]))
+    fields = [
+        ("images", pa.list_(pa.struct([("bytes", pa.binary()), ("path", s)]))),
+        ("prompt", messages),
+        ("completion", messages),
+        ("action_text", s),
+        ("actions", pa.list_(pa.list_(pa.float64(), dims), horizon)),
+        ("action_pad", pa.list_(pa.bool_(), horizon)),
+        ("state", pa.list_(pa.float64())),
+        ("episode", pa.int64()),
+        ("frame", pa.int64()),
+        ("timestamp", pa.float64()),
+        ("task", s),
+        ("source", s),
+    ]
+    meta = json.dumps({"info": {"features": _features(horizon, dims)}})
+    return pa.schema(fields, metadata={"huggingface": meta})
 
 
 # Columns that depend on the stats or on the episode's place among all sources: known only once
@@ -48,5 +79,5 @@ LATE = ("completion", "action_text", "episode")
 
 def part_schema(horizon: int, dims: int) -> pa.Schema:
     """The row schema less the LATE columns: what a per-episode part file holds."""
-    full = row_features(horizon, dims).arrow_schema
+    full = row_schema(horizon, dims)
     return pa.schema([f for f in full if f.name not in LATE])

@@ -19,6 +19,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from vla0_data.convert._arrow import array, to_numpy
 from vla0_data.core.codec import ActionCodec
 from vla0_data.core.prompt import completion_messages
 from vla0_data.core.stats import ActionStats
@@ -106,12 +107,11 @@ def plan_shards(
 def complete_rows(part_rows: pa.Table, episode: int, codec: ActionCodec, schema: pa.Schema) -> pa.Table:
     """A part's rows with the LATE columns added, in the shard schema's column order."""
     n = part_rows.num_rows
-    chunks = part_rows.column("actions").combine_chunks().flatten().flatten().to_numpy()
-    texts = codec.encode_batch(chunks.reshape(n, codec.horizon, codec.dims))
+    texts = codec.encode_batch(to_numpy(part_rows.column("actions")).reshape(n, codec.horizon, codec.dims))
     late = {
-        "completion": pa.array([completion_messages(t) for t in texts], type=schema.field("completion").type),
-        "action_text": pa.array(texts, type=pa.string()),
-        "episode": pa.array(np.full(n, episode, dtype=np.int64)),
+        "completion": array([completion_messages(t) for t in texts], schema.field("completion").type),
+        "action_text": array(texts, pa.string()),
+        "episode": array(np.full(n, episode, dtype=np.int64), pa.int64()),
     }
     columns = [late[f.name] if f.name in late else part_rows.column(f.name) for f in schema]
     return pa.Table.from_arrays(columns, schema=schema)
@@ -133,13 +133,19 @@ def write_shard(job: ShardJob) -> ShardInfo:
             if sum(t.num_rows for t in pending) >= ROW_GROUP:
                 group = pa.concat_tables(pending)
                 while group.num_rows >= ROW_GROUP:
-                    w.write_table(group.slice(0, ROW_GROUP), row_group_size=ROW_GROUP)
+                    _write_group(w, group.slice(0, ROW_GROUP))
                     group = group.slice(ROW_GROUP)
                 pending = [group] if group.num_rows else []
         if pending:
-            w.write_table(pa.concat_tables(pending), row_group_size=ROW_GROUP)
+            _write_group(w, pa.concat_tables(pending))
     replace_durably(tmp, out)
     return ShardInfo(job.path, rows, out.stat().st_size, sha256_of(out))
+
+
+def _write_group(writer: pq.ParquetWriter, rows: pa.Table) -> None:
+    """One row group from contiguous columns: where the pieces' chunk boundaries fall (which
+    parts, hence which frame ranges, they came from) must not move the writer's page breaks."""
+    writer.write_table(rows.combine_chunks(), row_group_size=ROW_GROUP)
 
 
 def _pieces(job: ShardJob, codec: ActionCodec) -> Iterator[pa.Table]:

@@ -8,10 +8,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import pyarrow as pa
+import numpy as np
 import pyarrow.parquet as pq
 
 from vla0_data.config.pipeline import OutputSpec, PipelineSpec
+from vla0_data.convert._arrow import table
 from vla0_data.convert.chunks import episode_chunks
 from vla0_data.convert.features import part_schema
 from vla0_data.convert.images import compose, encode
@@ -94,12 +95,21 @@ def scan_task(args: tuple[str, str]) -> list[tuple[EpisodeInfo, Episode]]:
     return scan_source(*args)
 
 
+# Planned frames per part: one long episode is written by several processes at once. Fixed, not
+# derived from the worker count, so the parts (and so the shards) are the same for any count.
+FRAMES_PER_PART = 128
+
+
 @dataclass(frozen=True)
 class WriteTask:
+    """Write planned frames ``start <= index < stop`` of one episode to one part file."""
+
     episode: Episode
     output: OutputSpec
     part_path: str
     source_name: str  # the source column: a name, not a path, so shards do not depend on where
+    start: int = 0
+    stop: int | None = None
 
 
 @dataclass(frozen=True)
@@ -133,10 +143,28 @@ def write_episode(task: WriteTask) -> PartResult:
     tmp = temp_path(task.part_path)
     tmp.parent.mkdir(parents=True, exist_ok=True)
     rows = 0
-    batch: list[dict[str, Any]] = []
+    batch: list[tuple[int, Any, list[dict[str, Any]], int]] = []  # frame, state, images, stamp
+
+    def flush() -> None:
+        idx = np.array([b[0] for b in batch], dtype=np.int64)
+        n = len(batch)
+        columns = {
+            "images": [b[2] for b in batch],
+            "prompt": [prompt_messages(system, ep.task, n_images=len(b[2])) for b in batch],
+            "actions": chunks[idx],
+            "action_pad": pad[idx],
+            "state": [[] if b[1] is None else b[1].tolist() for b in batch],
+            "frame": idx,
+            "timestamp": np.array([b[3] for b in batch], dtype=np.int64) / 1e9,
+            "task": [ep.task] * n,
+            "source": [task.source_name] * n,
+        }
+        writer.write_table(table(columns, schema))
+
     not_usable = 0
+    before = ep.drops.to_dict()  # the scan's drops: reported by an episode's first part only
     with pq.ParquetWriter(tmp, schema) as writer, naming(ep.source):
-        for frame in ep.frames():
+        for frame in ep.frames(task.start, task.stop):
             i = frame.index
             if not usable[i]:
                 not_usable += 1
@@ -151,30 +179,31 @@ def write_episode(task: WriteTask) -> PartResult:
                         "path": None,
                     }
                 ]
-            batch.append(
-                {
-                    "images": images,
-                    "prompt": prompt_messages(system, ep.task, n_images=len(images)),
-                    "actions": chunks[i].tolist(),
-                    "action_pad": pad[i].tolist(),
-                    "state": frame.state.tolist() if frame.state is not None else [],
-                    "frame": i,
-                    "timestamp": frame.timestamp_ns / 1e9,
-                    "task": ep.task,
-                    "source": task.source_name,
-                }
-            )
+            batch.append((i, frame.state, images, frame.timestamp_ns))
             if len(batch) == ROWS_PER_BATCH:
-                writer.write_table(pa.Table.from_pylist(batch, schema=schema))
+                flush()
                 rows += len(batch)
                 batch = []
         if batch:
-            writer.write_table(pa.Table.from_pylist(batch, schema=schema))
+            flush()
             rows += len(batch)
     replace_durably(tmp, task.part_path)
     drops = ep.drops.to_dict()
+    if task.start > 0:
+        drops = _minus(drops, before)
     if not_usable:
         drops.setdefault("chunk", {})["end_of_run"] = not_usable
     result = PartResult(rows, drops)
     write_json_atomic(part_meta_path(task.part_path), result.to_dict())
     return result
+
+
+def _minus(after: dict[str, dict[str, int]], before: dict[str, dict[str, int]]) -> dict[str, dict[str, int]]:
+    """The counts added to ``before`` to give ``after``."""
+    out: dict[str, dict[str, int]] = {}
+    for stream, reasons in after.items():
+        for reason, n in reasons.items():
+            d = n - before.get(stream, {}).get(reason, 0)
+            if d:
+                out.setdefault(stream, {})[reason] = d
+    return out

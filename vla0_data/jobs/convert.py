@@ -23,8 +23,8 @@ import numpy as np
 
 from vla0_data import __version__
 from vla0_data.config.pipeline import PipelineSpec
-from vla0_data.convert.engine import Engine, make_pool, run_chained, run_tasks
-from vla0_data.convert.features import row_features
+from vla0_data.convert.engine import Engine, make_pool, resolve_workers, run_chained, run_tasks
+from vla0_data.convert.features import row_schema
 from vla0_data.convert.manifest import (
     BINDING_KEY,
     FORMAT,
@@ -41,7 +41,14 @@ from vla0_data.convert.manifest import (
     write_manifest,
 )
 from vla0_data.convert.shards import plan_shards, write_shard
-from vla0_data.convert.tasks import EpisodeInfo, WriteTask, part_meta_path, scan_task, write_episode
+from vla0_data.convert.tasks import (
+    FRAMES_PER_PART,
+    EpisodeInfo,
+    WriteTask,
+    part_meta_path,
+    scan_task,
+    write_episode,
+)
 from vla0_data.core.prompt import system_prompt
 from vla0_data.core.stats import ActionStats
 from vla0_data.errors import Vla0Error
@@ -112,15 +119,19 @@ def convert(
     sources: Sequence[str | os.PathLike[str]],
     spec: PipelineSpec,
     out_dir: str | os.PathLike[str],
-    workers: int = 1,
+    workers: int | None = 1,
     engine: Engine = "local",
     stats: ActionStats | None = None,
     overwrite: bool = False,
     progress: Progress | None = None,
 ) -> ConvertResult:
-    """Convert ``sources`` into shards and a manifest in ``out_dir``, which this run locks."""
+    """Convert ``sources`` into shards and a manifest in ``out_dir``, which this run locks.
+
+    ``workers=None`` uses every CPU this process may use (the command line's default); the
+    shards are byte-identical whatever the count."""
     if not sources:
         raise Vla0Error("no sources given")
+    workers = resolve_workers(workers)
     check_run(spec, workers)
     if not spec.cameras:
         raise Vla0Error(
@@ -155,15 +166,16 @@ def _convert(plan: _Plan, progress: Progress | None, pool: Any) -> ConvertResult
     srcs, engine, workers = plan.sources, plan.engine, plan.workers
     spec_toml = spec.dumps()
     # 1 + 2. scan each source; write its episodes' parts as soon as it is scanned
-    count = {"scanned": 0, "episodes": 0, "resumed": 0, "written": 0}
+    count = {"scanned": 0, "parts": 0, "resumed": 0, "written": 0}
 
     def parts_of(k: int, scanned: list[tuple[EpisodeInfo, Episode]]) -> list[WriteTask]:
         tasks = [
-            WriteTask(ep, spec.output, str(_part_path(work, k, i)), plan.names[k])
+            WriteTask(ep, spec.output, str(_part_path(work, k, i, r)), plan.names[k], a, b)
             for i, (_, ep) in enumerate(scanned)
+            for r, (a, b) in enumerate(ep.frame_ranges(FRAMES_PER_PART))
         ]
         todo = [t for t in tasks if not _part_done(t.part_path)]  # a resumed run keeps its parts
-        count["episodes"] += len(tasks)
+        count["parts"] += len(tasks)
         count["resumed"] += len(tasks) - len(todo)
         return todo
 
@@ -175,7 +187,7 @@ def _convert(plan: _Plan, progress: Progress | None, pool: Any) -> ConvertResult
     def wrote_one() -> None:
         count["written"] += 1
         if progress:
-            progress("write", count["resumed"] + count["written"], count["episodes"])
+            progress("write", count["resumed"] + count["written"], count["parts"])
 
     per_source = run_chained(
         scan_task,
@@ -209,8 +221,15 @@ def _convert(plan: _Plan, progress: Progress | None, pool: Any) -> ConvertResult
                 f"({', '.join(infos[0].action_names)})"
             )
     stats_doc = stats.to_dict()
-    part_paths = [_part_path(work, k, i) for k, i, _, _ in scanned]
-    results = {gid: read_json(part_meta_path(p)) for gid, p in enumerate(part_paths)}
+    part_paths = [
+        [_part_path(work, k, i, r) for r in range(len(ep.frame_ranges(FRAMES_PER_PART)))]
+        for k, i, _, ep in scanned
+    ]
+    part_docs = [[read_json(part_meta_path(p)) for p in paths] for paths in part_paths]
+    results = {
+        gid: {"rows": sum(d["rows"] for d in docs), "drops": Drops.merged(d["drops"] for d in docs).to_dict()}
+        for gid, docs in enumerate(part_docs)
+    }
     drops = Drops.merged(r["drops"] for r in results.values())
     if not any(r["rows"] for r in results.values()):
         why = drops.summary() or "none counted"
@@ -239,7 +258,7 @@ def _convert(plan: _Plan, progress: Progress | None, pool: Any) -> ConvertResult
     binding_sha = canonical_sha256(binding(decoder))
 
     # 3. assemble
-    schema = row_features(spec.output.horizon, stats.dims).arrow_schema
+    schema = row_schema(spec.output.horizon, stats.dims)
     schema = schema.with_metadata(
         {**(schema.metadata or {}), STATS_KEY: stats_sha.encode(), BINDING_KEY: binding_sha.encode()}
     )
@@ -247,7 +266,9 @@ def _convert(plan: _Plan, progress: Progress | None, pool: Any) -> ConvertResult
     for name, ids in (("train", train_ids), ("val", val_ids)):
         if not ids:
             continue
-        parts = [(part_paths[i], i) for i in ids if results[i]["rows"] > 0]
+        parts = [
+            (p, i) for i in ids for p, d in zip(part_paths[i], part_docs[i], strict=True) if d["rows"] > 0
+        ]
         jobs = plan_shards(
             parts,
             out,
@@ -312,8 +333,8 @@ def _repeated(infos: list[EpisodeInfo]) -> dict[str, int]:
     return out
 
 
-def _part_path(work: Path, source: int, episode: int) -> Path:
-    return work / f"ep-{source:05d}-{episode:06d}.parquet"
+def _part_path(work: Path, source: int, episode: int, part: int) -> Path:
+    return work / f"ep-{source:05d}-{episode:06d}-{part:05d}.parquet"
 
 
 def _part_done(part_path: str) -> bool:

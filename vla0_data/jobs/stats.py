@@ -80,21 +80,23 @@ class RecordingStats:
 def stats_of_recordings(
     sources: Sequence[str | os.PathLike[str]],
     spec: PipelineSpec,
-    workers: int = 1,
+    workers: int | None = 1,
     engine: str = "local",
 ) -> RecordingStats:
     """Action stats over the training episodes of recordings, exactly as ``convert`` computes
-    them: per-episode stats (computed in parallel, one task per source) merged in order.
+    them: per-episode stats (computed in parallel, one task per source) merged in order;
+    ``workers=None`` uses every usable CPU.
 
     No image is decoded, so a LeRobot dataset is read without its cameras: its videos need not
     be there (whether a frame survives does not depend on them there, unlike a bag's camera
     topics, whose message times decide which ticks are kept)."""
-    from vla0_data.convert.engine import run_tasks
+    from vla0_data.convert.engine import resolve_workers, run_tasks
     from vla0_data.convert.tasks import scan_task
     from vla0_data.jobs.convert import check_run, split_episodes
     from vla0_data.sources import detect_format
     from vla0_data.sources.model import Drops
 
+    workers = resolve_workers(workers)
     check_run(spec, workers)
     plain = spec.dumps()
     no_cameras = replace(spec, cameras=()).dumps()

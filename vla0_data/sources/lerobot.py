@@ -603,7 +603,9 @@ class LeRobotEpisode(Episode):
         )
         return by_index
 
-    def frames(self) -> Iterator[Frame]:
+    def frames(self, start: int = 0, stop: int | None = None) -> Iterator[Frame]:
+        """Video is decoded from the episode's start whatever the range (frame_ranges keeps an
+        episode whole), so a range only selects which planned frames come out."""
         ts, state, action, keep = self._vectors()
         rows = self._rows  # the row whose images each tick shows (itself, unless resampled)
         cams: dict[str, Iterator[np.ndarray | None]] = {}
@@ -617,7 +619,15 @@ class LeRobotEpisode(Episode):
             else:
                 image_cols[c.name] = self._read().column(c.topic).to_pylist()
         planned = np.cumsum(keep) - 1  # position among the kept ticks, as actions() and ticks() count
+        stop = len(ts) if stop is None else stop
         for i in range(len(ts)):
+            if not start <= planned[i] < stop:
+                if keep[i] and planned[i] >= stop:
+                    break
+                if cams:
+                    for it in cams.values():
+                        next(it)  # the videos advance frame by frame whichever frames are kept
+                continue
             images: dict[str, np.ndarray] = {}
             bad = []
             for name, it in cams.items():

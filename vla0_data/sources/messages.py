@@ -451,6 +451,8 @@ class MessageEpisode(Episode):
         self.reordered: dict[str, int] = {}  # per stream: timestamps that ran backwards (sorted, kept)
         self.repeated = dict(repeated or {})
         self._decode_size = decode_size
+        types = recording.backend.topics()
+        self._video = any(CameraDecoder(types[t].msgtype).is_video for t in cam_topics.values())
 
     @property
     def n_frames(self) -> int:
@@ -465,12 +467,19 @@ class MessageEpisode(Episode):
     def ticks(self) -> np.ndarray:
         return self._tick_index
 
-    def frames(self) -> Iterator[Frame]:
+    def frame_ranges(self, size: int) -> list[tuple[int, int]]:
         n = len(self._ticks)
-        if n == 0:
+        if n == 0 or self._video:
+            return [(0, n)]
+        return [(a, min(a + size, n)) for a in range(0, n, size)]
+
+    def frames(self, start: int = 0, stop: int | None = None) -> Iterator[Frame]:
+        n = len(self._ticks)
+        stop = n if stop is None else min(stop, n)
+        if start >= stop:
             return
         if not self._cam_topics:
-            for i in range(n):
+            for i in range(start, stop):
                 yield self._frame(i, {})
             return
         backend = self._backend()
@@ -491,16 +500,16 @@ class MessageEpisode(Episode):
                 key_of.append((t, occurrence[t]))
                 occurrence[t] += 1
             keys[c] = [key_of[o] for o in self._cam_ordinals[c].tolist()]
-            last_use[c] = {k: i for i, k in enumerate(keys[c])}
+            last_use[c] = {keys[c][i]: i for i in range(start, stop)}
         # Log-time window holding every needed message (a video needs its stream from the start).
-        lo = min(0 if decoders[c].is_video else min(k[0] for k in keys[c]) for c in cams)
-        hi = max(max(k[0] for k in keys[c]) for c in cams)
+        lo = min(0 if decoders[c].is_video else min(k[0] for k in keys[c][start:stop]) for c in cams)
+        hi = max(max(k[0] for k in keys[c][start:stop]) for c in cams)
         by_topic = defaultdict(list)
         for c in cams:
             by_topic[self._cam_topics[c]].append(c)
         seen: dict[str, dict[int, int]] = {c: defaultdict(int) for c in cams}
         images: dict[str, dict[tuple[int, int], np.ndarray | None]] = {c: {} for c in cams}
-        nxt = 0
+        nxt = start
         for topic, t, raw in backend.iter_raw(list(by_topic), lo, hi + 1):
             msg = None
             for c in by_topic[topic]:
@@ -517,7 +526,7 @@ class MessageEpisode(Episode):
                     img = None  # the frames using it are dropped and counted below
                 if want:
                     images[c][key] = img
-            while nxt < n and all(keys[c][nxt] in images[c] for c in cams):
+            while nxt < stop and all(keys[c][nxt] in images[c] for c in cams):
                 frame_imgs = {c: images[c][keys[c][nxt]] for c in cams}
                 bad = [c for c, im in frame_imgs.items() if im is None]
                 for c in bad:
@@ -528,8 +537,8 @@ class MessageEpisode(Episode):
                     if last_use[c][keys[c][nxt]] == nxt:
                         del images[c][keys[c][nxt]]
                 nxt += 1
-        if nxt < n:
-            self.drops.add("camera", "missing_message", n - nxt)
+        if nxt < stop:
+            self.drops.add("camera", "missing_message", stop - nxt)
 
     def _backend(self) -> Backend:
         if self.recording is None:  # unpickled in another process: reopen (reads the index only)

@@ -112,8 +112,15 @@ class Episode:
         """Frames planned; image decode errors found while reading can lower the final count."""
         raise NotImplementedError
 
-    def frames(self) -> Iterator[Frame]:
+    def frames(self, start: int = 0, stop: int | None = None) -> Iterator[Frame]:
+        """The planned frames ``start <= index < stop`` (all by default), in order."""
         raise NotImplementedError
+
+    def frame_ranges(self, size: int) -> list[tuple[int, int]]:
+        """Ranges of at most ``size`` planned frames that :meth:`frames` reads without decoding
+        what lies before them, so that several processes can write one long episode; a reader
+        that must decode from the start (video) keeps the whole episode as one range."""
+        return [(0, self.n_frames)]
 
     def actions(self) -> np.ndarray:
         """(n_frames, D) actions without reading any image: what stats need."""
