@@ -261,3 +261,67 @@ def test_two_cameras_tile_side_by_side(tmp_path):
     img = np.asarray(r["images"][0])
     assert abs(camera_index(img[:, :112]) - camera_index(img[:, 112:])) <= 1
     assert len(r["action_text"].split()) == 4 * 6
+
+
+@pytest.fixture(scope="module")
+def long_bag(tmp_path_factory):
+    cfg = SynthConfig(duration_s=6.0, image_size=(64, 48), seed=7)  # 90 frames at 15 Hz
+    return str(write_ros2_bag(tmp_path_factory.mktemp("long") / "long", cfg))
+
+
+def test_a_long_episode_is_written_in_parts_that_do_not_show_in_the_shards(long_bag, tmp_path, monkeypatch):
+    import vla0_data.jobs.convert as job
+
+    def run(name: str, frames_per_part: int, workers: int) -> tuple[int, object]:
+        monkeypatch.setattr(job, "FRAMES_PER_PART", frames_per_part)
+        parts = []
+        res = convert(
+            [long_bag],
+            SPEC,
+            tmp_path / name,
+            workers=workers,
+            progress=lambda p, d, n: parts.append(n) if p == "write" else None,
+        )
+        return parts[-1], res.out_dir
+
+    n_whole, whole = run("whole", 1000, 1)
+    n_split, split = run("split", 40, 1)
+    n_pool, pooled = run("pooled", 25, 2)
+    assert (n_whole, n_split, n_pool) == (1, 3, 4)  # 90 frames: 40 + 40 + 10, 25 + 25 + 25 + 15
+    for other in (split, pooled):
+        assert (other / "manifest.json").read_bytes() == (whole / "manifest.json").read_bytes()
+        names = sorted(p.name for p in (whole / "data").iterdir())
+        assert sorted(p.name for p in (other / "data").iterdir()) == names
+        for name in names:
+            assert (other / "data" / name).read_bytes() == (whole / "data" / name).read_bytes()
+
+
+def test_the_command_uses_every_usable_cpu_unless_told(long_bag, tmp_path):
+    from vla0_data.convert.engine import usable_cpus
+
+    cpus = sorted(os.sched_getaffinity(0))
+    base = [
+        sys.executable,
+        "-m",
+        "vla0_data",
+        "convert",
+        long_bag,
+        "-p",
+        str(ROOT / "pipelines/so100_ros2.toml"),
+    ]
+    default = procs.run([*base, "--out", tmp_path / "all"], capture_output=True, text=True)
+    assert default.returncode == 0, default.stderr
+    assert f"{usable_cpus()} worker process(es)" in default.stdout
+    one_cpu = procs.run(
+        [*base, "--out", tmp_path / "one"],
+        capture_output=True,
+        text=True,
+        preexec_fn=lambda: os.sched_setaffinity(0, {cpus[0]}),
+    )
+    assert one_cpu.returncode == 0, one_cpu.stderr
+    assert "1 worker process(es)" in one_cpu.stdout  # the affinity mask, not the machine's count
+    told = procs.run([*base, "--out", tmp_path / "told", "--workers", "1"], capture_output=True, text=True)
+    assert "1 worker process(es)" in told.stdout
+    for other in ("one", "told"):
+        for p in sorted((tmp_path / "all" / "data").iterdir()):
+            assert (tmp_path / other / "data" / p.name).read_bytes() == p.read_bytes()

@@ -5,10 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
-
-from vla0_data import ActionCodec, ActionStats
 import pytest
 
+from vla0_data import ActionCodec, ActionStats
 from vla0_data.convert.features import LATE, part_schema, row_schema
 from vla0_data.convert.shards import ROW_GROUP, plan_shards, write_shard
 from vla0_data.core.prompt import completion_messages, prompt_messages
@@ -104,3 +103,70 @@ def test_shards_add_the_late_columns_and_come_in_full_row_groups(tmp_path):
     expected_ids = [i for i, n in zip(ids, sizes, strict=True) for _ in range(n)]
     assert rows.column("episode").to_pylist() == expected_ids
     assert rows.column("frame").to_pylist() == [f for n in sizes for f in range(n)]
+
+
+def test_columns_built_from_buffers_are_pyarrows_own(tmp_path):
+    """The writer's columns equal pyarrow's conversion of the same values, nulls included, and
+    so write the same parquet bytes."""
+    import io
+
+    from vla0_data.convert._arrow import array, table, to_numpy
+
+    rng = np.random.default_rng(3)
+    schema = row_schema(H, D)
+    rows = []
+    for i in range(70):
+        n_img = i % 3
+        rows.append(
+            {
+                "images": [{"bytes": rng.bytes(i), "path": None if i % 2 else f"p{i}"}] * n_img,
+                "prompt": prompt_messages("sys", "tâche ✓" * (i % 4), n_images=n_img),
+                "completion": completion_messages(" ".join(map(str, range(i)))),
+                "action_text": None if i == 5 else str(i),
+                "actions": rng.normal(size=(H, D)).tolist(),
+                "action_pad": [bool(b) for b in rng.integers(0, 2, H)],
+                "state": rng.normal(size=i % 5).tolist(),
+                "episode": None if i == 9 else i,
+                "frame": i,
+                "timestamp": i / 7,
+                "task": "",
+                "source": None if i == 3 else "s",
+            }
+        )
+    ours = table({f.name: [r[f.name] for r in rows] for f in schema}, schema)
+    theirs = pa.Table.from_pylist(rows, schema=schema)
+    for f in schema:
+        col = ours.column(f.name).chunk(0)
+        col.validate(full=True)
+        assert col.equals(theirs.column(f.name).chunk(0)), f.name
+        assert col.null_count == theirs.column(f.name).null_count, f.name
+    a, b = io.BytesIO(), io.BytesIO()
+    pq.write_table(ours, a)
+    pq.write_table(theirs, b)
+    assert a.getvalue() == b.getvalue()
+    chunks = rng.normal(size=(70, H, D))
+    from_numpy = array(chunks, schema.field("actions").type)
+    assert from_numpy.equals(pa.array(chunks.tolist(), type=schema.field("actions").type))
+    sliced = pa.chunked_array([from_numpy.slice(3, 10), from_numpy.slice(40, 5)])
+    assert np.array_equal(to_numpy(sliced), np.concatenate([chunks[3:13], chunks[40:45]]))
+
+
+def test_a_conversion_imports_neither_pandas_nor_datasets(tmp_path):
+    """0.6 s and 0.8 s of start-up that no step of the writer needs (pyarrow imports pandas
+    on its first ``pa.array`` call)."""
+    import subprocess
+    import sys
+
+    from tests.conftest import ROOT
+
+    code = (
+        "import sys\n"
+        "from vla0_data.config.pipeline import PipelineSpec\n"
+        "from vla0_data.jobs.convert import convert\n"
+        f"spec = PipelineSpec.load({str(ROOT / 'pipelines/so100_ros2.toml')!r})\n"
+        f"convert([{str(ROOT / 'examples/data/sim/ros2/episode_0')!r}], spec, {str(tmp_path / 'o')!r})\n"
+        "print(sorted(m for m in ('pandas', 'datasets', 'pyarrow.compute') if m in sys.modules))\n"
+    )
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip().splitlines()[-1] == "[]"

@@ -95,6 +95,29 @@ def test_frames_are_aligned_hold_last(recordings, name):
     assert ep.state_names == CFG.joints or len(ep.state_names) == len(CFG.joints)
 
 
+@pytest.mark.parametrize("name", ["ros2-mcap", "ros1", "foxglove-protobuf"])
+def test_frame_ranges_read_exactly_their_frames(recordings, name):
+    (ep,) = open_recording(recordings[name]).episodes(WRITERS[name][1], decode_size=(64, 64))
+    planned = ep.drops.to_dict()
+    whole = list(ep.frames())
+    ranges = ep.frame_ranges(7)
+    assert ranges[0][0] == 0 and ranges[-1][1] == ep.n_frames and len(ranges) == -(-ep.n_frames // 7)
+    assert all(a < b and b - a <= 7 for a, b in ranges)
+    assert all(b == c for (_, b), (c, _) in itertools.pairwise(ranges))
+    pieces = [f for a, b in ranges for f in ep.frames(a, b)]
+    assert [f.index for f in pieces] == [f.index for f in whole]
+    for f, g in zip(pieces, whole, strict=True):
+        assert f.timestamp_ns == g.timestamp_ns and np.array_equal(f.state, g.state)
+        assert np.array_equal(f.images["front"], g.images["front"])
+    assert ep.drops.to_dict() == planned  # reading dropped nothing, in one go or in ranges
+
+
+def test_a_video_episode_is_one_range(tmp_path):
+    cfg = replace(CFG, image_encoding="h264")
+    (ep,) = open_recording(write_foxglove_mcap(tmp_path / "video.mcap", cfg)).episodes(FOX_SPEC)
+    assert ep.frame_ranges(7) == [(0, ep.n_frames)]  # decoding must start at the stream's start
+
+
 def test_header_timeline_uses_capture_stamps(recordings):
     rec = open_recording(recordings["ros2-mcap"])
     (ep,) = rec.episodes(replace(ROS_SPEC, timeline="header"))

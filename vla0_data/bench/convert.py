@@ -190,6 +190,51 @@ def reading(tmp: Path) -> Row:
     )
 
 
+def _command() -> list[str]:
+    """``vla0-data`` as a user runs it: the console script beside this Python, else ``-m``."""
+    script = Path(sys.executable).with_name("vla0-data")
+    return [str(script)] if script.exists() else [sys.executable, "-m", "vla0_data"]
+
+
+def _whole(bag: Path, out: Path, *flags: str) -> float:
+    """Seconds of one ``vla0-data convert`` run, as a process of its own, start-up included."""
+    cmd = [*_command(), "convert", str(bag), "--pipeline", str(ROOT / "pipelines/so100_ros2.toml")]
+    t0 = time.perf_counter()
+    subprocess.run([*cmd, "--out", str(out), *flags], check=True, stdout=subprocess.DEVNULL)
+    return time.perf_counter() - t0
+
+
+def whole_command(tmp: Path, rounds: int = 3) -> list[Row]:
+    """The command a user times, against the limit timed in turn with it: one 640x480 JPEG ROS 2
+    bag (30 Hz camera, 200 Hz joints), at the default worker count and at ``--workers 1``."""
+    from vla0_data.convert.engine import usable_cpus
+
+    rows = []
+    for seconds, target in ((30, 0.8), (120, 0.9)):
+        bag = write_ros2_bag(tmp / f"whole{seconds}", SynthConfig(duration_s=seconds, image_size=(640, 480)))
+        limit([bag])  # the page cache
+        t_limit = t_all = t_one = float("inf")
+        n = 0
+        for k in range(rounds):
+            t0 = time.perf_counter()
+            n = limit([bag])
+            t_limit = min(t_limit, time.perf_counter() - t0)
+            t_all = min(t_all, _whole(bag, tmp / f"whole{seconds}-all-{k}"))
+            t_one = min(t_one, _whole(bag, tmp / f"whole{seconds}-one-{k}", "--workers", "1"))
+        rows.append(
+            Row(
+                f"whole command, {seconds} s recording vs limit",
+                n / t_all,
+                n / t_limit,
+                "frames/s",
+                target,
+                f"`vla0-data convert` as a subprocess, default workers ({usable_cpus()} here): "
+                f"{t_all:.2f} s; --workers 1: {t_one:.2f} s ({t_limit / t_one:.2f}x); limit {t_limit:.2f} s",
+            )
+        )
+    return rows
+
+
 def run(episodes: int = 4, seconds: float = 15.0, repeat: int = 8) -> list[Row]:
     with tempfile.TemporaryDirectory() as tmp_s:
         tmp = Path(tmp_s)
@@ -275,6 +320,7 @@ def run(episodes: int = 4, seconds: float = 15.0, repeat: int = 8) -> list[Row]:
         short = write_ros2_bag(tmp / "short", SynthConfig(duration_s=10, image_size=(640, 480)))
         long = write_ros2_bag(tmp / "long", SynthConfig(duration_s=60, image_size=(640, 480)))
         m_short, m_long = _peak_convert_mb(short, tmp / "ms"), _peak_convert_mb(long, tmp / "ml")
+        rows += whole_command(tmp)
         rows.append(
             Row(
                 "convert peak memory, 10 s / 60 s recording",

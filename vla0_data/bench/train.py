@@ -141,4 +141,22 @@ def run(frames: int = 256, batch: int = 8) -> list[Row]:
                 "official: per-frame video seek + decode from a LeRobot dataset, double stock processing",
             )
         )
+        rate = len(rows) / t_ours
+        rows_out.append(
+            Row(
+                "loader, one worker vs one GPU's demand",
+                rate,
+                GPU_DEMAND,
+                "samples/s",
+                10.0,
+                f"demand: {GPU_DEMAND:.1f} samples/s per H100 for a Qwen2.5-VL-3B fine-tune (VLA-0's TRL "
+                f"reimplementation: 80k steps x 64 samples in ~18 h on 8 H100); one loader worker "
+                f"(one core) feeds {rate / GPU_DEMAND:.0f} such GPUs",
+            )
+        )
         return rows_out
+
+
+# Samples a second one H100 consumes fine-tuning Qwen2.5-VL-3B the VLA-0 way: the public TRL
+# reimplementation trains 80,000 steps of 64 samples in about 18 hours on 8 H100s.
+GPU_DEMAND = 80_000 * 64 / (18 * 3600) / 8

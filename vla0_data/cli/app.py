@@ -279,6 +279,7 @@ def convert(
             str(sum(m["counts"]["clipped"][split])),
         )
     out.print(t)
+    out.print(f"{workers} worker process(es)" + (" (engine ray)" if engine == "ray" else ""))
     dropped = m["counts"]["dropped"]
     if dropped:
         d = Table(title="dropped")
