@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 EXTRAS ?= train,sim,ray,rl,dev
 
-.PHONY: install test bench lint demo clean
+.PHONY: install test bench lint demo schemas clean
 
 install: $(STAMP)
 
@@ -37,6 +37,10 @@ demo: install
 		--report build/demo/validation.json --plot build/demo/validation.png
 	$(BIN)/vla0-data stats $(SAMPLE) --pipeline pipelines/so100_ros2.toml \
 		--out build/demo/stats.json
+
+# After editing a schema that another embeds (pipeline, stats): refresh the embedded copies.
+schemas: install
+	$(BIN)/python -m vla0_data.io.schemas
 
 clean:
 	rm -rf build .pytest_cache .hypothesis

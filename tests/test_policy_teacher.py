@@ -57,7 +57,56 @@ def test_validate_replays_what_a_policy_predicts(policy_and_shards, tmp_path):
     # Every frame was predicted and decoded; an untrained model's strings are counted by status.
     assert sum(rep["predicted"]["statuses"].values()) == rep["frames"] > 20
     assert rep["predicted"]["ee_max_mm"] > 0
-    assert r.returncode in (0, 1), r.stderr  # the codec rows pass or fail on their own; no crash
+    # an untrained model's output never passes: its error or its undecoded strings fail it
+    assert not rep["predicted"]["pass"] and not rep["passed"]
+    assert r.returncode == 1, r.stderr
+    assert "validation failed: predictions:" in r.stderr
+
+
+def _cli(*args):
+    return procs.run(
+        [sys.executable, "-m", "vla0_data", *map(str, args)], capture_output=True, text=True, cwd=ROOT
+    )
+
+
+def test_predict_writes_the_records_validate_reads(policy_and_shards, tmp_path):
+    from vla0_data.io.schemas import validate as check_schema
+    from vla0_data.jobs.validate import from_shards
+
+    run, shards = policy_and_shards
+    frames = len(from_shards(shards, episodes=[0]).episodes[0].actions)
+    preds, report = tmp_path / "p.jsonl", tmp_path / "r.json"
+    r = _cli("predict", run, "--shards", shards, "--episodes", "0", "--out", preds, "--report", report)
+    assert r.returncode == 0, r.stderr
+    records = [json.loads(line) for line in preds.read_text().splitlines()]
+    assert [x["frame"] for x in records] == sorted(x["frame"] for x in records) and len(records) == frames
+    for x in records:
+        check_schema(x, "predictions", "a record")
+        assert np.asarray(x["actions"]).shape == (2, 6)  # H x D, physical units
+    rep = json.loads(report.read_text())
+    check_schema(rep, "predict_report", "the report")
+    assert rep["rows"] == frames and rep["episodes"] == [0] and rep["predictions"] == str(preds)
+    assert sum(rep["statuses"].values()) == frames
+    # validate replays exactly those strings: the same statuses, counted the same way
+    lax = (
+        "--max-predicted-ee-error-mm",
+        "1e9",
+        "--max-undecoded-share",
+        "1",
+        "--report",
+        tmp_path / "v.json",
+    )
+    v = _cli("validate", shards, "--episodes", "0", "--predictions", preds, *lax)
+    assert v.returncode == 0, v.stderr
+    assert json.loads((tmp_path / "v.json").read_text())["predicted"]["statuses"] == rep["statuses"]
+    # a record that lost its text is named by file and line
+    lines = preds.read_text().splitlines()
+    broken = json.loads(lines[3])
+    del broken["text"]
+    lines[3] = json.dumps(broken)
+    (tmp_path / "bad.jsonl").write_text("\n".join(lines))
+    bad = _cli("validate", shards, "--episodes", "0", "--predictions", tmp_path / "bad.jsonl")
+    assert bad.returncode == 2 and f"{tmp_path / 'bad.jsonl'}:4" in bad.stderr and "text" in bad.stderr
 
 
 def test_policy_teacher_drives_the_guided_run(policy_and_shards):

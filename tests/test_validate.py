@@ -247,6 +247,51 @@ def test_predicted_strings_replay_through_the_ensembler(sample_shards, tmp_path)
     assert rep2["predicted"]["statuses"]["invalid"] == 1
     with pytest.raises(Vla0Error, match="strings for"):
         validate(inp, predictions={0: exact[:-1]})
+    # Exact strings pass; one undecodable string of the noisy ones fails by default, and the
+    # noisy model's error exceeds the derived threshold as well.
+    assert rep["predicted"]["pass"] and rep["passed"]
+    assert rep["predicted"]["threshold_mm"] == pytest.approx(rep["rows"][0]["threshold_mm"])
+    assert not rep2["predicted"]["pass"] and not rep2["passed"]
+    assert rep2["predicted"]["undecoded_share"] == pytest.approx(1 / len(noisy))
+    assert any("did not decode ok" in f for f in rep2["failures"])
+    lax = validate(inp, predictions={0: noisy}, max_predicted_ee_error_mm=1e6, max_undecoded_share=0.5)
+    assert lax["predicted"]["pass"] and lax["passed"]
+
+
+def test_predictions_that_do_not_decode_fail_the_command(sample_shards, tmp_path):
+    """195 lines of 'hello' replay as fallbacks: never a pass (exit 1), whatever the error."""
+    inp = from_shards(sample_shards, episodes=[0])
+    hello = tmp_path / "hello.txt"
+    hello.write_text("hello\n" * len(inp.episodes[0].actions))
+    r = cli(
+        "validate",
+        sample_shards,
+        "--episodes",
+        "0",
+        "--predictions",
+        hello,
+        "--max-predicted-ee-error-mm",
+        "1e9",
+    )
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert "did not decode ok" in r.stderr and "invalid" in r.stdout
+    ok = cli(
+        "validate",
+        sample_shards,
+        "--episodes",
+        "0",
+        "--predictions",
+        hello,
+        "--max-predicted-ee-error-mm",
+        "1e9",
+        "--max-undecoded-share",
+        "1",
+    )
+    assert ok.returncode == 0, ok.stdout + ok.stderr
+    other = tmp_path / "other.jsonl"
+    other.write_text(json.dumps({"episode": 7, "frame": 0, "text": "1 2"}) + "\n")
+    r = cli("validate", sample_shards, "--episodes", "0", "--predictions", other)
+    assert r.returncode == 1 and "no predictions for the validated episode(s) [0]" in r.stderr
 
 
 # -- the pieces --------------------------------------------------------------------------------------

@@ -6,11 +6,13 @@ see one).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import re
 import sys
 import warnings
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Annotated
 
@@ -332,14 +334,44 @@ def train(
 def predict(
     policy_dir: Annotated[Path, typer.Argument(help="A folder written by vla0-data train.")],
     shards: Annotated[Path, typer.Option("--shards", help="Shards to predict on (validation split if any).")],
-    n: Annotated[int, typer.Option("--n", help="How many rows.")] = 32,
+    n: Annotated[int, typer.Option("--n", help="How many rows (without --episodes).")] = 32,
+    episodes: Annotated[
+        str | None, typer.Option("--episodes", help="Comma-separated episode ids: every frame of each.")
+    ] = None,
+    out_path: Annotated[
+        Path | None,
+        typer.Option(
+            "--out", "-o", help="Write one JSON line per row here (what validate --predictions reads)."
+        ),
+    ] = None,
     report: Annotated[Path | None, typer.Option("--report", help="Write the report as JSON.")] = None,
+    batch_size: Annotated[int, typer.Option("--batch-size", help="Rows per generate call.")] = 8,
 ) -> None:
     """Predict on held-out rows: decode statuses and action error in physical units."""
     from vla0_data.io.jsonfile import write_json_atomic
-    from vla0_data.jobs.predict import predict_report
+    from vla0_data.io.schemas import validate as check_schema
+    from vla0_data.jobs.predict import choose_rows, predict_records, summarise
+    from vla0_data.train.policy import Vla0Policy
 
-    rep = predict_report(policy_dir, shards, n)
+    if n < 1 or batch_size < 1:
+        raise Vla0Error(f"--n and --batch-size must be at least 1, got {n} and {batch_size}")
+    _writing(out_path)
+    _writing(report)
+    policy = Vla0Policy.from_pretrained(policy_dir)
+    split, rows = choose_rows(shards, None if episodes else n, _ints(episodes, "--episodes"))
+    with _bar("predict", len(rows)) as advance:
+        records = list(predict_records(policy, rows, batch_size, advance))
+    rep = summarise(records, rows, policy.codec, split)
+    if out_path is not None:
+        from vla0_data.io.durable import replace_durably, temp_path
+
+        tmp = temp_path(out_path)
+        with open(tmp, "w") as f:
+            for r in records:
+                f.write(json.dumps(r) + "\n")
+        replace_durably(tmp, out_path)
+        rep["predictions"] = str(out_path)
+    check_schema(rep, "predict_report", "predict report")
     t = Table(title=f"{rep['rows']} {rep['split']} rows; statuses: {rep['statuses']}")
     for col in ("dimension", "mean |error|", "max |error|", "quantisation bound"):
         t.add_column(col, justify="left" if col == "dimension" else "right")
@@ -351,9 +383,43 @@ def predict(
             f"{rep['quantisation_bound'][name]:.4g}",
         )
     out.print(t)
+    if out_path is not None:
+        out.print(f"wrote {out_path} ({len(records)} predictions)")
     if report:
         write_json_atomic(report, rep)
         out.print(f"wrote {report}")
+
+
+@contextlib.contextmanager
+def _bar(what: str, total: int, unit: str = "rows") -> Iterator[Callable[[int], None]]:
+    """A progress bar on stderr with its rate and the time left; yields ``advance(count)``."""
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TaskProgressColumn,
+        TextColumn,
+        TimeRemainingColumn,
+    )
+
+    with Progress(
+        TextColumn(what),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TaskProgressColumn(),
+        TextColumn("[progress.data.speed]{task.fields[rate]}"),
+        TimeRemainingColumn(),
+        console=Console(stderr=True),
+        transient=True,
+    ) as bar:
+        task = bar.add_task(what, total=total, rate="")
+
+        def advance(rows: int) -> None:
+            bar.advance(task, rows)
+            speed = bar.tasks[0].speed
+            bar.update(task, rate=f"{speed:.2f} {unit}/s" if speed else "")
+
+        yield advance
 
 
 def _ints(text: str | None, what: str) -> list[int] | None:
@@ -385,6 +451,20 @@ def validate(
     stats_file: Annotated[
         Path | None, typer.Option("--stats", help="Encode with these stats instead of the shards' own.")
     ] = None,
+    max_predicted_ee_error_mm: Annotated[
+        float | None,
+        typer.Option(
+            "--max-predicted-ee-error-mm",
+            help="Threshold for the predictions' row (default: --max-ee-error-mm, else derived for B).",
+        ),
+    ] = None,
+    max_undecoded_share: Annotated[
+        float,
+        typer.Option(
+            "--max-undecoded-share",
+            help="Share of predictions that may fail to decode ok before validation fails.",
+        ),
+    ] = 0.0,
     predictions: Annotated[
         Path | None,
         typer.Option("--predictions", help="Predicted action strings (JSON lines episode/frame/text)."),
@@ -448,8 +528,21 @@ def validate(
     elif policy is not None:
         if not shards_in:
             raise Vla0Error("--policy needs a shards folder (its images are what the policy sees)")
-        preds = v.policy_predictions(policy, sources[0], inp)
-    rep = v.validate(inp, _ints(bins_sweep, "--bins-sweep") or (), max_ee_error_mm, preds, plot)
+        with _bar("predict", sum(len(e.actions) for e in inp.episodes)) as advance:
+            preds = v.policy_predictions(policy, sources[0], inp, progress=advance)
+    if not 0 <= max_undecoded_share <= 1:
+        raise Vla0Error(f"--max-undecoded-share must lie in [0, 1], got {max_undecoded_share:g}")
+    with _bar("replay", sum(len(e.actions) for e in inp.episodes), "frames") as advance:
+        rep = v.validate(
+            inp,
+            _ints(bins_sweep, "--bins-sweep") or (),
+            max_ee_error_mm,
+            preds,
+            plot,
+            progress=advance,
+            max_predicted_ee_error_mm=max_predicted_ee_error_mm,
+            max_undecoded_share=max_undecoded_share,
+        )
     from vla0_data.io.schemas import validate as check_schema
 
     check_schema(rep, "validation", "validation report")
@@ -485,10 +578,18 @@ def validate(
             f"{p['ori_max_deg']:.3g}",
             f"{p['joint_max']:.3g}",
             f"{p.get('gripper_max', float('nan')):.3g}",
-            "",
-            "",
+            f"{p['threshold_mm']:.3g}",
+            "ok" if p["pass"] else "FAIL",
         )
     out.print(t)
+    if "predicted" in rep:
+        st = rep["predicted"]["statuses"]
+        out.print(
+            f"predictions: {sum(st.values())} decoded: "
+            + ", ".join(f"{k} {n}" for k, n in sorted(st.items()))
+            + f" (undecoded share {rep['predicted']['undecoded_share']:.3g}, at most "
+            f"{rep['predicted']['max_undecoded_share']:g})"
+        )
     for c in rep["checks"]:
         if c["level"] == "warning":
             out.print(f"warning: {c['message']}", markup=False, highlight=False)

@@ -72,3 +72,57 @@ def _non_finite(doc: Any, path: str = "") -> tuple[str, float] | None:
         if found is not None:
             return found
     return None
+
+
+
+def _file_refs(doc: Any) -> set[str]:
+    """The other schema files a document refers to (``$ref`` values that are not fragments)."""
+    if isinstance(doc, dict):
+        ref = doc.get("$ref")
+        own = {ref} if isinstance(ref, str) and not ref.startswith("#") else set()
+        return own.union(*(_file_refs(v) for v in doc.values()))
+    if isinstance(doc, list):
+        return set().union(*(_file_refs(v) for v in doc))
+    return set()
+
+
+def _unbundled(doc: dict[str, Any]) -> dict[str, Any]:
+    defs = {k: v for k, v in doc.get("$defs", {}).items() if not k.endswith(".schema.json")}
+    return {k: v for k, v in doc.items() if k != "$defs"} | ({"$defs": defs} if defs else {})
+
+
+def bundled(name: str) -> dict[str, Any]:
+    """Schema ``name`` with every schema it refers to embedded under ``$defs`` by file name, each
+    keeping its own ``$id``: a stock validator resolves the references within the one document,
+    offline (the ``$id``s name the schemas; nothing needs to be served there)."""
+    doc = _unbundled(json.loads((schema_dir() / f"{name}.schema.json").read_text()))
+    embedded: dict[str, Any] = {}
+    todo = sorted(_file_refs(doc))
+    while todo:
+        ref = todo.pop(0)
+        if ref not in embedded:
+            embedded[ref] = _unbundled(json.loads((schema_dir() / ref).read_text()))
+            todo += sorted(_file_refs(embedded[ref]) - set(embedded))
+    if embedded:
+        doc["$defs"] = doc.get("$defs", {}) | dict(sorted(embedded.items()))
+    return doc
+
+
+def write_bundles() -> list[Path]:
+    """Rewrite each schema that refers to others with them embedded (``make schemas``, after
+    editing a schema that another one embeds)."""
+    written = []
+    for path in sorted(schema_dir().glob("*.schema.json")):
+        doc = json.loads(path.read_text())
+        if not _file_refs(_unbundled(doc)):
+            continue
+        text = json.dumps(bundled(path.name.removesuffix(".schema.json")), indent=2, ensure_ascii=False) + "\n"
+        if path.read_text() != text:
+            path.write_text(text)
+            written.append(path)
+    return written
+
+
+if __name__ == "__main__":
+    for p in write_bundles():
+        print(f"wrote {p}")

@@ -1,43 +1,127 @@
-"""``vla0-data predict``: a trained policy on held-out shard rows, against the ground truth."""
+"""``vla0-data predict``: a trained policy on shard rows, one record per row and the aggregates.
+
+The records (``schemas/predictions.schema.json``, one JSON object a line) are exactly what
+``validate --predictions`` reads, so a run can be replayed on the simulated arm; the report
+(``schemas/predict_report.schema.json``) holds decode statuses and the error against the
+ground-truth chunks in physical units.
+"""
 
 from __future__ import annotations
 
-import itertools
+import io
 import os
 from collections import Counter
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 import numpy as np
 
 from vla0_data.convert.manifest import read_manifest
-from vla0_data.data import load_shards
+from vla0_data.errors import Vla0Error
+
+
+def choose_rows(
+    shards: str | os.PathLike[str], n: int | None = 32, episodes: Sequence[int] | None = None
+) -> tuple[str, list[dict[str, Any]]]:
+    """The rows to predict, in (episode, frame) order, as (split, rows): every frame of
+    ``episodes`` (from whichever split holds them), else the first ``n`` rows of the validation
+    split (the train split when there is none)."""
+    import pyarrow.parquet as pq
+
+    from vla0_data.data.shards import shard_paths
+
+    m = read_manifest(shards)
+    cols = ["episode", "frame", "images", "task", "actions"]
+    if episodes is not None:
+        want = set(int(e) for e in episodes)
+        where = {e: s for s, info in m["splits"].items() for e in info["episodes"]}
+        missing = sorted(want - set(where))
+        if missing:
+            raise Vla0Error(f"{shards}: no episode {missing}; it has {sorted(where)}")
+        rows = []
+        for split in sorted({where[e] for e in want}):
+            for f in shard_paths(shards, split):
+                t = pq.read_table(f, columns=cols)
+                rows += [r for r in t.to_pylist() if r["episode"] in want]
+        label = ",".join(sorted({where[e] for e in want}))
+    else:
+        label = "val" if "val" in m["splits"] else "train"
+        rows = []
+        for f in shard_paths(shards, label):
+            rows += pq.read_table(f, columns=cols).to_pylist()
+            if n is not None and len(rows) >= n:
+                break
+        rows = rows[:n] if n is not None else rows
+    rows.sort(key=lambda r: (r["episode"], r["frame"]))
+    return label, rows
+
+
+def predict_records(
+    policy: Any,
+    rows: Sequence[dict[str, Any]],
+    batch_size: int = 8,
+    progress: Callable[[int], None] | None = None,
+) -> Iterator[dict[str, Any]]:
+    """One record per row: episode, frame, the generated text, its decode status and the decoded
+    (H, D) chunk in physical units (the mid-range action where nothing decoded)."""
+    from PIL import Image
+
+    for i in range(0, len(rows), batch_size):
+        chunk = rows[i : i + batch_size]
+        images = [
+            policy.split_tiles(Image.open(io.BytesIO(r["images"][0]["bytes"])).convert("RGB")) for r in chunk
+        ]
+        for r, p in zip(chunk, policy.predict_batch(images, [r["task"] for r in chunk]), strict=True):
+            yield {
+                "episode": int(r["episode"]),
+                "frame": int(r["frame"]),
+                "text": p.text,
+                "status": p.status.value,
+                "actions": np.asarray(p.actions, dtype=np.float64).tolist(),
+            }
+        if progress:
+            progress(len(chunk))
+
+
+def summarise(
+    records: Sequence[dict[str, Any]], rows: Sequence[dict[str, Any]], codec: Any, split: str
+) -> dict[str, Any]:
+    """Decode statuses and per-dimension absolute error of ``records`` against their rows."""
+    statuses = Counter(r["status"] for r in records)
+    names = list(codec.stats.names)
+    if records:
+        err = np.stack(
+            [
+                np.abs(np.asarray(p["actions"]) - np.asarray(r["actions"]))
+                for p, r in zip(records, rows, strict=True)
+            ]
+        )
+        mean = dict(zip(names, err.mean(axis=(0, 1)).tolist(), strict=True))
+        worst = dict(zip(names, err.max(axis=(0, 1)).tolist(), strict=True))
+    else:
+        mean, worst = {}, {}
+    return {
+        "split": split,
+        "rows": len(records),
+        "episodes": sorted({r["episode"] for r in records}),
+        "statuses": dict(sorted(statuses.items())),
+        "mean_abs_error": mean,
+        "max_abs_error": worst,
+        "quantisation_bound": dict(zip(names, codec.bound.tolist(), strict=True)),
+    }
 
 
 def predict_report(
-    policy_dir: str | os.PathLike[str], shards: str | os.PathLike[str], n: int = 32, batch_size: int = 8
+    policy_dir: str | os.PathLike[str],
+    shards: str | os.PathLike[str],
+    n: int | None = 32,
+    batch_size: int = 8,
+    episodes: Sequence[int] | None = None,
 ) -> dict[str, Any]:
-    """Decode statuses and per-dimension absolute error (physical units) on ``n`` rows of the
-    validation split (the train split when there is none)."""
+    """:func:`summarise` of a policy's predictions on :func:`choose_rows`."""
     from vla0_data.train.policy import Vla0Policy
 
     policy = Vla0Policy.from_pretrained(policy_dir)
-    split = "val" if "val" in read_manifest(shards)["splits"] else "train"
-    rows = list(itertools.islice(load_shards(shards, split=split, masking=None), n))
-    statuses: Counter[str] = Counter()
-    errors = []
-    for i in range(0, len(rows), batch_size):
-        chunk = rows[i : i + batch_size]
-        images = [policy.split_tiles(r["images"][0]) for r in chunk]
-        for r, p in zip(chunk, policy.predict_batch(images, [r["task"] for r in chunk]), strict=True):
-            statuses[p.status.value] += 1
-            errors.append(np.abs(p.actions - np.asarray(r["actions"])))
-    err = np.stack(errors) if errors else np.zeros((0, policy.codec.horizon, policy.codec.dims))
-    names = list(policy.codec.stats.names)
-    return {
-        "split": split,
-        "rows": len(rows),
-        "statuses": dict(statuses),
-        "mean_abs_error": dict(zip(names, err.mean(axis=(0, 1)).tolist(), strict=True)) if len(err) else {},
-        "max_abs_error": dict(zip(names, err.max(axis=(0, 1)).tolist(), strict=True)) if len(err) else {},
-        "quantisation_bound": dict(zip(names, policy.codec.bound.tolist(), strict=True)),
-    }
+    split, rows = choose_rows(shards, n, episodes)
+    records = list(predict_records(policy, rows, batch_size))
+    return summarise(records, rows, policy.codec, split)

@@ -250,9 +250,16 @@ def validate(
     max_ee_error_mm: float | None = None,
     predictions: dict[int, list[str]] | None = None,
     plot: str | os.PathLike[str] | None = None,
-    progress: Callable[[str], None] | None = None,
+    progress: Callable[[int], None] | None = None,
+    max_predicted_ee_error_mm: float | None = None,
+    max_undecoded_share: float = 0.0,
 ) -> dict[str, Any]:
-    """The validation report (a dict following ``schemas/validation.schema.json``)."""
+    """The validation report (a dict following ``schemas/validation.schema.json``).
+
+    Predictions get a verdict like the codec rows: they fail when their end-effector error
+    exceeds ``max_predicted_ee_error_mm`` (by default the threshold derived for the shards' B,
+    or ``max_ee_error_mm``) or when more than ``max_undecoded_share`` of them did not decode
+    ``ok`` (a model that writes no valid string must not pass on a replay of fallbacks)."""
     arm = load_arm(inp.robot.model, inp.robot.ee_site)
     s = make_setup(inp, arm)
     sweep = list(dict.fromkeys(int(b) for b in (bins_sweep or [inp.bins])))
@@ -262,12 +269,10 @@ def validate(
     per_bins: dict[int, list[tuple[dict[str, Any], float, np.ndarray, np.ndarray, np.ndarray]]] = {
         b: [] for b in sweep
     }
-    pred_rows: list[tuple[dict[str, Any], int]] = []
+    pred_rows: list[tuple[dict[str, Any], int, float]] = []
     statuses: dict[str, int] = {}
     first_plot: dict[str, Any] = {}
     for ep in inp.episodes:
-        if progress:
-            progress(f"episode {ep.episode}: {len(ep.actions)} frames")
         q0 = initial_state(s, inp, ep)
         ref = replay(arm, s.drive, ep.actions, q0, inp.fps)
         if not first_plot:
@@ -294,10 +299,12 @@ def validate(
                 statuses[x.value] = statuses.get(x.value, 0) + 1
             traj = replay(arm, s.drive, ensemble(chunks), q0, inp.fps)
             metrics, ee = compare(ref, traj, s.joint_names, grip)
-            pred_rows.append((metrics, len(ep.actions)))
+            pred_rows.append((metrics, len(ep.actions), row_threshold(s, codec, ref, len(ep.actions))))
             if first_plot["episode"] == ep.episode:
                 first_plot["predicted"] = traj
                 first_plot["ee"]["predicted"] = ee
+        if progress:
+            progress(len(ep.actions))  # frames of this episode replayed
     rows = [_row(b, per_bins[b], inp.names, max_ee_error_mm) for b in sweep]
     report: dict[str, Any] = {
         "version": REPORT_VERSION,
@@ -325,19 +332,41 @@ def validate(
         "rows": rows,
         "checks": [f.to_dict() for f in findings],
     }
+    pred_failures: list[str] = []
+    if predictions is not None and not pred_rows:
+        pred_failures.append(
+            f"no predictions for the validated episode(s) {[e.episode for e in inp.episodes]}; "
+            f"the predictions hold episode(s) {sorted(predictions)}"
+        )
     if pred_rows:
-        report["predicted"] = _aggregate([m for m, _ in pred_rows], [n for _, n in pred_rows]) | {
-            "statuses": statuses
-        }
+        pred = _predicted_row(
+            pred_rows, statuses, max_predicted_ee_error_mm, max_ee_error_mm, max_undecoded_share
+        )
+        report["predicted"] = pred
+        if pred["ee_max_mm"] > pred["threshold_mm"]:
+            pred_failures.append(
+                f"predictions: end-effector error {pred['ee_max_mm']:.3g} mm exceeds the threshold "
+                f"{pred['threshold_mm']:.3g} mm"
+            )
+        if pred["undecoded_share"] > max_undecoded_share:
+            bad = {k: v for k, v in statuses.items() if k != "ok"}
+            pred_failures.append(
+                f"predictions: {sum(bad.values())} of {sum(statuses.values())} did not decode ok ({bad}); "
+                f"at most a share of {max_undecoded_share:g} may (--max-undecoded-share)"
+            )
     failed_rows = [r["bins"] for r in rows if not r["pass"]]
     errors = [f for f in findings if f.level == "error"]
-    report["passed"] = not failed_rows and not errors
-    report["failures"] = [f.message for f in errors] + [
-        f"B = {r['bins']}: end-effector error {r['ee_max_mm']:.3g} mm exceeds the threshold "
-        f"{r['threshold_mm']:.3g} mm" + _blame(r, inp.names)
-        for r in rows
-        if not r["pass"]
-    ]
+    report["passed"] = not failed_rows and not errors and not pred_failures
+    report["failures"] = (
+        [f.message for f in errors]
+        + [
+            f"B = {r['bins']}: end-effector error {r['ee_max_mm']:.3g} mm exceeds the threshold "
+            f"{r['threshold_mm']:.3g} mm" + _blame(r, inp.names)
+            for r in rows
+            if not r["pass"]
+        ]
+        + pred_failures
+    )
     if plot is not None and first_plot:
         from vla0_data.sim.plot import plot_validation
 
@@ -410,6 +439,27 @@ def _aggregate(ms: list[dict[str, Any]], weights: list[int]) -> dict[str, Any]:
     return out
 
 
+def _predicted_row(
+    parts: list[tuple[dict[str, Any], int, float]],
+    statuses: dict[str, int],
+    override: float | None,
+    codec_override: float | None,
+    max_undecoded_share: float,
+) -> dict[str, Any]:
+    agg = _aggregate([m for m, _, _ in parts], [n for _, n, _ in parts])
+    thr = override if override is not None else codec_override
+    thr = thr if thr is not None else min(t for _, _, t in parts)
+    total = sum(statuses.values())
+    share = (total - statuses.get("ok", 0)) / total if total else 0.0
+    return agg | {
+        "statuses": statuses,
+        "threshold_mm": float(thr),
+        "undecoded_share": share,
+        "max_undecoded_share": max_undecoded_share,
+        "pass": bool(agg["ee_max_mm"] <= thr and share <= max_undecoded_share),
+    }
+
+
 def _row(bins: int, parts: list, names: tuple[str, ...], override: float | None) -> dict[str, Any]:
     ms = [p[0] for p in parts]
     agg = _aggregate(ms, [1] * len(ms))
@@ -430,9 +480,12 @@ def _row(bins: int, parts: list, names: tuple[str, ...], override: float | None)
 
 
 def read_predictions(path: str | os.PathLike[str], episodes: Sequence[int]) -> dict[int, list[str]]:
-    """Predicted action strings: JSON lines ``{"episode", "frame", "text"}``, or plain text with one
-    string per line for a single episode (the first one validated)."""
+    """Predicted action strings: JSON lines ``{"episode", "frame", "text", ...}``
+    (``schemas/predictions.schema.json``, as ``vla0-data predict --out`` writes them), or plain
+    text with one string per line for a single episode (the first one validated)."""
     import json
+
+    from vla0_data.io.schemas import validate as check_schema
 
     p = Path(path)
     try:
@@ -446,9 +499,15 @@ def read_predictions(path: str | os.PathLike[str], episodes: Sequence[int]) -> d
                 continue
             try:
                 d = json.loads(line)
-                rows.setdefault(int(d["episode"]), {})[int(d["frame"])] = str(d["text"])
-            except (ValueError, KeyError, TypeError) as e:
-                raise Vla0Error(f"{p}:{n}: not a prediction record {{episode, frame, text}}: {e}") from None
+            except ValueError as e:
+                raise Vla0Error(
+                    f"{p}:{n}: not a JSON prediction record {{episode, frame, text}}: {e}"
+                ) from None
+            check_schema(d, "predictions", f"{p}:{n}")
+            frames = rows.setdefault(d["episode"], {})
+            if d["frame"] in frames:
+                raise Vla0Error(f"{p}:{n}: a second prediction for episode {d['episode']} frame {d['frame']}")
+            frames[d["frame"]] = d["text"]
         return {e: [v for _, v in sorted(r.items())] for e, r in rows.items()}
     if not episodes:
         raise Vla0Error(f"{p}: plain-text predictions need an episode to belong to")
@@ -460,33 +519,15 @@ def policy_predictions(
     shards: str | os.PathLike[str],
     inp: ValidationInput,
     batch_size: int = 8,
+    progress: Callable[[int], None] | None = None,
 ) -> dict[int, list[str]]:
     """Run a trained policy on every frame of the chosen episodes (their shard images)."""
-    import io
-
-    import pyarrow.parquet as pq
-    from PIL import Image
-
-    from vla0_data.convert.manifest import read_manifest
-    from vla0_data.data.shards import shard_paths
+    from vla0_data.jobs.predict import choose_rows, predict_records
     from vla0_data.train.policy import Vla0Policy
 
     policy = Vla0Policy.from_pretrained(policy_dir)
-    want = {e.episode for e in inp.episodes}
-    rows: dict[int, dict[int, tuple[bytes, str]]] = {}
-    for split in read_manifest(shards)["splits"]:
-        for f in shard_paths(shards, split):
-            t = pq.read_table(f, columns=["episode", "frame", "images", "task"]).to_pylist()
-            for r in t:
-                if r["episode"] in want:
-                    rows.setdefault(r["episode"], {})[r["frame"]] = (r["images"][0]["bytes"], r["task"])
+    _, rows = choose_rows(shards, None, [e.episode for e in inp.episodes])
     out: dict[int, list[str]] = {}
-    for e, frames in rows.items():
-        items = [frames[k] for k in sorted(frames)]
-        texts: list[str] = []
-        for i in range(0, len(items), batch_size):
-            chunk = items[i : i + batch_size]
-            images = [policy.split_tiles(Image.open(io.BytesIO(b)).convert("RGB")) for b, _ in chunk]
-            texts += [p.text for p in policy.predict_batch(images, [task for _, task in chunk])]
-        out[e] = texts
+    for r in predict_records(policy, rows, batch_size, progress):
+        out.setdefault(r["episode"], []).append(r["text"])
     return out
