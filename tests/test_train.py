@@ -143,6 +143,21 @@ def test_augmentation_is_seeded_and_centre_crops_at_evaluation():
     assert np.array_equal(np.asarray(centre)[:, :56], np.asarray(want))
 
 
+@pytest.mark.parametrize("factor", [0.0, 0.37, 0.8, 1.0, 1.2, 1.93, 2.6, -0.4])
+def test_brightness_and_contrast_tables_are_pil_enhance_bit_for_bit(factor):
+    """The jitter applies brightness and contrast as byte tables built by PIL's own blend; they
+    must give exactly what ``ImageEnhance`` gives (extrapolating factors clip)."""
+    from PIL import Image, ImageEnhance
+
+    from vla0_data.train.augment import _brightness, _contrast
+
+    rng = np.random.default_rng(int(abs(factor) * 100))
+    for shape in ((1, 1, 3), (7, 13, 3), (56, 112, 3)):
+        img = Image.fromarray(rng.integers(0, 256, shape, dtype=np.uint8))
+        assert _brightness(img, factor).tobytes() == ImageEnhance.Brightness(img).enhance(factor).tobytes()
+        assert _contrast(img, factor).tobytes() == ImageEnhance.Contrast(img).enhance(factor).tobytes()
+
+
 def test_logits_processor_allows_only_digits_space_and_end():
     import torch
 

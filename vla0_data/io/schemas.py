@@ -74,7 +74,6 @@ def _non_finite(doc: Any, path: str = "") -> tuple[str, float] | None:
     return None
 
 
-
 def _file_refs(doc: Any) -> set[str]:
     """The other schema files a document refers to (``$ref`` values that are not fragments)."""
     if isinstance(doc, dict):
@@ -116,7 +115,9 @@ def write_bundles() -> list[Path]:
         doc = json.loads(path.read_text())
         if not _file_refs(_unbundled(doc)):
             continue
-        text = json.dumps(bundled(path.name.removesuffix(".schema.json")), indent=2, ensure_ascii=False) + "\n"
+        text = (
+            json.dumps(bundled(path.name.removesuffix(".schema.json")), indent=2, ensure_ascii=False) + "\n"
+        )
         if path.read_text() != text:
             path.write_text(text)
             written.append(path)

@@ -87,6 +87,15 @@ def _fast_class(base: type) -> type:
                     images[0].shape[0], do_rescale, rescale_factor, do_normalize, image_mean, image_std
                 )
                 pixels, grid = patchify_batch(images, tables, patch_size, merge_size, temporal_patch_size)
+                if str(return_tensors) in ("pt", "TensorType.PYTORCH"):
+                    import torch  # the arrays are fresh: share them (BatchFeature would copy them)
+
+                    return BatchFeature(
+                        data={
+                            "pixel_values": torch.from_numpy(pixels),
+                            "image_grid_thw": torch.from_numpy(grid),
+                        }
+                    )
                 return BatchFeature(
                     data={"pixel_values": pixels, "image_grid_thw": grid}, tensor_type=return_tensors
                 )

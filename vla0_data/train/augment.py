@@ -13,7 +13,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from PIL import Image, ImageEnhance
+from PIL import Image, ImageEnhance, ImageStat
 
 
 @dataclass(frozen=True)
@@ -44,6 +44,29 @@ def _hue_shift(img: Image.Image, shift: float) -> Image.Image:
     return img.convert("RGB", m)
 
 
+_RAMP = Image.frombytes("RGB", (256, 1), bytes(v for v in range(256) for _ in range(3)))
+
+
+def _blend_table(base: int, factor: float) -> list[int]:
+    """What ``Image.blend(solid(base), img, factor)`` does to each byte value, as a ``point``
+    table: computed by PIL's own blend on a ramp of all 256 values, so applying it is
+    bit-identical to the blend (on any platform) at a fraction of the cost. Brightness and
+    contrast are such blends with a solid image (black; the image's mean grey)."""
+    out = Image.blend(Image.new("RGB", (256, 1), (base,) * 3), _RAMP, factor).tobytes()
+    return list(out[0::3]) * 3
+
+
+def _brightness(img: Image.Image, factor: float) -> Image.Image:
+    """``ImageEnhance.Brightness(img).enhance(factor)``."""
+    return img.point(_blend_table(0, factor))
+
+
+def _contrast(img: Image.Image, factor: float) -> Image.Image:
+    """``ImageEnhance.Contrast(img).enhance(factor)``: a blend with the mean grey."""
+    mean = int(ImageStat.Stat(img.convert("L")).mean[0] + 0.5)
+    return img.point(_blend_table(mean, factor))
+
+
 def _jitter(img: Image.Image, cfg: AugmentConfig, rng: np.random.Generator) -> Image.Image:
     ops = rng.permutation(4)
     factors = [
@@ -54,9 +77,9 @@ def _jitter(img: Image.Image, cfg: AugmentConfig, rng: np.random.Generator) -> I
     ]
     for op in ops:
         if op == 0:
-            img = ImageEnhance.Brightness(img).enhance(factors[0])
+            img = _brightness(img, factors[0])
         elif op == 1:
-            img = ImageEnhance.Contrast(img).enhance(factors[1])
+            img = _contrast(img, factors[1])
         elif op == 2:
             img = ImageEnhance.Color(img).enhance(factors[2])
         elif cfg.hue:
@@ -70,7 +93,8 @@ def augment(
     """Crop (random with ``rng``, centre without) and, in training, jitter each camera tile."""
     if not cfg.enabled:
         return img
-    img = img.convert("RGB")
+    if img.mode != "RGB":
+        img = img.convert("RGB")
     w, h = img.size
     n = max(cameras, 1)
     tw = w // n
