@@ -213,10 +213,9 @@ def convert(
     ] = False,
 ) -> None:
     """Convert recordings into chunked (image, prompt, action text) SFT shards and a manifest."""
-    from vla0_data.convert.engine import make_pool, resolve_workers
+    from vla0_data.convert.engine import resolve_workers
 
     workers = resolve_workers(workers)
-    make_pool(engine, workers)  # type: ignore[arg-type]  # its workers start while the spec is read
     from vla0_data.jobs.convert import convert as convert_recordings
     from vla0_data.jobs.spec import resolve_spec
 

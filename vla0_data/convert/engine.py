@@ -6,6 +6,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 import threading
+import weakref
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any, Literal
@@ -93,14 +94,31 @@ def new_pool(workers: int) -> ProcessPoolExecutor:
     )
 
     def start() -> None:
-        for _ in range(workers):
-            pool.submit(_started)
+        try:
+            for _ in range(workers):
+                pool.submit(_started)
+        except RuntimeError:  # the process is exiting (or the pool shut down): none is needed
+            pass
 
     # Start every worker now, from a thread: the first start waits for the fork server's preload
     # (about a second), which this process spends preparing the first tasks instead. A submit
-    # from the caller meanwhile waits for the thread (both take the pool's own lock).
-    threading.Thread(target=start, name="vla0-pool-start", daemon=True).start()
+    # from the caller meanwhile waits for the thread (both take the pool's own lock). Not a daemon:
+    # a worker half-started when this process exits would die with a traceback (its semaphores
+    # gone), so an early exit waits for the starts, then shuts the pool down as usual.
+    starter = threading.Thread(target=start, name="vla0-pool-start")
+    starter.start()
+    _STARTERS[pool] = starter
     return pool
+
+
+# Each pool's worker-starting thread, joined before the pool is shut down.
+_STARTERS: weakref.WeakKeyDictionary[ProcessPoolExecutor, threading.Thread] = weakref.WeakKeyDictionary()
+
+
+def _started_fully(pool: ProcessPoolExecutor) -> None:
+    starter = _STARTERS.pop(pool, None)
+    if starter is not None:
+        starter.join()
 
 
 def discard_pool(pool: ProcessPoolExecutor | None) -> None:
@@ -110,6 +128,7 @@ def discard_pool(pool: ProcessPoolExecutor | None) -> None:
         return
     for key in [k for k, p in _POOLS.items() if p is pool]:
         del _POOLS[key]
+    _started_fully(pool)
     pool.shutdown(wait=False, cancel_futures=True)
 
 
@@ -117,6 +136,7 @@ def shutdown_pools() -> None:
     """End every pool of this process and wait for its workers to exit."""
     while _POOLS:
         _, pool = _POOLS.popitem()
+        _started_fully(pool)
         pool.shutdown(cancel_futures=True)
 
 
