@@ -706,7 +706,10 @@ def encode(
 @app.command()
 def inspect(
     source: Annotated[
-        Path, typer.Argument(help="A ROS bag (.bag, bag folder, .db3), an .mcap file, or a LeRobot dataset.")
+        Path,
+        typer.Argument(
+            help="A ROS bag (.bag, bag folder, .db3), an .mcap file, a LeRobot dataset, or a shards folder."
+        ),
     ],
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object instead of tables.")] = False,
     suggest_pipeline: Annotated[
@@ -714,9 +717,23 @@ def inspect(
         typer.Option("--suggest-pipeline", help="Write a pipeline spec (TOML) to edit and pass to convert."),
     ] = None,
 ) -> None:
-    """List streams (type, count, rate, span), episodes, cameras and joint topics of a recording."""
-    from vla0_data.jobs.inspect import inspect_recording, suggest_spec
+    """List streams (type, count, rate, span), episodes, cameras and joint topics of a recording;
+    or summarise a folder written by convert (splits, H/D/B, stats, sources)."""
+    from vla0_data.convert.manifest import is_shards_folder
+    from vla0_data.jobs.inspect import inspect_recording, inspect_shards, suggest_spec
 
+    if is_shards_folder(source):
+        if suggest_pipeline is not None:
+            raise Vla0Error(
+                f"{source}: a shards folder has no streams to suggest a pipeline from; the pipeline "
+                "it was converted with is the manifest's 'config'"
+            )
+        summary = inspect_shards(source)
+        if as_json:
+            typer.echo(json.dumps(summary, indent=2))
+        else:
+            _print_shards(summary)
+        return
     info = inspect_recording(source)
     if suggest_pipeline is not None:
         suggestion = suggest_spec(source)
@@ -739,6 +756,53 @@ def inspect(
         out.print(f"... and {len(info['problems']) - 20} more problem(s) (see --json)")
     if suggest_pipeline is not None:
         out.print(f"wrote {suggest_pipeline}")
+
+
+@app.command()
+def preview(
+    shards: Annotated[Path, typer.Argument(help="A folder written by vla0-data convert.")],
+    out_path: Annotated[Path, typer.Option("--out", "-o", help="The PNG to write.")],
+    n: Annotated[int, typer.Option("--n", help="How many rows, spread over the split.")] = 16,
+    masked: Annotated[
+        bool, typer.Option("--masked", help="Also show the input text after masked action augmentation.")
+    ] = False,
+    split: Annotated[str, typer.Option("--split", help="train or val.")] = "train",
+) -> None:
+    """Draw shard rows as the model sees them: image, task, action text (and its masked input)."""
+    from vla0_data.jobs.shard_preview import preview_grid
+
+    _writing(out_path)
+    out.print(f"wrote {preview_grid(shards, out_path, n, masked, split)}")
+
+
+def _print_shards(s: dict) -> None:
+    im = s["image"]
+    out.print(
+        f"{s['path']}: shards of {s['horizon']}x{s['dims']} actions, B={s['bins']}, {s['fps']:g} Hz; "
+        f"images {im['width']}x{im['height']} {im['format']} ({', '.join(im['cameras'])})",
+        highlight=False,
+    )
+    t = Table(title="splits")
+    for col in ("split", "episodes", "frames", "shards", "MB"):
+        t.add_column(col, justify="left" if col == "split" else "right")
+    for name, sp in s["splits"].items():
+        t.add_row(name, str(sp["episodes"]), str(sp["frames"]), str(sp["shards"]), f"{sp['bytes'] / 1e6:.1f}")
+    out.print(t)
+    t = Table(title=f"stats ({s['stats']['source']}, {s['stats']['count']} vectors)")
+    for col in ("dimension", "min", "max", "range/(2B)"):
+        t.add_column(col, justify="left" if col == "dimension" else "right")
+    for d in s["stats"]["dimensions"]:
+        t.add_row(d["name"], f"{d['min']:.6g}", f"{d['max']:.6g}", f"{d['bound']:.3g}")
+    out.print(t)
+    t = Table(title="sources")
+    for col in ("name", "format", "episodes"):
+        t.add_column(col, justify="right" if col == "episodes" else "left")
+    for src in s["sources"]:
+        t.add_row(src["name"], src["format"], str(src["episodes"]))
+    out.print(t)
+    dropped = sum(n for reasons in s["dropped"].values() for n in reasons.values())
+    if dropped:
+        out.print(f"dropped: {dropped} tick(s) (vla0-data inspect --json lists them by stream and reason)")
 
 
 @app.command()
