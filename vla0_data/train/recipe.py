@@ -72,15 +72,18 @@ class TrainConfig:
     def to_dict(self) -> dict[str, Any]:
         return {k: v for k, v in asdict(self).items() if v is not None}
 
-    def with_overrides(self, **kw: Any) -> TrainConfig:
+    def with_overrides(self, where: str = "command line", **kw: Any) -> TrainConfig:
+        """This config with the given fields replaced (``None`` keeps a field), checked against
+        the schema like a file: a bad flag is refused as a bad TOML value would be."""
         names = {f.name for f in fields(self)}
+        unknown = sorted(k for k in kw if k not in names)
+        if unknown:
+            raise Vla0Error(f"{where}: unknown train setting(s) {unknown}")
+        changed = {k: v for k, v in kw.items() if v is not None}
+        if changed:
+            validate(self.to_dict() | changed, "train", where)
         return type(self)(
-            **{
-                **asdict(self),
-                "masking": self.masking,
-                "augmentation": self.augmentation,
-                **{k: v for k, v in kw.items() if v is not None and k in names},
-            }
+            **{**asdict(self), "masking": self.masking, "augmentation": self.augmentation, **changed}
         )
 
 
