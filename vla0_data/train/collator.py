@@ -26,6 +26,7 @@ from vla0_data.train.tokens import char_token_ids
 
 ASSISTANT = (151644, 77091, 198)  # "<|im_start|>assistant\n"
 IGNORE = -100
+NEEDED = ("prompt", "completion", "action_text", "images", "episode", "frame")  # columns a row must have
 
 
 @dataclass
@@ -53,6 +54,13 @@ class Vla0Collator:
         return masking_rng(self.seed + salt, self.epoch, sample_key(row["episode"], row["frame"]))
 
     def __call__(self, rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
+        missing = [c for c in NEEDED if rows and c not in rows[0]]
+        if missing:
+            raise Vla0Error(
+                f"the collator got rows without {missing} (they have {sorted(rows[0])}): the Trainer "
+                "dropped the shards' columns; set remove_unused_columns=False "
+                "(vla0_data.train.arguments.shard_training_arguments sets what shards need)"
+            )
         texts, images = [], []
         for row in rows:
             texts.append(self._render(row))

@@ -106,6 +106,7 @@ def train(shards: str | os.PathLike[str], output: str | os.PathLike[str], cfg: T
 
     from vla0_data.data import load_shards
     from vla0_data.models.qwen import build_processor, load_tokenizer
+    from vla0_data.train.arguments import shard_training_arguments
     from vla0_data.train.collator import Vla0Collator, epoch_callback
 
     shards, output = Path(shards), Path(output)
@@ -145,8 +146,8 @@ def train(shards: str | os.PathLike[str], output: str | os.PathLike[str], cfg: T
     # transformers renamed gradient_checkpointing to activation_checkpointing; take either.
     params = inspect.signature(TrainingArguments).parameters
     ckpt = "activation_checkpointing" if "activation_checkpointing" in params else "gradient_checkpointing"
-    args = TrainingArguments(
-        output_dir=str(output),
+    args = shard_training_arguments(
+        output,
         per_device_train_batch_size=cfg.per_device_batch_size,
         gradient_accumulation_steps=accum,
         learning_rate=cfg.learning_rate,
@@ -158,10 +159,7 @@ def train(shards: str | os.PathLike[str], output: str | os.PathLike[str], cfg: T
         logging_steps=cfg.logging_steps,
         save_steps=cfg.save_steps,
         save_total_limit=cfg.save_total_limit,
-        remove_unused_columns=False,
-        accelerator_config={"dispatch_batches": False},
         dataloader_num_workers=cfg.dataloader_workers,
-        report_to=[],
         seed=cfg.seed,
         use_cpu=not torch.cuda.is_available(),
     )
