@@ -72,6 +72,32 @@ def test_collator_labels_and_masks_token_by_token(tiny_dataset, processor):
         assert all(lab == -100 for lab in labels[end + 2 :])
 
 
+def test_the_assistant_header_comes_from_the_chat_template(tiny_dataset, processor):
+    """No token id is written in the collator: another template's header is found the same way,
+    and the labels still cover exactly the action text and the turn's end."""
+    from vla0_data.models.qwen import build_processor, load_tokenizer
+    from vla0_data.train.collator import Vla0Collator, assistant_header_ids
+
+    tok = processor.tokenizer
+    qwen = [
+        tok.convert_tokens_to_ids("<|im_start|>"),
+        *tok("assistant\n", add_special_tokens=False)["input_ids"],
+    ]
+    assert list(assistant_header_ids(processor)) == qwen
+    other_tok = load_tokenizer()  # a template whose turns open with "<|im_start|> " (a space more)
+    other_tok.chat_template = other_tok.chat_template.replace("<|im_start|>", "<|im_start|> ")
+    other = build_processor(other_tok, 56 * 56, 56 * 56)
+    header = assistant_header_ids(other)
+    spaced = tok(" assistant\n", add_special_tokens=False)["input_ids"]
+    assert list(header) == [tok.convert_tokens_to_ids("<|im_start|>"), *spaced] and list(header) != qwen
+    rows = list(load_shards(tiny_dataset, masking=None))[:3]
+    batch = Vla0Collator(other, cameras=1, masking=None, augmentation=None)(rows)
+    end = tok.convert_tokens_to_ids("<|im_end|>")
+    for b, row in enumerate(rows):
+        kept = [i for i in batch["labels"][b].tolist() if i != -100]
+        assert tok.decode(kept[:-2]) == row["action_text"] and kept[-2] == end
+
+
 def test_collator_renders_each_prompt_once_and_the_same_text(tiny_dataset, processor, monkeypatch):
     from vla0_data.train.collator import Vla0Collator
 
@@ -96,7 +122,7 @@ def test_collator_renders_each_prompt_once_and_the_same_text(tiny_dataset, proce
         processor, "apply_chat_template", lambda m, **k: calls.append(1) or real(m, **k)[::-1]
     )
     assert [backwards._render(r) for r in rows] == [t[::-1] for t in expected]
-    assert len(calls) == len(rows) + len(TASKS)
+    assert len(calls) == len(rows) + len(TASKS) + 2  # + two renders that find the assistant header
 
 
 def test_refuses_a_tokenizer_that_merges_digits():

@@ -24,7 +24,6 @@ from vla0_data.errors import Vla0Error
 from vla0_data.train.augment import AugmentConfig, augment
 from vla0_data.train.tokens import char_token_ids
 
-ASSISTANT = (151644, 77091, 198)  # "<|im_start|>assistant\n"
 IGNORE = -100
 NEEDED = ("prompt", "completion", "action_text", "images", "episode", "frame")  # columns a row must have
 
@@ -49,6 +48,7 @@ class Vla0Collator:
         if self.masking is not None and self.masking.enabled:
             self._mask_id = char_token_ids(tok, self.masking.mask_char)[self.masking.mask_char]
         self._im_end = tok.convert_tokens_to_ids("<|im_end|>")
+        self._assistant = assistant_header_ids(self.processor)
 
     def _rng(self, row: dict[str, Any], salt: int) -> np.random.Generator:
         return masking_rng(self.seed + salt, self.epoch, sample_key(row["episode"], row["frame"]))
@@ -78,7 +78,7 @@ class Vla0Collator:
         ids_np = ids.numpy().copy()
         for b, row in enumerate(rows):
             text = row["action_text"]
-            start = _after_last(ids_np[b], ASSISTANT)
+            start = _after_last(ids_np[b], self._assistant)
             n = len(text)
             if start < 0 or start + n > ids_np.shape[1]:
                 raise Vla0Error(
@@ -126,6 +126,24 @@ class Vla0Collator:
             ok = full.startswith(head) and full[len(head) :].startswith(text)
             self._chat[key] = (head, full[len(head) + len(text) :]) if ok else None
         return full
+
+
+def assistant_header_ids(processor: Any) -> tuple[int, ...]:
+    """The tokens that open the assistant's turn, from the model's own chat template: what a
+    generation prompt adds to a conversation (``<|im_start|>assistant\n`` for Qwen), so no
+    model family's token ids are written here."""
+    msgs = [{"role": "user", "content": [{"type": "text", "text": "x"}]}]
+    template = processor.apply_chat_template
+    closed = template(msgs, tokenize=False, add_generation_prompt=False)
+    opened = template(msgs, tokenize=False, add_generation_prompt=True)
+    header = opened[len(closed) :]
+    if not opened.startswith(closed) or not header:
+        raise Vla0Error(
+            "the chat template's generation prompt does not extend the conversation; cannot find "
+            "where the assistant's turn starts"
+        )
+    ids = processor.tokenizer(header, add_special_tokens=False)["input_ids"]
+    return tuple(int(i) for i in ids)
 
 
 def _after_last(seq: np.ndarray, pattern: tuple[int, ...]) -> int:

@@ -22,9 +22,7 @@ from vla0_data.core.prompt import prompt_messages
 from vla0_data.core.stats import ActionStats
 from vla0_data.errors import Vla0Error
 from vla0_data.train.augment import AugmentConfig, augment
-
-DIGIT_IDS = tuple(range(15, 25))
-SPACE_ID = 220
+from vla0_data.train.tokens import char_token_ids
 
 
 def action_logits_processor(allowed: Sequence[int]) -> Any:
@@ -78,7 +76,8 @@ class Vla0Policy:
         tok = processor.tokenizer
         ends = {tok.convert_tokens_to_ids("<|im_end|>"), tok.eos_token_id, tok.pad_token_id}
         self.end_ids = sorted(i for i in ends if i is not None)
-        self._processor = action_logits_processor((*DIGIT_IDS, SPACE_ID, *self.end_ids))
+        chars = char_token_ids(tok)  # refuses a tokenizer that merges digits
+        self._processor = action_logits_processor((*(chars[c] for c in "0123456789 "), *self.end_ids))
         self.ensembler: TemporalEnsembler | None = None
 
     def split_tiles(self, image: Any) -> dict[str, np.ndarray]:
