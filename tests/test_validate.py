@@ -263,30 +263,11 @@ def test_predictions_that_do_not_decode_fail_the_command(sample_shards, tmp_path
     inp = from_shards(sample_shards, episodes=[0])
     hello = tmp_path / "hello.txt"
     hello.write_text("hello\n" * len(inp.episodes[0].actions))
-    r = cli(
-        "validate",
-        sample_shards,
-        "--episodes",
-        "0",
-        "--predictions",
-        hello,
-        "--max-predicted-ee-error-mm",
-        "1e9",
-    )
+    replay = ("validate", sample_shards, "--episodes", "0", "--predictions", hello)
+    r = cli(*replay, "--max-predicted-ee-error-mm", "1e9")
     assert r.returncode == 1, r.stdout + r.stderr
     assert "did not decode ok" in r.stderr and "invalid" in r.stdout
-    ok = cli(
-        "validate",
-        sample_shards,
-        "--episodes",
-        "0",
-        "--predictions",
-        hello,
-        "--max-predicted-ee-error-mm",
-        "1e9",
-        "--max-undecoded-share",
-        "1",
-    )
+    ok = cli(*replay, "--max-predicted-ee-error-mm", "1e9", "--max-undecoded-share", "1")
     assert ok.returncode == 0, ok.stdout + ok.stderr
     other = tmp_path / "other.jsonl"
     other.write_text(json.dumps({"episode": 7, "frame": 0, "text": "1 2"}) + "\n")
