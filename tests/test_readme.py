@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import re
 
+import numpy as np
 import pytest
 
 pytest.importorskip("transformers")  # the train extra; CI installs it
@@ -73,3 +74,45 @@ def test_without_the_shard_settings_the_collator_names_the_missing_one(workdir):
         shard_training_arguments(workdir / "args", remove_unused_columns=True)
     with pytest.raises(Vla0Error, match="dispatch_batches"):
         shard_training_arguments(workdir / "args", accelerator_config={"dispatch_batches": True})
+
+
+def test_a_run_folder_carries_its_processor(workdir, tmp_path):
+    """Tokenizer, chat template and image-processor config saved beside the weights, naming stock
+    classes: the folder loads without this project's code paths guessing anything."""
+    from transformers import AutoImageProcessor, AutoTokenizer
+
+    from vla0_data.models.qwen import build_processor, load_tokenizer, processor_from_folder, save_processor
+
+    processor = build_processor(load_tokenizer(), 56 * 56, 56 * 56)
+    save_processor(processor, tmp_path)
+    image = AutoImageProcessor.from_pretrained(tmp_path)
+    assert type(image).__name__ == "Qwen2VLImageProcessorPil"
+    assert (image.size["shortest_edge"], image.size["longest_edge"]) == (56 * 56, 56 * 56)
+    assert (
+        AutoTokenizer.from_pretrained(tmp_path)("1 2")["input_ids"] == processor.tokenizer("1 2")["input_ids"]
+    )
+    again = processor_from_folder(tmp_path)
+    msgs = [{"role": "user", "content": [{"type": "image"}, {"type": "text", "text": "go"}]}]
+    assert again.apply_chat_template(msgs, tokenize=False) == processor.apply_chat_template(
+        msgs, tokenize=False
+    )
+    img = np.random.default_rng(0).integers(0, 256, (56, 56, 3), dtype=np.uint8)
+    a = again(text=["<|vision_start|><|image_pad|><|vision_end|>"], images=[img], return_tensors="np")
+    b = processor(text=["<|vision_start|><|image_pad|><|vision_end|>"], images=[img], return_tensors="np")
+    assert np.array_equal(a["pixel_values"], b["pixel_values"])
+    from transformers import AutoProcessor
+
+    try:
+        import torchvision  # noqa: F401
+    except Exception:  # AutoProcessor needs it for the video processor; without it, only that fails
+        with pytest.raises(ImportError, match=r"[Tt]orchvision"):
+            AutoProcessor.from_pretrained(tmp_path)
+    else:
+        stock = AutoProcessor.from_pretrained(tmp_path)
+        assert type(stock).__name__ == "Qwen2_5_VLProcessor"
+        assert np.array_equal(
+            stock(text=["<|vision_start|><|image_pad|><|vision_end|>"], images=[img], return_tensors="np")[
+                "pixel_values"
+            ],
+            b["pixel_values"],
+        )

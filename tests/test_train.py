@@ -321,6 +321,10 @@ def test_train_cli_checkpoints_resumes_and_lora(tiny_dataset, tmp_path):
     resumed = json.loads((tmp_path / "run/checkpoint-3/trainer_state.json").read_text())
     assert resumed["global_step"] == 3 and resumed["log_history"][0]["loss"] == 123.0
     assert Vla0Policy.from_pretrained(tmp_path / "run").codec.horizon == 2
+    saved = json.loads((tmp_path / "run/processor_config.json").read_text())  # a self-contained run
+    assert saved["processor_class"] == "Qwen2_5_VLProcessor"
+    assert saved["image_processor"]["image_processor_type"] == "Qwen2VLImageProcessorPil"
+    assert (tmp_path / "run/chat_template.jinja").is_file() and (tmp_path / "run/tokenizer.json").is_file()
     pred = procs.run(
         [
             sys.executable,

@@ -90,6 +90,47 @@ def build_processor(
     )
 
 
+# What a run folder's processor_config.json names: the stock classes (this project's processor is
+# the stock one without a video processor, and its batched image processor is bit-identical to
+# the stock PIL one), so that ``AutoProcessor`` and ``AutoImageProcessor`` can load it.
+STOCK_PROCESSOR = "Qwen2_5_VLProcessor"
+STOCK_IMAGE_PROCESSOR = "Qwen2VLImageProcessorPil"
+STOCK_VIDEO_PROCESSOR = "Qwen2VLVideoProcessor"
+
+
+def save_processor(processor: Any, folder: str | os.PathLike[str]) -> None:
+    """Save tokenizer, chat template and image-processor config beside a model's weights, naming
+    stock classes: ``AutoProcessor.from_pretrained(folder)`` then works wherever torchvision is
+    installed, ``AutoImageProcessor`` and :func:`build_processor` everywhere."""
+    import json
+
+    from vla0_data.io.jsonfile import write_json_atomic
+
+    folder = Path(folder)
+    processor.save_pretrained(str(folder))
+    config_path = folder / "processor_config.json"
+    doc = json.loads(config_path.read_text())
+    doc["processor_class"] = STOCK_PROCESSOR
+    if isinstance(doc.get("image_processor"), dict):
+        doc["image_processor"]["image_processor_type"] = STOCK_IMAGE_PROCESSOR
+    # the stock processor also wants a video processor (torchvision): its defaults, by name
+    doc.setdefault("video_processor", {"video_processor_type": STOCK_VIDEO_PROCESSOR})
+    write_json_atomic(config_path, doc)
+
+
+def processor_from_folder(folder: str | os.PathLike[str], batched: bool = True) -> Any:
+    """:func:`build_processor` from a folder :func:`save_processor` wrote (no torchvision)."""
+    import json
+
+    folder = Path(folder)
+    config_path = folder / "processor_config.json"
+    if not config_path.is_file():
+        raise Vla0Error(f"{folder}: no processor_config.json; not a folder written by vla0-data train")
+    size = json.loads(config_path.read_text()).get("image_processor", {}).get("size", {})
+    lo, hi = size.get("shortest_edge", 224 * 224), size.get("longest_edge", 224 * 224 * 2)
+    return build_processor(load_tokenizer(folder), lo, hi, batched)
+
+
 def tiny_qwen25_vl(vocab_size: int = 151936, seed: int = 0) -> Any:
     """A Qwen2.5-VL with two small layers in each tower (~20 M parameters, mostly embeddings)."""
     import torch

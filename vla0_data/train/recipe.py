@@ -105,7 +105,7 @@ def train(shards: str | os.PathLike[str], output: str | os.PathLike[str], cfg: T
     from transformers import AutoModelForImageTextToText, Trainer, TrainingArguments
 
     from vla0_data.data import load_shards
-    from vla0_data.models.qwen import build_processor, load_tokenizer
+    from vla0_data.models.qwen import build_processor, load_tokenizer, save_processor
     from vla0_data.train.arguments import shard_training_arguments
     from vla0_data.train.collator import Vla0Collator, epoch_callback
 
@@ -174,7 +174,7 @@ def train(shards: str | os.PathLike[str], output: str | os.PathLike[str], cfg: T
     resume = any(output.glob("checkpoint-*"))
     trainer.train(resume_from_checkpoint=True if resume else None)
     trainer.save_model(str(output))
-    tokenizer.save_pretrained(str(output))
+    save_processor(processor, output)  # tokenizer, chat template, image-processor config
     # the manifest as verified at the start (hashes recomputed, shards' binding checked), not
     # whatever the file holds now
     write_json_atomic(output / RUN_MANIFEST, manifest)
