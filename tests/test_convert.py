@@ -296,6 +296,25 @@ def test_a_long_episode_is_written_in_parts_that_do_not_show_in_the_shards(long_
             assert (other / "data" / name).read_bytes() == (whole / "data" / name).read_bytes()
 
 
+def test_drops_are_counted_once_however_an_episode_is_cut_into_parts(tmp_path, monkeypatch):
+    """The scan's drops (a NaN state) go with an episode's first part only, and each part counts
+    what it drops itself (a corrupt image): the manifest's counts do not depend on the cut."""
+    import vla0_data.jobs.convert as job
+
+    cfg = SynthConfig(
+        duration_s=6.0, image_size=(64, 48), seed=8, faults=("nan_joint:37", "corrupt_image:11")
+    )
+    bag = str(write_ros2_bag(tmp_path / "faulty", cfg))
+    docs = []
+    for n, frames_per_part in enumerate((1000, 20)):
+        monkeypatch.setattr(job, "FRAMES_PER_PART", frames_per_part)
+        out = convert([bag], SPEC, tmp_path / f"o{n}").out_dir
+        docs.append((out / "manifest.json").read_bytes())
+    dropped = json.loads(docs[0])["counts"]["dropped"]
+    assert "camera:front" in dropped and any(s != "camera:front" for s in dropped), dropped
+    assert docs[1] == docs[0]
+
+
 def test_the_command_uses_every_usable_cpu_unless_told(long_bag, tmp_path):
     from vla0_data.convert.engine import usable_cpus
 

@@ -4,6 +4,7 @@ and Ray alike): scan one source, write one episode's rows to a part file."""
 from __future__ import annotations
 
 import os
+from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -21,6 +22,7 @@ from vla0_data.core.stats import ActionStats
 from vla0_data.io.durable import replace_durably, temp_path
 from vla0_data.io.jsonfile import write_json_atomic
 from vla0_data.sources import Episode, naming, open_recording
+from vla0_data.sources.model import Drops
 
 ROWS_PER_BATCH = 64
 
@@ -162,7 +164,7 @@ def write_episode(task: WriteTask) -> PartResult:
         writer.write_table(table(columns, schema))
 
     not_usable = 0
-    before = ep.drops.to_dict()  # the scan's drops: reported by an episode's first part only
+    before = Counter(ep.drops.counts)  # the scan's drops: reported by an episode's first part only
     with pq.ParquetWriter(tmp, schema) as writer, naming(ep.source):
         for frame in ep.frames(task.start, task.stop):
             i = frame.index
@@ -188,22 +190,9 @@ def write_episode(task: WriteTask) -> PartResult:
             flush()
             rows += len(batch)
     replace_durably(tmp, task.part_path)
-    drops = ep.drops.to_dict()
-    if task.start > 0:
-        drops = _minus(drops, before)
+    drops = (ep.drops if task.start == 0 else Drops(ep.drops.counts - before)).to_dict()
     if not_usable:
         drops.setdefault("chunk", {})["end_of_run"] = not_usable
     result = PartResult(rows, drops)
     write_json_atomic(part_meta_path(task.part_path), result.to_dict())
     return result
-
-
-def _minus(after: dict[str, dict[str, int]], before: dict[str, dict[str, int]]) -> dict[str, dict[str, int]]:
-    """The counts added to ``before`` to give ``after``."""
-    out: dict[str, dict[str, int]] = {}
-    for stream, reasons in after.items():
-        for reason, n in reasons.items():
-            d = n - before.get(stream, {}).get(reason, 0)
-            if d:
-                out.setdefault(stream, {})[reason] = d
-    return out
