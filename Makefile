@@ -22,7 +22,7 @@ test: install
 	$(BIN)/python -m pytest -q
 
 bench: install
-	$(BIN)/python -m vla0_data.bench --out build/bench.md
+	$(BIN)/python -m benchmarks --out build/bench.md
 
 lint: install
 	$(BIN)/ruff check .

@@ -17,7 +17,7 @@ from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from vla0_data.synth.sim_sample import SampleConfig, write_sample
+from vla0_data.testing.sim_sample import SampleConfig, write_sample
 
 OUT = Path(__file__).parent / "data" / "sim"
 

@@ -11,7 +11,7 @@ from pathlib import Path
 from accelerate import Accelerator, DataLoaderConfiguration
 from torch.utils.data import DataLoader
 
-from vla0_data.data import load_shards
+from vla0_data.shards import load_shards
 
 shards, out, workers = sys.argv[1], Path(sys.argv[2]), int(sys.argv[3])
 acc = Accelerator(cpu=True, dataloader_config=DataLoaderConfiguration(dispatch_batches=False))

@@ -9,7 +9,7 @@ from tests.test_sources import ROS_SPEC
 from vla0_data import Vla0Error
 from vla0_data.config.pipeline import AlignSpec, CameraSpec, PipelineSpec, VectorSpec
 from vla0_data.sources import open_recording
-from vla0_data.synth.recordings import (
+from vla0_data.testing.recordings import (
     SynthConfig,
     camera_index,
     make_timeline,

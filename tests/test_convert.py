@@ -16,11 +16,11 @@ from tests import procs
 from tests.conftest import ROOT
 from vla0_data import ActionStats, SchemaError, Vla0Error, chunk_actions, save_stats
 from vla0_data.config.pipeline import PipelineSpec
-from vla0_data.convert.manifest import read_manifest
-from vla0_data.data import load_shards, manifest_codec
-from vla0_data.jobs.convert import convert, split_episodes
+from vla0_data.convert.run import convert, split_episodes
+from vla0_data.shards import load_shards, manifest_codec
+from vla0_data.shards.manifest import read_manifest
 from vla0_data.sources import open_recording
-from vla0_data.synth.recordings import SynthConfig, camera_index, write_ros1_bag, write_ros2_bag
+from vla0_data.testing.recordings import SynthConfig, camera_index, write_ros1_bag, write_ros2_bag
 
 SPEC = PipelineSpec.load(ROOT / "pipelines/so100_ros2.toml").with_overrides(fps=15.0, val_fraction=0.25)
 
@@ -44,13 +44,13 @@ def converted(bags, tmp_path_factory):
 
 
 def _plain_rows(out_dir, split):
-    m = read_manifest(out_dir)
+    m = read_manifest(out_dir).to_dict()
     files = [str(out_dir / s["path"]) for s in m["splits"][split]["shards"]]
     return list(datasets.load_dataset("parquet", data_files=files, split="train", streaming=True))
 
 
 def test_shards_decode_to_the_source_actions_within_the_bound(converted, bags):
-    m = read_manifest(converted)
+    m = read_manifest(converted).to_dict()
     codec = manifest_codec(converted)
     train_eps = m["splits"]["train"]["episodes"]
     # The stats are numpy's min/max over the training episodes' actions, read independently.
@@ -83,7 +83,7 @@ def test_images_are_the_aligned_frames(converted, bags):
 
 
 def test_split_is_by_episode_and_deterministic(converted):
-    m = read_manifest(converted)
+    m = read_manifest(converted).to_dict()
     train, val = split_episodes(4, 0.25, 0)
     assert m["splits"]["train"]["episodes"] == train and m["splits"]["val"]["episodes"] == val
     assert len(val) == 1 and not set(train) & set(val)
@@ -110,7 +110,7 @@ def test_rerun_is_up_to_date_and_other_config_is_refused(bags, tmp_path):
     ):
         convert(bags[:2], SPEC.with_overrides(horizon=4), out)
     res = convert(bags[:2], SPEC.with_overrides(horizon=4), out, overwrite=True)
-    assert res.manifest["action"]["horizon"] == 4 and not res.up_to_date
+    assert res.manifest.action.horizon == 4 and not res.up_to_date
     (tmp_path / "full").mkdir()
     (tmp_path / "full" / "notes.txt").write_text("mine")
     with pytest.raises(Vla0Error, match="not empty"):
@@ -162,7 +162,7 @@ def test_manifest_is_schema_checked_and_shards_verified(bags, tmp_path):
         load_shards(broken)
     other = ActionStats.from_array(np.zeros((2, 6)) + np.arange(2)[:, None])
     with pytest.raises(Vla0Error, match="encoded with other stats"):
-        load_shards(out, stats=replace(other, names=tuple(read_manifest(out)["stats"]["names"])))
+        load_shards(out, stats=replace(other, names=tuple(read_manifest(out).action.names)))
     with pytest.raises(Vla0Error, match="no split 'val'; it has train"):
         load_shards(out, split="val")
     with pytest.raises(Vla0Error, match=r"no manifest\.json"):
@@ -189,8 +189,8 @@ def test_given_stats_clip_and_count(bags, tmp_path):
     from vla0_data.io.stats_file import load_stats
 
     res = convert(bags[:2], SPEC.with_overrides(val_fraction=0.0), tmp_path / "o", stats=load_stats(path))
-    assert res.manifest["stats_source"] == "given"
-    assert sum(res.manifest["counts"]["clipped"]["train"]) > 0
+    assert res.manifest.stats_source == "given"
+    assert sum(res.manifest.counts.clipped["train"]) > 0
     codec = manifest_codec(tmp_path / "o")
     assert all(codec.decode(r["action_text"]).ok for r in load_shards(tmp_path / "o", masking=None))
 
@@ -248,7 +248,7 @@ def test_two_cameras_tile_side_by_side(tmp_path):
         text=True,
     )
     assert proc.returncode == 0, proc.stderr
-    m = read_manifest(tmp_path / "o")
+    m = read_manifest(tmp_path / "o").to_dict()
     assert m["image"] == {
         "cameras": ["camera_front", "camera_wrist"],
         "width": 224,
@@ -270,7 +270,7 @@ def long_bag(tmp_path_factory):
 
 
 def test_a_long_episode_is_written_in_parts_that_do_not_show_in_the_shards(long_bag, tmp_path, monkeypatch):
-    import vla0_data.jobs.convert as job
+    import vla0_data.convert.run as job
 
     def run(name: str, frames_per_part: int, workers: int) -> tuple[int, object]:
         monkeypatch.setattr(job, "FRAMES_PER_PART", frames_per_part)
@@ -299,7 +299,7 @@ def test_a_long_episode_is_written_in_parts_that_do_not_show_in_the_shards(long_
 def test_drops_are_counted_once_however_an_episode_is_cut_into_parts(tmp_path, monkeypatch):
     """The scan's drops (a NaN state) go with an episode's first part only, and each part counts
     what it drops itself (a corrupt image): the manifest's counts do not depend on the cut."""
-    import vla0_data.jobs.convert as job
+    import vla0_data.convert.run as job
 
     cfg = SynthConfig(
         duration_s=6.0, image_size=(64, 48), seed=8, faults=("nan_joint:37", "corrupt_image:11")

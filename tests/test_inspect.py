@@ -10,7 +10,7 @@ from tests.conftest import SHARED_REAL
 from vla0_data.cli.app import main
 from vla0_data.config.pipeline import PipelineSpec
 from vla0_data.sources import open_recording
-from vla0_data.synth.recordings import SynthConfig, write_ros2_bag
+from vla0_data.testing.recordings import SynthConfig, write_ros2_bag
 
 
 def run_inline(capsys, monkeypatch, *args):

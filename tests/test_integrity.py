@@ -19,19 +19,21 @@ from tests import procs
 from tests.conftest import ROOT
 from vla0_data import Vla0Error
 from vla0_data.config.pipeline import PipelineSpec
-from vla0_data.convert.manifest import (
-    binding,
+from vla0_data.convert.run import convert
+from vla0_data.io import durable
+from vla0_data.io.jsonfile import write_json_atomic
+from vla0_data.io.lock import FolderLock
+from vla0_data.shards import load_shards, manifest_codec
+from vla0_data.shards.manifest import (
+    ActionLayout,
+    Decoding,
+    ImageLayout,
     canonical_sha256,
     read_manifest,
     read_manifest_file,
     source_names,
 )
-from vla0_data.data import load_shards, manifest_codec
-from vla0_data.io import durable
-from vla0_data.io.jsonfile import write_json_atomic
-from vla0_data.io.lock import FolderLock
-from vla0_data.jobs.convert import convert
-from vla0_data.synth.recordings import SynthConfig, write_ros1_bag, write_ros2_bag
+from vla0_data.testing.recordings import SynthConfig, write_ros1_bag, write_ros2_bag
 
 SPEC = PipelineSpec.load(ROOT / "pipelines/so100_ros2.toml").with_overrides(fps=15.0, val_fraction=0.0)
 CLI = [sys.executable, "-m", "vla0_data"]
@@ -60,11 +62,15 @@ def _edit(folder: Path, change) -> None:
     (folder / "manifest.json").write_text(json.dumps(doc))
 
 
+def _decoding(doc: dict) -> Decoding:
+    return Decoding(ActionLayout.from_dict(doc["action"]), ImageLayout.from_dict(doc["image"]), doc["stats"])
+
+
 def _rehash(doc: dict, binding_too: bool = True) -> None:
     """What a careful forger does: recompute the hashes the manifest carries."""
     doc["stats_sha256"] = canonical_sha256(doc["stats"])
     if binding_too:
-        doc["binding_sha256"] = canonical_sha256(binding(doc))
+        doc["binding_sha256"] = _decoding(doc).binding_sha256
 
 
 def _double_max(doc: dict) -> None:
@@ -110,11 +116,12 @@ def test_an_edited_manifest_is_refused_everywhere(shards, tmp_path, edit):
 
 def test_intact_manifest_and_its_run_copy_verify(shards, tmp_path):
     m = read_manifest(shards)
-    assert m["binding_sha256"] == canonical_sha256(binding(m))
-    write_json_atomic(tmp_path / "vla0_manifest.json", m)
+    assert m.binding_sha256 == canonical_sha256(m.decoding.binding())
+    m.write(tmp_path / "vla0_manifest.json")
     assert read_manifest_file(tmp_path / "vla0_manifest.json") == m
-    _double_max(m)
-    write_json_atomic(tmp_path / "vla0_manifest.json", m)
+    doc = m.to_dict()
+    _double_max(doc)
+    write_json_atomic(tmp_path / "vla0_manifest.json", doc)
     with pytest.raises(Vla0Error, match="'stats' do not match"):
         read_manifest_file(tmp_path / "vla0_manifest.json")
 
@@ -140,7 +147,7 @@ def test_the_same_recordings_give_the_same_shards_wherever_they_are(bags, shards
     monkeypatch.chdir(elsewhere.parent)
     relative = [str(Path(elsewhere.name) / b.name) for b in bags]  # spelled relative, not absolute
     again = convert(relative, SPEC, tmp_path / "again").out_dir
-    a, b = read_manifest(shards), read_manifest(again)
+    a, b = read_manifest(shards).to_dict(), read_manifest(again).to_dict()
     assert [s["name"] for s in a["sources"]] == [s["name"] for s in b["sources"]] == ["ep0", "ep1.bag"]
     assert [s["path"] for s in a["sources"]] != [s["path"] for s in b["sources"]]
     assert a["fingerprint"] == b["fingerprint"]
@@ -227,7 +234,7 @@ def test_two_conversions_at_once_into_one_folder(bags, tmp_path):
                 assert "another conversion is writing into this folder (pid " in err, err
                 assert "internal error" not in err
         assert not [p for p in out.rglob("*") if p.name.endswith(".tmp") or p.name == ".lock"]
-        assert len(list(load_shards(out, masking=None))) == read_manifest(out)["counts"]["frames"]["train"]
+        assert len(list(load_shards(out, masking=None))) == read_manifest(out).counts.frames["train"]
 
 
 def test_temporary_names_are_unique_to_the_process(tmp_path):

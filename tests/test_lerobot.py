@@ -11,8 +11,8 @@ import pytest
 from vla0_data import Vla0Error
 from vla0_data.config.pipeline import ActionSpec, PipelineSpec, VectorSpec
 from vla0_data.sources import open_recording
-from vla0_data.synth.lerobot import EpisodeData, write_lerobot_v3
-from vla0_data.synth.recordings import camera_image, camera_index
+from vla0_data.testing.lerobot_datasets import EpisodeData, write_lerobot_v3
+from vla0_data.testing.recordings import camera_image, camera_index
 
 LENGTHS = (30, 37, 25)
 

@@ -14,9 +14,9 @@ from PIL import Image
 from tests import procs
 from tests.conftest import ROOT
 from vla0_data.config.pipeline import PipelineSpec
-from vla0_data.convert.manifest import read_manifest
-from vla0_data.jobs.convert import convert
-from vla0_data.jobs.shard_preview import masked_text, pick_rows, preview_grid
+from vla0_data.convert.run import convert
+from vla0_data.shards.manifest import read_manifest
+from vla0_data.shards.preview import masked_text, pick_rows, preview_grid
 
 SAMPLE = [str(ROOT / f"examples/data/sim/ros2/episode_{i}") for i in range(3)]
 
@@ -34,7 +34,7 @@ def cli(*args):
 def test_inspect_summarises_a_shards_folder(shards, tmp_path):
     r = cli("inspect", shards, "--json")
     assert r.returncode == 0, r.stderr
-    got, m = json.loads(r.stdout), read_manifest(shards)
+    got, m = json.loads(r.stdout), read_manifest(shards).to_dict()
     assert got["format"] == "shards"
     assert (got["horizon"], got["dims"], got["bins"]) == (8, 6, 1000)
     assert set(got["splits"]) == {"train", "val"}
@@ -57,7 +57,7 @@ def test_inspect_summarises_a_shards_folder(shards, tmp_path):
 
 
 def test_preview_draws_rows_spread_over_the_split(shards, tmp_path):
-    m = read_manifest(shards)
+    m = read_manifest(shards).to_dict()
     total = m["counts"]["frames"]["train"]
     rows = pick_rows(shards, 5, "train")
     assert len(rows) == 5

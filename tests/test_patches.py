@@ -7,7 +7,7 @@ pytest.importorskip("transformers")  # the train extra; CI installs it
 
 from PIL import Image
 
-from vla0_data.models.patches import channel_tables
+from vla0_data.models.image_batch import channel_tables
 from vla0_data.models.qwen import build_processor, load_tokenizer
 
 
@@ -35,7 +35,7 @@ def _images(shapes, seed=0):
     ],
 )
 def test_pixel_values_and_grid_are_identical(processors, monkeypatch, shapes, kwargs, batched):
-    from vla0_data.models import patches
+    from vla0_data.models import image_batch as patches
 
     calls = []
     real = patches.patchify_batch

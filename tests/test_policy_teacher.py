@@ -15,7 +15,7 @@ pytest.importorskip("transformers")  # the train extra; CI installs it
 from tests import procs
 from tests.conftest import ROOT
 from vla0_data.config.pipeline import PipelineSpec
-from vla0_data.jobs.convert import convert
+from vla0_data.convert.run import convert
 
 SPEC = PipelineSpec.load(ROOT / "pipelines" / "so100_ros2.toml").with_overrides(
     fps=5.0, horizon=2, bins=100, image_width=56, image_height=56
@@ -71,7 +71,7 @@ def _cli(*args):
 
 def test_predict_writes_the_records_validate_reads(policy_and_shards, tmp_path):
     from vla0_data.io.schemas import validate as check_schema
-    from vla0_data.jobs.validate import from_shards
+    from vla0_data.validate.run import from_shards
 
     run, shards = policy_and_shards
     frames = len(from_shards(shards, episodes=[0]).episodes[0].actions)

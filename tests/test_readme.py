@@ -12,7 +12,7 @@ pytest.importorskip("transformers")  # the train extra; CI installs it
 from tests.conftest import ROOT
 from vla0_data import Vla0Error
 from vla0_data.config.pipeline import PipelineSpec
-from vla0_data.jobs.convert import convert
+from vla0_data.convert.run import convert
 
 MARK = "<!-- runs as written: tests/test_readme.py -->"
 
@@ -57,8 +57,8 @@ def test_readme_block_runs_as_written(workdir, k, monkeypatch):
 
 
 def test_without_the_shard_settings_the_collator_names_the_missing_one(workdir):
-    from vla0_data.data import load_shards
     from vla0_data.models.qwen import build_processor, load_tokenizer
+    from vla0_data.shards import load_shards
     from vla0_data.train.arguments import shard_training_arguments
     from vla0_data.train.collator import Vla0Collator
 

@@ -20,10 +20,10 @@ from tests import procs
 from tests.conftest import ROOT
 from vla0_data import Vla0Error
 from vla0_data.config.pipeline import PipelineSpec
-from vla0_data.jobs.stats import stats_of_recordings
+from vla0_data.convert.measure import stats_of_recordings
 from vla0_data.sources import open_recording
-from vla0_data.synth.lerobot import EpisodeData, write_lerobot_v3
-from vla0_data.synth.recordings import SynthConfig, camera_image, write_ros2_bag
+from vla0_data.testing.lerobot_datasets import EpisodeData, write_lerobot_v3
+from vla0_data.testing.recordings import SynthConfig, camera_image, write_ros2_bag
 
 CLI = [sys.executable, "-m", "vla0_data"]
 SPEC = PipelineSpec.load(ROOT / "pipelines/so100_ros2.toml").with_overrides(fps=15.0)
@@ -354,8 +354,8 @@ def _damaged_copies(src: Path, tmp: Path, n: int = 12) -> list[Path]:
 @pytest.mark.parametrize("kind", ["ros2-mcap", "ros1", "foxglove-mcap"])
 def test_every_error_from_a_damaged_file_names_it(tmp_path, kind):
     from vla0_data.convert.tasks import scan_source
-    from vla0_data.jobs.inspect import inspect_recording
-    from vla0_data.synth.recordings import write_foxglove_mcap, write_ros1_bag
+    from vla0_data.sources.inspect import inspect_recording
+    from vla0_data.testing.recordings import write_foxglove_mcap, write_ros1_bag
 
     cfg = SynthConfig(duration_s=1.0, image_size=(32, 24))
     spec = SPEC
@@ -485,7 +485,7 @@ def test_a_killed_recording_without_metadata_yaml_reads_with_a_warning(tmp_path,
 def _with_log_topics(cfg: SynthConfig):
     """The synthetic recording's messages plus a busy /rosout (rcl_interfaces/msg/Log) and
     /diagnostics, as a real robot's bag holds them."""
-    from vla0_data.synth.recordings import _ros_messages
+    from vla0_data.testing.recordings import _ros_messages
 
     def messages(ts):
         T = ts.types
@@ -504,7 +504,7 @@ def _with_log_topics(cfg: SynthConfig):
 
 
 def test_suggested_spec_ranks_joint_states_and_never_picks_logs(tmp_path):
-    from vla0_data.synth.recordings import write_ros2_messages
+    from vla0_data.testing.recordings import write_ros2_messages
 
     cfg = SynthConfig(duration_s=2.0, image_size=(32, 24))
     bag = write_ros2_messages(tmp_path / "bag", _with_log_topics(cfg))
@@ -645,7 +645,7 @@ def test_every_episode_with_problems_names_an_episodes_problem(dataset, tmp_path
 
 
 def test_timestamps_drifting_from_a_one_frame_per_row_video_map_by_index(dataset, tmp_path):
-    from vla0_data.synth.recordings import camera_index
+    from vla0_data.testing.recordings import camera_index
 
     drifted = _copy(dataset, tmp_path / "drift")
     f = drifted / "data/chunk-000/file-000.parquet"
@@ -665,7 +665,7 @@ def test_timestamps_drifting_from_a_one_frame_per_row_video_map_by_index(dataset
 def test_fps_on_a_lerobot_dataset_resamples_it(dataset, tmp_path):
     """A 30 Hz dataset converted at 15 Hz gives frames 1/15 s apart, never 30 Hz frames under a
     manifest that says 15."""
-    from vla0_data.synth.recordings import camera_index
+    from vla0_data.testing.recordings import camera_index
 
     rec = open_recording(dataset)
     spec = rec.default_spec().with_overrides(fps=15.0)

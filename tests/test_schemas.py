@@ -36,7 +36,7 @@ def no_network(monkeypatch):
 
 def test_a_manifest_validates_with_stock_jsonschema_offline(no_network, tmp_path):
     from vla0_data.config.pipeline import PipelineSpec
-    from vla0_data.jobs.convert import convert
+    from vla0_data.convert.run import convert
 
     spec = PipelineSpec.load(ROOT / "pipelines/so100_ros2.toml")
     out = convert([str(ROOT / "examples/data/sim/ros2/episode_0")], spec, tmp_path / "s").out_dir

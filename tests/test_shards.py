@@ -8,9 +8,9 @@ import pyarrow.parquet as pq
 import pytest
 
 from vla0_data import ActionCodec, ActionStats
-from vla0_data.convert.features import LATE, part_schema, row_schema
-from vla0_data.convert.shards import ROW_GROUP, plan_shards, write_shard
+from vla0_data.convert.assemble import ROW_GROUP, plan_shards, write_shard
 from vla0_data.core.prompt import completion_messages, prompt_messages
+from vla0_data.shards.schema import LATE, part_schema, row_schema
 
 H, D = 4, 3
 
@@ -162,7 +162,7 @@ def test_a_conversion_imports_neither_pandas_nor_datasets(tmp_path):
     code = (
         "import sys\n"
         "from vla0_data.config.pipeline import PipelineSpec\n"
-        "from vla0_data.jobs.convert import convert\n"
+        "from vla0_data.convert.run import convert\n"
         f"spec = PipelineSpec.load({str(ROOT / 'pipelines/so100_ros2.toml')!r})\n"
         f"convert([{str(ROOT / 'examples/data/sim/ros2/episode_0')!r}], spec, {str(tmp_path / 'o')!r})\n"
         "print(sorted(m for m in ('pandas', 'datasets', 'pyarrow.compute') if m in sys.modules))\n"

@@ -10,7 +10,7 @@ from tests.conftest import ROOT
 from vla0_data import Vla0Error
 from vla0_data.config.pipeline import ActionSpec, AlignSpec, CameraSpec, EpisodeSpec, PipelineSpec, VectorSpec
 from vla0_data.sources import open_recording
-from vla0_data.synth.recordings import (
+from vla0_data.testing.recordings import (
     START_NS,
     SynthConfig,
     camera_index,

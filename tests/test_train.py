@@ -7,12 +7,12 @@ pytest.importorskip("transformers")  # the train extra; CI installs it
 
 from tests import procs
 from vla0_data import Vla0Error
+from vla0_data.convert.run import convert
 from vla0_data.core.masking import MaskingConfig
 from vla0_data.core.prompt import completion_messages
-from vla0_data.data import load_shards, manifest_codec
-from vla0_data.jobs.convert import convert
+from vla0_data.shards import load_shards, manifest_codec
 from vla0_data.sources import open_recording
-from vla0_data.synth.lerobot import EpisodeData, write_lerobot_v3
+from vla0_data.testing.lerobot_datasets import EpisodeData, write_lerobot_v3
 from vla0_data.train.augment import AugmentConfig, augment
 
 TASKS = ("pick the red cube", "open the drawer", "wipe the table")
@@ -232,7 +232,7 @@ def test_overfit_then_policy_decodes_the_training_actions(tiny_dataset, tmp_path
             p.text,
             r["action_text"],
         )
-    from vla0_data.jobs.predict import predict_report
+    from vla0_data.train.predict import predict_report
 
     report = predict_report(out, tiny_dataset, n=3)
     assert report["statuses"] == {"ok": 3} and report["split"] == "train"
@@ -252,7 +252,7 @@ def test_two_processes_see_each_sample_once_per_epoch(tmp_path, workers):
 
     from tests.conftest import ROOT
     from vla0_data.config.pipeline import PipelineSpec
-    from vla0_data.synth.recordings import SynthConfig, write_ros2_bag
+    from vla0_data.testing.recordings import SynthConfig, write_ros2_bag
 
     bag = write_ros2_bag(tmp_path / "bag", SynthConfig(duration_s=3.0, image_size=(64, 48)))
     spec = PipelineSpec.load(ROOT / "pipelines/so100_ros2.toml").with_overrides(fps=15.0)

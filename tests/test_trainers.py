@@ -5,9 +5,9 @@ import pytest
 
 from tests.conftest import ROOT
 from vla0_data.config.pipeline import PipelineSpec
-from vla0_data.data import load_shards
-from vla0_data.jobs.convert import convert
-from vla0_data.synth.recordings import SynthConfig, write_ros2_bag
+from vla0_data.convert.run import convert
+from vla0_data.shards import load_shards
+from vla0_data.testing.recordings import SynthConfig, write_ros2_bag
 
 pytest.importorskip("trl")  # the train extra; CI installs it
 

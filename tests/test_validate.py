@@ -18,18 +18,18 @@ from tests import procs
 from tests.conftest import ROOT
 from vla0_data import ActionStats, Vla0Error, save_stats
 from vla0_data.config.pipeline import PipelineSpec, RobotSpec
-from vla0_data.convert.manifest import read_manifest
+from vla0_data.config.resolve import resolve_spec
+from vla0_data.convert.run import convert
 from vla0_data.core.chunking import chunk_actions
 from vla0_data.core.codec import ActionCodec
-from vla0_data.data.shards import shard_paths
 from vla0_data.io.schemas import validate as check_schema
-from vla0_data.jobs.convert import convert
-from vla0_data.jobs.spec import resolve_spec
-from vla0_data.jobs.validate import from_recordings, from_shards, read_predictions, validate
-from vla0_data.sim.replay import make_drive, replay
+from vla0_data.shards.load import shard_paths
+from vla0_data.shards.manifest import read_manifest
 from vla0_data.sim.robot import EMBEDDED, load_arm, map_dims
 from vla0_data.sim.units import plausible_units, to_joint
-from vla0_data.synth.sim_sample import SampleConfig, write_sample
+from vla0_data.testing.sim_sample import SampleConfig, write_sample
+from vla0_data.validate.replay import make_drive, replay
+from vla0_data.validate.run import from_recordings, from_shards, read_predictions, validate
 
 SAMPLE = ROOT / "examples" / "data" / "sim"
 SPEC = PipelineSpec.load(ROOT / "pipelines" / "so100_ros2.toml")
@@ -48,7 +48,7 @@ def sample_shards(tmp_path_factory):
 
 
 def _rows(shards) -> dict[str, list]:
-    tables = [pq.read_table(f) for s in read_manifest(shards)["splits"] for f in shard_paths(shards, s)]
+    tables = [pq.read_table(f) for s in read_manifest(shards).splits for f in shard_paths(shards, s)]
     return pa.concat_tables(tables).to_pydict()
 
 
@@ -70,7 +70,7 @@ def test_sample_regenerates_and_every_format_converts_to_the_same_shards(tmp_pat
     assert [i[0]["bytes"] for i in ros2["images"]] == [i[0]["bytes"] for i in ros1["images"]]
     # LeRobot stores float32 and AV1 video: same frames, actions within the quantisation bound.
     assert (ros2["episode"], ros2["frame"]) == (lr["episode"], lr["frame"])
-    bound = ActionCodec(ActionStats.from_dict(read_manifest(outs["ros2"])["stats"]), 8).bound
+    bound = ActionCodec(read_manifest(outs["ros2"]).action_stats(), 8).bound
     err = np.abs(np.array(ros2["actions"]) - np.array(lr["actions"]))
     assert (err <= bound + 1e-6).all()
     ints = lambda texts: np.array([[int(v) for v in t.split()] for t in texts])  # noqa: E731
@@ -84,7 +84,7 @@ def test_sample_regenerates_and_every_format_converts_to_the_same_shards(tmp_pat
 def test_shipped_sample_is_small_and_has_realistic_rates():
     size = sum(p.stat().st_size for p in SAMPLE.rglob("*") if p.is_file())
     assert size < 10e6
-    from vla0_data.jobs.inspect import inspect_recording
+    from vla0_data.sources.inspect import inspect_recording
 
     info = inspect_recording(SAMPLE / "ros2" / "episode_0")
     rates = {s["name"]: s["rate_hz"] for s in info["streams"]}
@@ -95,7 +95,7 @@ def test_shipped_sample_is_small_and_has_realistic_rates():
 @pytest.mark.parametrize("index", [0, 1, 2])
 def test_sample_pick_and_place_puts_the_cube_on_the_pad(index):
     from vla0_data.sim.scripted import PLACE_XY
-    from vla0_data.synth.sim_sample import simulate_episode
+    from vla0_data.testing.sim_sample import simulate_episode
 
     ep = simulate_episode(SampleConfig(image_size=(32, 32)), index, 0.0)
     assert len(ep.jpegs) > 150 and len(ep.joint_t) > 1000
@@ -128,7 +128,7 @@ def test_b1000_on_the_sample_stays_under_a_bound_from_stats_and_geometry(sample_
     check_schema(rep, "validation", "report")
     assert rep["passed"], rep["failures"]
     rows = {r["bins"]: r for r in rep["rows"]}
-    stats = ActionStats.from_dict(read_manifest(sample_shards)["stats"])
+    stats = read_manifest(sample_shards).action_stats()
     arm_joints = ["shoulder_pan", "shoulder_lift", "elbow_flex", "wrist_flex", "wrist_roll"]
     steps = {n: stats.range[list(stats.names).index(n)] / (2 * 1000) for n in arm_joints}
     bound_mm = 1000 * 1.5 * sum(steps[n] * _link_reach(n) for n in arm_joints)
@@ -143,7 +143,7 @@ def test_b1000_on_the_sample_stays_under_a_bound_from_stats_and_geometry(sample_
 
 
 def test_wrong_stats_fail_with_a_message_naming_the_stats(sample_shards, tmp_path):
-    stats = ActionStats.from_dict(read_manifest(sample_shards)["stats"])
+    stats = read_manifest(sample_shards).action_stats()
     mid = (stats.min + stats.max) / 2
     narrow = np.stack([mid - stats.range / 4, mid + stats.range / 4])
     save_stats(ActionStats.from_array(narrow, list(stats.names)), tmp_path / "wrong.json", ["test"])

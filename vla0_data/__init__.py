@@ -35,6 +35,7 @@ _WHERE = {
     "SchemaError": "vla0_data.errors",
     "StatsError": "vla0_data.errors",
     "Vla0Error": "vla0_data.errors",
+    "load_shards": "vla0_data.shards.load",
     "load_stats": "vla0_data.io.stats_file",
     "save_stats": "vla0_data.io.stats_file",
 }
@@ -59,6 +60,7 @@ __all__ = [
     "chunk_actions",
     "completion_messages",
     "ensemble_weights",
+    "load_shards",
     "load_stats",
     "mask_positions",
     "masking_rng",
@@ -89,3 +91,4 @@ if TYPE_CHECKING:
     from vla0_data.core.stats import ActionStats, QuantileSketch
     from vla0_data.errors import CodecError, SchemaError, StatsError, Vla0Error
     from vla0_data.io.stats_file import load_stats, save_stats
+    from vla0_data.shards.load import load_shards

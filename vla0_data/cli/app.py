@@ -138,8 +138,8 @@ def stats(
     ] = None,
 ) -> None:
     """Per-dimension count/min/max/mean/std of actions: exact, and mergeable across files."""
-    from vla0_data.jobs.spec import resolve_spec
-    from vla0_data.jobs.stats import merge_stats_files, stats_of_files, stats_of_recordings
+    from vla0_data.config.resolve import resolve_spec
+    from vla0_data.convert.measure import merge_stats_files, stats_of_files, stats_of_recordings
 
     _writing(out_path)
     if merge:
@@ -216,8 +216,8 @@ def convert(
     from vla0_data.convert.engine import resolve_workers
 
     workers = resolve_workers(workers)
-    from vla0_data.jobs.convert import convert as convert_recordings
-    from vla0_data.jobs.spec import resolve_spec
+    from vla0_data.config.resolve import resolve_spec
+    from vla0_data.convert.run import convert as convert_recordings
 
     w = h = None
     if image_size:
@@ -266,22 +266,20 @@ def convert(
     m = result.manifest
     if result.up_to_date:
         out.print(f"{out_dir} is up to date (same sources and config)")
-    t = Table(
-        title=f"{out_dir}: {m['action']['horizon']}x{m['action']['dims']} actions, B={m['action']['bins']}"
-    )
+    t = Table(title=f"{out_dir}: {m.action.horizon}x{m.action.dims} actions, B={m.action.bins}")
     for col in ("split", "episodes", "frames", "shards", "clipped values"):
         t.add_column(col, justify="left" if col == "split" else "right")
-    for split, info in m["splits"].items():
+    for split, info in m.splits.items():
         t.add_row(
             split,
-            str(m["counts"]["episodes"][split]),
-            str(m["counts"]["frames"][split]),
-            str(len(info["shards"])),
-            str(sum(m["counts"]["clipped"][split])),
+            str(m.counts.episodes[split]),
+            str(m.counts.frames[split]),
+            str(len(info.shards)),
+            str(sum(m.counts.clipped[split])),
         )
     out.print(t)
     out.print(f"{workers} worker process(es)" + (" (engine ray)" if engine == "ray" else ""))
-    dropped = m["counts"]["dropped"]
+    dropped = m.counts.dropped
     if dropped:
         d = Table(title="dropped")
         for col in ("stream", "reason", "count"):
@@ -292,9 +290,9 @@ def convert(
         out.print(d)
     if result.resumed_parts:
         out.print(f"resumed: {result.resumed_parts} part(s) were already written")
-    for stream, n in m["counts"].get("repeated", {}).items():
+    for stream, n in m.counts.repeated.items():
         warnings.warn(
-            f"{n} frame(s) repeat the previous {stream} message: --fps {m['config']['fps']:g} is "
+            f"{n} frame(s) repeat the previous {stream} message: --fps {m.fps:g} is "
             f"above the {stream} stream's rate, so those vectors carry no new information",
             Vla0Warning,
             stacklevel=1,
@@ -354,7 +352,7 @@ def train(
     )
     _writing(output)
     out_dir = run_training(shards, output, cfg)
-    from vla0_data.convert.manifest import RUN_MANIFEST
+    from vla0_data.shards.manifest import RUN_MANIFEST
 
     out.print(f"wrote {out_dir} (weights, tokenizer, {RUN_MANIFEST})")
 
@@ -379,8 +377,8 @@ def predict(
     """Predict on held-out rows: decode statuses and action error in physical units."""
     from vla0_data.io.jsonfile import write_json_atomic
     from vla0_data.io.schemas import validate as check_schema
-    from vla0_data.jobs.predict import choose_rows, predict_records, summarise
     from vla0_data.train.policy import Vla0Policy
+    from vla0_data.train.predict import choose_rows, predict_records, summarise
 
     if n < 1 or batch_size < 1:
         raise Vla0Error(f"--n and --batch-size must be at least 1, got {n} and {batch_size}")
@@ -519,12 +517,12 @@ def validate(
     """Replay original and decoded actions on a simulated arm: what quantisation costs."""
     from dataclasses import replace
 
+    from vla0_data.config.resolve import resolve_spec
     from vla0_data.io.jsonfile import write_json_atomic
-    from vla0_data.jobs import validate as v
-    from vla0_data.jobs.spec import resolve_spec
+    from vla0_data.validate import run as v
 
     eps = _ints(episodes, "--episodes")
-    from vla0_data.convert.manifest import is_shards_folder
+    from vla0_data.shards.manifest import is_shards_folder
 
     shards_in = len(sources) == 1 and is_shards_folder(sources[0])
     if shards_in:
@@ -669,7 +667,7 @@ def jumpstart(
         def factory(seed: int):
             return ScriptedReachTeacher(seed=seed)
     else:
-        from vla0_data.convert.manifest import RUN_MANIFEST
+        from vla0_data.shards.manifest import RUN_MANIFEST
 
         if not (Path(teacher) / RUN_MANIFEST).exists():
             raise Vla0Error(f"{teacher}: not 'scripted' and not a folder written by vla0-data train")
@@ -717,8 +715,8 @@ def encode(
     head: Annotated[int, typer.Option(help="How many action strings to print.")] = 3,
 ) -> None:
     """Show the action strings a model would learn, and the round-trip error against the bound."""
+    from vla0_data.convert.encode import encode_preview
     from vla0_data.io.stats_file import load_stats
-    from vla0_data.jobs.preview import encode_preview
 
     st = load_stats(stats_path)
     pv = encode_preview(source, st, horizon, bins, column)
@@ -749,8 +747,10 @@ def inspect(
 ) -> None:
     """List streams (type, count, rate, span), episodes, cameras and joint topics of a recording;
     or summarise a folder written by convert (splits, H/D/B, stats, sources)."""
-    from vla0_data.convert.manifest import is_shards_folder
-    from vla0_data.jobs.inspect import inspect_recording, inspect_shards, suggest_spec
+    from vla0_data.shards.inspect import inspect_shards
+    from vla0_data.shards.manifest import is_shards_folder
+    from vla0_data.sources.inspect import inspect_recording
+    from vla0_data.sources.suggest import suggest_spec
 
     if is_shards_folder(source):
         if suggest_pipeline is not None:
@@ -799,7 +799,7 @@ def preview(
     split: Annotated[str, typer.Option("--split", help="train or val.")] = "train",
 ) -> None:
     """Draw shard rows as the model sees them: image, task, action text (and its masked input)."""
-    from vla0_data.jobs.shard_preview import preview_grid
+    from vla0_data.shards.preview import preview_grid
 
     _writing(out_path)
     out.print(f"wrote {preview_grid(shards, out_path, n, masked, split)}")

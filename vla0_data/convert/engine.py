@@ -21,7 +21,7 @@ Engine = Literal["local", "ray"]
 PRELOAD = [
     "__main__",
     "vla0_data.convert.tasks",
-    "vla0_data.convert.shards",
+    "vla0_data.convert.assemble",
     "rosbags.highlevel",
     "rosbags.rosbag1",
     "rosbags.rosbag2",

@@ -64,11 +64,11 @@ def build_processor(
     """A Qwen2.5-VL processor from a tokenizer and the PIL image processor (no torchvision).
 
     ``batched``: batches of same-size images take the bit-identical fast path of
-    :mod:`vla0_data.models.patches`; False gives the stock image processor.
+    :mod:`vla0_data.models.image_batch`; False gives the stock image processor.
     """
     from transformers import Qwen2_5_VLProcessor
 
-    from vla0_data.models.patches import image_processor as make_image_processor
+    from vla0_data.models.image_batch import image_processor as make_image_processor
 
     class ImageOnlyProcessor(Qwen2_5_VLProcessor):
         """Qwen2.5-VL's processor with no video processor, which needs torchvision."""

@@ -1,1 +1,1 @@
-"""Simulation: MuJoCo arms, replay of action sequences, and the checks of `vla0-data validate`."""
+"""The simulator: MuJoCo arms, differential IK, action units and scripted motion."""

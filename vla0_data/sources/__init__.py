@@ -38,7 +38,7 @@ def detect_format(path: str | os.PathLike[str]) -> str:
     if not p.exists():
         raise Vla0Error(f"{p}: no such file or folder")
     if p.is_dir():
-        from vla0_data.convert.manifest import MANIFEST, WORK  # names only: no import cycle at load
+        from vla0_data.shards.manifest import MANIFEST, WORK  # names only: no import cycle at load
 
         if (p / MANIFEST).exists():
             raise Vla0Error(f"{p}: a vla0-data shards folder ({MANIFEST}), not a recording")

@@ -19,8 +19,8 @@ from typing import Any, Literal
 import numpy as np
 
 from vla0_data.core.masking import MaskingConfig, mask_positions, masking_rng
-from vla0_data.data.shards import sample_key
 from vla0_data.errors import Vla0Error
+from vla0_data.shards.load import sample_key
 from vla0_data.train.augment import AugmentConfig, augment
 from vla0_data.train.tokens import char_token_ids
 

@@ -14,13 +14,12 @@ from typing import Any
 
 import numpy as np
 
-from vla0_data.convert.images import compose
-from vla0_data.convert.manifest import RUN_MANIFEST, read_manifest_file
-from vla0_data.core.codec import ActionCodec, DecodeStatus
+from vla0_data.core.codec import DecodeStatus
 from vla0_data.core.ensemble import TemporalEnsembler, Weighting
 from vla0_data.core.prompt import prompt_messages
-from vla0_data.core.stats import ActionStats
 from vla0_data.errors import Vla0Error
+from vla0_data.shards.images import compose
+from vla0_data.shards.manifest import RUN_MANIFEST, Manifest, read_manifest_file
 from vla0_data.train.augment import AugmentConfig, augment
 from vla0_data.train.tokens import char_token_ids
 
@@ -56,21 +55,16 @@ class Prediction:
 
 
 class Vla0Policy:
-    def __init__(
-        self, model: Any, processor: Any, manifest: Mapping[str, Any], device: str | None = None
-    ) -> None:
+    def __init__(self, model: Any, processor: Any, manifest: Manifest, device: str | None = None) -> None:
         import torch
 
         self.model = model.eval()
         self.processor = processor
         self.manifest = manifest
-        a = manifest["action"]
-        self.codec = ActionCodec(ActionStats.from_dict(manifest["stats"]), a["horizon"], a["bins"])
-        self.system = a["system_prompt"]
-        img = manifest["image"]
-        self.cameras: list[str] = list(img["cameras"])
-        cfg = manifest["config"].get("output", {})
-        self.tile = (int(cfg.get("image_width", 224)), int(cfg.get("image_height", 224)))
+        self.codec = manifest.codec()
+        self.system = manifest.action.system_prompt
+        self.cameras: list[str] = list(manifest.image.cameras)
+        self.tile = manifest.tile
         self.device = device or ("cuda" if torch.cuda.is_available() else "cpu")
         self.model.to(self.device)
         tok = processor.tokenizer
@@ -100,8 +94,7 @@ class Vla0Policy:
         if not manifest_path.exists():
             raise Vla0Error(f"{root}: no {RUN_MANIFEST}; not a folder written by vla0-data train")
         manifest = read_manifest_file(manifest_path)
-        img = manifest["image"]
-        pixels = max(img["width"] * img["height"], 28 * 28)
+        pixels = max(manifest.image.width * manifest.image.height, 28 * 28)
         model = AutoModelForImageTextToText.from_pretrained(str(root))
         processor = build_processor(load_tokenizer(root), pixels, pixels)
         return cls(model, processor, manifest, device)

@@ -17,11 +17,10 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-from vla0_data.convert.manifest import RUN_MANIFEST, read_manifest
 from vla0_data.core.masking import MaskingConfig
 from vla0_data.errors import Vla0Error
-from vla0_data.io.jsonfile import write_json_atomic
 from vla0_data.io.schemas import validate
+from vla0_data.shards.manifest import RUN_MANIFEST, read_manifest
 from vla0_data.train.augment import AugmentConfig
 
 DEFAULT_MODEL = "Qwen/Qwen2.5-VL-3B-Instruct"
@@ -104,18 +103,17 @@ def train(shards: str | os.PathLike[str], output: str | os.PathLike[str], cfg: T
     import torch
     from transformers import AutoModelForImageTextToText, Trainer, TrainingArguments
 
-    from vla0_data.data import load_shards
     from vla0_data.models.qwen import build_processor, load_tokenizer, save_processor
+    from vla0_data.shards import load_shards
     from vla0_data.train.arguments import shard_training_arguments
     from vla0_data.train.collator import Vla0Collator, epoch_callback
 
     shards, output = Path(shards), Path(output)
     manifest = read_manifest(shards)
-    rows = manifest["counts"]["frames"].get("train", 0)
+    rows = manifest.counts.frames.get("train", 0)
     if not rows:
         raise Vla0Error(f"{shards}: the train split has no rows")
-    img = manifest["image"]
-    pixels = max(img["width"] * img["height"], 28 * 28)
+    pixels = max(manifest.image.width * manifest.image.height, 28 * 28)
     try:
         model = AutoModelForImageTextToText.from_pretrained(cfg.model)
         tokenizer = load_tokenizer(cfg.model)
@@ -130,7 +128,7 @@ def train(shards: str | os.PathLike[str], output: str | os.PathLike[str], cfg: T
         )
     collator = Vla0Collator(
         processor,
-        cameras=len(img["cameras"]),
+        cameras=len(manifest.image.cameras),
         masking=cfg.masking,
         augmentation=cfg.augmentation,
         train=True,
@@ -177,6 +175,6 @@ def train(shards: str | os.PathLike[str], output: str | os.PathLike[str], cfg: T
     save_processor(processor, output)  # tokenizer, chat template, image-processor config
     # the manifest as verified at the start (hashes recomputed, shards' binding checked), not
     # whatever the file holds now
-    write_json_atomic(output / RUN_MANIFEST, manifest)
+    manifest.write(output / RUN_MANIFEST)
     (output / "vla0_train_config.json").write_text(json.dumps(cfg.to_dict(), indent=2, default=str))
     return output

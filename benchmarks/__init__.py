@@ -1,5 +1,5 @@
 """Benchmarks: each compares the toolkit with a baseline in the same run and reports the ratio.
 
-Run with ``make bench`` (or ``python -m vla0_data.bench --out FILE``). Absolute times on shared
+Run with ``make bench`` (or ``python -m benchmarks --out FILE``). Absolute times on shared
 machines are noise; the ratios are the result.
 """

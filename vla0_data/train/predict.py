@@ -16,8 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from vla0_data.convert.manifest import read_manifest
 from vla0_data.errors import Vla0Error
+from vla0_data.shards.manifest import read_manifest
 
 
 def choose_rows(
@@ -28,13 +28,13 @@ def choose_rows(
     split (the train split when there is none)."""
     import pyarrow.parquet as pq
 
-    from vla0_data.data.shards import shard_paths
+    from vla0_data.shards.load import shard_paths
 
     m = read_manifest(shards)
     cols = ["episode", "frame", "images", "task", "actions"]
     if episodes is not None:
         want = set(int(e) for e in episodes)
-        where = {e: s for s, info in m["splits"].items() for e in info["episodes"]}
+        where = m.split_of_episode()
         missing = sorted(want - set(where))
         if missing:
             raise Vla0Error(f"{shards}: no episode {missing}; it has {sorted(where)}")
@@ -45,7 +45,7 @@ def choose_rows(
                 rows += [r for r in t.to_pylist() if r["episode"] in want]
         label = ",".join(sorted({where[e] for e in want}))
     else:
-        label = "val" if "val" in m["splits"] else "train"
+        label = "val" if "val" in m.splits else "train"
         rows = []
         for f in shard_paths(shards, label):
             rows += pq.read_table(f, columns=cols).to_pylist()

@@ -91,8 +91,8 @@ def stats_of_recordings(
     be there (whether a frame survives does not depend on them there, unlike a bag's camera
     topics, whose message times decide which ticks are kept)."""
     from vla0_data.convert.engine import resolve_workers, run_tasks
+    from vla0_data.convert.run import check_run, split_episodes
     from vla0_data.convert.tasks import scan_task
-    from vla0_data.jobs.convert import check_run, split_episodes
     from vla0_data.sources import detect_format
     from vla0_data.sources.model import Drops
 

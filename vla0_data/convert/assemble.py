@@ -7,9 +7,7 @@ adds the columns that need the stats (the action text) or the episode's global i
 
 from __future__ import annotations
 
-import hashlib
 import math
-import os
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,22 +22,12 @@ from vla0_data.core.codec import ActionCodec
 from vla0_data.core.prompt import completion_messages
 from vla0_data.core.stats import ActionStats
 from vla0_data.io.durable import replace_durably, temp_path
+from vla0_data.shards.manifest import ShardEntry, sha256_of
 
 # Shard counts that divide evenly among typical process x dataloader-worker counts.
 SHARD_COUNTS = (1, 2, 4, 8, 16, 48, 96, 192, 384, 768, 1536, 3072)
 MIN_SHARDS = 16
 ROW_GROUP = 256
-
-
-@dataclass(frozen=True)
-class ShardInfo:
-    path: str  # relative to the output folder
-    rows: int
-    bytes: int
-    sha256: str
-
-    def to_dict(self) -> dict[str, object]:
-        return {"path": self.path, "rows": self.rows, "bytes": self.bytes, "sha256": self.sha256}
 
 
 def shard_count(rows: int, total_bytes: int, shard_bytes: float) -> int:
@@ -50,14 +38,6 @@ def shard_count(rows: int, total_bytes: int, shard_bytes: float) -> int:
     need = max(math.ceil(total_bytes / shard_bytes), MIN_SHARDS)
     fitting = [n for n in SHARD_COUNTS if n <= rows]
     return next((n for n in fitting if n >= need), fitting[-1])
-
-
-def sha256_of(path: str | os.PathLike[str]) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 @dataclass(frozen=True)
@@ -117,7 +97,7 @@ def complete_rows(part_rows: pa.Table, episode: int, codec: ActionCodec, schema:
     return pa.Table.from_arrays(columns, schema=schema)
 
 
-def write_shard(job: ShardJob) -> ShardInfo:
+def write_shard(job: ShardJob) -> ShardEntry:
     """Write one shard atomically and hash it, in row groups of ROW_GROUP rows; memory holds one
     part row group and at most one shard row group at a time."""
     codec = ActionCodec(ActionStats.from_dict(job.stats), job.horizon, job.bins)
@@ -139,7 +119,7 @@ def write_shard(job: ShardJob) -> ShardInfo:
         if pending:
             _write_group(w, pa.concat_tables(pending))
     replace_durably(tmp, out)
-    return ShardInfo(job.path, rows, out.stat().st_size, sha256_of(out))
+    return ShardEntry(job.path, rows, out.stat().st_size, sha256_of(out))
 
 
 def _write_group(writer: pq.ParquetWriter, rows: pa.Table) -> None:

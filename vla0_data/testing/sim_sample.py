@@ -21,7 +21,7 @@ from PIL import Image
 from vla0_data.core import align as al
 from vla0_data.sim.robot import load_arm
 from vla0_data.sim.scripted import ARM_JOINTS, pick_and_place
-from vla0_data.synth.recordings import (
+from vla0_data.testing.recordings import (
     START_NS,
     compressed_image_msg,
     joint_state_msg,
@@ -182,7 +182,7 @@ def write_sample(
     out: str | os.PathLike[str], cfg: SampleConfig = SampleConfig(), fps: float = 30.0
 ) -> dict[str, Path]:
     """Write ``ros2/episode_K`` (MCAP storage), ``ros1/episode_K.bag`` and ``lerobot/`` under ``out``."""
-    from vla0_data.synth.lerobot import EpisodeData, write_lerobot_v3
+    from vla0_data.testing.lerobot_datasets import EpisodeData, write_lerobot_v3
 
     out = Path(out)
     (out / "ros2").mkdir(parents=True, exist_ok=True)

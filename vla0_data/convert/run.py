@@ -23,24 +23,8 @@ import numpy as np
 
 from vla0_data import __version__
 from vla0_data.config.pipeline import PipelineSpec
+from vla0_data.convert.assemble import plan_shards, write_shard
 from vla0_data.convert.engine import Engine, make_pool, resolve_workers, run_chained, run_tasks
-from vla0_data.convert.features import row_schema
-from vla0_data.convert.manifest import (
-    BINDING_KEY,
-    FORMAT,
-    MANIFEST,
-    STATS_KEY,
-    USAGE,
-    VERSION,
-    WORK,
-    binding,
-    canonical_sha256,
-    read_manifest,
-    source_fingerprint,
-    source_names,
-    write_manifest,
-)
-from vla0_data.convert.shards import plan_shards, write_shard
 from vla0_data.convert.tasks import (
     FRAMES_PER_PART,
     EpisodeInfo,
@@ -55,6 +39,24 @@ from vla0_data.errors import Vla0Error
 from vla0_data.io.durable import replace_durably, temp_path
 from vla0_data.io.jsonfile import read_json
 from vla0_data.io.lock import LOCK, FolderLock
+from vla0_data.shards.manifest import (
+    BINDING_KEY,
+    MANIFEST,
+    STATS_KEY,
+    WORK,
+    ActionLayout,
+    Counts,
+    Decoding,
+    ImageLayout,
+    Manifest,
+    SourceEntry,
+    Split,
+    canonical_sha256,
+    read_manifest,
+    source_fingerprint,
+    source_names,
+)
+from vla0_data.shards.schema import row_schema
 from vla0_data.sources import Episode, detect_format
 from vla0_data.sources.model import Drops
 
@@ -64,7 +66,7 @@ Progress = Callable[[str, int, int], None]  # (phase, done, total)
 @dataclass(frozen=True)
 class ConvertResult:
     out_dir: Path
-    manifest: dict[str, Any]
+    manifest: Manifest
     resumed_parts: int
     up_to_date: bool
 
@@ -235,34 +237,18 @@ def _convert(plan: _Plan, progress: Progress | None, pool: Any) -> ConvertResult
         why = drops.summary() or "none counted"
         raise Vla0Error(f"{', '.join(srcs)}: no frame could be written; every tick was dropped ({why})")
     clipped = {gid: _clipped(ep.actions(), stats) for gid, (_, _, _, ep) in enumerate(scanned)}
-    cams = list(infos[0].camera_names)
-    decoder = {
-        "action": {
-            "horizon": spec.output.horizon,
-            "dims": stats.dims,
-            "bins": spec.output.bins,
-            "names": list(stats.names),
-            "state_names": list(infos[0].state_names),
-            "system_prompt": system_prompt(spec.output.horizon, stats.dims, spec.output.bins),
-        },
-        "image": {
-            "cameras": cams,
-            "width": spec.output.image_width * len(cams),
-            "height": spec.output.image_height if cams else 0,
-            "format": spec.output.image_format,
-            "layout": "tiled-horizontal",
-        },
-        "stats": stats_doc,
-    }
-    stats_sha = canonical_sha256(stats_doc)
-    binding_sha = canonical_sha256(binding(decoder))
+    decoding = _decoding(spec, stats, infos[0])
 
     # 3. assemble
     schema = row_schema(spec.output.horizon, stats.dims)
     schema = schema.with_metadata(
-        {**(schema.metadata or {}), STATS_KEY: stats_sha.encode(), BINDING_KEY: binding_sha.encode()}
+        {
+            **(schema.metadata or {}),
+            STATS_KEY: decoding.stats_sha256.encode(),
+            BINDING_KEY: decoding.binding_sha256.encode(),
+        }
     )
-    splits: dict[str, Any] = {}
+    splits: dict[str, Split] = {}
     for name, ids in (("train", train_ids), ("val", val_ids)):
         if not ids:
             continue
@@ -280,49 +266,48 @@ def _convert(plan: _Plan, progress: Progress | None, pool: Any) -> ConvertResult
             spec.output.bins,
         )
         shards = run_tasks(write_shard, jobs, engine, workers, pool=pool)
-        splits[name] = {"episodes": ids, "shards": [s.to_dict() for s in shards]}
+        splits[name] = Split(tuple(ids), tuple(shards))
         if progress:
             progress(f"shards:{name}", len(shards), len(shards))
-    manifest = {
-        "format": FORMAT,
-        "version": VERSION,
-        "tool_version": __version__,
-        "fingerprint": plan.fingerprint,
-        "config": spec.to_dict(),
-        "action": decoder["action"],
-        "image": decoder["image"],
-        "stats": stats_doc,
-        "stats_sha256": stats_sha,
-        "binding_sha256": binding_sha,
-        "stats_source": stats_source,
-        "counts": {
-            "episodes": {k: len(v) for k, v in (("train", train_ids), ("val", val_ids))},
-            "frames": {
-                k: sum(results[i]["rows"] for i in v) for k, v in (("train", train_ids), ("val", val_ids))
-            },
-            "dropped": drops.to_dict(),
-            "repeated": _repeated(infos),
-            "clipped": {
+    per_split = (("train", train_ids), ("val", val_ids))
+    manifest = Manifest(
+        fingerprint=plan.fingerprint,
+        config=spec.to_dict(),
+        decoding=decoding,
+        counts=Counts(
+            episodes={k: len(v) for k, v in per_split},
+            frames={k: sum(results[i]["rows"] for i in v) for k, v in per_split},
+            dropped=drops.to_dict(),
+            clipped={
                 k: np.sum([clipped[i] for i in v], axis=0).astype(int).tolist() if v else []
-                for k, v in (("train", train_ids), ("val", val_ids))
+                for k, v in per_split
             },
-        },
-        "splits": splits,
-        "sources": [
-            {
-                "name": n,
-                "path": os.path.abspath(s),
-                "format": f,
-                "fingerprint": fp,
-                "episodes": sum(1 for e in infos if e.source == s),
-            }
+            repeated=_repeated(infos),
+        ),
+        splits=splits,
+        sources=tuple(
+            SourceEntry(n, os.path.abspath(s), f, fp, sum(1 for e in infos if e.source == s))
             for s, n, f, fp in zip(srcs, plan.names, plan.formats, plan.fingerprints, strict=True)
-        ],
-        "usage": USAGE,
-    }
-    write_manifest(out, manifest)
+        ),
+        stats_source=stats_source,
+        tool_version=__version__,
+    )
+    manifest.write(out / MANIFEST)
     shutil.rmtree(work, ignore_errors=True)
     return ConvertResult(out, manifest, count["resumed"], False)
+
+
+def _decoding(spec: PipelineSpec, stats: ActionStats, first: EpisodeInfo) -> Decoding:
+    """What the shards' action text and image mean, from the spec, the stats and the episodes."""
+    h, b, out = spec.output.horizon, spec.output.bins, spec.output
+    cams = tuple(first.camera_names)
+    return Decoding(
+        ActionLayout(
+            h, stats.dims, b, tuple(stats.names), system_prompt(h, stats.dims, b), tuple(first.state_names)
+        ),
+        ImageLayout(cams, out.image_width * len(cams), out.image_height if cams else 0, out.image_format),
+        stats.to_dict(),
+    )
 
 
 def _repeated(infos: list[EpisodeInfo]) -> dict[str, int]:

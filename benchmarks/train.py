@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vla0_data.bench.timing import Row, best_of
+from benchmarks.timing import Row, best_of
 
 
 def _official_collate(processor, rows, masking, mask_id: int):
@@ -49,13 +49,13 @@ def run(frames: int = 256, batch: int = 8) -> list[Row]:
     import av
     from PIL import Image
 
+    from vla0_data.convert.run import convert
     from vla0_data.core.masking import MaskingConfig
-    from vla0_data.data import load_shards
-    from vla0_data.jobs.convert import convert
     from vla0_data.models.qwen import build_processor, load_tokenizer
+    from vla0_data.shards import load_shards
     from vla0_data.sources import open_recording
-    from vla0_data.synth.lerobot import EpisodeData, write_lerobot_v3
-    from vla0_data.synth.recordings import camera_image
+    from vla0_data.testing.lerobot_datasets import EpisodeData, write_lerobot_v3
+    from vla0_data.testing.recordings import camera_image
     from vla0_data.train.augment import AugmentConfig, augment
     from vla0_data.train.collator import Vla0Collator
 

@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from vla0_data.sim.replay import Trajectory
+from vla0_data.validate.replay import Trajectory
 
 # Position servos can overshoot a changed target a little: the arm's response to a target
 # difference of d may transiently exceed d. Measured on the embedded and SO-101 arms at B = 250..4000

@@ -13,12 +13,11 @@ from typing import Any
 
 import numpy as np
 
-from vla0_data.convert.manifest import read_manifest
-from vla0_data.convert.shards import sha256_of
 from vla0_data.core.codec import ActionCodec
 from vla0_data.core.masking import MaskingConfig, mask_positions, masking_rng
 from vla0_data.core.stats import ActionStats
 from vla0_data.errors import Vla0Error
+from vla0_data.shards.manifest import Manifest, read_manifest, sha256_of
 
 DEFAULT_MASKING = MaskingConfig()
 
@@ -38,15 +37,13 @@ def shard_paths(path: str | os.PathLike[str], split: str = "train", verify: bool
     return _split_files(Path(path), read_manifest(path), split, verify)
 
 
-def _split_files(root: Path, m: dict[str, Any], split: str, verify: bool) -> list[str]:
-    if split not in m["splits"]:
-        raise Vla0Error(f"{root}: no split {split!r}; it has {', '.join(sorted(m['splits'])) or 'none'}")
+def _split_files(root: Path, m: Manifest, split: str, verify: bool) -> list[str]:
     out = []
-    for sh in m["splits"][split]["shards"]:
-        p = root / sh["path"]
+    for sh in m.split(split, root).shards:
+        p = root / sh.path
         if not p.exists():
             raise Vla0Error(f"{p}: shard listed in the manifest is missing")
-        if verify and sha256_of(p) != sh["sha256"]:
+        if verify and sha256_of(p) != sh.sha256:
             raise Vla0Error(f"{p}: sha256 does not match the manifest (the shard was changed or is corrupt)")
         out.append(str(p))
     return out
@@ -54,8 +51,7 @@ def _split_files(root: Path, m: dict[str, Any], split: str, verify: bool) -> lis
 
 def manifest_codec(path: str | os.PathLike[str]) -> ActionCodec:
     """The codec the shards' action strings were written with (to decode model output)."""
-    m = read_manifest(path)
-    return ActionCodec(ActionStats.from_dict(m["stats"]), m["action"]["horizon"], m["action"]["bins"])
+    return read_manifest(path).codec()
 
 
 def load_shards(
@@ -76,7 +72,7 @@ def load_shards(
     import datasets
 
     m = read_manifest(path)
-    if stats is not None and not _stats_equal(stats, ActionStats.from_dict(m["stats"])):
+    if stats is not None and not _stats_equal(stats, m.action_stats()):
         raise Vla0Error(f"{path}: the shards were encoded with other stats than the ones given")
     files = _split_files(Path(path), m, split, verify)
     ds = datasets.load_dataset("parquet", data_files=files, split="train", streaming=streaming)

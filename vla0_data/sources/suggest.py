@@ -1,4 +1,4 @@
-"""``vla0-data inspect``: what a recording holds, and a pipeline spec to start from."""
+"""A pipeline spec to start from, guessed from what a recording holds (``inspect --suggest``)."""
 
 from __future__ import annotations
 
@@ -7,44 +7,17 @@ import os
 import re
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from vla0_data.config.pipeline import ActionSpec, AlignSpec, CameraSpec, PipelineSpec, VectorSpec
+from vla0_data.config.resolve import camera_name
 from vla0_data.errors import Vla0Error
-from vla0_data.jobs.spec import camera_name
 from vla0_data.sources import LeRobotRecording, Recording, naming, open_recording
 from vla0_data.sources.model import StreamInfo
 
 _COMMAND = re.compile(r"(command|cmd|leader|action|target|goal)", re.IGNORECASE)
 _STATE = re.compile(r"(joint|state|pose|position|odom|follower)", re.IGNORECASE)
-
-
-def inspect_recording(path: str | os.PathLike[str]) -> dict[str, Any]:
-    """One JSON-ready summary: streams, episodes, detected cameras and joint topics, problems."""
-    with naming(path):
-        return _inspect(path)
-
-
-def _inspect(path: str | os.PathLike[str]) -> dict[str, Any]:
-    rec = open_recording(path)
-    try:
-        streams = rec.streams()
-        out: dict[str, Any] = {
-            "path": str(path),
-            "format": rec.format,
-            "streams": [s.to_dict() for s in streams],
-            "episodes": len(rec.meta) if isinstance(rec, LeRobotRecording) else 1,
-            "cameras": [s.name for s in streams if s.role == "camera"],
-            "joint_topics": [s.name for s in streams if s.role == "joints"],
-        }
-        if isinstance(rec, LeRobotRecording):
-            out["fps"] = rec.fps
-            out["problems"] = rec.problems()
-        return out
-    finally:
-        rec.close()
 
 
 @dataclass(frozen=True)
@@ -176,43 +149,3 @@ def _suggest_lerobot(rec: LeRobotRecording) -> Suggestion:
         )
     )
     return Suggestion(spec, notes)
-
-
-def inspect_shards(path: str | os.PathLike[str]) -> dict[str, Any]:
-    """A conversion's output folder in brief: splits, H/D/B, the stats, image layout, counts and
-    sources, from its manifest (read and checked against the shards' footers)."""
-    from vla0_data.convert.manifest import read_manifest
-
-    m = read_manifest(path)
-    a, st = m["action"], m["stats"]
-    return {
-        "path": str(path),
-        "format": "shards",
-        "tool_version": m["tool_version"],
-        "horizon": a["horizon"],
-        "dims": a["dims"],
-        "bins": a["bins"],
-        "fps": m["config"]["fps"],
-        "image": m["image"],
-        "splits": {
-            name: {
-                "episodes": len(info["episodes"]),
-                "frames": m["counts"]["frames"].get(name, 0),
-                "shards": len(info["shards"]),
-                "bytes": sum(s["bytes"] for s in info["shards"]),
-            }
-            for name, info in m["splits"].items()
-        },
-        "stats": {
-            "source": m["stats_source"],
-            "count": st["count"],
-            "dimensions": [
-                {"name": n, "min": lo, "max": hi, "bound": (hi - lo) / (2 * a["bins"])}
-                for n, lo, hi in zip(a["names"], st["min"], st["max"], strict=True)
-            ],
-        },
-        "dropped": m["counts"]["dropped"],
-        "clipped": m["counts"]["clipped"],
-        "sources": [{k: s[k] for k in ("name", "format", "episodes", "path")} for s in m["sources"]],
-        "binding_sha256": m["binding_sha256"],
-    }

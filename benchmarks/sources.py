@@ -11,10 +11,10 @@ from pathlib import Path
 
 from PIL import Image
 
-from vla0_data.bench.timing import Row, best_of_pair
+from benchmarks.timing import Row, best_of_pair
 from vla0_data.config.pipeline import ActionSpec, AlignSpec, CameraSpec, PipelineSpec, VectorSpec
 from vla0_data.sources import open_recording
-from vla0_data.synth.recordings import SynthConfig, write_ros2_bag
+from vla0_data.testing.recordings import SynthConfig, write_ros2_bag
 
 TARGET = (224, 224)
 SPEC = PipelineSpec(
@@ -53,7 +53,7 @@ def read_raw(bag: Path) -> int:
 
 def _peak_rss_mb(bag: Path) -> float:
     code = (
-        "import resource, sys; from pathlib import Path; from vla0_data.bench.sources import read_ours; "
+        "import resource, sys; from pathlib import Path; from benchmarks.sources import read_ours; "
         "read_ours(Path(sys.argv[1])); print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)"
     )
     out = subprocess.run([sys.executable, "-c", code, str(bag)], capture_output=True, text=True, check=True)

@@ -14,9 +14,9 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from vla0_data.bench.timing import Row
+from benchmarks.timing import Row
 from vla0_data.config.pipeline import PipelineSpec
-from vla0_data.synth.recordings import SynthConfig, camera_image, write_ros2_bag
+from vla0_data.testing.recordings import SynthConfig, camera_image, write_ros2_bag
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -65,10 +65,10 @@ def naive(bags: list[Path]) -> int:
 
 
 def ours(bags: list[Path], out: Path, workers: int) -> int:
-    from vla0_data.jobs.convert import convert
+    from vla0_data.convert.run import convert
 
     res = convert([str(b) for b in bags], _spec(), out, workers=workers)
-    return res.manifest["counts"]["frames"]["train"]
+    return res.manifest.counts.frames["train"]
 
 
 def _timed(fn, *args, repeat: int = 2) -> tuple[float, int]:
@@ -122,8 +122,8 @@ class MachineScaling:
 
 def _peak_convert_mb(bag: Path, out: Path) -> float:
     code = (
-        "import resource, sys; from pathlib import Path; from vla0_data.bench.convert import _spec; "
-        "from vla0_data.jobs.convert import convert; "
+        "import resource, sys; from pathlib import Path; from benchmarks.convert import _spec; "
+        "from vla0_data.convert.run import convert; "
         "convert([sys.argv[1]], _spec().with_overrides(shard_size_mb=4.0), Path(sys.argv[2])); "
         "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)"
     )
@@ -153,10 +153,10 @@ def _lerobot_style(video: Path, n: int, fps: int) -> int:
 
 
 def reading(tmp: Path) -> Row:
-    from vla0_data.data import load_shards
-    from vla0_data.jobs.convert import convert
+    from vla0_data.convert.run import convert
+    from vla0_data.shards import load_shards
     from vla0_data.sources import open_recording
-    from vla0_data.synth.lerobot import EpisodeData, write_lerobot_v3
+    from vla0_data.testing.lerobot_datasets import EpisodeData, write_lerobot_v3
 
     n, fps = 600, 30
     rng = np.random.default_rng(0)

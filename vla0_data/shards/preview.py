@@ -12,8 +12,8 @@ from typing import Any
 
 import numpy as np
 
-from vla0_data.convert.manifest import read_manifest
 from vla0_data.errors import Vla0Error
+from vla0_data.shards.manifest import read_manifest
 
 # Characters per text line under a tile, and the line height of PIL's default font, in pixels.
 _LINE_PX = 12
@@ -23,12 +23,9 @@ def pick_rows(shards: str | os.PathLike[str], n: int, split: str = "train") -> l
     """``n`` rows spread evenly over the split, in order (the first and the last included)."""
     import pyarrow.parquet as pq
 
-    from vla0_data.data.shards import shard_paths
+    from vla0_data.shards.load import shard_paths
 
-    m = read_manifest(shards)
-    if split not in m["splits"]:
-        raise Vla0Error(f"{shards}: no split {split!r}; it has {', '.join(sorted(m['splits']))}")
-    total = m["counts"]["frames"][split]
+    total = read_manifest(shards).split(split, shards).rows
     want = sorted(set(np.linspace(0, total - 1, min(n, total)).round().astype(int).tolist()))
     cols = ["images", "task", "action_text", "episode", "frame"]
     rows, start = [], 0
@@ -46,7 +43,7 @@ def pick_rows(shards: str | os.PathLike[str], n: int, split: str = "train") -> l
 def masked_text(row: dict[str, Any], seed: int = 0, epoch: int = 0) -> str:
     """The action text as the model's input shows it in training (the official masking)."""
     from vla0_data.core.masking import MaskingConfig, mask_positions, masking_rng
-    from vla0_data.data.shards import sample_key
+    from vla0_data.shards.load import sample_key
 
     cfg = MaskingConfig()
     text = row["action_text"]

@@ -13,7 +13,7 @@ import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -23,11 +23,14 @@ from vla0_data.core.codec import ActionCodec
 from vla0_data.core.ensemble import TemporalEnsembler
 from vla0_data.core.stats import ActionStats
 from vla0_data.errors import Vla0Error
-from vla0_data.sim import checks
-from vla0_data.sim.metrics import DYNAMICS_FACTOR, compare, ee_bound_mm
-from vla0_data.sim.replay import Drive, Trajectory, absolute_targets, make_drive, replay
 from vla0_data.sim.robot import Arm, load_arm, map_dims, norm_name
 from vla0_data.sim.units import per_dim_units, scale_offset
+from vla0_data.validate import checks
+from vla0_data.validate.metrics import DYNAMICS_FACTOR, compare, ee_bound_mm
+from vla0_data.validate.replay import Drive, Trajectory, absolute_targets, make_drive, replay
+
+if TYPE_CHECKING:
+    from vla0_data.shards.manifest import Manifest
 
 REPORT_VERSION = 1
 
@@ -62,19 +65,19 @@ def from_shards(path: str | os.PathLike[str], episodes: Sequence[int] | None = N
     """Episodes of a conversion, read from its shards (both splits) without decoding images."""
     import pyarrow.parquet as pq
 
-    from vla0_data.convert.manifest import read_manifest
-    from vla0_data.data.shards import shard_paths
+    from vla0_data.shards.load import shard_paths
+    from vla0_data.shards.manifest import MANIFEST, read_manifest
 
     root = Path(path)
     m = read_manifest(root)
-    spec = PipelineSpec.from_dict(m["config"], f"{root}/manifest.json config")
+    spec = m.spec(str(root / MANIFEST))
     cols: dict[int, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
-    for split in m["splits"]:
+    h, d = m.action.horizon, m.action.dims
+    for split in m.splits:
         for f in shard_paths(root, split):
             t = pq.read_table(f, columns=["episode", "frame", "actions", "state"])
             ep = t["episode"].to_numpy()
             fr = t["frame"].to_numpy()
-            h, d = int(m["action"]["horizon"]), int(m["action"]["dims"])
             flat = t["actions"].combine_chunks().flatten().flatten().to_numpy()
             acts = flat.reshape(len(ep), h, d)[:, 0, :].astype(np.float64)
             st = t["state"].to_pylist()
@@ -101,11 +104,11 @@ def from_shards(path: str | os.PathLike[str], episodes: Sequence[int] | None = N
     if not eps:
         raise Vla0Error(f"{root}: the shards hold no rows")
     return ValidationInput(
-        names=tuple(m["action"]["names"]),
-        state_names=tuple(m["action"].get("state_names", ())),
-        stats=ActionStats.from_dict(m["stats"]),
-        horizon=int(m["action"]["horizon"]),
-        bins=int(m["action"]["bins"]),
+        names=m.action.names,
+        state_names=m.action.state_names,
+        stats=m.action_stats(),
+        horizon=h,
+        bins=m.action.bins,
         fps=float(spec.fps),
         robot=spec.robot,
         episodes=tuple(eps),
@@ -113,8 +116,8 @@ def from_shards(path: str | os.PathLike[str], episodes: Sequence[int] | None = N
     )
 
 
-def _ids(m: dict[str, Any]) -> str:
-    ids = sorted(i for s in m["splits"].values() for i in s["episodes"])
+def _ids(m: Manifest) -> str:
+    ids = sorted(m.split_of_episode())
     return ", ".join(map(str, ids[:20])) + (" ..." if len(ids) > 20 else "")
 
 
@@ -368,7 +371,7 @@ def validate(
         + pred_failures
     )
     if plot is not None and first_plot:
-        from vla0_data.sim.plot import plot_validation
+        from vla0_data.validate.plot import plot_validation
 
         plot_validation(first_plot, s.joint_names, plot)
         report["plot"] = str(plot)
@@ -522,8 +525,8 @@ def policy_predictions(
     progress: Callable[[int], None] | None = None,
 ) -> dict[int, list[str]]:
     """Run a trained policy on every frame of the chosen episodes (their shard images)."""
-    from vla0_data.jobs.predict import choose_rows, predict_records
     from vla0_data.train.policy import Vla0Policy
+    from vla0_data.train.predict import choose_rows, predict_records
 
     policy = Vla0Policy.from_pretrained(policy_dir)
     _, rows = choose_rows(shards, None, [e.episode for e in inp.episodes])

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vla0_data.bench.timing import Row, best_of_pair
+from benchmarks.timing import Row, best_of_pair
 from vla0_data.core.chunking import chunk_actions
 from vla0_data.core.codec import ActionCodec
 from vla0_data.core.stats import ActionStats

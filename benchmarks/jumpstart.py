@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import os
 
-from vla0_data.bench.timing import Row
+from benchmarks.timing import Row
 
 
 def run() -> list[Row]:

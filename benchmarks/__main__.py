@@ -7,8 +7,8 @@ import platform
 import sys
 from pathlib import Path
 
-from vla0_data.bench import codec, convert, jumpstart, sources, train
-from vla0_data.bench.timing import markdown
+from benchmarks import codec, convert, jumpstart, sources, train
+from benchmarks.timing import markdown
 
 SECTIONS = {
     "codec": codec.run,
@@ -20,7 +20,7 @@ SECTIONS = {
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m vla0_data.bench")
+    ap = argparse.ArgumentParser(prog="python -m benchmarks")
     ap.add_argument("--out", type=Path, help="also write the table to this markdown file")
     ap.add_argument("--only", choices=sorted(SECTIONS), action="append", help="run only these sections")
     args = ap.parse_args(argv)

@@ -1,1 +1,0 @@
-"""The Python API behind each CLI command: one module per job."""

@@ -1,0 +1,46 @@
+"""``vla0-data inspect`` on a shards folder: the conversion in brief, from its verified manifest."""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+
+def inspect_shards(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """A conversion's output folder in brief: splits, H/D/B, the stats, image layout, counts and
+    sources, from its manifest (read and checked against the shards' footers)."""
+    from vla0_data.shards.manifest import read_manifest
+
+    m = read_manifest(path)
+    a, st = m.action, m.stats
+    return {
+        "path": str(path),
+        "format": "shards",
+        "tool_version": m.tool_version,
+        "horizon": a.horizon,
+        "dims": a.dims,
+        "bins": a.bins,
+        "fps": m.fps,
+        "image": m.image.to_dict(),
+        "splits": {
+            name: {
+                "episodes": len(info.episodes),
+                "frames": m.counts.frames.get(name, 0),
+                "shards": len(info.shards),
+                "bytes": sum(s.bytes for s in info.shards),
+            }
+            for name, info in m.splits.items()
+        },
+        "stats": {
+            "source": m.stats_source,
+            "count": st["count"],
+            "dimensions": [
+                {"name": n, "min": lo, "max": hi, "bound": (hi - lo) / (2 * a.bins)}
+                for n, lo, hi in zip(a.names, st["min"], st["max"], strict=True)
+            ],
+        },
+        "dropped": m.counts.to_dict()["dropped"],
+        "clipped": m.counts.to_dict()["clipped"],
+        "sources": [{k: getattr(s, k) for k in ("name", "format", "episodes", "path")} for s in m.sources],
+        "binding_sha256": m.binding_sha256,
+    }

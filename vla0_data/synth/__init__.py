@@ -1,1 +1,0 @@
-"""Synthetic recordings made with the real writers, for tests, benchmarks and examples."""
