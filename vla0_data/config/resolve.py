@@ -21,6 +21,16 @@ def camera_name(topic: str, taken: set[str]) -> str:
     return base
 
 
+def parse_image_size(text: str | None) -> tuple[int | None, int | None]:
+    """``224x224`` as (width, height); ``None`` as (None, None): keep the spec's."""
+    if not text:
+        return None, None
+    m = re.fullmatch(r"(\d+)[xX](\d+)", text)
+    if not m:
+        raise Vla0Error(f"--image-size must look like 224x224, got {text!r}")
+    return int(m.group(1)), int(m.group(2))
+
+
 def resolve_spec(
     sources: Sequence[str | Path],
     pipeline: str | Path | None = None,

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
@@ -66,6 +66,38 @@ def merge_stats_files(paths: Sequence[str | os.PathLike[str]]) -> ActionStats:
                 f"{p}: dimensions {list(s.names)} differ from {paths[0]}: {list(loaded[0].names)}"
             )
     return ActionStats.merge_all(loaded)
+
+
+ARRAY_SUFFIXES = (".npy", ".parquet")
+RECORDING_SUFFIXES = (".bag", ".db3", ".mcap")
+
+
+def stats_of_sources(
+    sources: Sequence[str | os.PathLike[str]],
+    spec: Callable[[], PipelineSpec],
+    column: str = "action",
+    names: Sequence[str] | None = None,
+    quantiles: bool = False,
+    workers: int | None = 1,
+) -> RecordingStats:
+    """Stats over action arrays (every source a ``.npy``/``.parquet`` file) or over recordings,
+    read with the spec ``spec()`` resolves to (asked only for recordings)."""
+    from pathlib import Path
+
+    from vla0_data.sources.model import Drops
+
+    paths = [Path(p) for p in sources]
+    if not paths:
+        raise StatsError("no sources given")
+    for p in paths:
+        if p.is_file() and p.suffix.lower() not in (*ARRAY_SUFFIXES, *RECORDING_SUFFIXES):
+            raise StatsError(
+                f"{p}: unsupported file type {p.suffix or '(none)'}; expected action arrays "
+                "(.npy, .parquet) or recordings (.bag, .db3, .mcap, a ROS 2 bag or LeRobot folder)"
+            )
+    if all(p.is_file() and p.suffix.lower() in ARRAY_SUFFIXES for p in paths):
+        return RecordingStats(stats_of_files(paths, column, names, quantiles), 0, Drops())
+    return stats_of_recordings(paths, spec(), workers)
 
 
 @dataclass(frozen=True)

@@ -141,7 +141,7 @@ def compare(
         }
 
     alone, guided = summary(False), summary(True)
-    return {
+    report = {
         "version": 1,
         "teacher": teacher_name,
         "config": _config_dict(cfg),
@@ -150,6 +150,10 @@ def compare(
         "steps_ratio_guided_over_alone": guided["steps_to_target_median"] / alone["steps_to_target_median"],
         "runs": runs,
     }
+    from vla0_data.io.schemas import validate
+
+    validate(report, "jumpstart", "jumpstart report")
+    return report
 
 
 def _config_dict(cfg: JumpstartConfig) -> dict[str, Any]:

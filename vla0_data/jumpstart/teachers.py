@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import os
 from collections import deque
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
@@ -17,6 +17,22 @@ import numpy as np
 from vla0_data.sim.ik import solve_ik
 from vla0_data.sim.robot import Arm, load_arm
 from vla0_data.sim.scripted import ARM_JOINTS
+
+
+def teacher_factory(name: str) -> tuple[Callable[[int], Any], bool]:
+    """``(seed -> teacher, whether it needs camera images)`` for ``scripted`` or a folder
+    written by ``vla0-data train`` (one policy shared by every seed)."""
+    if name == "scripted":
+        return (lambda seed: ScriptedReachTeacher(seed=seed)), False
+    from pathlib import Path
+
+    from vla0_data.errors import Vla0Error
+    from vla0_data.shards.manifest import RUN_MANIFEST
+
+    if not (Path(name) / RUN_MANIFEST).exists():
+        raise Vla0Error(f"{name}: not 'scripted' and not a folder written by vla0-data train")
+    teacher = PolicyTeacher(name)
+    return (lambda seed: teacher), True
 
 
 class ScriptedReachTeacher:

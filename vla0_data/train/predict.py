@@ -83,10 +83,28 @@ def predict_records(
             progress(len(chunk))
 
 
+def write_predictions(path: str | os.PathLike[str], records: Sequence[dict[str, Any]]) -> None:
+    """One JSON object a line (``schemas/predictions.schema.json``), written atomically."""
+    import json
+
+    from vla0_data.io.durable import replace_durably, temp_path
+
+    tmp = temp_path(path)
+    with open(tmp, "w") as f:
+        for r in records:
+            f.write(json.dumps(r) + "\n")
+    replace_durably(tmp, path)
+
+
 def summarise(
-    records: Sequence[dict[str, Any]], rows: Sequence[dict[str, Any]], codec: Any, split: str
+    records: Sequence[dict[str, Any]],
+    rows: Sequence[dict[str, Any]],
+    codec: Any,
+    split: str,
+    predictions: str | os.PathLike[str] | None = None,
 ) -> dict[str, Any]:
-    """Decode statuses and per-dimension absolute error of ``records`` against their rows."""
+    """Decode statuses and per-dimension absolute error of ``records`` against their rows
+    (``schemas/predict_report.schema.json``; ``predictions``: where the records were written)."""
     statuses = Counter(r["status"] for r in records)
     names = list(codec.stats.names)
     if records:
@@ -100,7 +118,9 @@ def summarise(
         worst = dict(zip(names, err.max(axis=(0, 1)).tolist(), strict=True))
     else:
         mean, worst = {}, {}
-    return {
+    from vla0_data.io.schemas import validate
+
+    report = {
         "split": split,
         "rows": len(records),
         "episodes": sorted({r["episode"] for r in records}),
@@ -109,6 +129,10 @@ def summarise(
         "max_abs_error": worst,
         "quantisation_bound": dict(zip(names, codec.bound.tolist(), strict=True)),
     }
+    if predictions is not None:
+        report["predictions"] = str(predictions)
+    validate(report, "predict_report", "predict report")
+    return report
 
 
 def predict_report(

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable, Sequence
+from contextlib import AbstractContextManager
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -375,6 +376,9 @@ def validate(
 
         plot_validation(first_plot, s.joint_names, plot)
         report["plot"] = str(plot)
+    from vla0_data.io.schemas import validate as check_schema
+
+    check_schema(report, "validation", "validation report")
     return report
 
 
@@ -534,3 +538,84 @@ def policy_predictions(
     for r in predict_records(policy, rows, batch_size, progress):
         out.setdefault(r["episode"], []).append(r["text"])
     return out
+
+
+# -- the command ------------------------------------------------------------------------------------
+
+Bar = Callable[[str, int, str], AbstractContextManager[Callable[[int], None]]]  # (what, total, unit)
+
+
+@dataclass(frozen=True)
+class ValidateRequest:
+    """What ``vla0-data validate`` is asked to do, as its flags say it."""
+
+    sources: tuple[Path, ...]
+    spec: Callable[[], PipelineSpec]  # for recordings; a shards folder carries its own
+    spec_flags: bool = False  # --pipeline/--camera/--state/--action given
+    episodes: tuple[int, ...] | None = None
+    bins_sweep: tuple[int, ...] = ()
+    max_ee_error_mm: float | None = None
+    max_predicted_ee_error_mm: float | None = None
+    max_undecoded_share: float = 0.0
+    robot: str | None = None
+    action_kind: str | None = None
+    actuators: tuple[str, ...] = ()
+    units: tuple[str, ...] = ()
+    fps: float | None = None
+    stats_file: Path | None = None
+    predictions: Path | None = None
+    policy: Path | None = None
+    plot: Path | None = None
+
+
+def run_validation(req: ValidateRequest, bar: Bar) -> dict[str, Any]:
+    """The inputs (shards or recordings) with the flags' overrides, the predictions (a file or a
+    policy run on the shards' images), then :func:`validate`."""
+    from vla0_data.shards.manifest import is_shards_folder
+
+    if req.predictions is not None and req.policy is not None:
+        raise Vla0Error("give --predictions or --policy, not both")
+    if not 0 <= req.max_undecoded_share <= 1:
+        raise Vla0Error(f"--max-undecoded-share must lie in [0, 1], got {req.max_undecoded_share:g}")
+    shards_in = len(req.sources) == 1 and is_shards_folder(req.sources[0])
+    if shards_in:
+        if req.spec_flags:
+            raise Vla0Error(
+                "a shards folder carries its own spec: --pipeline/--camera/--state/--action do not apply"
+            )
+        inp = from_shards(req.sources[0], req.episodes)
+    else:
+        if req.policy is not None:
+            raise Vla0Error("--policy needs a shards folder (its images are what the policy sees)")
+        inp = from_recordings(req.sources, req.spec(), req.episodes)
+    rb = inp.robot
+    rb = replace(
+        rb,
+        model=req.robot or rb.model,
+        action=req.action_kind or rb.action,
+        actuators=req.actuators or rb.actuators,
+        units=req.units or rb.units,
+    )
+    inp = replace(inp, robot=rb, fps=req.fps or inp.fps)
+    if req.stats_file is not None:
+        from vla0_data.io.stats_file import load_stats
+
+        inp = replace(inp, stats=load_stats(req.stats_file))
+    frames = sum(len(e.actions) for e in inp.episodes)
+    preds = None
+    if req.predictions is not None:
+        preds = read_predictions(req.predictions, [e.episode for e in inp.episodes])
+    elif req.policy is not None:
+        with bar("predict", frames, "rows") as advance:
+            preds = policy_predictions(req.policy, req.sources[0], inp, progress=advance)
+    with bar("replay", frames, "frames") as advance:
+        return validate(
+            inp,
+            req.bins_sweep,
+            req.max_ee_error_mm,
+            preds,
+            req.plot,
+            progress=advance,
+            max_predicted_ee_error_mm=req.max_predicted_ee_error_mm,
+            max_undecoded_share=req.max_undecoded_share,
+        )

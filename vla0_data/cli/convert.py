@@ -1,0 +1,134 @@
+"""``vla0-data convert``."""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from vla0_data.cli._shared import (
+    ActionOpt,
+    CameraOpt,
+    FpsOpt,
+    PipelineOpt,
+    StateOpt,
+    WorkersOpt,
+    out,
+    writing,
+)
+from vla0_data.errors import Vla0Warning
+
+
+def convert(
+    sources: Annotated[
+        list[Path], typer.Argument(help="Recordings: ROS bags, .mcap files, LeRobot datasets.")
+    ],
+    out_dir: Annotated[Path, typer.Option("--out", "-o", help="Output folder for shards and manifest.json.")],
+    pipeline: PipelineOpt = None,
+    horizon: Annotated[int | None, typer.Option("--horizon", "-H", help="Action chunk length H.")] = None,
+    bins: Annotated[int | None, typer.Option("--bins", "-B", help="Quantisation levels B.")] = None,
+    workers: WorkersOpt = None,
+    engine: Annotated[str, typer.Option("--engine", help="local (process pool) or ray.")] = "local",
+    val_fraction: Annotated[
+        float | None, typer.Option("--val-fraction", help="Share of episodes for validation.")
+    ] = None,
+    image_size: Annotated[
+        str | None, typer.Option("--image-size", help="Per-camera WxH, e.g. 224x224.")
+    ] = None,
+    image_format: Annotated[str | None, typer.Option("--image-format", help="jpeg or png.")] = None,
+    shard_size_mb: Annotated[
+        float | None, typer.Option("--shard-size-mb", help="Target shard size (MB).")
+    ] = None,
+    stats_path: Annotated[
+        Path | None, typer.Option("--stats", help="Use these stats instead of computing them.")
+    ] = None,
+    camera: CameraOpt = None,
+    state: StateOpt = None,
+    action: ActionOpt = None,
+    fps: FpsOpt = None,
+    task: Annotated[str | None, typer.Option("--task", help="The instruction for every episode.")] = None,
+    overwrite: Annotated[
+        bool, typer.Option("--overwrite", help="Replace a conversion with another config.")
+    ] = False,
+) -> None:
+    """Convert recordings into chunked (image, prompt, action text) SFT shards and a manifest."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    from vla0_data.config.resolve import parse_image_size, resolve_spec
+    from vla0_data.convert.engine import resolve_workers
+    from vla0_data.convert.run import convert as convert_recordings
+    from vla0_data.io.stats_file import load_stats
+
+    workers = resolve_workers(workers)
+    w, h = parse_image_size(image_size)
+    spec = resolve_spec(
+        sources,
+        pipeline,
+        camera or (),
+        state,
+        action,
+        fps,
+        task,
+        horizon=horizon,
+        bins=bins,
+        val_fraction=val_fraction,
+        image_width=w,
+        image_height=h,
+        image_format=image_format,
+        shard_size_mb=shard_size_mb,
+    )
+    given = load_stats(stats_path) if stats_path else None
+    with Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeRemainingColumn(),
+        console=Console(stderr=True),
+        transient=True,
+    ) as bar:
+        ids: dict[str, int] = {}
+
+        def progress(phase: str, done: int, total: int) -> None:
+            if phase not in ids:
+                ids[phase] = bar.add_task(phase, total=total)
+            bar.update(ids[phase], completed=done)
+
+        writing(out_dir)
+        result = convert_recordings(sources, spec, out_dir, workers, engine, given, overwrite, progress)  # type: ignore[arg-type]
+    m = result.manifest
+    if result.up_to_date:
+        out.print(f"{out_dir} is up to date (same sources and config)")
+    t = Table(title=f"{out_dir}: {m.action.horizon}x{m.action.dims} actions, B={m.action.bins}")
+    for col in ("split", "episodes", "frames", "shards", "clipped values"):
+        t.add_column(col, justify="left" if col == "split" else "right")
+    for split, info in m.splits.items():
+        t.add_row(
+            split,
+            str(m.counts.episodes[split]),
+            str(m.counts.frames[split]),
+            str(len(info.shards)),
+            str(sum(m.counts.clipped[split])),
+        )
+    out.print(t)
+    out.print(f"{workers} worker process(es)" + (" (engine ray)" if engine == "ray" else ""))
+    if m.counts.dropped:
+        d = Table(title="dropped")
+        for col in ("stream", "reason", "count"):
+            d.add_column(col, justify="right" if col == "count" else "left")
+        for stream, reasons in m.counts.dropped.items():
+            for reason, n in reasons.items():
+                d.add_row(stream, reason, str(n))
+        out.print(d)
+    if result.resumed_parts:
+        out.print(f"resumed: {result.resumed_parts} part(s) were already written")
+    for stream, n in m.counts.repeated.items():
+        warnings.warn(
+            f"{n} frame(s) repeat the previous {stream} message: --fps {m.fps:g} is "
+            f"above the {stream} stream's rate, so those vectors carry no new information",
+            Vla0Warning,
+            stacklevel=1,
+        )

@@ -1,0 +1,104 @@
+"""``vla0-data inspect``: a recording's streams, or a shards folder's manifest in brief."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from vla0_data.cli._shared import out
+from vla0_data.errors import Vla0Error
+
+
+def inspect(
+    source: Annotated[
+        Path,
+        typer.Argument(
+            help="A ROS bag (.bag, bag folder, .db3), an .mcap file, a LeRobot dataset, or a shards folder."
+        ),
+    ],
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object instead of tables.")] = False,
+    suggest_pipeline: Annotated[
+        Path | None,
+        typer.Option("--suggest-pipeline", help="Write a pipeline spec (TOML) to edit and pass to convert."),
+    ] = None,
+) -> None:
+    """List streams (type, count, rate, span), episodes, cameras and joint topics of a recording;
+    or summarise a folder written by convert (splits, H/D/B, stats, sources)."""
+    from vla0_data.shards.inspect import inspect_shards
+    from vla0_data.shards.manifest import is_shards_folder
+    from vla0_data.sources.inspect import inspect_recording
+    from vla0_data.sources.suggest import suggest_spec
+
+    if is_shards_folder(source):
+        if suggest_pipeline is not None:
+            raise Vla0Error(
+                f"{source}: a shards folder has no streams to suggest a pipeline from; the pipeline "
+                "it was converted with is the manifest's 'config'"
+            )
+        summary = inspect_shards(source)
+        if as_json:
+            typer.echo(json.dumps(summary, indent=2))
+        else:
+            _print_shards(summary)
+        return
+    info = inspect_recording(source)
+    if suggest_pipeline is not None:
+        suggestion = suggest_spec(source)
+        suggestion.save(suggest_pipeline)
+        for note in suggestion.notes:
+            Console(stderr=True).print(f"{suggest_pipeline}: {note}", markup=False, highlight=False)
+    if as_json:
+        typer.echo(json.dumps(info, indent=2))
+        return
+    _print_recording(info)
+    if suggest_pipeline is not None:
+        out.print(f"wrote {suggest_pipeline}")
+
+
+def _print_recording(info: dict[str, Any]) -> None:
+    t = Table(title=f"{info['path']} ({info['format']}, {info['episodes']} episode(s))")
+    for col in ("stream", "type", "count", "rate Hz", "span s", "role"):
+        t.add_column(col, justify="right" if col in ("count", "rate Hz", "span s") else "left")
+    for s in info["streams"]:
+        span = (s["end_ns"] - s["start_ns"]) / 1e9
+        t.add_row(s["name"], s["type"], str(s["count"]), f"{s['rate_hz']:.1f}", f"{span:.1f}", s["role"])
+    out.print(t)
+    for p in info.get("problems", [])[:20]:
+        out.print(f"[yellow]problem[/yellow]: {p}", highlight=False)
+    if len(info.get("problems", [])) > 20:
+        out.print(f"... and {len(info['problems']) - 20} more problem(s) (see --json)")
+
+
+def _print_shards(s: dict[str, Any]) -> None:
+    im = s["image"]
+    out.print(
+        f"{s['path']}: shards of {s['horizon']}x{s['dims']} actions, B={s['bins']}, {s['fps']:g} Hz; "
+        f"images {im['width']}x{im['height']} {im['format']} ({', '.join(im['cameras'])})",
+        highlight=False,
+    )
+    t = Table(title="splits")
+    for col in ("split", "episodes", "frames", "shards", "MB"):
+        t.add_column(col, justify="left" if col == "split" else "right")
+    for name, sp in s["splits"].items():
+        t.add_row(name, str(sp["episodes"]), str(sp["frames"]), str(sp["shards"]), f"{sp['bytes'] / 1e6:.1f}")
+    out.print(t)
+    t = Table(title=f"stats ({s['stats']['source']}, {s['stats']['count']} vectors)")
+    for col in ("dimension", "min", "max", "range/(2B)"):
+        t.add_column(col, justify="left" if col == "dimension" else "right")
+    for d in s["stats"]["dimensions"]:
+        t.add_row(d["name"], f"{d['min']:.6g}", f"{d['max']:.6g}", f"{d['bound']:.3g}")
+    out.print(t)
+    t = Table(title="sources")
+    for col in ("name", "format", "episodes"):
+        t.add_column(col, justify="right" if col == "episodes" else "left")
+    for src in s["sources"]:
+        t.add_row(src["name"], src["format"], str(src["episodes"]))
+    out.print(t)
+    dropped = sum(n for reasons in s["dropped"].values() for n in reasons.values())
+    if dropped:
+        out.print(f"dropped: {dropped} tick(s) (vla0-data inspect --json lists them by stream and reason)")

@@ -1,0 +1,66 @@
+"""``vla0-data jumpstart``."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from vla0_data.cli._shared import out, writing
+
+
+def jumpstart(
+    teacher: Annotated[
+        str, typer.Option("--teacher", help="'scripted' (IK with noise and lag) or a trained policy folder.")
+    ] = "scripted",
+    env: Annotated[str, typer.Option("--env", help="Environment: reach.")] = "reach",
+    steps: Annotated[int, typer.Option("--steps", help="Environment steps per run.")] = 60_000,
+    seeds: Annotated[
+        int, typer.Option("--seeds", help="Seeds 0..K-1, each run with and without guidance.")
+    ] = 3,
+    target: Annotated[
+        float, typer.Option("--target", help="Success rate whose step count is compared.")
+    ] = 0.6,
+    cap: Annotated[
+        float, typer.Option("--cap", help="Largest share of rollout steps the teacher is asked on.")
+    ] = 0.2,
+    report: Annotated[Path | None, typer.Option("--report", help="Write the report JSON here.")] = None,
+    plot: Annotated[Path | None, typer.Option("--plot", help="Write the success curves (PNG) here.")] = None,
+) -> None:
+    """PPO alone vs PPO with a VLA-0 policy as a sparse, transient teacher (VLAJS)."""
+    from vla0_data.io.jsonfile import write_json_atomic
+    from vla0_data.jumpstart.experiment import JumpstartConfig, compare, plot_curves
+    from vla0_data.jumpstart.guidance import ScheduleConfig
+    from vla0_data.jumpstart.teachers import teacher_factory
+
+    factory, needs_image = teacher_factory(teacher)
+    cfg = JumpstartConfig(
+        env=env, steps=steps, seeds=tuple(range(seeds)), target_success=target, image=needs_image
+    )
+    cfg = replace(cfg, schedule=replace(ScheduleConfig(), cap=cap))
+    writing(report)
+    rep = compare(cfg, factory, teacher, progress=lambda m: Console(stderr=True).print(m, markup=False))
+    t = Table(title=f"{env}: {steps} steps x {seeds} seeds, target success {target}")
+    for col in ("", "reached target", "median steps to target", "final success", "max query share"):
+        t.add_column(col, justify="right")
+    for name, key in (("PPO alone", "ppo"), ("PPO + guidance", "ppo_guided")):
+        r = rep[key]
+        t.add_row(
+            name,
+            f"{r['reached_target']}/{r['runs']}",
+            f"{r['steps_to_target_median']:.0f}",
+            f"{r['final_success_mean']:.2f}",
+            f"{r['query_share_max']:.3f}",
+        )
+    out.print(t)
+    out.print(f"steps to target, guided / alone: {rep['steps_ratio_guided_over_alone']:.2f}")
+    if report is not None:
+        write_json_atomic(report, rep)
+        out.print(f"wrote {report}")
+    if plot is not None:
+        plot_curves(rep, plot)
+        out.print(f"wrote {plot}")

@@ -1,0 +1,18 @@
+"""``vla0-data prompt``."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+import typer
+
+
+def prompt(
+    horizon: Annotated[int, typer.Option("--horizon", "-H")] = 8,
+    dims: Annotated[int, typer.Option("--dims", "-D")] = 7,
+    bins: Annotated[int, typer.Option("--bins", "-B")] = 1000,
+) -> None:
+    """Print the official VLA-0 system prompt for H, D and B."""
+    from vla0_data.core.prompt import system_prompt
+
+    typer.echo(system_prompt(horizon, dims, bins))

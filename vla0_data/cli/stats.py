@@ -1,0 +1,105 @@
+"""``vla0-data stats``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.table import Table
+
+from vla0_data.cli._shared import (
+    ActionOpt,
+    CameraOpt,
+    FpsOpt,
+    PipelineOpt,
+    StateOpt,
+    WorkersOpt,
+    names,
+    out,
+    writing,
+)
+from vla0_data.errors import Vla0Error
+
+
+def stats(
+    sources: Annotated[
+        list[Path] | None,
+        typer.Argument(
+            help="Recordings (bags, .mcap, LeRobot datasets), or action arrays (.npy (N, D), .parquet)."
+        ),
+    ] = None,
+    out_path: Annotated[Path | None, typer.Option("--out", "-o", help="Write the stats JSON here.")] = None,
+    pipeline: PipelineOpt = None,
+    camera: CameraOpt = None,
+    state: StateOpt = None,
+    action: ActionOpt = None,
+    fps: FpsOpt = None,
+    val_fraction: Annotated[
+        float | None,
+        typer.Option("--val-fraction", help="Leave this share of episodes out, as convert does."),
+    ] = None,
+    workers: WorkersOpt = None,
+    column: Annotated[
+        str, typer.Option(help="Parquet column that holds the action vectors (array files).")
+    ] = "action",
+    dim_names: Annotated[
+        str | None, typer.Option("--names", help="Comma-separated dimension names (array files).")
+    ] = None,
+    quantiles: Annotated[
+        bool, typer.Option("--quantiles", help="Also estimate q01/q99 (array files; mergeable sketch).")
+    ] = False,
+    merge: Annotated[
+        list[Path] | None, typer.Option("--merge", help="Merge these stats JSON files instead (repeatable).")
+    ] = None,
+) -> None:
+    """Per-dimension count/min/max/mean/std of actions: exact, and mergeable across files."""
+    from vla0_data.config.resolve import resolve_spec
+    from vla0_data.convert.measure import merge_stats_files, stats_of_sources
+
+    writing(out_path)
+    if merge:
+        if sources:
+            raise Vla0Error("give either SOURCES or --merge files, not both")
+        result = merge_stats_files(merge)
+        origin = [str(p) for p in merge]
+    else:
+        if not sources:
+            raise Vla0Error("no SOURCES given (see vla0-data stats --help)")
+        origin = [str(p) for p in sources]
+        rec = stats_of_sources(
+            sources,
+            lambda: resolve_spec(
+                sources, pipeline, camera or (), state, action, fps, val_fraction=val_fraction
+            ),
+            column,
+            names(dim_names) or None,
+            quantiles,
+            workers,
+        )
+        result = rec.stats
+        if rec.dropped.total:
+            out.print(
+                f"{rec.episodes} episode(s); {rec.dropped.total} tick(s) dropped and not counted "
+                f"({rec.dropped.summary()})"
+            )
+    out.print(stats_table(result, f"{result.count} action vectors, {result.dims} dimensions"))
+    if out_path is not None:
+        from vla0_data.io.stats_file import save_stats
+
+        save_stats(result, out_path, origin)
+        out.print(f"wrote {out_path}")
+
+
+def stats_table(stats, title: str) -> Table:
+    t = Table(title=title)
+    for col in ("dimension", "min", "max", "mean", "std", *(("q01", "q99") if stats.sketch else ())):
+        t.add_column(col, justify="right" if col != "dimension" else "left")
+    q01 = stats.quantile(0.01) if stats.sketch else None
+    q99 = stats.quantile(0.99) if stats.sketch else None
+    for i, name in enumerate(stats.names):
+        row = [name, *(f"{v[i]:.6g}" for v in (stats.min, stats.max, stats.mean, stats.std))]
+        if q01 is not None and q99 is not None:
+            row += [f"{q01[i]:.6g}", f"{q99[i]:.6g}"]
+        t.add_row(*row)
+    return t
