@@ -247,7 +247,7 @@ def test_large_batches_match_the_per_value_formula_across_blocks(bins):
     assert statuses == [DecodeStatus.OK] * n
     per_sample = np.stack([codec._decode_one(t).actions for t in texts])
     assert np.array_equal(decoded, per_sample)
-    assert codec._parse_uniform("\n".join(texts[:512]), 512) is not None  # the fast parse took them
+    assert codec._fast.parse_uniform("\n".join(texts[:512]), 512) is not None  # the fast parse took them
 
 
 def test_one_bad_string_in_a_large_batch_changes_nothing_else(codec):
@@ -299,7 +299,7 @@ def test_an_episodes_chunks_encode_as_the_per_value_formula(bins):
     codec = ActionCodec(stats, horizon=6, bins=bins)
     chunks, _ = chunk_actions(actions, 6)
     chunks[700, 2, 1] += 1e-9  # the overlap broken inside the second block
-    used = [codec._run_texts(chunks[s : s + 512]) is not None for s in range(0, len(chunks), 512)]
+    used = [codec._fast.run_texts(chunks[s : s + 512]) is not None for s in range(0, len(chunks), 512)]
     assert used == [True, False, False]  # the first block was written as one run
     texts = codec.encode_batch(chunks)
     assert texts == [reference_encode(np.clip(c, lo, hi), lo, hi, bins) for c in chunks]
