@@ -7,7 +7,7 @@ import pytest
 
 from vla0_data.config.pipeline import ActionSpec, PipelineSpec, VectorSpec
 from vla0_data.sources import fastcdr, messages, open_recording
-from vla0_data.sources.backends import RosbagsBackend
+from vla0_data.sources.rosbags_backend import RosbagsBackend
 from vla0_data.testing.recordings import START_NS, write_ros1_messages, write_ros2_messages
 
 JOINTS = ("a", "b", "c")

@@ -13,7 +13,7 @@ from tests.conftest import SHARED_REAL
 from vla0_data import Vla0Error
 from vla0_data.config.pipeline import PipelineSpec, VectorSpec
 from vla0_data.sources import open_recording
-from vla0_data.sources.backends import McapBackend
+from vla0_data.sources.mcap_backend import McapBackend
 
 pytestmark = pytest.mark.real
 

@@ -1,7 +1,11 @@
 """Recording sources: one facade over ROS bags, MCAP and LeRobot datasets.
 
-``open_recording(path)`` detects the format and returns an object with ``streams()`` (what is
-in it) and ``episodes(spec)`` (lazily read, aligned episodes).
+``open_recording(path)`` detects the format and returns a :class:`~vla0_data.sources.model.Recording`:
+``streams()`` (what is in it) and ``episodes(spec)`` (lazily read, aligned episodes).
+
+Message recordings (``messages``) read any :class:`~vla0_data.sources.backend.Backend`:
+``rosbags_backend`` (ROS 1/ROS 2 bags) or ``mcap_backend`` (non-ROS MCAP). LeRobot datasets
+have their own reader (``lerobot/``).
 """
 
 from __future__ import annotations
@@ -12,12 +16,12 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from vla0_data.errors import Vla0Error
-from vla0_data.sources.backends import McapBackend, RecordingError, RosbagsBackend
+from vla0_data.sources.backend import RecordingError
 from vla0_data.sources.lerobot import LeRobotRecording
+from vla0_data.sources.mcap_backend import McapBackend
 from vla0_data.sources.messages import MessageRecording
-from vla0_data.sources.model import Drops, Episode, Frame, StreamInfo
-
-Recording = MessageRecording | LeRobotRecording
+from vla0_data.sources.model import Drops, Episode, Frame, Recording, StreamInfo
+from vla0_data.sources.rosbags_backend import RosbagsBackend
 
 
 @contextmanager
@@ -64,7 +68,7 @@ def detect_format(path: str | os.PathLike[str]) -> str:
 
 def open_recording(
     path: str | os.PathLike[str], fmt: str = "auto", msg_files: Sequence[str] = ()
-) -> Recording:
+) -> MessageRecording | LeRobotRecording:
     fmt = detect_format(path) if fmt == "auto" else fmt
     if fmt == "lerobot":
         return LeRobotRecording(path)

@@ -21,9 +21,10 @@ import numpy as np
 
 from vla0_data.config.pipeline import PipelineSpec, VectorSpec
 from vla0_data.core import align as al
+from vla0_data.core.actions import derive_actions, derived_names, has_next
 from vla0_data.core.segments import split_on_gaps, split_on_markers
 from vla0_data.errors import Vla0Error
-from vla0_data.sources.backends import Backend
+from vla0_data.sources.backend import Backend
 from vla0_data.sources.camera import CameraDecoder
 from vla0_data.sources.extract import detect_kind, is_image_type, make_extractor, numeric_leaves
 from vla0_data.sources.images import ImageDecodeError, Size
@@ -155,6 +156,7 @@ def _plan(rec: MessageRecording, spec: PipelineSpec, decode_size: Size | None) -
     drops = Drops()
     markers: list[int] = []
     header = spec.timeline == "header"
+    fp = _FirstPass(rec, header, drops)
     by_topic_num = defaultdict(list)
     for role, n in numeric.items():
         by_topic_num[n.spec.topic].append((role, n))
@@ -181,19 +183,19 @@ def _plan(rec: MessageRecording, spec: PipelineSpec, decode_size: Size | None) -
         if pending is not None:
             pending.append((t_log, raw))
             if len(pending) == JOINT_BATCH:
-                _take_joint_states(rec, by_topic_num[topic], topic, pending, header, drops)
+                fp.take_joint_states(by_topic_num[topic], topic, pending)
                 pending.clear()
         elif topic in by_topic_num:
             msg = rec.backend.decode(topic, raw)
             for role, n in by_topic_num[topic]:
-                _take_numeric(rec, role, n, msg, t_log, header, drops)
+                fp.take_numeric(role, n, msg, t_log)
     for topic, pending in batched.items():
-        _take_joint_states(rec, by_topic_num[topic], topic, pending, header, drops)
+        fp.take_joint_states(by_topic_num[topic], topic, pending)
 
     for role, n in numeric.items():
         if not n.times:
             raise Vla0Error(f"{rec.path}: {role} topic {n.spec.topic!r} has no usable messages")
-    return _episodes_from_streams(rec, spec, numeric, cams, markers, drops, decode_size)
+    return _episodes_from_streams(_Timeline.of(rec, spec, decode_size, numeric, cams), markers, drops)
 
 
 def _kind(rec: MessageRecording, n: _Numeric) -> str:
@@ -202,19 +204,35 @@ def _kind(rec: MessageRecording, n: _Numeric) -> str:
     return detect_kind(rec.backend.topics()[n.spec.topic].msgtype) or "fields"
 
 
-def _take_joint_states(rec, roles, topic: str, items: list, header: bool, drops: Drops) -> None:
+@dataclass
+class _FirstPass:
+    """The first pass over a recording: where its messages go and what is dropped on the way."""
+
+    rec: MessageRecording
+    header: bool  # times from header stamps, else log times
+    drops: Drops
+
+    def take_joint_states(self, roles: list[tuple[str, _Numeric]], topic: str, items: list) -> None:
+        _take_joint_states(self, roles, topic, items)
+
+    def take_numeric(self, role: str, n: _Numeric, msg: Any, t_log: int) -> None:
+        _take_numeric(self, role, n, msg, t_log)
+
+
+def _take_joint_states(fp: _FirstPass, roles: list[tuple[str, _Numeric]], topic: str, items: list) -> None:
     """A batch of (log time, raw) JointState messages into each role's stream.
 
     Column-wise when the backend can decode them so (one layout): the extractor, a selection of
     joints by name or order, is then applied once to a message whose values are their indices.
     Otherwise message by message; both give the same streams and drop counts.
     """
+    rec, header, drops = fp.rec, fp.header, fp.drops
     cols = rec.backend.joint_state_columns(topic, [raw for _, raw in items]) if items else None
     if cols is None:
         for t_log, raw in items:
             msg = rec.backend.decode(topic, raw)
             for role, n in roles:
-                _take_numeric(rec, role, n, msg, t_log, header, drops)
+                _take_numeric(fp, role, n, msg, t_log)
         return
     from vla0_data.sources.fastcdr import Header, JointStateView, Time
 
@@ -256,9 +274,10 @@ def _build_extractor(rec: MessageRecording, n: _Numeric, msg: Any) -> None:
     n.names = list(n.spec.names or names)
 
 
-def _take_numeric(rec, role: str, n: _Numeric, msg: Any, t_log: int, header: bool, drops: Drops) -> None:
+def _take_numeric(fp: _FirstPass, role: str, n: _Numeric, msg: Any, t_log: int) -> None:
     from vla0_data.sources.extract import stamp_ns
 
+    rec, header, drops = fp.rec, fp.header, fp.drops
     try:
         if n.extractor is None:
             _build_extractor(rec, n, msg)
@@ -283,12 +302,47 @@ def _take_numeric(rec, role: str, n: _Numeric, msg: Any, t_log: int, header: boo
     n.values.extend(vec.tolist())
 
 
-def _episodes_from_streams(rec, spec, numeric, cams, markers, drops, decode_size) -> list[MessageEpisode]:
-    arrays = {role: n.arrays() for role, n in numeric.items()}
-    cam_arrays = {name: c.arrays() for name, c in cams.items()}
+@dataclass(frozen=True)
+class _Timeline:
+    """A recording's streams after the first pass, as sorted arrays: what every episode's
+    segment is aligned from."""
+
+    rec: MessageRecording
+    spec: PipelineSpec
+    decode_size: Size | None
+    arrays: dict[str, tuple[np.ndarray, np.ndarray]]  # role -> (times, values)
+    cam_arrays: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]  # camera -> (times, ordinals, log)
+    names: dict[str, tuple[str, ...]]  # role -> dimension names
+    reordered: dict[str, int]  # stream -> stamps that ran backwards (sorted, kept)
+
+    @classmethod
+    def of(
+        cls,
+        rec: MessageRecording,
+        spec: PipelineSpec,
+        decode_size: Size | None,
+        numeric: dict[str, _Numeric],
+        cams: dict[str, _Camera],
+    ) -> _Timeline:
+        reordered = {role: int((np.diff(np.asarray(n.times)) < 0).sum()) for role, n in numeric.items()}
+        reordered |= {
+            f"camera:{name}": int((np.diff(np.asarray(c.times)) < 0).sum()) for name, c in cams.items()
+        }
+        return cls(
+            rec,
+            spec,
+            decode_size,
+            {role: n.arrays() for role, n in numeric.items()},
+            {name: c.arrays() for name, c in cams.items()},
+            {role: tuple(n.names) for role, n in numeric.items()},
+            reordered,
+        )
+
+
+def _episodes_from_streams(tl: _Timeline, markers: list[int], drops: Drops) -> list[MessageEpisode]:
+    rec, spec, arrays, cam_arrays = tl.rec, tl.spec, tl.arrays, tl.cam_arrays
     # Stamps that run backwards are put in order (nothing is lost) and counted for the report.
-    reordered = {role: int((np.diff(np.asarray(n.times)) < 0).sum()) for role, n in numeric.items()}
-    reordered |= {f"camera:{name}": int((np.diff(np.asarray(c.times)) < 0).sum()) for name, c in cams.items()}
+    reordered = tl.reordered
     all_times = [t for t, _ in arrays.values()] + [t for t, _, _ in cam_arrays.values()]
     if any(len(t) == 0 for t in all_times):
         empty = [r for r, (t, _) in arrays.items() if len(t) == 0] + [
@@ -312,7 +366,7 @@ def _episodes_from_streams(rec, spec, numeric, cams, markers, drops, decode_size
     for seg_start, seg_end in segments:
         s = max(seg_start, start)
         e = min(seg_end, end)
-        ep = _align_segment(rec, spec, arrays, cam_arrays, s, e, len(episodes), decode_size, numeric, cams)
+        ep = _align_segment(tl, s, e, len(episodes))
         if ep is None:
             continue
         ep.reordered = {k: v for k, v in reordered.items() if v}
@@ -329,7 +383,8 @@ def _episodes_from_streams(rec, spec, numeric, cams, markers, drops, decode_size
     return episodes
 
 
-def _align_segment(rec, spec, arrays, cam_arrays, start, end, index, decode_size, numeric, cams):
+def _align_segment(tl: _Timeline, start: int, end: int, index: int) -> MessageEpisode | None:
+    rec, spec, arrays, cam_arrays = tl.rec, tl.spec, tl.arrays, tl.cam_arrays
     ticks = al.make_ticks(start, end, spec.fps)
     if len(ticks) == 0:
         return None
@@ -352,11 +407,8 @@ def _align_segment(rec, spec, arrays, cam_arrays, start, end, index, decode_size
         action, r = al.sample(ticks, t, v, spec.action.vector.align.policy())
         account("action", r)
     else:
-        nxt = np.full_like(state, np.nan)
-        nxt[:-1] = state[1:]
-        valid_next = np.zeros(len(ticks), dtype=bool)
-        valid_next[:-1] = ok[1:]  # the next tick's state must itself be sound
-        action = nxt if spec.action.source == "next_state" else nxt - state
+        action = derive_actions(state, spec.action.source)
+        valid_next = has_next(ok)  # the next tick's state must itself be sound
         drops.add("action", "no_next_state", int((~valid_next & ok).sum()))
         ok &= valid_next
     cam_idx = {}
@@ -372,14 +424,11 @@ def _align_segment(rec, spec, arrays, cam_arrays, start, end, index, decode_size
             n = _repeated_ticks(ticks[kept], arrays[role][0], vec.align.policy(), spec.fps, start, end)
             if n:
                 repeated[role] = n
-    state_names = tuple(numeric["state"].names) if "state" in numeric else ()
+    state_names = tl.names.get("state", ())
     action_names = (
-        tuple(numeric["action"].names)
-        if "action" in numeric
-        else (state_names if spec.action.source == "next_state" else tuple(f"d_{n}" for n in state_names))
+        tl.names["action"] if "action" in tl.names else derived_names(state_names, spec.action.source)
     )
-    return MessageEpisode(
-        recording=rec,
+    plan = EpisodePlan(
         index=index,
         task=spec.task,
         fps=spec.fps,
@@ -392,10 +441,29 @@ def _align_segment(rec, spec, arrays, cam_arrays, start, end, index, decode_size
         cam_log=cam_arrays,
         state_names=state_names,
         action_names=action_names,
-        drops=drops,
-        decode_size=decode_size,
         repeated=repeated,
     )
+    return MessageEpisode(rec, plan, drops, tl.decode_size)
+
+
+@dataclass(frozen=True)
+class EpisodePlan:
+    """One episode's aligned timeline: the kept ticks and, for each, its state, its action and
+    the camera messages it shows. What a worker needs to write the episode's rows."""
+
+    index: int
+    task: str
+    fps: float
+    ticks: np.ndarray  # (n,) ns of each kept tick
+    tick_index: np.ndarray  # (n,) its position on the fixed-rate timeline
+    state: np.ndarray | None
+    action: np.ndarray
+    cam_topics: dict[str, str]  # camera -> topic
+    cam_ordinals: dict[str, np.ndarray]  # camera -> (n,) ordinal of the message each tick shows
+    cam_log: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]
+    state_names: tuple[str, ...]
+    action_names: tuple[str, ...]
+    repeated: dict[str, int]
 
 
 def _repeated_ticks(ticks, times, policy, fps: float, start: int, end: int) -> int:
@@ -413,46 +481,30 @@ def _repeated_ticks(ticks, times, policy, fps: float, start: int, end: int) -> i
 
 class MessageEpisode(Episode):
     def __init__(
-        self,
-        recording,
-        index,
-        task,
-        fps,
-        ticks,
-        tick_index,
-        state,
-        action,
-        cam_topics,
-        cam_ordinals,
-        cam_log,
-        state_names,
-        action_names,
-        drops,
-        decode_size,
-        repeated=None,
+        self, recording: MessageRecording, plan: EpisodePlan, drops: Drops, decode_size: Size | None
     ) -> None:
         self.recording: MessageRecording | None = recording
         self._reopen = (recording.path, recording.format, recording.msg_files)
         self.source = recording.path
-        self.index = index
-        self.task = task
-        self.fps = fps
-        self._ticks = ticks
-        self._tick_index = tick_index
-        self._state = state
-        self._action = action
-        self._cam_topics = cam_topics
-        self._cam_ordinals = cam_ordinals
-        self._cam_log = cam_log
-        self.state_names = state_names
-        self.action_names = action_names
-        self.camera_names = tuple(cam_topics)
+        self.index = plan.index
+        self.task = plan.task
+        self.fps = plan.fps
+        self._ticks = plan.ticks
+        self._tick_index = plan.tick_index
+        self._state = plan.state
+        self._action = plan.action
+        self._cam_topics = plan.cam_topics
+        self._cam_ordinals = plan.cam_ordinals
+        self._cam_log = plan.cam_log
+        self.state_names = plan.state_names
+        self.action_names = plan.action_names
+        self.camera_names = tuple(plan.cam_topics)
         self.drops = drops
         self.reordered: dict[str, int] = {}  # per stream: timestamps that ran backwards (sorted, kept)
-        self.repeated = dict(repeated or {})
+        self.repeated = dict(plan.repeated)
         self._decode_size = decode_size
         types = recording.backend.topics()
-        self._video = any(CameraDecoder(types[t].msgtype).is_video for t in cam_topics.values())
+        self._video = any(CameraDecoder(types[t].msgtype).is_video for t in plan.cam_topics.values())
 
     @property
     def n_frames(self) -> int:

@@ -7,11 +7,16 @@ whatever was dropped on the way is counted in ``Episode.drops`` by stream and re
 from __future__ import annotations
 
 from collections import Counter
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from vla0_data.config.pipeline import PipelineSpec
+    from vla0_data.sources.images import Size
 
 
 @dataclass(frozen=True)
@@ -92,8 +97,9 @@ class Frame:
     action: np.ndarray
 
 
-class Episode:
-    """A lazily read episode. ``frames()`` may be called more than once (it re-reads)."""
+class Episode(Protocol):
+    """What every reader's episodes are: lazily read, ``frames()`` callable more than once (it
+    re-reads). Readers subclass it for the default :meth:`frame_ranges`."""
 
     source: str
     index: int
@@ -110,11 +116,11 @@ class Episode:
     @property
     def n_frames(self) -> int:
         """Frames planned; image decode errors found while reading can lower the final count."""
-        raise NotImplementedError
+        ...
 
     def frames(self, start: int = 0, stop: int | None = None) -> Iterator[Frame]:
         """The planned frames ``start <= index < stop`` (all by default), in order."""
-        raise NotImplementedError
+        ...
 
     def frame_ranges(self, size: int) -> list[tuple[int, int]]:
         """Ranges of at most ``size`` planned frames that :meth:`frames` reads without decoding
@@ -124,12 +130,24 @@ class Episode:
 
     def actions(self) -> np.ndarray:
         """(n_frames, D) actions without reading any image: what stats need."""
-        raise NotImplementedError
+        ...
 
-    def states(self) -> np.ndarray | None:
-        raise NotImplementedError
+    def states(self) -> np.ndarray | None: ...
 
     def ticks(self) -> np.ndarray:
         """(n_frames,) position of each planned frame on the fixed-rate timeline: consecutive
         numbers are one control period apart, a jump marks dropped ticks."""
-        raise NotImplementedError
+        ...
+
+
+class Recording(Protocol):
+    """What every reader opens: a recording's streams, and its episodes under a pipeline spec."""
+
+    format: str  # rosbag, mcap or lerobot
+    path: str
+
+    def streams(self) -> list[StreamInfo]: ...
+
+    def episodes(self, spec: PipelineSpec, decode_size: Size | None = None) -> Sequence[Episode]: ...
+
+    def close(self) -> None: ...

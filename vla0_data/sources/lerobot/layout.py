@@ -11,11 +11,16 @@ from __future__ import annotations
 import re
 import string
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from vla0_data.errors import Vla0Error
 
+INFO = "meta/info.json"
+V2_TASKS = "meta/tasks.jsonl"
+V2_EPISODES = "meta/episodes.jsonl"
+V3_TASKS = "meta/tasks.parquet"
 V2_DATA = "data/chunk-{episode_chunk:03d}/episode_{episode_index:06d}.parquet"
 V2_VIDEO = "videos/chunk-{episode_chunk:03d}/{video_key}/episode_{episode_index:06d}.mp4"
 V3_DATA = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
@@ -137,3 +142,27 @@ def check_info(info: Any, where: str) -> list[str]:
     if int(info.get("chunks_size") or 1000) < 1:
         raise Vla0Error(f"{where}: field 'chunks_size' must be at least 1")
     return odd
+
+
+@dataclass(frozen=True)
+class Templates:
+    """A dataset's data and video path templates, checked once, and filled per file."""
+
+    root: Path
+    data_path: str
+    video_path: str
+    where: str  # the info.json they come from, for errors
+
+    @classmethod
+    def of(cls, root: Path, info: Mapping[str, Any], v3: bool, where: str) -> Templates:
+        data = info.get("data_path") or (V3_DATA if v3 else V2_DATA)
+        video = info.get("video_path") or (V3_VIDEO if v3 else V2_VIDEO)
+        return cls(
+            root, check_template(data, "data_path", where), check_template(video, "video_path", where), where
+        )
+
+    def data(self, values: Mapping[str, int | str]) -> Path:
+        return fill(self.root, self.data_path, values, "data_path", self.where)
+
+    def video(self, values: Mapping[str, int | str]) -> Path:
+        return fill(self.root, self.video_path, values, "video_path", self.where)

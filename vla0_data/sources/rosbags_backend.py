@@ -1,0 +1,200 @@
+"""ROS 1 ``.bag``, ROS 2 bag folders (sqlite3 or MCAP storage, split) and bare ``.db3``/``.mcap``
+files, through rosbags' ``AnyReader``."""
+
+from __future__ import annotations
+
+import os
+import struct
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from vla0_data.errors import Vla0Error, Vla0Warning
+from vla0_data.sources.backend import Backend, RecordingError, TopicInfo
+from vla0_data.sources.backend import short_error as _short
+
+
+def _ros2_name(msgtype: str) -> str:
+    """``pkg/Type`` (how non-ROS tools and ROS 1 name types) as rosbags registers it,
+    ``pkg/msg/Type``; other names as they are."""
+    parts = msgtype.split("/")
+    return f"{parts[0]}/msg/{parts[1]}" if len(parts) == 2 and all(parts) else msgtype
+
+
+def _register_msg_files(typestore: Any, msg_files: Sequence[str]) -> None:
+    from rosbags.typesys import get_types_from_msg
+
+    for f in msg_files:
+        p = Path(f)
+        parts = p.with_suffix("").parts
+        if len(parts) < 3 or parts[-2] != "msg":
+            raise Vla0Error(f"{f}: a custom message file must sit at <pkg>/msg/<Name>.msg")
+        try:
+            text = p.read_text()
+        except OSError as e:
+            raise Vla0Error(f"{f}: cannot read message definition: {e.strerror}") from None
+        name = f"{parts[-3]}/msg/{parts[-1]}"
+        try:
+            typestore.register(get_types_from_msg(text, name))
+        except Exception as e:  # rosbags raises several parser error types
+            raise Vla0Error(f"{f}: invalid message definition for {name}: {e}") from None
+
+
+def _fast_decoders() -> dict[str, tuple[Callable[[Any], Any], Callable[[Any], Any]]]:
+    from vla0_data.sources import fastcdr as f
+
+    return {
+        "sensor_msgs/msg/JointState": (f.joint_state_cdr, f.joint_state_ros1),
+        "sensor_msgs/msg/CompressedImage": (f.compressed_image_cdr, f.compressed_image_ros1),
+    }
+
+
+_FAST = _fast_decoders()
+
+
+def _bag_files(path: Path) -> list[Path]:
+    """What to hand rosbags: the path itself, or for a ROS 2 bag folder without metadata.yaml
+    (rosbag2 writes it last, so a killed recording lacks it) its storage files, read directly."""
+    if not path.is_dir() or (path / "metadata.yaml").exists():
+        return [path]
+    files = sorted(path.glob("*.mcap")) or sorted(path.glob("*.db3"))
+    if not files:
+        return [path]
+    import warnings
+
+    warnings.warn(
+        f"{path}: no metadata.yaml (a recording killed before rosbag2 wrote it?); reading its "
+        f"{len(files)} {files[0].suffix} file(s) directly",
+        Vla0Warning,
+        stacklevel=3,
+    )
+    return files
+
+
+def _with_msg_files(typestore: Any, defaults: Any, msg_files: Sequence[str]) -> Any:
+    """The file's types (``typestore``) over the ``defaults``, with those of ``msg_files`` in
+    place of any of the same name: the user's definitions win over a file's (which may be empty
+    placeholders), and their dependencies come from the defaults where the file has none."""
+    from rosbags.typesys import Stores, get_typestore
+
+    ours = get_typestore(Stores.EMPTY)
+    _register_msg_files(ours, msg_files)
+    merged = get_typestore(Stores.EMPTY)
+    types = {**defaults.fielddefs, **typestore.fielddefs, **ours.fielddefs}
+    merged.register(types)
+    return merged
+
+
+class RosbagsBackend(Backend):
+    """ROS 1 ``.bag``, ROS 2 bag folders (sqlite3 or MCAP storage, split), bare ``.db3``/``.mcap``."""
+
+    def __init__(self, path: str | os.PathLike[str], msg_files: Sequence[str] = ()) -> None:
+        from rosbags.highlevel import AnyReader
+        from rosbags.typesys import Stores, get_typestore
+
+        self.path = str(path)
+        typestore = get_typestore(Stores.ROS2_HUMBLE)
+        _register_msg_files(typestore, msg_files)
+        paths = _bag_files(Path(path))
+        try:
+            self._reader = AnyReader(paths, default_typestore=typestore)
+            self._reader.open()
+        except Exception as e:  # rosbags raises many reader error types; all mean "cannot open"
+            raise RecordingError(f"{path}: cannot open as a ROS bag: {_short(e)}") from None
+        self._ros1 = not self._reader.is2
+        if msg_files and self._reader.is2:
+            # a bag that carries definitions gets a typestore of its own, built from them alone:
+            # the custom types must reach that one too
+            self._reader.typestore = _with_msg_files(self._reader.typestore, typestore, msg_files)
+        known = self._reader.typestore.fielddefs
+        self._type: dict[int, str] = {}  # per connection: the type name to decode with
+        self._by_topic: dict[str, list[Any]] = {}
+        for c in self._reader.connections:
+            name = c.msgtype
+            if name not in known and not self._ros1 and _ros2_name(name) in known:
+                name = _ros2_name(name)
+            self._type[id(c)] = name
+            self._by_topic.setdefault(c.topic, []).append(c)
+        self._header_first: dict[str, bool] = {}
+
+    def topics(self) -> dict[str, TopicInfo]:
+        return {
+            t: TopicInfo(t, self._type[id(cs[0])], sum(int(c.msgcount) for c in cs))
+            for t, cs in sorted(self._by_topic.items())
+        }
+
+    def iter_raw(self, topics, start_ns=None, stop_ns=None):
+        conns = [c for t in topics for c in self._by_topic.get(t, [])]
+        if not conns:
+            return
+        read, last = 0, None
+        try:
+            for conn, t, raw in self._reader.messages(connections=conns, start=start_ns, stop=stop_ns):
+                read, last = read + 1, (conn.topic, int(t))
+                yield conn.topic, int(t), (conn, raw)
+        except Exception as e:
+            after = (
+                f"after {read} message(s), the last on {last[0]!r} at {last[1] / 1e9:.6f} s"
+                if last
+                else "at its first message"
+            )
+            raise RecordingError(f"{self.path}: unreadable {after}: {_short(e)}") from None
+
+    def decode(self, topic, raw):
+        conn, data = raw
+        msgtype = self._type[id(conn)]
+        fast = _FAST.get(msgtype)
+        if fast is not None:
+            view = fast[self._ros1](data)
+            if view is not None:
+                return view
+        try:
+            if msgtype != conn.msgtype:  # deserialize() looks the connection's own name up
+                return self._reader.typestore.deserialize_cdr(data, msgtype)
+            return self._reader.deserialize(data, msgtype)
+        except KeyError as e:
+            raise RecordingError(
+                f"{self.path}: topic {topic!r}: message type {e.args[0]!r} is unknown and the bag carries no "
+                "definition for it; add its .msg file to msg_files in the pipeline spec"
+            ) from None
+        except Exception as e:
+            msgdef = getattr(conn, "msgdef", None)
+            if msgdef is not None and not str(msgdef.data).strip() and msgdef.format.name != "NONE":
+                hint = f"; the file carries an empty definition of {msgtype}: add its .msg file to msg_files"
+            else:
+                hint = ""
+            raise RecordingError(
+                f"{self.path}: topic {topic!r}: cannot decode a {msgtype} message: {_short(e)}{hint}"
+            ) from None
+
+    def joint_state_columns(self, topic, raws):
+        from vla0_data.sources.fastcdr import joint_state_columns
+
+        if not raws or self._type[id(raws[0][0])] != "sensor_msgs/msg/JointState":
+            return None
+        if any(conn is not raws[0][0] for conn, _ in raws):
+            return None  # one connection at a time: a split bag may differ in layout between them
+        return joint_state_columns([data for _, data in raws], self._ros1)
+
+    def header_stamp(self, topic, raw):
+        conn, data = raw
+        msgtype = self._type[id(conn)]
+        first = self._header_first.get(msgtype)
+        if first is None:
+            try:
+                fields = self._reader.typestore.fielddefs[msgtype][1]
+                first = bool(fields) and fields[0][0] == "header"
+            except KeyError:
+                first = False
+            self._header_first[msgtype] = first
+        if first and len(data) >= 12:
+            if self._ros1:
+                sec, nsec = struct.unpack_from("<II", data, 4)  # after uint32 seq
+            else:
+                little = data[1] == 1
+                sec, nsec = struct.unpack_from("<iI" if little else ">iI", data, 4)  # after encapsulation
+            return sec * 1_000_000_000 + nsec
+        return super().header_stamp(topic, raw)
+
+    def close(self) -> None:
+        self._reader.close()
