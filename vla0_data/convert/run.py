@@ -164,10 +164,37 @@ def convert(
 
 
 def _convert(plan: _Plan, progress: Progress | None, pool: Any) -> ConvertResult:
-    spec, out, work = plan.spec, plan.out, plan.work
-    srcs, engine, workers = plan.sources, plan.engine, plan.workers
+    """Scan and write parts (steps 1 and 2), stats, assemble (3), manifest (4)."""
+    scan = _scan_and_write(plan, progress, pool)
+    spec = plan.spec
+    train, val = split_episodes(len(scan.infos), spec.output.val_fraction, spec.output.split_seed)
+    ids = {"train": train, "val": val}
+    stats, stats_source = _stats(plan, scan.infos, train)
+    parts = _Parts.read(plan, scan)
+    decoding = _decoding(spec, stats, scan.infos[0])
+    splits = _assemble(plan, parts, decoding, ids, progress, pool)
+    manifest = _manifest(plan, scan, parts, _Outcome(decoding, stats, stats_source, ids, splits))
+    manifest.write(plan.out / MANIFEST)
+    shutil.rmtree(plan.work, ignore_errors=True)
+    return ConvertResult(plan.out, manifest, scan.resumed, False)
+
+
+@dataclass(frozen=True)
+class _Scan:
+    """Steps 1 and 2: every episode found, in source order, its parts written."""
+
+    episodes: list[tuple[int, int, EpisodeInfo, Episode]]  # (source, episode in source, info, episode)
+    resumed: int  # parts a previous run had written
+
+    @property
+    def infos(self) -> list[EpisodeInfo]:
+        return [info for _, _, info, _ in self.episodes]
+
+
+def _scan_and_write(plan: _Plan, progress: Progress | None, pool: Any) -> _Scan:
+    """Scan each source; write its episodes' parts as soon as it is scanned."""
+    spec, work, srcs = plan.spec, plan.work, plan.sources
     spec_toml = spec.dumps()
-    # 1 + 2. scan each source; write its episodes' parts as soon as it is scanned
     count = {"scanned": 0, "parts": 0, "resumed": 0, "written": 0}
 
     def parts_of(k: int, scanned: list[tuple[EpisodeInfo, Episode]]) -> list[WriteTask]:
@@ -196,51 +223,76 @@ def _convert(plan: _Plan, progress: Progress | None, pool: Any) -> ConvertResult
         [(s, spec_toml) for s in srcs],
         parts_of,
         write_episode,
-        engine,
-        workers,
+        plan.engine,
+        plan.workers,
         on_first=scanned_one,
         on_then=wrote_one,
         pool=pool,
     )
-    scanned = [(k, i, info, ep) for k, per in enumerate(per_source) for i, (info, ep) in enumerate(per)]
-    infos: list[EpisodeInfo] = [info for _, _, info, _ in scanned]
-    if not infos:
+    episodes = [(k, i, info, ep) for k, per in enumerate(per_source) for i, (info, ep) in enumerate(per)]
+    if not episodes:
         raise Vla0Error(f"no episodes in {', '.join(srcs)}")
-    _check_consistent(infos)
-    train_ids, val_ids = split_episodes(len(infos), spec.output.val_fraction, spec.output.split_seed)
-    stats = plan.stats
-    if stats is None:
-        parts = [ActionStats.from_dict(infos[i].stats) for i in train_ids if infos[i].stats]
+    scan = _Scan(episodes, count["resumed"])
+    _check_consistent(scan.infos)
+    return scan
+
+
+def _stats(plan: _Plan, infos: list[EpisodeInfo], train: list[int]) -> tuple[ActionStats, str]:
+    """The given stats (checked against the actions), or those merged over the training episodes."""
+    if plan.stats is None:
+        parts = [ActionStats.from_dict(infos[i].stats) for i in train if infos[i].stats]
         if not parts:
             raise Vla0Error("the training episodes hold no actions to compute stats from")
-        stats = ActionStats.merge_all(parts)
-        stats_source = "computed"
-    else:
-        stats_source = "given"
-        if stats.dims != len(infos[0].action_names):
-            raise Vla0Error(
-                f"the given stats have {stats.dims} dimensions, the actions {len(infos[0].action_names)} "
-                f"({', '.join(infos[0].action_names)})"
-            )
-    stats_doc = stats.to_dict()
-    part_paths = [
-        [_part_path(work, k, i, r) for r in range(len(ep.frame_ranges(FRAMES_PER_PART)))]
-        for k, i, _, ep in scanned
-    ]
-    part_docs = [[read_json(part_meta_path(p)) for p in paths] for paths in part_paths]
-    results = {
-        gid: {"rows": sum(d["rows"] for d in docs), "drops": Drops.merged(d["drops"] for d in docs).to_dict()}
-        for gid, docs in enumerate(part_docs)
-    }
-    drops = Drops.merged(r["drops"] for r in results.values())
-    if not any(r["rows"] for r in results.values()):
-        why = drops.summary() or "none counted"
-        raise Vla0Error(f"{', '.join(srcs)}: no frame could be written; every tick was dropped ({why})")
-    clipped = {gid: _clipped(ep.actions(), stats) for gid, (_, _, _, ep) in enumerate(scanned)}
-    decoding = _decoding(spec, stats, infos[0])
+        return ActionStats.merge_all(parts), "computed"
+    names = infos[0].action_names
+    if plan.stats.dims != len(names):
+        raise Vla0Error(
+            f"the given stats have {plan.stats.dims} dimensions, "
+            f"the actions {len(names)} ({', '.join(names)})"
+        )
+    return plan.stats, "given"
 
-    # 3. assemble
-    schema = row_schema(spec.output.horizon, stats.dims)
+
+@dataclass(frozen=True)
+class _Parts:
+    """What the written parts hold, per episode (by global id, in scan order)."""
+
+    paths: list[list[Path]]
+    docs: list[list[dict[str, Any]]]  # each part's metadata: rows, drops
+
+    @classmethod
+    def read(cls, plan: _Plan, scan: _Scan) -> _Parts:
+        paths = [
+            [_part_path(plan.work, k, i, r) for r in range(len(ep.frame_ranges(FRAMES_PER_PART)))]
+            for k, i, _, ep in scan.episodes
+        ]
+        docs = [[read_json(part_meta_path(p)) for p in ps] for ps in paths]
+        if not any(d["rows"] for ds in docs for d in ds):
+            drops = Drops.merged(d["drops"] for ds in docs for d in ds)
+            why = drops.summary() or "none counted"
+            raise Vla0Error(
+                f"{', '.join(plan.sources)}: no frame could be written; every tick was dropped ({why})"
+            )
+        return cls(paths, docs)
+
+    def rows(self, gid: int) -> int:
+        return sum(d["rows"] for d in self.docs[gid])
+
+    def drops(self) -> Drops:
+        return Drops.merged(Drops.merged(d["drops"] for d in ds).to_dict() for ds in self.docs)
+
+
+def _assemble(
+    plan: _Plan,
+    parts: _Parts,
+    decoding: Decoding,
+    ids: dict[str, list[int]],
+    progress: Progress | None,
+    pool: Any,
+) -> dict[str, Split]:
+    """Step 3: each split's parts, in episode order, into shards of even row counts."""
+    out = plan.spec.output
+    schema = row_schema(out.horizon, decoding.action.dims)
     schema = schema.with_metadata(
         {
             **(schema.metadata or {}),
@@ -249,52 +301,66 @@ def _convert(plan: _Plan, progress: Progress | None, pool: Any) -> ConvertResult
         }
     )
     splits: dict[str, Split] = {}
-    for name, ids in (("train", train_ids), ("val", val_ids)):
-        if not ids:
+    for name, eps in ids.items():
+        if not eps:
             continue
-        parts = [
-            (p, i) for i in ids for p, d in zip(part_paths[i], part_docs[i], strict=True) if d["rows"] > 0
+        chosen = [
+            (p, i) for i in eps for p, d in zip(parts.paths[i], parts.docs[i], strict=True) if d["rows"] > 0
         ]
         jobs = plan_shards(
-            parts,
-            out,
+            chosen,
+            plan.out,
             name,
             schema,
-            spec.output.shard_size_mb * 1e6,
-            stats_doc,
-            spec.output.horizon,
-            spec.output.bins,
+            out.shard_size_mb * 1e6,
+            dict(decoding.stats),
+            out.horizon,
+            out.bins,
         )
-        shards = run_tasks(write_shard, jobs, engine, workers, pool=pool)
-        splits[name] = Split(tuple(ids), tuple(shards))
+        shards = run_tasks(write_shard, jobs, plan.engine, plan.workers, pool=pool)
+        splits[name] = Split(tuple(eps), tuple(shards))
         if progress:
             progress(f"shards:{name}", len(shards), len(shards))
-    per_split = (("train", train_ids), ("val", val_ids))
-    manifest = Manifest(
+    return splits
+
+
+@dataclass(frozen=True)
+class _Outcome:
+    """What steps 1 to 3 decided, for the manifest."""
+
+    decoding: Decoding
+    stats: ActionStats
+    stats_source: str
+    ids: dict[str, list[int]]  # split -> global episode ids
+    splits: dict[str, Split]
+
+
+def _manifest(plan: _Plan, scan: _Scan, parts: _Parts, done: _Outcome) -> Manifest:
+    """Step 4: the manifest, counting every split's episodes, frames, drops and clipped values."""
+    clipped = [_clipped(ep.actions(), done.stats) for _, _, _, ep in scan.episodes]
+    infos = scan.infos
+    return Manifest(
         fingerprint=plan.fingerprint,
-        config=spec.to_dict(),
-        decoding=decoding,
+        config=plan.spec.to_dict(),
+        decoding=done.decoding,
         counts=Counts(
-            episodes={k: len(v) for k, v in per_split},
-            frames={k: sum(results[i]["rows"] for i in v) for k, v in per_split},
-            dropped=drops.to_dict(),
+            episodes={k: len(v) for k, v in done.ids.items()},
+            frames={k: sum(parts.rows(i) for i in v) for k, v in done.ids.items()},
+            dropped=parts.drops().to_dict(),
             clipped={
                 k: np.sum([clipped[i] for i in v], axis=0).astype(int).tolist() if v else []
-                for k, v in per_split
+                for k, v in done.ids.items()
             },
             repeated=_repeated(infos),
         ),
-        splits=splits,
+        splits=done.splits,
         sources=tuple(
             SourceEntry(n, os.path.abspath(s), f, fp, sum(1 for e in infos if e.source == s))
-            for s, n, f, fp in zip(srcs, plan.names, plan.formats, plan.fingerprints, strict=True)
+            for s, n, f, fp in zip(plan.sources, plan.names, plan.formats, plan.fingerprints, strict=True)
         ),
-        stats_source=stats_source,
+        stats_source=done.stats_source,
         tool_version=__version__,
     )
-    manifest.write(out / MANIFEST)
-    shutil.rmtree(work, ignore_errors=True)
-    return ConvertResult(out, manifest, count["resumed"], False)
 
 
 def _decoding(spec: PipelineSpec, stats: ActionStats, first: EpisodeInfo) -> Decoding:

@@ -5,7 +5,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from tests.test_sources import ROS_SPEC
+from tests.sources.test_sources import ROS_SPEC
 from vla0_data import Vla0Error
 from vla0_data.config.pipeline import AlignSpec, CameraSpec, PipelineSpec, VectorSpec
 from vla0_data.sources import open_recording
