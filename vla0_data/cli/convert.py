@@ -10,16 +10,8 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from vla0_data.cli._shared import (
-    ActionOpt,
-    CameraOpt,
-    FpsOpt,
-    PipelineOpt,
-    StateOpt,
-    WorkersOpt,
-    out,
-    writing,
-)
+from vla0_data.cli import _shared as opt
+from vla0_data.cli._shared import out, writing
 from vla0_data.errors import Vla0Warning
 
 
@@ -28,10 +20,10 @@ def convert(
         list[Path], typer.Argument(help="Recordings: ROS bags, .mcap files, LeRobot datasets.")
     ],
     out_dir: Annotated[Path, typer.Option("--out", "-o", help="Output folder for shards and manifest.json.")],
-    pipeline: PipelineOpt = None,
+    pipeline: opt.PipelineOpt = None,
     horizon: Annotated[int | None, typer.Option("--horizon", "-H", help="Action chunk length H.")] = None,
     bins: Annotated[int | None, typer.Option("--bins", "-B", help="Quantisation levels B.")] = None,
-    workers: WorkersOpt = None,
+    workers: opt.WorkersOpt = None,
     engine: Annotated[str, typer.Option("--engine", help="local (process pool) or ray.")] = "local",
     val_fraction: Annotated[
         float | None, typer.Option("--val-fraction", help="Share of episodes for validation.")
@@ -46,10 +38,10 @@ def convert(
     stats_path: Annotated[
         Path | None, typer.Option("--stats", help="Use these stats instead of computing them.")
     ] = None,
-    camera: CameraOpt = None,
-    state: StateOpt = None,
-    action: ActionOpt = None,
-    fps: FpsOpt = None,
+    camera: opt.CameraOpt = None,
+    state: opt.StateOpt = None,
+    action: opt.ActionOpt = None,
+    fps: opt.FpsOpt = None,
     task: Annotated[str | None, typer.Option("--task", help="The instruction for every episode.")] = None,
     overwrite: Annotated[
         bool, typer.Option("--overwrite", help="Replace a conversion with another config.")

@@ -8,17 +8,8 @@ from typing import Annotated
 import typer
 from rich.table import Table
 
-from vla0_data.cli._shared import (
-    ActionOpt,
-    CameraOpt,
-    FpsOpt,
-    PipelineOpt,
-    StateOpt,
-    WorkersOpt,
-    names,
-    out,
-    writing,
-)
+from vla0_data.cli import _shared as opt
+from vla0_data.cli._shared import names, out, writing
 from vla0_data.errors import Vla0Error
 
 
@@ -30,16 +21,16 @@ def stats(
         ),
     ] = None,
     out_path: Annotated[Path | None, typer.Option("--out", "-o", help="Write the stats JSON here.")] = None,
-    pipeline: PipelineOpt = None,
-    camera: CameraOpt = None,
-    state: StateOpt = None,
-    action: ActionOpt = None,
-    fps: FpsOpt = None,
+    pipeline: opt.PipelineOpt = None,
+    camera: opt.CameraOpt = None,
+    state: opt.StateOpt = None,
+    action: opt.ActionOpt = None,
+    fps: opt.FpsOpt = None,
     val_fraction: Annotated[
         float | None,
         typer.Option("--val-fraction", help="Leave this share of episodes out, as convert does."),
     ] = None,
-    workers: WorkersOpt = None,
+    workers: opt.WorkersOpt = None,
     column: Annotated[
         str, typer.Option(help="Parquet column that holds the action vectors (array files).")
     ] = "action",

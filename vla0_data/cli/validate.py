@@ -9,18 +9,8 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from vla0_data.cli._shared import (
-    ActionOpt,
-    CameraOpt,
-    FpsOpt,
-    PipelineOpt,
-    StateOpt,
-    bar,
-    ints,
-    names,
-    out,
-    writing,
-)
+from vla0_data.cli import _shared as opt
+from vla0_data.cli._shared import bar, ints, names, out, writing
 
 
 def validate(
@@ -72,11 +62,11 @@ def validate(
     units: Annotated[
         str | None, typer.Option("--units", help="Comma-separated unit(s): rad deg m100 pct unit m mm.")
     ] = None,
-    pipeline: PipelineOpt = None,
-    camera: CameraOpt = None,
-    state: StateOpt = None,
-    action: ActionOpt = None,
-    fps: FpsOpt = None,
+    pipeline: opt.PipelineOpt = None,
+    camera: opt.CameraOpt = None,
+    state: opt.StateOpt = None,
+    action: opt.ActionOpt = None,
+    fps: opt.FpsOpt = None,
 ) -> None:
     """Replay original and decoded actions on a simulated arm: what quantisation costs."""
     from vla0_data.config.resolve import resolve_spec

@@ -489,13 +489,7 @@ class MessageEpisode(Episode):
         self.index = plan.index
         self.task = plan.task
         self.fps = plan.fps
-        self._ticks = plan.ticks
-        self._tick_index = plan.tick_index
-        self._state = plan.state
-        self._action = plan.action
-        self._cam_topics = plan.cam_topics
-        self._cam_ordinals = plan.cam_ordinals
-        self._cam_log = plan.cam_log
+        self.plan = plan
         self.state_names = plan.state_names
         self.action_names = plan.action_names
         self.camera_names = tuple(plan.cam_topics)
@@ -508,57 +502,57 @@ class MessageEpisode(Episode):
 
     @property
     def n_frames(self) -> int:
-        return len(self._ticks)
+        return len(self.plan.ticks)
 
     def actions(self) -> np.ndarray:
-        return self._action
+        return self.plan.action
 
     def states(self) -> np.ndarray | None:
-        return self._state
+        return self.plan.state
 
     def ticks(self) -> np.ndarray:
-        return self._tick_index
+        return self.plan.tick_index
 
     def frame_ranges(self, size: int) -> list[tuple[int, int]]:
-        n = len(self._ticks)
+        n = len(self.plan.ticks)
         if n == 0 or self._video:
             return [(0, n)]
         return [(a, min(a + size, n)) for a in range(0, n, size)]
 
     def frames(self, start: int = 0, stop: int | None = None) -> Iterator[Frame]:
-        n = len(self._ticks)
+        n = len(self.plan.ticks)
         stop = n if stop is None else min(stop, n)
         if start >= stop:
             return
-        if not self._cam_topics:
+        if not self.plan.cam_topics:
             for i in range(start, stop):
                 yield self._frame(i, {})
             return
         backend = self._backend()
         types = backend.topics()
-        cams = list(self._cam_topics)
+        cams = list(self.plan.cam_topics)
         decoders = {
-            c: CameraDecoder(types[t].msgtype, self._decode_size) for c, t in self._cam_topics.items()
+            c: CameraDecoder(types[t].msgtype, self._decode_size) for c, t in self.plan.cam_topics.items()
         }
         # A camera message is known by (log time, occurrence among equal log times): that survives
         # time-windowed reads and files whose messages are not in log-time order.
         keys: dict[str, list[tuple[int, int]]] = {}
         last_use: dict[str, dict[tuple[int, int], int]] = {}
         for c in cams:
-            log = self._cam_log[c][2]
+            log = self.plan.cam_log[c][2]
             occurrence: dict[int, int] = defaultdict(int)
             key_of = []
             for t in log.tolist():
                 key_of.append((t, occurrence[t]))
                 occurrence[t] += 1
-            keys[c] = [key_of[o] for o in self._cam_ordinals[c].tolist()]
+            keys[c] = [key_of[o] for o in self.plan.cam_ordinals[c].tolist()]
             last_use[c] = {keys[c][i]: i for i in range(start, stop)}
         # Log-time window holding every needed message (a video needs its stream from the start).
         lo = min(0 if decoders[c].is_video else min(k[0] for k in keys[c][start:stop]) for c in cams)
         hi = max(max(k[0] for k in keys[c][start:stop]) for c in cams)
         by_topic = defaultdict(list)
         for c in cams:
-            by_topic[self._cam_topics[c]].append(c)
+            by_topic[self.plan.cam_topics[c]].append(c)
         seen: dict[str, dict[int, int]] = {c: defaultdict(int) for c in cams}
         images: dict[str, dict[tuple[int, int], np.ndarray | None]] = {c: {} for c in cams}
         nxt = start
@@ -608,9 +602,9 @@ class MessageEpisode(Episode):
     def _frame(self, i: int, images: dict[str, np.ndarray]) -> Frame:
         return Frame(
             index=i,
-            tick=int(self._tick_index[i]),
-            timestamp_ns=int(self._ticks[i]),
+            tick=int(self.plan.tick_index[i]),
+            timestamp_ns=int(self.plan.ticks[i]),
             images=images,
-            state=self._state[i] if self._state is not None else None,
-            action=self._action[i],
+            state=self.plan.state[i] if self.plan.state is not None else None,
+            action=self.plan.action[i],
         )
