@@ -1,1 +1,1 @@
-"""The ``vla0-data`` command line: a thin layer over ``vla0_data.jobs``."""
+"""The ``vla0-data`` command line: one module per command over the Python API (see ``app.py``)."""

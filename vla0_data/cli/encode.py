@@ -22,7 +22,7 @@ def encode(
     head: Annotated[int, typer.Option(help="How many action strings to print.")] = 3,
 ) -> None:
     """Show the action strings a model would learn, and the round-trip error against the bound."""
-    from vla0_data.convert.encode import encode_preview
+    from vla0_data.convert.encode_preview import encode_preview
     from vla0_data.core.prompt import system_prompt
     from vla0_data.io.stats_file import load_stats
 

@@ -19,8 +19,8 @@ from vla0_data.core.prompt import prompt_messages, system_prompt
 from vla0_data.core.stats import ActionStats
 from vla0_data.io.durable import replace_durably, temp_path
 from vla0_data.io.jsonfile import write_json_atomic
-from vla0_data.shards.images import compose, encode
 from vla0_data.shards.schema import part_schema
+from vla0_data.shards.tiling import compose, encode
 from vla0_data.sources import Episode, naming, open_recording
 from vla0_data.sources.model import Drops
 

@@ -1,9 +1,10 @@
 """The shard format: what ``convert`` writes and everything else reads.
 
 ``manifest`` (the one place that knows the manifest's keys: read, write, verify), ``schema``
-(the row schema), ``images`` (the model's input image layout), ``load`` (``load_shards``: a
-``datasets`` dataset with masking applied on the fly), ``inspect`` and ``preview`` (looking at
-a conversion). Names load on first use, so writing shards does not import ``datasets``.
+(the row schema), ``tiling`` (the model's input image: the cameras tiled), ``load``
+(``load_shards``: a ``datasets`` dataset with masking applied on the fly), ``inspect`` and
+``preview`` (looking at a conversion). Names load on first use, so writing shards does not
+import ``datasets``.
 """
 
 from __future__ import annotations

@@ -18,8 +18,8 @@ from vla0_data.core.codec import DecodeStatus
 from vla0_data.core.ensemble import TemporalEnsembler, Weighting
 from vla0_data.core.prompt import prompt_messages
 from vla0_data.errors import Vla0Error
-from vla0_data.shards.images import compose
 from vla0_data.shards.manifest import RUN_MANIFEST, Manifest, read_manifest_file
+from vla0_data.shards.tiling import compose
 from vla0_data.train.augment import AugmentConfig, augment
 from vla0_data.train.tokens import char_token_ids
 
