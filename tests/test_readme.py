@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,10 +18,10 @@ from vla0_data.convert.run import convert
 MARK = "<!-- runs as written: tests/test_readme.py -->"
 
 
-def blocks() -> list[str]:
+def blocks(language: str = "python") -> list[str]:
     text = (ROOT / "README.md").read_text()
-    found = re.findall(re.escape(MARK) + r"\s*```python\n(.*?)```", text, flags=re.S)
-    assert found, f"no block in README.md follows {MARK!r}"
+    found = re.findall(re.escape(MARK) + rf"\s*```{language}\n(.*?)```", text, flags=re.S)
+    assert found, f"no {language} block in README.md follows {MARK!r}"
     return found
 
 
@@ -35,6 +36,7 @@ def workdir(tmp_path_factory):
     convert([str(ROOT / "examples/data/sim/ros2/episode_0")], spec, root / "shards")
     tiny_qwen25_vl().save_pretrained(root / "tiny")
     load_tokenizer().save_pretrained(root / "tiny")
+    (root / "examples").symlink_to(ROOT / "examples")  # the README's paths, relative to a checkout
     return root
 
 
@@ -50,10 +52,40 @@ def test_readme_block_runs_as_written(workdir, k, monkeypatch):
         ),
         scope,
     )
-    state = scope["trainer"].state
-    losses = [h["train_loss"] for h in state.log_history if "train_loss" in h]
-    assert state.global_step == 10 and len(losses) == 1 and 0 < losses[0] < float("inf")
-    assert (workdir / "runs/plain").is_dir()
+    trainer = scope["trainer"]
+    losses = [h["train_loss"] for h in trainer.state.log_history if "train_loss" in h]
+    assert trainer.state.global_step == 10 and len(losses) == 1 and 0 < losses[0] < float("inf")
+    assert (workdir / trainer.args.output_dir).is_dir()
+
+
+@pytest.mark.parametrize("k", range(len(blocks("bash"))))
+def test_readme_shell_block_runs_as_written(workdir, k):
+    import os
+    import sys
+
+    from tests import procs
+
+    code = blocks("bash")[k]
+    assert "Qwen/Qwen2.5-VL-3B-Instruct" in code and "shards/" in code
+    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
+    r = procs.run(
+        [
+            "bash",
+            "-euo",
+            "pipefail",
+            "-c",
+            code.replace("Qwen/Qwen2.5-VL-3B-Instruct", str(workdir / "tiny")),
+        ],
+        cwd=workdir,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert r.returncode == 0, r.stderr[-3000:]
+    wrote = [line for line in r.stdout.splitlines() if line.startswith("wrote ")]
+    assert len(wrote) == 1 and wrote[0].endswith("2 process(es)"), r.stdout  # one writer of two
+    assert (workdir / "runs/ddp/vla0_manifest.json").is_file()
 
 
 def test_without_the_shard_settings_the_collator_names_the_missing_one(workdir):

@@ -1,4 +1,5 @@
-"""The VLA-0 collator, the recipe and the policy, on a tiny Qwen2.5-VL built from a config."""
+"""The VLA-0 collator, the recipe and the policy, on tiny Qwen2.5-VL and Qwen3-VL models built
+from a config."""
 
 import numpy as np
 import pytest
@@ -34,6 +35,9 @@ def tiny_dataset(tmp_path_factory):
     return convert([ds], spec, root / "shards").out_dir
 
 
+FAMILIES = ["qwen2_5_vl", "qwen3_vl"]
+
+
 @pytest.fixture(scope="module")
 def processor():
     from vla0_data.models.qwen import build_processor, load_tokenizer
@@ -41,8 +45,16 @@ def processor():
     return build_processor(load_tokenizer(), 56 * 56, 56 * 56)
 
 
-def test_collator_labels_and_masks_token_by_token(tiny_dataset, processor):
+@pytest.mark.parametrize("family", FAMILIES)
+def test_collator_labels_and_masks_token_by_token(tiny_dataset, family):
+    """Each family's labels are exactly the action text and the turn's end, masked positions
+    hidden from the input and the loss."""
+    from vla0_data.models.families import FAMILIES as ADAPTERS
+    from vla0_data.models.qwen import load_tokenizer
     from vla0_data.train.collator import Vla0Collator
+
+    adapter = ADAPTERS[family]
+    processor = adapter.build_processor(load_tokenizer(family=adapter), 56 * 56, 56 * 56)
 
     rows = list(load_shards(tiny_dataset, masking=MaskingConfig(p_none=0.0, max_fraction=0.4), seed=1))
     col = Vla0Collator(
@@ -196,14 +208,18 @@ def test_logits_processor_allows_only_digits_space_and_end():
 
 
 @pytest.mark.slow
-def test_overfit_then_policy_decodes_the_training_actions(tiny_dataset, tmp_path):
-    from vla0_data.models.qwen import load_tokenizer, tiny_qwen25_vl
+@pytest.mark.parametrize("family", FAMILIES)
+def test_overfit_then_policy_decodes_the_training_actions(tiny_dataset, tmp_path, family):
+    """Train a tiny model of each family until it memorises the rows; the policy (constrained
+    decoding) then writes each row's action text."""
+    from vla0_data.models.families import FAMILIES as ADAPTERS
+    from vla0_data.models.qwen import load_tokenizer
     from vla0_data.train.policy import Vla0Policy
     from vla0_data.train.recipe import TrainConfig, train
 
     model_dir = tmp_path / "tiny"
-    tiny_qwen25_vl().save_pretrained(model_dir)
-    load_tokenizer().save_pretrained(model_dir)
+    ADAPTERS[family].tiny_model().save_pretrained(model_dir)
+    load_tokenizer(family=ADAPTERS[family]).save_pretrained(model_dir)
     cfg = TrainConfig(
         model=str(model_dir),
         learning_rate=3e-3,
@@ -219,7 +235,12 @@ def test_overfit_then_policy_decodes_the_training_actions(tiny_dataset, tmp_path
     )
     out = train(tiny_dataset, tmp_path / "run", cfg)
     assert (out / "vla0_manifest.json").exists()
+    import json
+
+    saved = json.loads((out / "processor_config.json").read_text())
+    assert saved["processor_class"] == ADAPTERS[family].processor_class
     policy = Vla0Policy.from_pretrained(out)
+    assert type(policy.processor).__mro__[1].__name__ == ADAPTERS[family].processor_class
     codec = manifest_codec(tiny_dataset)
     rows = list(load_shards(tiny_dataset, masking=None))
     preds = policy.predict_batch(
@@ -244,9 +265,11 @@ def test_overfit_then_policy_decodes_the_training_actions(tiny_dataset, tmp_path
     assert first.shape == (2,) and np.allclose(first, preds[0].actions[0])
 
 
-@pytest.mark.parametrize("workers", [0, 2])
-def test_two_processes_see_each_sample_once_per_epoch(tmp_path, workers):
-    """torchrun with two CPU processes (gloo): the shards split by process, nothing dropped or doubled."""
+@pytest.mark.parametrize(("launcher", "workers"), [("torchrun", 0), ("torchrun", 2), ("accelerate", 0)])
+def test_two_processes_see_each_sample_once_per_epoch(tmp_path, launcher, workers):
+    """Two CPU processes (gloo), started by torchrun or by ``accelerate launch --multi_gpu`` (what
+    works on CPU: ``--cpu --num_processes 2`` starts one process): the shards split by process,
+    nothing dropped or doubled."""
     import json
     import sys
 
@@ -258,14 +281,23 @@ def test_two_processes_see_each_sample_once_per_epoch(tmp_path, workers):
     spec = PipelineSpec.load(ROOT / "pipelines/so100_ros2.toml").with_overrides(fps=15.0)
     shards = convert([bag], spec, tmp_path / "shards").out_dir
     want = sorted([r["episode"], r["frame"]] for r in load_shards(shards, masking=None))
+    port = str(29500 + workers + (10 if launcher == "accelerate" else 0))
+    if launcher == "torchrun":
+        start = [
+            sys.executable,
+            "-m",
+            "torch.distributed.run",
+            "--nproc_per_node",
+            "2",
+            "--master_port",
+            port,
+        ]
+    else:
+        start = [sys.executable, "-m", "accelerate.commands.launch", "--multi_gpu", "--num_processes", "2"]
+        start += ["--num_machines", "1", "--mixed_precision", "no", "--dynamo_backend", "no"]
+        start += ["--main_process_port", port]
     cmd = [
-        sys.executable,
-        "-m",
-        "torch.distributed.run",
-        "--nproc_per_node",
-        "2",
-        "--master_port",
-        str(29500 + workers),
+        *start,
         str(ROOT / "tests/dist_epoch.py"),
         str(shards),
         str(tmp_path),

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Annotated
 
@@ -63,4 +64,6 @@ def train(
     )
     writing(output)
     out_dir = run_training(shards, output, cfg)
-    out.print(f"wrote {out_dir} (weights, tokenizer, {RUN_MANIFEST})")
+    world = int(os.environ.get("WORLD_SIZE", "1"))  # set by torchrun and accelerate launch
+    if int(os.environ.get("RANK", "0")) == 0:
+        out.print(f"wrote {out_dir} (weights, tokenizer, {RUN_MANIFEST}); {world} process(es)")

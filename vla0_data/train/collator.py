@@ -70,7 +70,9 @@ class Vla0Collator:
                     augment(img, self.cameras, self.augmentation, rng) if self.augmentation else img
                 )
         kwargs = {}
-        if images and all(im.size[0] % 28 == 0 and im.size[1] % 28 == 0 for im in images):
+        ip = self.processor.image_processor
+        grid = int(getattr(ip, "patch_size", 14)) * int(getattr(ip, "merge_size", 2))
+        if images and all(im.size[0] % grid == 0 and im.size[1] % grid == 0 for im in images):
             kwargs["do_resize"] = False  # already on the patch grid (the manifest's fixed size)
         batch = self.processor(text=texts, images=images or None, return_tensors="pt", padding=True, **kwargs)
         ids = batch["input_ids"]

@@ -87,7 +87,8 @@ class Vla0Policy:
         """A folder written by ``vla0-data train``: weights, tokenizer, and the shards' manifest."""
         from transformers import AutoModelForImageTextToText
 
-        from vla0_data.models.qwen import build_processor, load_tokenizer
+        from vla0_data.models.families import family_of
+        from vla0_data.models.qwen import load_tokenizer
 
         root = Path(path)
         manifest_path = root / RUN_MANIFEST
@@ -96,7 +97,8 @@ class Vla0Policy:
         manifest = read_manifest_file(manifest_path)
         pixels = max(manifest.image.width * manifest.image.height, 28 * 28)
         model = AutoModelForImageTextToText.from_pretrained(str(root))
-        processor = build_processor(load_tokenizer(root), pixels, pixels)
+        family = family_of(model)
+        processor = family.build_processor(load_tokenizer(root, family), pixels, pixels)
         return cls(model, processor, manifest, device)
 
     def _inputs(self, images: Sequence[Mapping[str, np.ndarray]], instructions: Sequence[str]) -> Any:

@@ -103,7 +103,8 @@ def train(shards: str | os.PathLike[str], output: str | os.PathLike[str], cfg: T
     import torch
     from transformers import AutoModelForImageTextToText, Trainer, TrainingArguments
 
-    from vla0_data.models.qwen import build_processor, load_tokenizer, save_processor
+    from vla0_data.models.families import family_of
+    from vla0_data.models.qwen import load_tokenizer, save_processor
     from vla0_data.shards import load_shards
     from vla0_data.train.arguments import shard_training_arguments
     from vla0_data.train.collator import Vla0Collator, epoch_callback
@@ -116,10 +117,11 @@ def train(shards: str | os.PathLike[str], output: str | os.PathLike[str], cfg: T
     pixels = max(manifest.image.width * manifest.image.height, 28 * 28)
     try:
         model = AutoModelForImageTextToText.from_pretrained(cfg.model)
-        tokenizer = load_tokenizer(cfg.model)
+        family = family_of(model)
+        tokenizer = load_tokenizer(cfg.model, family)
     except OSError as e:
         raise Vla0Error(f"cannot load model {cfg.model!r}: {e}") from None
-    processor = build_processor(tokenizer, pixels, pixels)
+    processor = family.build_processor(tokenizer, pixels, pixels)
     if cfg.lora:
         from peft import LoraConfig, get_peft_model
 
@@ -172,9 +174,10 @@ def train(shards: str | os.PathLike[str], output: str | os.PathLike[str], cfg: T
     resume = any(output.glob("checkpoint-*"))
     trainer.train(resume_from_checkpoint=True if resume else None)
     trainer.save_model(str(output))
-    save_processor(processor, output)  # tokenizer, chat template, image-processor config
-    # the manifest as verified at the start (hashes recomputed, shards' binding checked), not
-    # whatever the file holds now
-    manifest.write(output / RUN_MANIFEST)
-    (output / "vla0_train_config.json").write_text(json.dumps(cfg.to_dict(), indent=2, default=str))
+    if trainer.is_world_process_zero():  # under torchrun / accelerate launch, one writer
+        save_processor(processor, output)  # tokenizer, chat template, image-processor config
+        # the manifest as verified at the start (hashes recomputed, shards' binding checked), not
+        # whatever the file holds now
+        manifest.write(output / RUN_MANIFEST)
+        (output / "vla0_train_config.json").write_text(json.dumps(cfg.to_dict(), indent=2, default=str))
     return output
