@@ -36,7 +36,8 @@ def workdir(tmp_path_factory):
     convert([str(ROOT / "examples/data/sim/ros2/episode_0")], spec, root / "shards")
     tiny_qwen25_vl().save_pretrained(root / "tiny")
     load_tokenizer().save_pretrained(root / "tiny")
-    (root / "examples").symlink_to(ROOT / "examples")  # the README's paths, relative to a checkout
+    for folder in ("examples", "pipelines"):  # the README's paths, relative to a checkout
+        (root / folder).symlink_to(ROOT / folder)
     return root
 
 
@@ -60,13 +61,13 @@ def test_readme_block_runs_as_written(workdir, k, monkeypatch):
 
 @pytest.mark.parametrize("k", range(len(blocks("bash"))))
 def test_readme_shell_block_runs_as_written(workdir, k):
+    import json
     import os
     import sys
 
     from tests import procs
 
     code = blocks("bash")[k]
-    assert "Qwen/Qwen2.5-VL-3B-Instruct" in code and "shards/" in code
     env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
     r = procs.run(
         [
@@ -82,10 +83,19 @@ def test_readme_shell_block_runs_as_written(workdir, k):
         text=True,
         timeout=600,
     )
-    assert r.returncode == 0, r.stderr[-3000:]
-    wrote = [line for line in r.stdout.splitlines() if line.startswith("wrote ")]
-    assert len(wrote) == 1 and wrote[0].endswith("2 process(es)"), r.stdout  # one writer of two
-    assert (workdir / "runs/ddp/vla0_manifest.json").is_file()
+    assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr[-3000:]
+    if "accelerate launch" in code:
+        wrote = [line for line in r.stdout.splitlines() if line.startswith("wrote ")]
+        assert len(wrote) == 1 and wrote[0].endswith("2 process(es)"), r.stdout  # one writer of two
+        assert (workdir / "runs/ddp/vla0_manifest.json").is_file()
+    elif "validate" in code:  # the whole loop: predictions made, read back and judged
+        preds = (workdir / "loop/preds.jsonl").read_text().splitlines()
+        report = json.loads((workdir / "loop/validation.json").read_text())
+        assert report["passed"] and report["episodes"] == [1] and len(preds) == report["frames"] > 0
+        assert sum(report["predicted"]["statuses"].values()) == len(preds)
+        assert json.loads((workdir / "loop/predict.json").read_text())["rows"] == len(preds)
+    else:
+        raise AssertionError(f"README shell block {k} has no check here:\n{code}")
 
 
 def test_without_the_shard_settings_the_collator_names_the_missing_one(workdir):
