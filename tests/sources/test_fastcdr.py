@@ -7,6 +7,20 @@ from vla0_data.sources.fastcdr import joint_state_cdr, joint_state_ros1
 
 names = st.lists(st.text(alphabet="abcdefgh_xyz0123456789", min_size=0, max_size=13), max_size=9)
 floats = st.floats(allow_nan=False, allow_infinity=False, width=64)
+# Each fast decoder beside the rosbags serializer whose bytes it reads.
+BOTH = ((Stores.ROS2_HUMBLE, "serialize_cdr"), (Stores.ROS1_NOETIC, "serialize_ros1"))
+
+
+def _serialized(store, serialize: str, msgtype: str, stamp: tuple[int, int, str], **fields) -> bytes:
+    """A message of ``msgtype`` with a header (sec, nanosec, frame), as rosbags writes it for ``store``."""
+    sec, nsec, frame = stamp
+    ts = get_typestore(store)
+    T = ts.types
+    kw = {"seq": 7} if store == Stores.ROS1_NOETIC else {}
+    header = T["std_msgs/msg/Header"](
+        stamp=T["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec), frame_id=frame, **kw
+    )
+    return getattr(ts, serialize)(T[msgtype](header=header, **fields), msgtype)
 
 
 @given(
@@ -19,23 +33,11 @@ floats = st.floats(allow_nan=False, allow_infinity=False, width=64)
     nsec=st.integers(0, 999_999_999),
 )
 def test_fast_joint_state_matches_rosbags(frame, joint_names, pos, vel, eff, sec, nsec):
-    for store, fast, serialize in (
-        (Stores.ROS2_HUMBLE, joint_state_cdr, "serialize_cdr"),
-        (Stores.ROS1_NOETIC, joint_state_ros1, "serialize_ros1"),
-    ):
-        ts = get_typestore(store)
-        T = ts.types
-        kw = {"seq": 7} if store == Stores.ROS1_NOETIC else {}
-        msg = T["sensor_msgs/msg/JointState"](
-            header=T["std_msgs/msg/Header"](
-                stamp=T["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec), frame_id=frame, **kw
-            ),
-            name=joint_names,
-            position=np.array(pos, dtype=np.float64),
-            velocity=np.array(vel, dtype=np.float64),
-            effort=np.array(eff, dtype=np.float64),
+    for (store, serialize), fast in zip(BOTH, (joint_state_cdr, joint_state_ros1), strict=True):
+        arrays = dict(zip(("position", "velocity", "effort"), map(np.float64, (pos, vel, eff)), strict=True))
+        raw = _serialized(
+            store, serialize, "sensor_msgs/msg/JointState", (sec, nsec, frame), name=joint_names, **arrays
         )
-        raw = getattr(ts, serialize)(msg, "sensor_msgs/msg/JointState")
         view = fast(raw)
         assert view is not None
         assert view.name == joint_names and view.header.frame_id == frame
@@ -53,21 +55,10 @@ def test_fast_joint_state_matches_rosbags(frame, joint_names, pos, vel, eff, sec
 def test_fast_compressed_image_matches_rosbags(frame, fmt, data, sec):
     from vla0_data.sources.fastcdr import compressed_image_cdr, compressed_image_ros1
 
-    for store, fast, serialize in (
-        (Stores.ROS2_HUMBLE, compressed_image_cdr, "serialize_cdr"),
-        (Stores.ROS1_NOETIC, compressed_image_ros1, "serialize_ros1"),
-    ):
-        ts = get_typestore(store)
-        T = ts.types
-        kw = {"seq": 3} if store == Stores.ROS1_NOETIC else {}
-        msg = T["sensor_msgs/msg/CompressedImage"](
-            header=T["std_msgs/msg/Header"](
-                stamp=T["builtin_interfaces/msg/Time"](sec=sec, nanosec=5), frame_id=frame, **kw
-            ),
-            format=fmt,
-            data=np.frombuffer(data, np.uint8),
-        )
-        view = fast(getattr(ts, serialize)(msg, "sensor_msgs/msg/CompressedImage"))
+    for (store, serialize), fast in zip(BOTH, (compressed_image_cdr, compressed_image_ros1), strict=True):
+        image = dict(format=fmt, data=np.frombuffer(data, np.uint8))
+        raw = _serialized(store, serialize, "sensor_msgs/msg/CompressedImage", (sec, 5, frame), **image)
+        view = fast(raw)
         assert view is not None and bytes(view.data) == data and view.format == fmt
         assert view.header.frame_id == frame and view.header.stamp.sec == sec
 

@@ -97,32 +97,21 @@ class Family:
         return _TINY[self.model_type](vocab_size)
 
 
+# What both families' tiny models share: two small layers in each tower.
+_TINY_TEXT = dict(hidden_size=64, intermediate_size=128, num_hidden_layers=2, num_attention_heads=4,
+                  num_key_value_heads=2, max_position_embeddings=4096)  # fmt: skip
+_TINY_VISION = dict(depth=2, hidden_size=32, intermediate_size=64, num_heads=2, out_hidden_size=64,
+                    spatial_merge_size=2, temporal_patch_size=2)  # fmt: skip
+
+
 def _tiny_qwen25_vl(vocab_size: int) -> Any:
     from transformers import Qwen2_5_VLConfig, Qwen2_5_VLForConditionalGeneration
 
     cfg = Qwen2_5_VLConfig(
         text_config=dict(
-            hidden_size=64,
-            intermediate_size=128,
-            num_hidden_layers=2,
-            num_attention_heads=4,
-            num_key_value_heads=2,
-            vocab_size=vocab_size,
-            max_position_embeddings=4096,
-            rope_scaling={"type": "mrope", "mrope_section": [2, 3, 3]},
+            **_TINY_TEXT, vocab_size=vocab_size, rope_scaling={"type": "mrope", "mrope_section": [2, 3, 3]}
         ),
-        vision_config=dict(
-            depth=2,
-            hidden_size=32,
-            intermediate_size=64,
-            num_heads=2,
-            out_hidden_size=64,
-            patch_size=14,
-            spatial_merge_size=2,
-            temporal_patch_size=2,
-            window_size=112,
-            fullatt_block_indexes=[1],
-        ),
+        vision_config=dict(**_TINY_VISION, patch_size=14, window_size=112, fullatt_block_indexes=[1]),
         image_token_id=151655,
         video_token_id=151656,
         vision_start_token_id=151652,
@@ -134,34 +123,11 @@ def _tiny_qwen25_vl(vocab_size: int) -> Any:
 def _tiny_qwen3_vl(vocab_size: int) -> Any:
     from transformers import Qwen3VLConfig, Qwen3VLForConditionalGeneration
 
+    rope = {"rope_type": "default", "rope_theta": 5e6, "mrope_section": [2, 3, 3], "mrope_interleaved": True}
     cfg = Qwen3VLConfig(
-        text_config=dict(
-            hidden_size=64,
-            intermediate_size=128,
-            num_hidden_layers=2,
-            num_attention_heads=4,
-            num_key_value_heads=2,
-            head_dim=16,
-            vocab_size=vocab_size,
-            max_position_embeddings=4096,
-            rope_parameters={
-                "rope_type": "default",
-                "rope_theta": 5e6,
-                "mrope_section": [2, 3, 3],
-                "mrope_interleaved": True,
-            },
-        ),
+        text_config=dict(**_TINY_TEXT, head_dim=16, vocab_size=vocab_size, rope_parameters=rope),
         vision_config=dict(
-            depth=2,
-            hidden_size=32,
-            intermediate_size=64,
-            num_heads=2,
-            out_hidden_size=64,
-            patch_size=16,
-            spatial_merge_size=2,
-            temporal_patch_size=2,
-            num_position_embeddings=256,
-            deepstack_visual_indexes=[1],
+            **_TINY_VISION, patch_size=16, num_position_embeddings=256, deepstack_visual_indexes=[1]
         ),
     )
     return Qwen3VLForConditionalGeneration(cfg)
