@@ -56,15 +56,21 @@ def _blend_table(base: int, factor: float) -> list[int]:
     return list(out[0::3]) * 3
 
 
+def _point(img: Image.Image, table: list[int]) -> Image.Image:
+    """``img.point(table)`` for an RGB image and a table of ints, without ``point``'s rounding
+    of every entry in Python (a fifth of the call)."""
+    return img._new(img.im.point(table, None))
+
+
 def _brightness(img: Image.Image, factor: float) -> Image.Image:
     """``ImageEnhance.Brightness(img).enhance(factor)``."""
-    return img.point(_blend_table(0, factor))
+    return _point(img, _blend_table(0, factor))
 
 
 def _contrast(img: Image.Image, factor: float) -> Image.Image:
     """``ImageEnhance.Contrast(img).enhance(factor)``: a blend with the mean grey."""
     mean = int(ImageStat.Stat(img.convert("L")).mean[0] + 0.5)
-    return img.point(_blend_table(mean, factor))
+    return _point(img, _blend_table(mean, factor))
 
 
 def _jitter(img: Image.Image, cfg: AugmentConfig, rng: np.random.Generator) -> Image.Image:
