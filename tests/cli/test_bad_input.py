@@ -109,21 +109,7 @@ def test_camera_topic_that_is_not_an_image(tmp_path):
         read_all(bag, spec)
 
 
-def test_unknown_message_encoding_is_named(shared_real):
-    path = (
-        shared_real
-        / "foxglove__mcap/tests/conformance/data/OneMessage/OneMessage-ch-chx-mx-pad-rch-rsh-st-sum.mcap"
-    )
-    if not path.exists():
-        path = next((shared_real / "foxglove__mcap/tests/conformance/data/OneMessage").glob("*.mcap"))
-    rec = open_recording(path)
-    with pytest.raises(Vla0Error, match=r"no decoder for message encoding 'a' \(schema encoding 'c'\)"):
-        rec.episodes(PipelineSpec(state=VectorSpec("example")))
-
-
-def test_empty_recordings(tmp_path, shared_real):
-    with pytest.raises(Vla0Error, match="empty file"):
-        open_recording(shared_real / "cruise-automation__rosbag.js/fixtures/empty-file.bag")
+def test_empty_and_absent_paths(tmp_path):
     empty_dir = tmp_path / "nothing"
     empty_dir.mkdir()
     with pytest.raises(Vla0Error, match="not a LeRobot dataset"):

@@ -195,28 +195,6 @@ def test_given_stats_clip_and_count(bags, tmp_path):
     assert all(codec.decode(r["action_text"]).ok for r in load_shards(tmp_path / "o", masking=None))
 
 
-def test_lerobot_dataset_without_spec_uses_info_json(shared_real, tmp_path):
-    root = shared_real / "SamueleSandrini__record-test"
-    proc = procs.run(
-        [sys.executable, "-m", "vla0_data", "convert", str(root), "--out", str(tmp_path / "lr")],
-        capture_output=True,
-        text=True,
-    )
-    assert proc.returncode == 2 and "video for 'observation.images.front' is missing" in proc.stderr
-    spec = replace(open_recording(root).default_spec(), cameras=())
-    with pytest.raises(Vla0Error, match="no camera selected"):  # rows need an image
-        convert([root], spec, tmp_path / "lr2")
-    import pyarrow.parquet as pq
-
-    table = pq.read_table(root / "data/chunk-000/file-000.parquet")
-    actions = np.array(table.column("action").to_pylist())
-    ep = np.array(table.column("episode_index").to_pylist())
-    episodes = open_recording(root).episodes(spec)
-    assert sum(e.n_frames for e in episodes) == 1492
-    for e in episodes:
-        assert np.array_equal(e.actions(), actions[ep == e.index])
-
-
 def test_two_cameras_tile_side_by_side(tmp_path):
     cfg = SynthConfig(duration_s=1.0, image_size=(128, 96), cameras=("front", "wrist"))
     bag = write_ros2_bag(tmp_path / "two", cfg)

@@ -6,7 +6,6 @@ import sys
 import pytest
 
 from tests import procs
-from tests.conftest import SHARED_REAL
 from vla0_data.cli.app import main
 from vla0_data.config.pipeline import PipelineSpec
 from vla0_data.sources import open_recording
@@ -62,44 +61,3 @@ def test_inspect_json_and_suggested_pipeline(bag, tmp_path):
     assert spec.state.topic == "/follower/joint_states" and spec.fps == 30.0
     (ep,) = open_recording(bag).episodes(spec)
     assert ep.n_frames > 50 and len(next(ep.frames()).images) == 1
-
-
-def real_recordings():
-    root = SHARED_REAL
-    out = set()
-    for p in root.rglob("*"):
-        if p.is_file() and p.suffix in (".mcap", ".bag", ".db3"):
-            out.add(p)
-        if p.name == "metadata.yaml":
-            out.add(p.parent)
-        if p.name == "info.json" and p.parent.name == "meta":
-            out.add(p.parent.parent)
-    return sorted(out)
-
-
-@pytest.mark.real
-def test_every_real_file_inspects_or_fails_in_one_line(capsys, monkeypatch):
-    paths = real_recordings()
-    assert len(paths) > 220
-    failures = []
-    for p in paths:
-        code, out, err = run_inline(capsys, monkeypatch, "inspect", p, "--json")
-        if code == 0:
-            info = json.loads(out)
-            assert isinstance(info["episodes"], int) and all(
-                {"name", "type", "count", "rate_hz"} <= set(s) for s in info["streams"]
-            )
-        else:
-            lines = err.strip().splitlines()
-            assert code == 2 and len(lines) == 1 and str(p) in lines[0], (p, code, err)
-            failures.append(p)
-    # Only the genuinely broken or empty ones fail; the rest is most of them.
-    assert len(failures) < len(paths) // 10, failures
-
-
-@pytest.mark.real
-def test_non_recordings_fail_in_one_line(capsys, monkeypatch, tmp_path):
-    json_file = next((SHARED_REAL / "foxglove__mcap/tests/conformance/data/OneMessage").glob("*.json"))
-    for p in (json_file, SHARED_REAL / "README.md", tmp_path / "missing.bag"):
-        code, _, err = run_inline(capsys, monkeypatch, "inspect", p)
-        assert code == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err

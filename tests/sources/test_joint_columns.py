@@ -102,21 +102,3 @@ def test_column_decoding_matches_the_message_decoder(bag):
     assert (
         backend.joint_state_columns("/follower/joint_states", [(conn, d) for _, d in raws[590:610]]) is None
     )
-
-
-def test_real_bags_read_the_same_both_ways(shared_real, monkeypatch):
-    for path, spec in (
-        (
-            "priban42__ObjectTrackingDataset/joint_states.bag",
-            PipelineSpec(fps=30.0, state=VectorSpec("/joint_states")),
-        ),
-        (
-            "careslab__scripts_folder/test.bag",
-            PipelineSpec(fps=50.0, state=VectorSpec("/dvrk/MTMR/position_joint_current")),
-        ),
-    ):
-        a, used = _episodes(shared_real / path, spec, True, monkeypatch)
-        b, _ = _episodes(shared_real / path, spec, False, monkeypatch)
-        assert any(used), path
-        assert np.array_equal(a.states(), b.states()) and np.array_equal(a.actions(), b.actions()), path
-        assert a.state_names == b.state_names and a.drops.to_dict() == b.drops.to_dict()

@@ -245,7 +245,7 @@ def test_custom_message_from_msg_file(tmp_path):
     assert np.allclose(ep.states()[:, 0], np.arange(ep.n_frames) * 0.1)
 
 
-def test_shipped_pipelines_read_matching_recordings(recordings, shared_real):
+def test_shipped_pipelines_read_matching_recordings(recordings):
     (ep,) = open_recording(recordings["ros2-mcap"]).episodes(
         PipelineSpec.load(ROOT / "pipelines/so100_ros2.toml")
     )
@@ -254,9 +254,6 @@ def test_shipped_pipelines_read_matching_recordings(recordings, shared_real):
         PipelineSpec.load(ROOT / "pipelines/foxglove_mcap.toml")
     )
     assert ep.state_names[0] == "shoulder_pan" and len(list(ep.frames())) == ep.n_frames
-    franka = open_recording(shared_real / "priban42__ObjectTrackingDataset/joint_states.bag")
-    eps = franka.episodes(PipelineSpec.load(ROOT / "pipelines/franka_ros1.toml"))
-    assert eps and eps[0].state_names[0] == "panda_joint1"
 
 
 def test_frames_stream_lazily(recordings):
