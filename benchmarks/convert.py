@@ -18,16 +18,11 @@ from benchmarks.timing import Row
 from vla0_data.config.pipeline import PipelineSpec
 from vla0_data.testing.recordings import SynthConfig, camera_image, write_ros2_bag
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[1]  # the checkout: benchmarks run from one
 
 
 def _spec() -> PipelineSpec:
-    from importlib.resources import files
-
-    p = ROOT / "pipelines/so100_ros2.toml"
-    if not p.exists():  # an installed wheel carries the pipelines as package data
-        p = Path(str(files("vla0_data") / "_pipelines/so100_ros2.toml"))
-    return PipelineSpec.load(p).with_overrides(fps=30.0)
+    return PipelineSpec.load(ROOT / "pipelines/so100_ros2.toml").with_overrides(fps=30.0)
 
 
 def _images(bags: list[Path]):
