@@ -45,3 +45,17 @@ def test_an_unknown_family_is_refused_by_name():
         family_named("llava")
     with pytest.raises(Vla0Error, match="processor 'LlavaProcessor' has no adapter"):
         family_of_processor("LlavaProcessor")
+
+
+def test_the_tiny_model_command_writes_a_folder_or_fails_in_one_line(tmp_path):
+    import sys
+
+    from tests import procs
+
+    cmd = [sys.executable, "-m", "vla0_data.models.tiny"]
+    r = procs.run([*cmd, tmp_path / "t", "--family", "qwen3_vl"], capture_output=True, text=True)
+    assert r.returncode == 0 and family_of(tmp_path / "t").name == "Qwen3-VL"
+    bad = tmp_path / "file"
+    bad.write_text("not a folder")
+    r = procs.run([*cmd, bad / "t"], capture_output=True, text=True)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
