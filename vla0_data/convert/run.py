@@ -267,19 +267,19 @@ class _Parts:
             for k, i, _, ep in scan.episodes
         ]
         docs = [[read_json(part_meta_path(p)) for p in ps] for ps in paths]
+        parts = cls(paths, docs)
         if not any(d["rows"] for ds in docs for d in ds):
-            drops = Drops.merged(d["drops"] for ds in docs for d in ds)
-            why = drops.summary() or "none counted"
+            why = parts.drops().summary() or "none counted"
             raise Vla0Error(
                 f"{', '.join(plan.sources)}: no frame could be written; every tick was dropped ({why})"
             )
-        return cls(paths, docs)
+        return parts
 
     def rows(self, gid: int) -> int:
         return sum(d["rows"] for d in self.docs[gid])
 
     def drops(self) -> Drops:
-        return Drops.merged(Drops.merged(d["drops"] for d in ds).to_dict() for ds in self.docs)
+        return Drops.merged(d["drops"] for ds in self.docs for d in ds)
 
 
 def _assemble(
