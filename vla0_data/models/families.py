@@ -83,11 +83,16 @@ class Family:
             list(self.image_mean),
             list(self.image_std),
         )
-        if tokenizer.chat_template is None or "image" not in tokenizer.chat_template:
-            tokenizer.chat_template = self.chat_template
+        self.with_template(tokenizer)
         return ImageOnlyProcessor(
             image_processor=ip, tokenizer=tokenizer, chat_template=tokenizer.chat_template
         )
+
+    def with_template(self, tokenizer: Any) -> Any:
+        """``tokenizer`` with this family's chat template where its own renders no images."""
+        if not tokenizer.chat_template or "image" not in tokenizer.chat_template:
+            tokenizer.chat_template = self.chat_template
+        return tokenizer
 
     def tiny_model(self, vocab_size: int = 151936, seed: int = 0) -> Any:
         """Two small layers in each tower (~20 M parameters, mostly embeddings); nothing downloaded."""

@@ -39,10 +39,7 @@ def load_tokenizer(path: str | os.PathLike[str] | None = None, family: Family = 
     where its own renders no images."""
     from transformers import AutoTokenizer
 
-    tok = AutoTokenizer.from_pretrained(str(path or bundled_tokenizer_dir()))
-    if not tok.chat_template or "image" not in tok.chat_template:
-        tok.chat_template = family.chat_template
-    return tok
+    return family.with_template(AutoTokenizer.from_pretrained(str(path or bundled_tokenizer_dir())))
 
 
 def build_processor(
