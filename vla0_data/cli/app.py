@@ -19,6 +19,7 @@ from vla0_data import __version__
 from vla0_data.cli import (
     convert,
     encode,
+    export,
     inspect,
     jumpstart,
     predict,
@@ -44,6 +45,7 @@ app = typer.Typer(
 for _command in (
     stats.stats,
     convert.convert,
+    export.export,
     train.train,
     predict.predict,
     validate.validate,
@@ -86,11 +88,11 @@ def _root(
 
 
 def _will_pool(argv: list[str]) -> bool:
-    """Whether this command line will run a local process pool: ``convert`` with more than one
-    worker (the default on a machine with several CPUs). A guess from the raw arguments, made
-    before parsing them so that the fork server can start a second earlier; a wrong guess
+    """Whether this command line will run a local process pool: ``convert`` or ``export`` with
+    more than one worker (the default on a machine with several CPUs). A guess from the raw
+    arguments, made before parsing them so that the fork server can start a second earlier; a wrong guess
     costs one idle process, never a wrong result."""
-    if not argv or argv[0] != "convert" or {"--help", "--engine"} & set(argv):
+    if not argv or argv[0] not in ("convert", "export") or {"--help", "--engine"} & set(argv):
         return False
     for flag, value in zip(argv, [*argv[1:], ""], strict=True):
         if flag in ("-w", "--workers"):

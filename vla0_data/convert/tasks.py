@@ -43,22 +43,23 @@ class EpisodeInfo:
     repeated: dict[str, int]  # stream -> ticks repeating the previous message (fps above its rate)
 
 
-def scan_source(path: str, spec_toml: str) -> list[tuple[EpisodeInfo, Episode]]:
+def scan_source(path: str, spec_toml: str, native: bool = False) -> list[tuple[EpisodeInfo, Episode]]:
     """Open and plan one source (no image decoded): every episode with what stats need.
 
     The episodes come back picklable (their plan travels, their open file does not), so any
-    worker can write any of them without planning the recording again.
+    worker can write any of them without planning the recording again. Their images decode at
+    the spec's output size, or with ``native`` at the size they were recorded.
     """
     import tomllib
 
     spec = PipelineSpec.from_dict(tomllib.loads(spec_toml))
     with naming(path):
-        return _scan(path, spec)
+        return _scan(path, spec, native)
 
 
-def _scan(path: str, spec: PipelineSpec) -> list[tuple[EpisodeInfo, Episode]]:
+def _scan(path: str, spec: PipelineSpec, native: bool) -> list[tuple[EpisodeInfo, Episode]]:
     rec = open_recording(path, spec.format, spec.msg_files)
-    size = (spec.output.image_width, spec.output.image_height)
+    size = None if native else (spec.output.image_width, spec.output.image_height)
     try:
         eps = rec.episodes(spec, size)
         out = []
@@ -92,8 +93,8 @@ def _scan(path: str, spec: PipelineSpec) -> list[tuple[EpisodeInfo, Episode]]:
     return out
 
 
-def scan_task(args: tuple[str, str]) -> list[tuple[EpisodeInfo, Episode]]:
-    """:func:`scan_source` on one (path, spec TOML) pair, the form the engines submit."""
+def scan_task(args: tuple[str, str] | tuple[str, str, bool]) -> list[tuple[EpisodeInfo, Episode]]:
+    """:func:`scan_source` on one (path, spec TOML[, native]) tuple, the form the engines submit."""
     return scan_source(*args)
 
 

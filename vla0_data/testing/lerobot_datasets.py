@@ -1,34 +1,61 @@
-"""Write LeRobot v3.0 datasets (the on-disk format lerobot 0.4+ writes) with pyarrow and PyAV.
-
-lerobot itself needs Python >= 3.12, so tests and the embedded sample write the format
-directly: ``meta/info.json``, ``meta/tasks.parquet``, ``meta/episodes/...``, one data file with
-every episode, and one mp4 per camera holding every episode back to back.
-"""
+"""LeRobot v3.0 datasets from arrays, for tests and benchmarks, written by the exporter's own
+writer (``vla0_data.export``): the project has one LeRobot writer."""
 
 from __future__ import annotations
 
-import json
 import os
-from collections.abc import Sequence
-from dataclasses import dataclass
+import tempfile
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import pyarrow as pa
 import pyarrow.parquet as pq
+
+from vla0_data.export.episode import EpisodeTask, export_episode
+from vla0_data.export.lerobot_v3 import DatasetWriter, Layout
+from vla0_data.export.video import VideoSettings
+from vla0_data.sources.model import Drops, Frame
+
+ENCODERS = {"h264": "libx264", "av1": "libsvtav1", "mpeg4": "mpeg4"}
 
 
 @dataclass(frozen=True)
 class EpisodeData:
     actions: np.ndarray  # (T, D)
     states: np.ndarray  # (T, S)
-    images: dict[str, np.ndarray]  # camera key -> (T, H, W, 3) uint8
+    images: dict[str, np.ndarray]  # camera (feature key) -> (T, H, W, 3) uint8
     task: str
 
 
-def _list_column(x: np.ndarray) -> pa.Array:
-    x = np.asarray(x, dtype=np.float32)
-    return pa.FixedSizeListArray.from_arrays(pa.array(x.ravel(), pa.float32()), x.shape[1])
+@dataclass
+class _ArrayEpisode:
+    """An :class:`EpisodeData` as a reader's episode: every frame planned and kept."""
+
+    data: EpisodeData
+    fps: float
+    source: str = "arrays"
+    index: int = 0
+    drops: Drops = field(default_factory=Drops)
+
+    @property
+    def camera_names(self) -> tuple[str, ...]:
+        return tuple(sorted(self.data.images))
+
+    @property
+    def n_frames(self) -> int:
+        return len(self.data.actions)
+
+    def actions(self) -> np.ndarray:
+        return np.asarray(self.data.actions)
+
+    def states(self) -> np.ndarray:
+        return np.asarray(self.data.states)
+
+    def frames(self, start: int = 0, stop: int | None = None) -> Iterator[Frame]:
+        for i in range(start, self.n_frames if stop is None else stop):
+            images = {c: self.data.images[c][i] for c in self.camera_names}
+            yield Frame(i, i, round(i / self.fps * 1e9), images, self.data.states[i], self.data.actions[i])
 
 
 def write_lerobot_v3(
@@ -40,171 +67,39 @@ def write_lerobot_v3(
     codec: str = "h264",
     image_mode: str = "video",  # video | image (PNG bytes in the parquet)
     robot_type: str = "so100_follower",
+    crf: int = 18,
 ) -> Path:
-    import av
-
+    """One dataset of ``episodes`` (every episode with the same cameras, all frames kept)."""
     root = Path(root)
-    (root / "meta" / "episodes" / "chunk-000").mkdir(parents=True, exist_ok=True)
-    (root / "data" / "chunk-000").mkdir(parents=True, exist_ok=True)
-    tasks = sorted({e.task for e in episodes})
-    cams = sorted(episodes[0].images) if episodes else []
     d, s = episodes[0].actions.shape[1], episodes[0].states.shape[1]
-    features: dict[str, dict] = {
-        "action": {
-            "dtype": "float32",
-            "shape": [d],
-            "names": list(action_names) or [f"a{i}" for i in range(d)],
-        },
-        "observation.state": {
-            "dtype": "float32",
-            "shape": [s],
-            "names": list(state_names) or [f"s{i}" for i in range(s)],
-        },
-    }
+    video = VideoSettings.lerobot(ENCODERS[codec], crf) if image_mode == "video" else None
+    cams = sorted(episodes[0].images)
     h, w = episodes[0].images[cams[0]].shape[1:3] if cams else (0, 0)
-    for c in cams:
-        if image_mode == "video":
-            features[c] = {
-                "dtype": "video",
-                "shape": [h, w, 3],
-                "names": ["height", "width", "channels"],
-                "info": {
-                    "video.height": h,
-                    "video.width": w,
-                    "video.codec": codec,
-                    "video.pix_fmt": "yuv420p",
-                    "video.fps": fps,
-                    "video.channels": 3,
-                    "has_audio": False,
-                },
-            }
-        else:
-            features[c] = {"dtype": "image", "shape": [h, w, 3], "names": ["height", "width", "channels"]}
-    for k in ("timestamp",):
-        features[k] = {"dtype": "float32", "shape": [1], "names": None}
-    for k in ("frame_index", "episode_index", "index", "task_index"):
-        features[k] = {"dtype": "int64", "shape": [1], "names": None}
-
-    cols: dict[str, list] = {
-        k: []
-        for k in (
-            "action",
-            "observation.state",
-            "timestamp",
-            "frame_index",
-            "episode_index",
-            "index",
-            "task_index",
-        )
-    }
-    img_cols: dict[str, list] = {c: [] for c in cams} if image_mode == "image" else {}
-    meta_rows = []
-    start = 0
-    video_t = 0.0
-    writers = {}
-    if image_mode == "video":
-        for c in cams:
-            path = root / "videos" / c / "chunk-000" / "file-000.mp4"
-            path.parent.mkdir(parents=True, exist_ok=True)
-            out = av.open(str(path), "w")
-            st = out.add_stream({"h264": "libx264", "av1": "libsvtav1", "mpeg4": "mpeg4"}[codec], rate=fps)
-            st.width, st.height, st.pix_fmt = w, h, "yuv420p"
-            if codec == "h264":
-                st.options = {"crf": "18", "bf": "0"}
-            elif codec == "av1":
-                st.options = {"crf": "20", "svtav1-params": "log-level=1"}
-            else:
-                st.bit_rate = 4_000_000
-            writers[c] = (out, st)
-    frame_no = 0
-    for ei, ep in enumerate(episodes):
-        n = len(ep.actions)
-        ts = np.arange(n) / fps
-        cols["action"].append(ep.actions)
-        cols["observation.state"].append(ep.states)
-        cols["timestamp"].append(ts.astype(np.float32))
-        cols["frame_index"].append(np.arange(n))
-        cols["episode_index"].append(np.full(n, ei))
-        cols["index"].append(start + np.arange(n))
-        cols["task_index"].append(np.full(n, tasks.index(ep.task)))
-        row = {
-            "episode_index": ei,
-            "tasks": [ep.task],
-            "length": n,
-            "data/chunk_index": 0,
-            "data/file_index": 0,
-            "dataset_from_index": start,
-            "dataset_to_index": start + n,
-        }
-        for c in cams:
-            if image_mode == "video":
-                out, st = writers[c]
-                for i, img in enumerate(ep.images[c]):
-                    frame = av.VideoFrame.from_ndarray(np.ascontiguousarray(img), format="rgb24")
-                    frame.pts = frame_no + i
-                    for p in st.encode(frame):
-                        out.mux(p)
-                row |= {
-                    f"videos/{c}/chunk_index": 0,
-                    f"videos/{c}/file_index": 0,
-                    f"videos/{c}/from_timestamp": video_t,
-                    f"videos/{c}/to_timestamp": video_t + n / fps,
-                }
-            else:
-                from io import BytesIO
-
-                from PIL import Image
-
-                for img in ep.images[c]:
-                    buf = BytesIO()
-                    Image.fromarray(img).save(buf, format="PNG")
-                    img_cols[c].append({"bytes": buf.getvalue(), "path": None})
-        frame_no += n
-        video_t += n / fps
-        meta_rows.append(row)
-        start += n
-    for out, st in writers.values():
-        for p in st.encode(None):
-            out.mux(p)
-        out.close()
-
-    table = {
-        "action": _list_column(np.concatenate(cols["action"])),
-        "observation.state": _list_column(np.concatenate(cols["observation.state"])),
-        "timestamp": pa.array(np.concatenate(cols["timestamp"]), pa.float32()),
-        **{
-            k: pa.array(np.concatenate(cols[k]), pa.int64())
-            for k in ("frame_index", "episode_index", "index", "task_index")
-        },
-    }
-    for c, cells in img_cols.items():
-        table[c] = pa.array(cells, pa.struct([("bytes", pa.binary()), ("path", pa.string())]))
-    pq.write_table(pa.table(table), root / "data" / "chunk-000" / "file-000.parquet")
-    pq.write_table(
-        pa.Table.from_pylist(meta_rows), root / "meta" / "episodes" / "chunk-000" / "file-000.parquet"
+    layout = Layout(
+        fps=fps,
+        action_names=tuple(action_names) or tuple(f"a{i}" for i in range(d)),
+        state_names=tuple(state_names) or tuple(f"s{i}" for i in range(s)),
+        cameras=tuple((c, w, h) for c in cams),
+        video=video,
+        robot_type=robot_type,
     )
-    pq.write_table(
-        pa.table(
-            {"task_index": pa.array(range(len(tasks)), pa.int64()), "__index_level_0__": pa.array(tasks)}
-        ),
-        root / "meta" / "tasks.parquet",
-    )
-    info = {
-        "codebase_version": "v3.0",
-        "robot_type": robot_type,
-        "total_episodes": len(episodes),
-        "total_frames": start,
-        "total_tasks": len(tasks),
-        "chunks_size": 1000,
-        "data_files_size_in_mb": 100,
-        "video_files_size_in_mb": 500,
-        "fps": fps,
-        "splits": {"train": f"0:{len(episodes)}"},
-        "data_path": "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet",
-        "video_path": "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4"
-        if cams
-        else None,
-        "features": features,
-    }
-    (root / "meta" / "info.json").write_text(json.dumps(info, indent=4))
+    writer = DatasetWriter(root, layout)
+    with tempfile.TemporaryDirectory(dir=root.parent if root.parent.exists() else None) as work:
+        for i, data in enumerate(episodes):
+            task = EpisodeTask(_ArrayEpisode(data, fps, index=i), work, f"ep-{i:06d}", (w, h), video)  # type: ignore[arg-type]
+            doc = export_episode(task)
+            part = pq.read_table(task.part)
+            writer.add(
+                data.task,
+                part.column("tick").to_numpy(),
+                np.asarray(data.actions),
+                np.asarray(data.states),
+                images=[part.column(f"image{c}").combine_chunks() for c in range(len(cams))]
+                if not video
+                else (),
+                videos=[task.video_path(c) for c in range(len(cams))] if video else (),
+                histograms=[np.asarray(hist) for hist in doc["pixel_histograms"] if hist is not None],
+                nbytes=task.part.stat().st_size,
+            )
+        writer.close()
     return root

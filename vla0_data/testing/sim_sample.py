@@ -3,22 +3,21 @@ written as a ROS 2 bag (MCAP storage), a ROS 1 bag and a LeRobot v3.0 dataset.
 
 Rates as a real rig records them: joint states 200 Hz, camera 30 Hz, both with capture jitter, log
 time = capture time + transport latency. The leader arm (the command) is the script; the follower
-(the state) is the simulated arm tracking it. The LeRobot dataset holds the same episodes sampled
-at 30 Hz exactly as the converter's ``hold`` alignment samples the bags, so every format converts
-to the same actions.
+(the state) is the simulated arm tracking it. The LeRobot dataset is the ROS 2 bags exported
+(``vla0-data export``), so every format converts to the same actions.
 """
 
 from __future__ import annotations
 
 import io
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 from PIL import Image
 
-from vla0_data.core import align as al
+from vla0_data.config.pipeline import ActionSpec, AlignSpec, CameraSpec, PipelineSpec, VectorSpec
 from vla0_data.sim.robot import load_arm
 from vla0_data.sim.scripted import ARM_JOINTS, pick_and_place
 from vla0_data.testing.recordings import (
@@ -165,43 +164,36 @@ def _messages(ep: SimEpisode, typestore, ros1: bool) -> list:
     return out
 
 
-def hold_frames(ep: SimEpisode, fps: float, max_age_ms: tuple[float, float] = (20.0, 70.0)):
-    """The episode on the fps timeline exactly as the converter's ``hold`` alignment samples the
-    bags: (actions, states, images) of the ticks every stream serves."""
-    start = int(max(ep.joint_log[0], ep.cam_log[0]))
-    end = int(min(ep.joint_log[-1], ep.cam_log[-1]))
-    ticks = al.make_ticks(start, end, fps)
-    ji, jr = al.align_indices(ticks, ep.joint_log, al.AlignPolicy("hold", int(max_age_ms[0] * 1e6)))
-    ci, cr = al.align_indices(ticks, ep.cam_log, al.AlignPolicy("hold", int(max_age_ms[1] * 1e6)))
-    ok = (jr == al.OK) & (cr == al.OK)
-    images = np.stack([np.asarray(Image.open(io.BytesIO(ep.jpegs[i])).convert("RGB")) for i in ci[ok]])
-    return ep.leader[ji[ok]], ep.follower[ji[ok]], images
+def sample_spec() -> PipelineSpec:
+    """How the sample's bags are read: ``pipelines/so100_ros2.toml``, which tests hold to this."""
+    joints = VectorSpec("", "joint_state", JOINTS, "position", align=AlignSpec("hold", max_age_ms=20.0))
+    return PipelineSpec(
+        name="so100-ros2",
+        format="rosbag",
+        fps=30.0,
+        task=TASK,
+        cameras=(CameraSpec("front", CAMERA_TOPIC, AlignSpec("hold", max_age_ms=70.0)),),
+        state=replace(joints, topic="/follower/joint_states"),
+        action=ActionSpec("topic", replace(joints, topic="/leader/joint_states")),
+    )
 
 
 def write_sample(
     out: str | os.PathLike[str], cfg: SampleConfig = SampleConfig(), fps: float = 30.0
 ) -> dict[str, Path]:
-    """Write ``ros2/episode_K`` (MCAP storage), ``ros1/episode_K.bag`` and ``lerobot/`` under ``out``."""
-    from vla0_data.testing.lerobot_datasets import EpisodeData, write_lerobot_v3
+    """Write ``ros2/episode_K`` (MCAP storage), ``ros1/episode_K.bag`` and ``lerobot/`` under ``out``:
+    the LeRobot copy is ``vla0-data export`` of the ROS 2 bags."""
+    from vla0_data.export import ExportOptions, export
 
     out = Path(out)
     (out / "ros2").mkdir(parents=True, exist_ok=True)
     (out / "ros1").mkdir(parents=True, exist_ok=True)
     eps = [simulate_episode(cfg, i, offset_s=i * 100.0) for i in range(cfg.episodes)]
-    lerobot_eps = []
     for i, ep in enumerate(eps):
         write_ros2_messages(out / "ros2" / f"episode_{i}", lambda ts, ep=ep: _messages(ep, ts, False))
         write_ros1_messages(out / "ros1" / f"episode_{i}.bag", lambda ts, ep=ep: _messages(ep, ts, True))
-        a, s, img = hold_frames(ep, fps)
-        lerobot_eps.append(EpisodeData(a, s, {"observation.images.front": img}, TASK))
-    names = [f"{j}.pos" for j in JOINTS]
-    write_lerobot_v3(
-        out / "lerobot",
-        lerobot_eps,
-        fps=int(fps),
-        action_names=names,
-        state_names=names,
-        codec="av1",
-        robot_type="so100_follower",
+    bags = [str(out / "ros2" / f"episode_{i}") for i in range(cfg.episodes)]
+    export(
+        bags, replace(sample_spec(), fps=fps), out / "lerobot", ExportOptions(robot_type="so100_follower"), 1
     )
     return {"ros2": out / "ros2", "ros1": out / "ros1", "lerobot": out / "lerobot"}

@@ -103,8 +103,14 @@ class LeRobotEpisode(Episode):
                 self.drops.add("episode", "length_mismatch")
             self._rows = np.arange(len(ts))
             self._row_ts = ts
+            self._positions = _grid_positions(ts, self.rec.fps)
+            if self._action_key is None and len(ts) > 1:  # a next state across a gap is not the next
+                across = np.append(np.diff(self._positions) != 1, False) & keep
+                self.drops.add("action", "no_next_state", int(across.sum()))
+                keep &= ~across
             if abs(self.spec.fps - self.rec.fps) > 1e-9 and len(ts):
                 ts, state, action, keep = self._resample(ts, state, action, keep)
+                self._positions = np.arange(len(ts))
             self._arrays = (ts, state, action, keep)
         return self._arrays
 
@@ -175,7 +181,8 @@ class LeRobotEpisode(Episode):
         return state[keep] if state is not None else None
 
     def ticks(self) -> np.ndarray:
-        return np.flatnonzero(self._vectors()[3])
+        keep = self._vectors()[3]  # sets _positions
+        return self._positions[keep]
 
     def _video_times(self, key: str, ts: np.ndarray) -> np.ndarray:
         """Where in the episode's video each row's frame is: its timestamp, or, when the
@@ -250,12 +257,25 @@ class LeRobotEpisode(Episode):
                 continue
             yield Frame(
                 index=int(planned[i]),
-                tick=i,
+                tick=int(self._positions[i]),
                 timestamp_ns=round(ts[i] * 1e9),
                 images=images,
                 state=state[i] if state is not None else None,
                 action=action[i],
             )
+
+
+def _grid_positions(ts: np.ndarray, fps: float) -> np.ndarray:
+    """Each row's place on the 1/fps timeline: its timestamp's period when every timestamp lies
+    on the grid and they increase (so a jump is ticks dropped by the recorder or exporter), else
+    its row number (timestamps that drift say nothing reliable about gaps)."""
+    if len(ts) < 2:
+        return np.arange(len(ts))
+    periods = (ts - ts[0]) * fps
+    grid = np.round(periods).astype(np.int64)
+    if (np.diff(grid) >= 1).all() and np.abs(periods - grid).max() < 0.25:
+        return grid
+    return np.arange(len(ts))
 
 
 def _video_frame_count(path: Path) -> int | None:

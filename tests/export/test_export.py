@@ -1,0 +1,233 @@
+"""`export`: recordings to LeRobot v3.0 datasets, checked by reading the files back with pyarrow,
+pandas and PyAV (what lerobot itself uses), and by converting them again."""
+
+import io
+import json
+import sys
+
+import av
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+from PIL import Image
+
+from tests import procs
+from tests.conftest import ROOT
+from vla0_data.core.codec import ActionCodec
+from vla0_data.config.pipeline import PipelineSpec
+from vla0_data.config.resolve import resolve_spec
+from vla0_data.convert.run import convert
+from vla0_data.errors import Vla0Error
+from vla0_data.export import ExportOptions, export
+from vla0_data.shards.load import shard_paths
+from vla0_data.shards.manifest import read_manifest
+from vla0_data.sources import open_recording
+from vla0_data.testing.recordings import SynthConfig, camera_index, write_ros1_bag, write_ros2_bag
+
+SPEC = PipelineSpec.load(ROOT / "pipelines/so100_ros2.toml").with_overrides(fps=15.0)
+SAMPLE = sorted(str(p) for p in (ROOT / "examples/data/sim/ros2").iterdir())
+
+
+@pytest.fixture(scope="module")
+def faulty(tmp_path_factory):
+    """Multi-rate bags (200 Hz joints, 30 Hz camera, 15 Hz out) that drop ticks: a NaN state
+    (found by the scan) and corrupt images (found while decoding)."""
+    root = tmp_path_factory.mktemp("bags")
+    cfg = SynthConfig(
+        duration_s=4.0, image_size=(96, 64), seed=3, faults=("nan_joint:37", "corrupt_image:11")
+    )
+    return [
+        str(write_ros2_bag(root / "a", cfg)),
+        str(write_ros1_bag(root / "b.bag", SynthConfig(duration_s=2.0, image_size=(96, 64), seed=4))),
+    ]
+
+
+@pytest.fixture(scope="module")
+def exported(faulty, tmp_path_factory):
+    out = tmp_path_factory.mktemp("exp") / "ds"
+    return export(faulty, SPEC, out, ExportOptions(video="libx264", crf=18), workers=1)
+
+
+def _data(root):
+    files = sorted((root / "data").rglob("*.parquet"))
+    return pa.concat_tables([pq.read_table(f) for f in files])
+
+
+def _episodes(root):
+    return pa.concat_tables(
+        [pq.read_table(f) for f in sorted((root / "meta/episodes").rglob("*.parquet"))]
+    ).to_pylist()
+
+
+def _video_frames(path):
+    """(pts in seconds, RGB frame) of every frame, in presentation order."""
+    with av.open(str(path)) as c:
+        s = c.streams.video[0]
+        return [(float(f.pts * s.time_base), f.to_ndarray(format="rgb24")) for f in c.decode(s)]
+
+
+def test_the_files_are_the_layout_lerobot_reads(exported):
+    root = exported.out_dir
+    info = json.loads((root / "meta/info.json").read_text())
+    assert info["codebase_version"] == "v3.0" and info["fps"] == 15
+    assert info["total_episodes"] == 2 == exported.episodes
+    assert info["total_frames"] == exported.frames == _data(root).num_rows
+    feats = info["features"]
+    assert feats["action"]["shape"] == [6] and feats["action"]["names"][0] == "shoulder_pan"
+    cam = feats["observation.images.front"]
+    assert cam["dtype"] == "video" and cam["shape"] == [64, 96, 3]
+    assert cam["info"]["video.codec"] == "h264" and cam["info"]["video.pix_fmt"] == "yuv420p"
+    # tasks.parquet as lerobot reads it: pandas, the task text as the index.
+    tasks = pd.read_parquet(root / "meta/tasks.parquet")
+    assert list(tasks.index) == [SPEC.task] and tasks["task_index"].tolist() == [0]
+    assert "__index_level_0__" not in pq.read_schema(root / "meta/tasks.parquet").names
+    eps = _episodes(root)
+    assert [e["dataset_from_index"] for e in eps] == [0, eps[0]["length"]]
+    assert eps[-1]["dataset_to_index"] == info["total_frames"]
+    stats = json.loads((root / "meta/stats.json").read_text())
+    for key in ("action", "observation.state", "observation.images.front", "timestamp", "index"):
+        assert set(stats[key]) == {"min", "max", "mean", "std", "count", "q01", "q10", "q50", "q90", "q99"}
+    assert np.array(stats["observation.images.front"]["mean"]).shape == (3, 1, 1)
+    assert stats["action"]["count"] == [info["total_frames"]]
+
+
+def test_rows_are_the_recording_frames_exactly_and_dropped_ticks_leave_gaps(exported, faulty):
+    root = exported.out_dir
+    assert exported.dropped["camera:front"]["decode_error"] > 0
+    assert exported.dropped["state"]["non_finite_message"] > 0
+    report = json.loads((root / "meta/vla0_export.json").read_text())
+    assert report["dropped"] == exported.dropped
+    data = _data(root).to_pydict()
+    for e, (src, ep_meta) in enumerate(zip(faulty, _episodes(root), strict=True)):
+        ep = open_recording(src).episodes(SPEC)[0]
+        frames = list(ep.frames())  # what a reader yields: the corrupt images dropped
+        rows = [i for i, k in enumerate(data["episode_index"]) if k == e]
+        assert len(rows) == len(frames) == ep_meta["length"]
+        action = np.array([data["action"][i] for i in rows])
+        assert np.array_equal(action, np.stack([f.action for f in frames]).astype(np.float32))
+        ticks = np.array([f.tick for f in frames])
+        ts = np.array([data["timestamp"][i] for i in rows])
+        assert np.allclose(ts, (ticks - ticks[0]) / 15, atol=1e-6)
+        assert [data["frame_index"][i] for i in rows] == list(range(len(rows)))
+        if e == 0:
+            assert (np.diff(ticks) > 1).any()  # the drops are gaps in time, not renumbered rows
+        back = open_recording(root).episodes(resolve_spec([root]))[e]
+        assert np.array_equal(back.ticks(), ticks - ticks[0])  # and read back as gaps
+        # Each row's frame lies in the video at from_timestamp + timestamp, as lerobot looks it up.
+        video = (
+            root
+            / f"videos/observation.images.front/chunk-000/file-{ep_meta['videos/observation.images.front/file_index']:03d}.mp4"
+        )
+        decoded = dict(_video_frames(video))
+        start = ep_meta["videos/observation.images.front/from_timestamp"]
+        for f, t in zip(frames, ts, strict=True):
+            pts = min(decoded, key=lambda p, t=t: abs(p - (start + t)))
+            assert abs(pts - (start + t)) < 1e-4
+            assert camera_index(decoded[pts]) == camera_index(f.images["front"])
+
+
+def test_output_is_byte_identical_whatever_the_worker_count(faulty, tmp_path):
+    outs = [
+        export(faulty, SPEC, tmp_path / f"w{w}", ExportOptions(video="libx264"), workers=w).out_dir
+        for w in (1, 2)
+    ]
+    files = sorted(p.relative_to(outs[0]) for p in outs[0].rglob("*") if p.is_file())
+    assert files == sorted(p.relative_to(outs[1]) for p in outs[1].rglob("*") if p.is_file())
+    for f in files:
+        assert (outs[0] / f).read_bytes() == (outs[1] / f).read_bytes(), f
+
+
+def test_files_roll_over_by_size_and_still_read_back(faulty, tmp_path):
+    opts = ExportOptions(video="libx264", data_files_size_in_mb=0, video_files_size_in_mb=0)
+    root = export(faulty, SPEC, tmp_path / "ds", opts, workers=1).out_dir
+    assert len(list((root / "data").rglob("*.parquet"))) == 2
+    assert len(list((root / "videos").rglob("*.mp4"))) == 2
+    eps = _episodes(root)
+    assert [e["data/file_index"] for e in eps] == [0, 1]
+    assert [e["videos/observation.images.front/from_timestamp"] for e in eps] == [0.0, 0.0]
+    back = open_recording(root).episodes(resolve_spec([root]))
+    assert [e.n_frames for e in back] == [e["length"] for e in eps]
+
+
+def test_export_then_convert_gives_the_shards_of_convert(tmp_path):
+    """The round trip on multi-rate bags: the same rows, actions within the quantisation bound
+    (the dataset holds float32), images within codec error. (Where a corrupt image drops a row,
+    ``convert`` still uses that tick's action in its neighbours' chunks; an exported dataset has
+    no such row, so the faulty fixture is not used here.)"""
+    bags = [
+        str(write_ros2_bag(tmp_path / "a", SynthConfig(duration_s=3.0, image_size=(96, 64), seed=5))),
+        str(write_ros1_bag(tmp_path / "b.bag", SynthConfig(duration_s=2.0, image_size=(96, 64), seed=6))),
+    ]
+    ds = export(bags, SPEC, tmp_path / "ds", ExportOptions(video="libx264", crf=18), workers=1).out_dir
+    direct = convert(bags, SPEC, tmp_path / "direct", workers=1).out_dir
+    again = convert([str(ds)], resolve_spec([ds]), tmp_path / "again", workers=1).out_dir
+    rows = {}
+    for name, out in (("direct", direct), ("again", again)):
+        m = read_manifest(out)
+        tables = [pq.read_table(f) for s in m.splits for f in shard_paths(out, s)]
+        rows[name] = pa.concat_tables(tables).to_pydict()
+    a, b = rows["direct"], rows["again"]
+    assert len(a["frame"]) > 50
+    assert (a["episode"], a["frame"], a["action_pad"], a["task"]) == (
+        b["episode"],
+        b["frame"],
+        b["action_pad"],
+        b["task"],
+    )
+    bound = ActionCodec(read_manifest(direct).action_stats(), SPEC.output.horizon).bound
+    assert (np.abs(np.array(a["actions"]) - np.array(b["actions"])) <= bound + 1e-6).all()
+    index = [camera_index(np.asarray(Image.open(io.BytesIO(i[0]["bytes"])))) for i in a["images"]]
+    assert index == [camera_index(np.asarray(Image.open(io.BytesIO(i[0]["bytes"])))) for i in b["images"]]
+
+
+def test_the_command_exports_the_sample_and_reports_it(tmp_path):
+    out = tmp_path / "ds"
+    cmd = [
+        sys.executable,
+        "-m",
+        "vla0_data",
+        "export",
+        *SAMPLE,
+        "-p",
+        str(ROOT / "pipelines/so100_ros2.toml"),
+    ]
+    r = procs.run([*cmd, "--out", str(out), "--video", "libx264"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "LeRobot v3.0, 3 episode(s), 585 frames, video h264" in r.stdout
+    again = procs.run([*cmd, "--out", str(out)], capture_output=True, text=True)
+    assert again.returncode == 2 and len(again.stderr.strip().splitlines()) == 1
+    assert f"{out} already holds a dataset" in again.stderr
+    bad = tmp_path / "bad.bag"
+    bad.write_bytes(b"not a bag")
+    r = procs.run(
+        [*cmd[:4], str(bad), "--out", str(tmp_path / "x"), "--state", "/j"], capture_output=True, text=True
+    )
+    assert r.returncode == 2 and "Traceback" not in r.stderr and str(bad) in r.stderr
+
+
+def test_refusals_name_what_is_wrong(faulty, tmp_path):
+    with pytest.raises(Vla0Error, match="whole-number fps"):
+        export(faulty, SPEC.with_overrides(fps=29.97), tmp_path / "a")
+    (tmp_path / "b").mkdir()
+    (tmp_path / "b" / "notes.txt").write_text("mine")
+    with pytest.raises(Vla0Error, match="not empty"):
+        export(faulty, SPEC, tmp_path / "b", overwrite=True)
+    assert (tmp_path / "b" / "notes.txt").read_text() == "mine"  # never deleted
+    with pytest.raises(Vla0Error, match="video codec 'vp9'"):
+        export(faulty, SPEC, tmp_path / "c", ExportOptions(video="vp9"))
+
+
+def test_the_embedded_sample_lerobot_copy_is_this_exporter_output(tmp_path):
+    from vla0_data.testing.sim_sample import sample_spec
+
+    assert sample_spec() == PipelineSpec.load(ROOT / "pipelines/so100_ros2.toml")
+    out = export(SAMPLE, sample_spec(), tmp_path / "ds", ExportOptions(robot_type="so100_follower")).out_dir
+    committed = ROOT / "examples/data/sim/lerobot"
+    for rel in (
+        "data/chunk-000/file-000.parquet",
+        "meta/episodes/chunk-000/file-000.parquet",
+        "meta/info.json",
+    ):
+        assert (out / rel).read_bytes() == (committed / rel).read_bytes(), rel

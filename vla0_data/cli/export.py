@@ -1,0 +1,88 @@
+"""``vla0-data export``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from vla0_data.cli import _shared as opt
+from vla0_data.cli._shared import out, writing
+
+
+def export(
+    sources: Annotated[
+        list[Path], typer.Argument(help="Recordings: ROS bags, .mcap files, LeRobot datasets.")
+    ],
+    out_dir: Annotated[Path, typer.Option("--out", "-o", help="Folder for the LeRobot v3.0 dataset.")],
+    pipeline: opt.PipelineOpt = None,
+    camera: opt.CameraOpt = None,
+    state: opt.StateOpt = None,
+    action: opt.ActionOpt = None,
+    fps: opt.FpsOpt = None,
+    task: Annotated[str | None, typer.Option("--task", help="The instruction for every episode.")] = None,
+    workers: opt.WorkersOpt = None,
+    engine: Annotated[str, typer.Option("--engine", help="local (process pool) or ray.")] = "local",
+    video: Annotated[
+        str,
+        typer.Option(
+            "--video",
+            help="auto (AV1 where PyAV has libsvtav1, else H.264), libsvtav1, libx264, or image "
+            "(PNG in the parquet).",
+        ),
+    ] = "auto",
+    crf: Annotated[int, typer.Option("--crf", help="Video quality (lower: better, larger).")] = 30,
+    image_size: Annotated[
+        str | None, typer.Option("--image-size", help="Per-camera WxH (default: as recorded).")
+    ] = None,
+    robot_type: Annotated[str, typer.Option("--robot-type", help="info.json's robot_type.")] = "unknown",
+    overwrite: Annotated[
+        bool, typer.Option("--overwrite", help="Replace a dataset this command wrote.")
+    ] = False,
+) -> None:
+    """Export recordings as a LeRobot v3.0 dataset (parquet, mp4, meta) that lerobot loads."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    from vla0_data.config.resolve import parse_image_size, resolve_spec
+    from vla0_data.export import ExportOptions
+    from vla0_data.export import export as export_recordings
+
+    size = parse_image_size(image_size) if image_size else None
+    spec = resolve_spec(sources, pipeline, camera or (), state, action, fps, task)
+    options = ExportOptions(video=video, crf=crf, image_size=size, robot_type=robot_type)  # type: ignore[arg-type]
+    with Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeRemainingColumn(),
+        console=Console(stderr=True),
+        transient=True,
+    ) as bar:
+        ids: dict[str, int] = {}
+
+        def progress(phase: str, done: int, total: int) -> None:
+            if phase not in ids:
+                ids[phase] = bar.add_task(phase, total=total)
+            bar.update(ids[phase], completed=done)
+
+        writing(out_dir)
+        r = export_recordings(sources, spec, out_dir, options, workers, engine, overwrite, progress)  # type: ignore[arg-type]
+    out.print(
+        f"wrote {out_dir}: LeRobot v3.0, {r.episodes} episode(s), {r.frames} frames, "
+        + (f"video {r.codec}" if r.codec else "images as PNG")
+        + f"; {r.workers} worker process(es)",
+        soft_wrap=True,
+    )
+    for key, n in r.resized.items():
+        out.print(f"{key}: {n} episode(s) recorded at another size, resized to the first episode's")
+    if r.dropped:
+        d = Table(title="dropped")
+        for col in ("stream", "reason", "count"):
+            d.add_column(col, justify="right" if col == "count" else "left")
+        for stream, reasons in r.dropped.items():
+            for reason, n in reasons.items():
+                d.add_row(stream, reason, str(n))
+        out.print(d)

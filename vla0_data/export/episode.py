@@ -1,0 +1,150 @@
+"""One episode's share of an export, as a plain function of picklable arguments (any worker,
+process pool or Ray): its rows' vectors to a part file, each camera to its own mp4 (or PNG
+cells), and its image stats. Where the rows land in the dataset is decided later, in order."""
+
+from __future__ import annotations
+
+import io
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from vla0_data.core import feature_stats as fs
+from vla0_data.export.video import VideoEncoder, VideoSettings
+from vla0_data.io.durable import replace_durably, temp_path
+from vla0_data.io.jsonfile import write_json_atomic
+from vla0_data.sources import Episode, naming
+from vla0_data.sources.model import Drops
+
+Size = tuple[int, int]  # (width, height)
+
+
+@dataclass(frozen=True)
+class EpisodeTask:
+    """Export the episode's frames into ``work/stem.*``, every camera at ``size`` (w, h), or
+    with None at its first frame's size."""
+
+    episode: Episode
+    work: str
+    stem: str
+    size: Size | None
+    video: VideoSettings | None  # None: images as PNG bytes in the parquet (LeRobot "image")
+
+    @property
+    def part(self) -> Path:
+        return Path(self.work) / f"{self.stem}.parquet"
+
+    @property
+    def meta(self) -> Path:
+        return Path(self.work) / f"{self.stem}.json"
+
+    def video_path(self, camera: int) -> Path:
+        return Path(self.work) / f"{self.stem}.cam{camera}.mp4"
+
+
+def part_schema(dims: int, state_dims: int | None, image_cameras: int) -> pa.Schema:
+    cols = [
+        pa.field("frame", pa.int64()),
+        pa.field("tick", pa.int64()),
+        pa.field("action", pa.list_(pa.float32(), dims)),
+    ]
+    if state_dims is not None:
+        cols.append(pa.field("state", pa.list_(pa.float32(), state_dims)))
+    image = pa.struct([("bytes", pa.binary()), ("path", pa.string())])
+    cols += [pa.field(f"image{c}", image) for c in range(image_cameras)]
+    return pa.schema(cols)
+
+
+def export_episode(task: EpisodeTask) -> dict[str, Any]:
+    """One pass over the episode's frames, every camera's encoder fed at once; the part, the
+    videos, then the meta (last: its presence means the rest is whole)."""
+    ep = task.episode
+    cams = list(ep.camera_names)
+    actions, states = ep.actions(), ep.states()
+    sampled = set(fs.sample_indices(ep.n_frames).tolist())
+    hists: list[np.ndarray | None] = [None for _ in cams]
+    cells: list[list[dict[str, Any]]] = [[] for _ in cams]
+    rows: list[int] = []
+    ticks: list[int] = []
+    before = Counter(ep.drops.counts)
+    tmps = [temp_path(task.video_path(c)).with_suffix(".mp4") for c in range(len(cams))]
+    sizes: list[Size] = []
+    encoders: list[VideoEncoder] = []
+    try:
+        with naming(ep.source):
+            for k, frame in enumerate(ep.frames()):
+                if not rows:
+                    sizes = [task.size or _size_of(frame.images[cam]) for cam in cams]
+                    if task.video is not None:
+                        encoders = [VideoEncoder(t, ep.fps, sizes[c], task.video) for c, t in enumerate(tmps)]
+                rows.append(frame.index)
+                ticks.append(frame.tick)
+                for c, cam in enumerate(cams):
+                    image = _sized(frame.images[cam], sizes[c])
+                    if k in sampled:
+                        h = fs.pixel_histogram(fs.downsample(image))
+                        hists[c] = h if hists[c] is None else hists[c] + h
+                    if encoders:
+                        encoders[c].add(frame.tick - ticks[0], image)
+                    else:
+                        cells[c].append({"bytes": _png(image), "path": None})
+    finally:
+        for e in encoders:
+            e.close()
+    for c in range(len(encoders)):  # none when the episode yielded no frame
+        replace_durably(tmps[c], task.video_path(c))
+    idx = np.array(rows, dtype=np.int64)
+    columns: dict[str, Any] = {
+        "frame": idx,
+        "tick": np.array(ticks, dtype=np.int64),
+        "action": _fixed(actions[idx], actions.shape[1]),
+    }
+    if states is not None:
+        columns["state"] = _fixed(states[idx], states.shape[1])
+    if task.video is None:
+        columns |= {f"image{c}": cells[c] for c in range(len(cams))}
+    schema = part_schema(
+        actions.shape[1], None if states is None else states.shape[1], 0 if task.video else len(cams)
+    )
+    tmp = temp_path(task.part)
+    pq.write_table(pa.table(columns, schema=schema), tmp)
+    replace_durably(tmp, task.part)
+    doc = {
+        "rows": len(rows),
+        "sizes": [list(z) for z in sizes],
+        "read_drops": Drops(ep.drops.counts - before).to_dict(),  # what reading the images dropped
+        "pixel_histograms": [None if h is None else h.tolist() for h in hists],  # of sampled frames
+    }
+    write_json_atomic(task.meta, doc)
+    return doc
+
+
+def _size_of(image: np.ndarray) -> Size:
+    return int(image.shape[1]), int(image.shape[0])
+
+
+def _sized(image: np.ndarray, size: Size) -> np.ndarray:
+    from PIL import Image
+
+    w, h = size
+    if image.shape[1] == w and image.shape[0] == h:
+        return image
+    return np.asarray(Image.fromarray(image).resize((w, h), Image.BILINEAR))
+
+
+def _png(image: np.ndarray) -> bytes:
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.fromarray(image).save(buf, format="PNG", compress_level=1)
+    return buf.getvalue()
+
+
+def _fixed(x: np.ndarray, dims: int) -> pa.Array:
+    flat = pa.array(np.ascontiguousarray(x, dtype=np.float32).ravel(), pa.float32())
+    return pa.FixedSizeListArray.from_arrays(flat, dims)

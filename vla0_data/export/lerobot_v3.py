@@ -1,0 +1,315 @@
+"""The LeRobot v3.0 layout, filled episode by episode in dataset order.
+
+What lerobot (0.4 and later) reads: ``meta/info.json`` (features, fps, path templates, totals),
+``meta/tasks.parquet`` (pandas-indexed by the task string), ``meta/episodes/chunk-XXX/file-YYY.parquet``
+(lengths, index ranges, where each episode's rows and video lie, per-episode stats),
+``meta/stats.json``, ``data/chunk-XXX/file-YYY.parquet`` holding many episodes, and
+``videos/{key}/chunk-XXX/file-YYY.mp4`` holding many episodes back to back. Data and video files
+roll over by size as LeRobot's writer does; chunks hold ``chunks_size`` files.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from vla0_data.core import feature_stats as fs
+from vla0_data.export.video import VideoAppender, VideoSettings
+from vla0_data.sources.lerobot.layout import INFO, V3_DATA, V3_EPISODES, V3_TASKS, V3_VIDEO
+
+CODEBASE_VERSION = "v3.0"
+STATS = "meta/stats.json"
+INDEX_FEATURES = ("frame_index", "episode_index", "index", "task_index")
+IMAGE_STRUCT = pa.struct([("bytes", pa.binary()), ("path", pa.string())])
+
+
+@dataclass(frozen=True)
+class Layout:
+    """The dataset's shape: which features it has, at what rate, how its files roll over."""
+
+    fps: int
+    action_names: tuple[str, ...]
+    state_names: tuple[str, ...] | None  # None: no observation.state
+    cameras: tuple[tuple[str, int, int], ...]  # (feature key, width, height)
+    video: VideoSettings | None  # None: images stored as PNG in the parquet
+    robot_type: str = "unknown"
+    chunks_size: int = 1000
+    data_files_size_in_mb: int = 100
+    video_files_size_in_mb: int = 200
+
+    def features(self) -> dict[str, dict[str, Any]]:
+        out: dict[str, dict[str, Any]] = {
+            "action": {
+                "dtype": "float32",
+                "shape": [len(self.action_names)],
+                "names": list(self.action_names),
+            }
+        }
+        if self.state_names is not None:
+            out["observation.state"] = {
+                "dtype": "float32",
+                "shape": [len(self.state_names)],
+                "names": list(self.state_names),
+            }
+        for key, w, h in self.cameras:
+            out[key] = {
+                "dtype": "video" if self.video else "image",
+                "shape": [h, w, 3],
+                "names": ["height", "width", "channels"],
+            }
+            if self.video:
+                out[key]["info"] = self.video.info(w, h, self.fps)
+        out["timestamp"] = {"dtype": "float32", "shape": [1], "names": None}
+        for k in INDEX_FEATURES:
+            out[k] = {"dtype": "int64", "shape": [1], "names": None}
+        return out
+
+    def data_schema(self) -> pa.Schema:
+        cols = [pa.field("action", pa.list_(pa.float32(), len(self.action_names)))]
+        if self.state_names is not None:
+            cols.append(pa.field("observation.state", pa.list_(pa.float32(), len(self.state_names))))
+        if not self.video:
+            cols += [pa.field(key, IMAGE_STRUCT) for key, _, _ in self.cameras]
+        cols.append(pa.field("timestamp", pa.float32()))
+        cols += [pa.field(k, pa.int64()) for k in INDEX_FEATURES]
+        return pa.schema(cols)
+
+
+@dataclass
+class _Rolling:
+    """Which (chunk, file) is being filled, and how many bytes it holds."""
+
+    chunks_size: int
+    limit_bytes: float
+    chunk: int = 0
+    file: int = 0
+    size: int = 0
+    used: bool = False
+
+    def place(self, nbytes: int) -> bool:
+        """Account ``nbytes`` more; True when they start a new file."""
+        new = self.used and self.size + nbytes >= self.limit_bytes
+        if new:
+            self.file += 1
+            if self.file >= self.chunks_size:
+                self.chunk, self.file = self.chunk + 1, 0
+            self.size = 0
+        self.size += nbytes
+        self.used = True
+        return new
+
+
+@dataclass
+class DatasetWriter:
+    """Append episodes (their rows as an Arrow table, their videos as mp4 files) in order."""
+
+    root: Path
+    layout: Layout
+    _episodes: list[dict[str, Any]] = field(default_factory=list)
+    _tasks: dict[str, int] = field(default_factory=dict)
+    _vectors: dict[str, list[np.ndarray]] = field(default_factory=dict)
+    _histograms: dict[str, np.ndarray] = field(default_factory=dict)
+    _frames: int = 0
+
+    def __post_init__(self) -> None:
+        lay = self.layout
+        self._data = _Rolling(lay.chunks_size, lay.data_files_size_in_mb * 1e6)
+        self._writer: pq.ParquetWriter | None = None
+        self._videos = {
+            k: _Rolling(lay.chunks_size, lay.video_files_size_in_mb * 1e6) for k, _, _ in lay.cameras
+        }
+        self._appenders: dict[str, VideoAppender] = {}
+        self._video_ends: dict[str, float] = {k: 0.0 for k, _, _ in lay.cameras}
+
+    def add(
+        self,
+        task: str,
+        ticks: np.ndarray,
+        action: np.ndarray,
+        state: np.ndarray | None,
+        images: Sequence[pa.Array] = (),
+        videos: Sequence[Path] = (),
+        histograms: Sequence[np.ndarray] = (),
+        nbytes: int = 0,
+    ) -> None:
+        """One episode of ``len(ticks)`` rows; ``ticks`` count 1/fps periods from its first row
+        (gaps where ticks were dropped). ``images``: PNG cells per camera when not video;
+        ``histograms``: per camera, (3, 256) pixel counts of its sampled frames.
+        ``nbytes``: its rows' size on disk, for rolling data files over."""
+        lay = self.layout
+        n = len(ticks)
+        ep = len(self._episodes)
+        task_index = self._tasks.setdefault(task, len(self._tasks))
+        ts = (np.asarray(ticks, dtype=np.float64) / lay.fps).astype(np.float32)
+        first = self._frames
+        columns: dict[str, Any] = {"action": _fixed(action)}
+        if lay.state_names is not None:
+            assert state is not None
+            columns["observation.state"] = _fixed(state)
+        if not lay.video:
+            columns |= {key: cells for (key, _, _), cells in zip(lay.cameras, images, strict=True)}
+        columns |= {
+            "timestamp": pa.array(ts, pa.float32()),
+            "frame_index": pa.array(np.arange(n), pa.int64()),
+            "episode_index": pa.array(np.full(n, ep), pa.int64()),
+            "index": pa.array(first + np.arange(n), pa.int64()),
+            "task_index": pa.array(np.full(n, task_index), pa.int64()),
+        }
+        if self._data.place(nbytes) and self._writer is not None:
+            self._writer.close()
+            self._writer = None
+        if self._writer is None:
+            path = self.root / V3_DATA.format(chunk_index=self._data.chunk, file_index=self._data.file)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            self._writer = pq.ParquetWriter(path, lay.data_schema(), compression="snappy")
+        self._writer.write_table(pa.table(columns, schema=lay.data_schema()), row_group_size=max(n, 1))
+        row: dict[str, Any] = {
+            "episode_index": ep,
+            "tasks": [task],
+            "length": n,
+            "data/chunk_index": self._data.chunk,
+            "data/file_index": self._data.file,
+            "dataset_from_index": first,
+            "dataset_to_index": first + n,
+        }
+        duration = (float(ticks[-1]) + 1) / lay.fps if n else 0.0
+        for (key, _, _), mp4 in zip(lay.cameras, videos, strict=False):
+            roll = self._videos[key]
+            if roll.place(mp4.stat().st_size) and key in self._appenders:
+                self._appenders.pop(key).close()
+                self._video_ends[key] = 0.0
+            if key not in self._appenders:
+                path = self.root / V3_VIDEO.format(
+                    video_key=key, chunk_index=roll.chunk, file_index=roll.file
+                )
+                self._appenders[key] = VideoAppender(path)
+            start = self._video_ends[key]
+            self._appenders[key].append(mp4, start)
+            self._video_ends[key] = start + duration
+            row |= {
+                f"videos/{key}/chunk_index": roll.chunk,
+                f"videos/{key}/file_index": roll.file,
+                f"videos/{key}/from_timestamp": start,
+                f"videos/{key}/to_timestamp": start + duration,
+            }
+        ep_stats = self._vector_stats(columns, ts, n, ep, first, task_index, action, state)
+        for (key, _, _), hist in zip(lay.cameras, histograms, strict=False):
+            self._histograms[key] = self._histograms.get(key, 0) + hist
+            ep_stats[key] = fs.histogram_stats(hist, n)
+        row |= {f"stats/{k}/{s}": np.asarray(v).tolist() for k, d in ep_stats.items() for s, v in d.items()}
+        row |= {"meta/episodes/chunk_index": 0, "meta/episodes/file_index": 0}
+        self._episodes.append(row)
+        self._frames += n
+
+    def _vector_stats(
+        self,
+        columns: dict[str, Any],
+        ts: np.ndarray,
+        n: int,
+        ep: int,
+        first: int,
+        task_index: int,
+        action: np.ndarray,
+        state: np.ndarray | None,
+    ) -> dict[str, fs.Stats]:
+        values = {
+            "action": np.asarray(action, dtype=np.float32),
+            "timestamp": ts,
+            "frame_index": np.arange(n),
+            "episode_index": np.full(n, ep),
+            "index": first + np.arange(n),
+            "task_index": np.full(n, task_index),
+        }
+        if state is not None and self.layout.state_names is not None:
+            values["observation.state"] = np.asarray(state, dtype=np.float32)
+        for k, v in values.items():
+            self._vectors.setdefault(k, []).append(v)
+        return {k: fs.vector_stats(v) for k, v in values.items()}
+
+    def close(self) -> dict[str, Any]:
+        """Finish every file and write the metadata; returns ``info.json``'s document."""
+        if self._writer is not None:
+            self._writer.close()
+        for a in self._appenders.values():
+            a.close()
+        if not self._episodes:
+            raise ValueError("no episode to write")
+        meta = self.root / V3_EPISODES / "chunk-000" / "file-000.parquet"
+        meta.parent.mkdir(parents=True, exist_ok=True)
+        pq.write_table(pa.Table.from_pylist(self._episodes), meta)
+        _write_tasks(self.root / V3_TASKS, list(self._tasks))
+        stats = {k: fs.vector_stats(np.concatenate(v)) for k, v in self._vectors.items()}
+        stats |= {k: fs.histogram_stats(h, self._frames) for k, h in self._histograms.items()}
+        (self.root / STATS).write_text(json.dumps({k: fs.to_lists(v) for k, v in stats.items()}, indent=4))
+        lay = self.layout
+        info = {
+            "codebase_version": CODEBASE_VERSION,
+            "robot_type": lay.robot_type,
+            "total_episodes": len(self._episodes),
+            "total_frames": self._frames,
+            "total_tasks": len(self._tasks),
+            "chunks_size": lay.chunks_size,
+            "data_files_size_in_mb": lay.data_files_size_in_mb,
+            "video_files_size_in_mb": lay.video_files_size_in_mb,
+            "fps": lay.fps,
+            "splits": {"train": f"0:{len(self._episodes)}"},
+            "data_path": V3_DATA,
+            "video_path": V3_VIDEO if lay.video and lay.cameras else None,
+            "features": lay.features(),
+        }
+        (self.root / INFO).write_text(json.dumps(info, indent=4))
+        return info
+
+
+def _fixed(x: np.ndarray) -> pa.Array:
+    x = np.ascontiguousarray(x, dtype=np.float32)
+    return pa.FixedSizeListArray.from_arrays(pa.array(x.ravel(), pa.float32()), x.shape[1])
+
+
+def _write_tasks(path: Path, tasks: list[str]) -> None:
+    """``tasks.parquet`` as pandas writes a frame indexed by ``task``: lerobot reads it with
+    ``pandas.read_parquet`` and takes the task strings from the index, which only the pandas
+    metadata restores (without it every task reads back as its number)."""
+    table = pa.table(
+        {"task_index": pa.array(range(len(tasks)), pa.int64()), "task": pa.array(tasks, pa.string())}
+    )
+    pandas_meta = {
+        "index_columns": ["task"],
+        "column_indexes": [
+            {
+                "name": None,
+                "field_name": None,
+                "pandas_type": "unicode",
+                "numpy_type": "object",
+                "metadata": {"encoding": "UTF-8"},
+            }
+        ],
+        "columns": [
+            {
+                "name": "task_index",
+                "field_name": "task_index",
+                "pandas_type": "int64",
+                "numpy_type": "int64",
+                "metadata": None,
+            },
+            {
+                "name": "task",
+                "field_name": "task",
+                "pandas_type": "unicode",
+                "numpy_type": "object",
+                "metadata": None,
+            },
+        ],
+        "creator": {"library": "pyarrow", "version": pa.__version__},
+        "pandas_version": "2.2.0",
+    }
+    table = table.replace_schema_metadata({b"pandas": json.dumps(pandas_meta).encode()})
+    path.parent.mkdir(parents=True, exist_ok=True)
+    pq.write_table(table, path)

@@ -1,0 +1,305 @@
+"""``vla0-data export``: recordings to a LeRobot v3.0 dataset.
+
+The same reading as ``convert`` (pipeline spec, alignment, episode splitting, drops), then,
+per episode and in parallel, its vectors to a part file and each camera to its own mp4; then,
+in episode order, every part into the dataset's data files and every mp4 appended to its
+camera's video file. The dataset depends only on the inputs and the options, never on the
+worker count or engine.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow.parquet as pq
+
+from vla0_data import __version__
+from vla0_data.config.pipeline import PipelineSpec
+from vla0_data.convert.engine import Engine, make_pool, resolve_workers, run_chained
+from vla0_data.convert.run import check_run
+from vla0_data.convert.tasks import EpisodeInfo, scan_task
+from vla0_data.errors import Vla0Error
+from vla0_data.export.episode import EpisodeTask, export_episode
+from vla0_data.export.lerobot_v3 import DatasetWriter, Layout
+from vla0_data.export.video import VideoSettings, available_encoder, transcode
+from vla0_data.io.jsonfile import read_json, write_json_atomic
+from vla0_data.io.lock import LOCK, FolderLock
+from vla0_data.shards.manifest import source_fingerprint, source_names
+from vla0_data.sources import Episode
+from vla0_data.sources.lerobot.layout import INFO
+from vla0_data.sources.model import Drops
+
+Progress = Callable[[str, int, int], None]  # (phase, done, total)
+REPORT = "meta/vla0_export.json"  # what was read and dropped; lerobot ignores it
+WORK = ".work"
+
+
+@dataclass(frozen=True)
+class ExportOptions:
+    """How the dataset is written, beside the pipeline spec that says how it is read."""
+
+    video: str = "auto"  # auto (AV1 where PyAV has it, else H.264), libsvtav1, libx264, or image (PNG)
+    crf: int = 30
+    image_size: tuple[int, int] | None = None  # per camera (w, h); None: as recorded
+    robot_type: str = "unknown"
+    data_files_size_in_mb: int = 100
+    video_files_size_in_mb: int = 200
+
+
+@dataclass(frozen=True)
+class ExportResult:
+    out_dir: Path
+    episodes: int
+    frames: int
+    dropped: dict[str, dict[str, int]]
+    resized: dict[str, int]  # camera -> episodes recorded at another size, resized to the first's
+    codec: str | None  # None: images as PNG
+    workers: int
+
+
+def export(
+    sources: Sequence[str | os.PathLike[str]],
+    spec: PipelineSpec,
+    out_dir: str | os.PathLike[str],
+    options: ExportOptions = ExportOptions(),
+    workers: int | None = None,
+    engine: Engine = "local",
+    overwrite: bool = False,
+    progress: Progress | None = None,
+) -> ExportResult:
+    """Export ``sources`` as one LeRobot v3.0 dataset in ``out_dir`` (a new or empty folder, or
+    with ``overwrite`` one this command wrote)."""
+    if not sources:
+        raise Vla0Error("no sources given")
+    workers = resolve_workers(workers)
+    check_run(spec, workers)
+    if abs(spec.fps - round(spec.fps)) > 1e-9:
+        raise Vla0Error(f"LeRobot datasets have a whole-number fps; got --fps {spec.fps:g}")
+    video = (
+        None
+        if options.video == "image"
+        else VideoSettings.lerobot(available_encoder(options.video), options.crf)
+    )
+    if options.image_size is not None:
+        w, h = options.image_size
+        spec = spec.with_overrides(image_width=w, image_height=h)
+    out = Path(out_dir)
+    srcs = tuple(str(s) for s in sources)
+    pool = make_pool(engine, workers)
+    with FolderLock(out, "export"):
+        _prepare(out, overwrite)
+        work = out / WORK
+        work.mkdir(parents=True)
+        scanned = _scan_and_encode(srcs, spec, options, video, work, engine, workers, pool, progress)
+        result = _assemble(out, srcs, spec, options, video, scanned, workers, progress)
+        shutil.rmtree(work, ignore_errors=True)
+    return result
+
+
+def _prepare(out: Path, overwrite: bool) -> None:
+    if not out.exists():
+        return
+    entries = [p for p in out.iterdir() if p.name != LOCK]
+    if not entries:
+        return
+    ours = (out / REPORT).exists() or (out / WORK).exists()
+    if overwrite and ours:
+        for p in entries:
+            shutil.rmtree(p) if p.is_dir() else p.unlink()
+        return
+    if (out / INFO).exists() or ours:
+        raise Vla0Error(f"{out} already holds a dataset; choose another --out or pass --overwrite")
+    raise Vla0Error(f"{out} is not empty; choose an empty or new folder")
+
+
+@dataclass(frozen=True)
+class _Scanned:
+    episodes: list[tuple[EpisodeInfo, EpisodeTask]]  # in source order
+
+
+def _scan_and_encode(
+    srcs: tuple[str, ...],
+    spec: PipelineSpec,
+    options: ExportOptions,
+    video: VideoSettings | None,
+    work: Path,
+    engine: Engine,
+    workers: int,
+    pool: Any,
+    progress: Progress | None,
+) -> _Scanned:
+    spec_toml = spec.dumps()
+    native = options.image_size is None
+    count = {"scanned": 0, "episodes": 0, "written": 0}
+    tasks: dict[int, list[EpisodeTask]] = {}
+
+    def tasks_of(k: int, scanned: list[tuple[EpisodeInfo, Episode]]) -> list[EpisodeTask]:
+        tasks[k] = [
+            EpisodeTask(ep, str(work), f"ep-{k:05d}-{i:06d}", options.image_size, video)
+            for i, (_, ep) in enumerate(scanned)
+        ]
+        count["episodes"] += len(tasks[k])
+        return tasks[k]
+
+    def scanned_one(_: int) -> None:
+        count["scanned"] += 1
+        if progress:
+            progress("scan", count["scanned"], len(srcs))
+
+    def wrote_one() -> None:
+        count["written"] += 1
+        if progress:
+            progress("encode", count["written"], count["episodes"])
+
+    per_source = run_chained(
+        scan_task,
+        [(s, spec_toml, native) for s in srcs],
+        tasks_of,
+        export_episode,
+        engine,
+        workers,
+        on_first=scanned_one,
+        on_then=wrote_one,
+        pool=pool,
+    )
+    episodes = [(info, tasks[k][i]) for k, per in enumerate(per_source) for i, (info, _) in enumerate(per)]
+    if not episodes:
+        raise Vla0Error(f"no episodes in {', '.join(srcs)}")
+    return _Scanned(episodes)
+
+
+def _assemble(
+    out: Path,
+    srcs: tuple[str, ...],
+    spec: PipelineSpec,
+    options: ExportOptions,
+    video: VideoSettings | None,
+    scanned: _Scanned,
+    workers: int,
+    progress: Progress | None,
+) -> ExportResult:
+    """Every episode's part and videos into the dataset, in order, then its metadata."""
+    docs = [read_json(task.meta) for _, task in scanned.episodes]
+    drops = Drops.merged([info.drops for info, _ in scanned.episodes] + [d["read_drops"] for d in docs])
+    kept = [
+        (info, task, doc) for (info, task), doc in zip(scanned.episodes, docs, strict=True) if doc["rows"]
+    ]
+    if not kept:
+        why = drops.summary() or "none counted"
+        raise Vla0Error(f"{', '.join(srcs)}: no frame could be written; every tick was dropped ({why})")
+    first_info, _, first_doc = kept[0]
+    for info, _, _ in kept[1:]:
+        _check_same(first_info, info)
+    cams = tuple(f"observation.images.{c}" for c in first_info.camera_names)
+    sizes = [tuple(s) for s in first_doc["sizes"]]
+    states = first_info.state_names if _has_state(kept[0][1]) else None
+    layout = Layout(
+        fps=round(spec.fps),
+        action_names=first_info.action_names,
+        state_names=tuple(states) if states is not None else None,
+        cameras=tuple((key, w, h) for key, (w, h) in zip(cams, sizes, strict=True)),
+        video=video,
+        robot_type=options.robot_type,
+        data_files_size_in_mb=options.data_files_size_in_mb,
+        video_files_size_in_mb=options.video_files_size_in_mb,
+    )
+    writer = DatasetWriter(out, layout)
+    resized: dict[str, int] = {}
+    for n, (info, task, doc) in enumerate(kept):
+        table = pq.read_table(task.part)
+        videos = []
+        for c, key in enumerate(cams):
+            path = task.video_path(c)
+            if tuple(doc["sizes"][c]) != sizes[c]:
+                resized[key] = resized.get(key, 0) + 1
+                if video is not None:
+                    path = transcode(path, sizes[c], spec.fps, video)
+                else:  # PNG cells: resized when the part is read below
+                    table = _resize_cells(table, c, sizes[c])
+            videos.append(path)
+        ticks = table.column("tick").to_numpy()
+        writer.add(
+            info.task,
+            ticks - ticks[0],
+            _matrix(table, "action"),
+            _matrix(table, "state") if layout.state_names is not None else None,
+            images=[table.column(f"image{c}").combine_chunks() for c in range(len(cams))]
+            if video is None
+            else (),
+            videos=videos if video is not None else (),
+            histograms=[np.asarray(h) for h in doc["pixel_histograms"] if h is not None],
+            nbytes=task.part.stat().st_size,
+        )
+        if progress:
+            progress("assemble", n + 1, len(kept))
+    info_doc = writer.close()
+    report = {
+        "tool": f"vla0-data {__version__}",
+        "config": spec.to_dict(),
+        "options": {k: list(v) if isinstance(v, tuple) else v for k, v in options.__dict__.items()},
+        "sources": [
+            {"name": n, "fingerprint": source_fingerprint(s)}
+            for n, s in zip(source_names(srcs), srcs, strict=True)
+        ],
+        "episodes": info_doc["total_episodes"],
+        "frames": info_doc["total_frames"],
+        "dropped": drops.to_dict(),
+        "dropped_episodes": len(scanned.episodes) - len(kept),
+        "resized": resized,
+    }
+    write_json_atomic(out / REPORT, report)
+    return ExportResult(
+        out,
+        info_doc["total_episodes"],
+        info_doc["total_frames"],
+        drops.to_dict(),
+        resized,
+        video.codec if video else None,
+        workers,
+    )
+
+
+def _has_state(task: EpisodeTask) -> bool:
+    return "state" in pq.read_schema(task.part).names
+
+
+def _matrix(table: Any, column: str) -> np.ndarray:
+    col = table.column(column).combine_chunks()
+    return col.values.to_numpy(zero_copy_only=False).reshape(len(col), -1)
+
+
+def _resize_cells(table: Any, c: int, size: tuple[int, int]) -> Any:
+    import io
+
+    import pyarrow as pa
+    from PIL import Image
+
+    cells = []
+    for cell in table.column(f"image{c}").to_pylist():
+        img = Image.open(io.BytesIO(cell["bytes"])).convert("RGB").resize(size, Image.BILINEAR)
+        buf = io.BytesIO()
+        img.save(buf, format="PNG", compress_level=1)
+        cells.append({"bytes": buf.getvalue(), "path": None})
+    i = table.schema.get_field_index(f"image{c}")
+    return table.set_column(i, table.schema.field(i), pa.array(cells, table.schema.field(i).type))
+
+
+def _check_same(first: EpisodeInfo, e: EpisodeInfo) -> None:
+    if e.action_names != first.action_names:
+        raise Vla0Error(
+            f"{e.source}: episode {e.local_index} has actions {list(e.action_names)}, "
+            f"{first.source} has {list(first.action_names)}: one dataset needs one action layout"
+        )
+    if e.camera_names != first.camera_names:
+        raise Vla0Error(f"{e.source}: cameras {list(e.camera_names)} differ from {list(first.camera_names)}")
+    if e.state_names != first.state_names:
+        raise Vla0Error(
+            f"{e.source}: episode {e.local_index} has state {list(e.state_names)}, "
+            f"{first.source} has {list(first.state_names)}"
+        )
