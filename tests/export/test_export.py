@@ -15,10 +15,10 @@ from PIL import Image
 
 from tests import procs
 from tests.conftest import ROOT
-from vla0_data.core.codec import ActionCodec
 from vla0_data.config.pipeline import PipelineSpec
 from vla0_data.config.resolve import resolve_spec
 from vla0_data.convert.run import convert
+from vla0_data.core.codec import ActionCodec
 from vla0_data.errors import Vla0Error
 from vla0_data.export import ExportOptions, export
 from vla0_data.shards.load import shard_paths
@@ -116,10 +116,8 @@ def test_rows_are_the_recording_frames_exactly_and_dropped_ticks_leave_gaps(expo
         back = open_recording(root).episodes(resolve_spec([root]))[e]
         assert np.array_equal(back.ticks(), ticks - ticks[0])  # and read back as gaps
         # Each row's frame lies in the video at from_timestamp + timestamp, as lerobot looks it up.
-        video = (
-            root
-            / f"videos/observation.images.front/chunk-000/file-{ep_meta['videos/observation.images.front/file_index']:03d}.mp4"
-        )
+        key = "videos/observation.images.front"
+        video = root / key / f"chunk-000/file-{ep_meta[key + '/file_index']:03d}.mp4"
         decoded = dict(_video_frames(video))
         start = ep_meta["videos/observation.images.front/from_timestamp"]
         for f, t in zip(frames, ts, strict=True):
