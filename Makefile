@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 EXTRAS ?= train,sim,ray,rl,dev
 
-.PHONY: install test bench lint demo schemas clean
+.PHONY: install test bench lint demo schemas clean interop
 
 install: $(STAMP)
 
@@ -23,6 +23,21 @@ test: install
 
 bench: install
 	$(BIN)/python -m benchmarks --out build/bench.md
+
+# The exported datasets as the real lerobot loads them. lerobot needs Python >= 3.12, so it gets its
+# own environment (several minutes to build the first time; not part of `make test`).
+PYTHON312 ?= $(firstword $(wildcard $(HOME)/.pyenv/versions/3.12*/bin/python) $(shell command -v python3.12))
+LEROBOT_VENV := .venv-lerobot
+LEROBOT ?= lerobot[dataset]>=0.7,<0.8
+# PyPI's torch for Linux is a CUDA build; point this at https://download.pytorch.org/whl/cpu where it is reachable.
+TORCH_INDEX ?=
+
+interop: install
+	test -x $(LEROBOT_VENV)/bin/python || $(PYTHON312) -m venv $(LEROBOT_VENV)
+	$(if $(TORCH_INDEX),$(LEROBOT_VENV)/bin/python -m pip install --quiet torch --index-url $(TORCH_INDEX))
+	$(LEROBOT_VENV)/bin/python -m pip install --quiet "$(LEROBOT)" pytest
+	HF_HUB_OFFLINE=1 VLA0_PYTHON=$(BIN)/python $(LEROBOT_VENV)/bin/python -m pytest -q -p no:cacheprovider \
+		--confcutdir=tests/interop tests/interop
 
 lint: install
 	$(BIN)/ruff check .

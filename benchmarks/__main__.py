@@ -7,13 +7,14 @@ import platform
 import sys
 from pathlib import Path
 
-from benchmarks import codec, convert, jumpstart, sources, train
+from benchmarks import codec, convert, export, jumpstart, sources, train
 from benchmarks.timing import markdown
 
 SECTIONS = {
     "codec": codec.run,
     "sources": sources.run,
     "convert": convert.run,
+    "export": export.run,
     "train": train.run,
     "jumpstart": jumpstart.run,
 }

@@ -94,6 +94,11 @@ def test_readme_shell_block_runs_as_written(workdir, k):
         assert report["passed"] and report["episodes"] == [1] and len(preds) == report["frames"] > 0
         assert sum(report["predicted"]["statuses"].values()) == len(preds)
         assert json.loads((workdir / "loop/predict.json").read_text())["rows"] == len(preds)
+    elif "vla0-data export" in code:  # the sample's LeRobot copy, as examples/ holds it
+        made, committed = workdir / "build/readme/lerobot", ROOT / "examples/data/sim/lerobot"
+        assert json.loads((made / "meta/info.json").read_text())["total_frames"] == 585
+        for rel in ("data/chunk-000/file-000.parquet", "meta/tasks.parquet", "meta/stats.json"):
+            assert (made / rel).read_bytes() == (committed / rel).read_bytes(), rel
     else:
         raise AssertionError(f"README shell block {k} has no check here:\n{code}")
 

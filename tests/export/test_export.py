@@ -138,7 +138,7 @@ def test_output_is_byte_identical_whatever_the_worker_count(faulty, tmp_path):
 
 
 def test_files_roll_over_by_size_and_still_read_back(faulty, tmp_path):
-    opts = ExportOptions(video="libx264", data_files_size_in_mb=0, video_files_size_in_mb=0)
+    opts = ExportOptions(video="libx264", data_files_size_in_mb=0.001, video_files_size_in_mb=0.001)
     root = export(faulty, SPEC, tmp_path / "ds", opts, workers=1).out_dir
     assert len(list((root / "data").rglob("*.parquet"))) == 2
     assert len(list((root / "videos").rglob("*.mp4"))) == 2

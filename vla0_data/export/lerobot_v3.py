@@ -41,8 +41,8 @@ class Layout:
     video: VideoSettings | None  # None: images stored as PNG in the parquet
     robot_type: str = "unknown"
     chunks_size: int = 1000
-    data_files_size_in_mb: int = 100
-    video_files_size_in_mb: int = 200
+    data_files_size_in_mb: float = 100
+    video_files_size_in_mb: float = 200
 
     def features(self) -> dict[str, dict[str, Any]]:
         out: dict[str, dict[str, Any]] = {

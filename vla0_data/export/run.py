@@ -48,8 +48,8 @@ class ExportOptions:
     crf: int = 30
     image_size: tuple[int, int] | None = None  # per camera (w, h); None: as recorded
     robot_type: str = "unknown"
-    data_files_size_in_mb: int = 100
-    video_files_size_in_mb: int = 200
+    data_files_size_in_mb: float = 100  # roll over to a new file past this (LeRobot's defaults)
+    video_files_size_in_mb: float = 200
 
 
 @dataclass(frozen=True)

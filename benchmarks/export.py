@@ -1,0 +1,95 @@
+"""``export`` against its limit: reading + decoding the recording's images + encoding the same
+frames with PyAV alone (the same encoder and options), writing nothing else; peak memory of a
+5-minute recording against a 30-second one."""
+
+from __future__ import annotations
+
+import io
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from PIL import Image
+
+from benchmarks.convert import _images, _spec
+from benchmarks.timing import Row
+from vla0_data.testing.recordings import SynthConfig, write_ros2_bag
+
+SIZE = (320, 240)  # the recording's camera, exported as recorded
+
+
+def limit(bags: list[Path], tmp: Path) -> int:
+    """rosbags read + full-size JPEG decode + PyAV encode (LeRobot's encoder settings)."""
+    from vla0_data.export.video import VideoEncoder, VideoSettings, available_encoder
+
+    settings = VideoSettings.lerobot(available_encoder("auto"))
+    enc = VideoEncoder(tmp / "limit.mp4", 30.0, SIZE, settings)
+    n = 0
+    for data in _images(bags):
+        enc.add(n, np.asarray(Image.open(io.BytesIO(data)).convert("RGB")))
+        n += 1
+    enc.close()
+    return n
+
+
+def ours(bags: list[Path], out: Path) -> int:
+    from vla0_data.export import export
+
+    return export([str(b) for b in bags], _spec(), out, workers=1).frames
+
+
+def _peak_mb(bag: Path, out: Path) -> float:
+    code = (
+        "import resource, sys; from pathlib import Path; from benchmarks.convert import _spec; "
+        "from vla0_data.export import export; "
+        "export([sys.argv[1]], _spec(), Path(sys.argv[2]), workers=1); "
+        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)"
+    )
+    res = subprocess.run(
+        [sys.executable, "-c", code, str(bag), str(out)], capture_output=True, text=True, check=True
+    )
+    return float(res.stdout.strip().splitlines()[-1])
+
+
+def run(seconds: float = 20.0, rounds: int = 3) -> list[Row]:
+    with tempfile.TemporaryDirectory() as tmp_s:
+        tmp = Path(tmp_s)
+        bags = [
+            write_ros2_bag(tmp / f"ep{i}", SynthConfig(duration_s=seconds, image_size=SIZE, seed=i))
+            for i in range(2)
+        ]
+        ours(bags, tmp / "warm")  # imports, page cache
+        t_ours = t_limit = float("inf")
+        n_ours = n_limit = 0
+        for k in range(rounds):  # alternately, so that both meet the same load
+            t0 = time.perf_counter()
+            n_limit = limit(bags, tmp)
+            t_limit = min(t_limit, time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            n_ours = ours(bags, tmp / f"o{k}")
+            t_ours = min(t_ours, time.perf_counter() - t0)
+        short = write_ros2_bag(tmp / "short", SynthConfig(duration_s=30, image_size=SIZE))
+        long = write_ros2_bag(tmp / "long", SynthConfig(duration_s=300, image_size=SIZE))
+        m_short, m_long = _peak_mb(short, tmp / "ms"), _peak_mb(long, tmp / "ml")
+    note = f"2 x {seconds:.0f} s ROS 2 bags, {SIZE[0]}x{SIZE[1]} JPEG 30 Hz -> LeRobot v3.0, 1 worker"
+    return [
+        Row(
+            "export, 1 worker vs limit",
+            n_ours / t_ours,
+            n_limit / t_limit,
+            "frames/s",
+            0.8,
+            note + "; limit: rosbags read + JPEG decode + PyAV encode, same encoder and options",
+        ),
+        Row(
+            "export peak memory, 30 s / 5 min recording",
+            m_short,
+            m_long,
+            "MB (higher ratio = flatter)",
+            1 / 1.2,
+            f"30 s: {m_short:.0f} MB, 5 min: {m_long:.0f} MB",
+        ),
+    ]
