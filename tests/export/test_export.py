@@ -6,6 +6,7 @@ import json
 import sys
 
 import av
+import jsonschema
 import numpy as np
 import pandas as pd
 import pyarrow as pa
@@ -99,6 +100,7 @@ def test_rows_are_the_recording_frames_exactly_and_dropped_ticks_leave_gaps(expo
     assert exported.dropped["state"]["non_finite_message"] > 0
     report = json.loads((root / "meta/vla0_export.json").read_text())
     assert report["dropped"] == exported.dropped
+    jsonschema.validate(report, json.loads((ROOT / "schemas/export_report.schema.json").read_text()))
     data = _data(root).to_pydict()
     for e, (src, ep_meta) in enumerate(zip(faulty, _episodes(root), strict=True)):
         ep = open_recording(src).episodes(SPEC)[0]
@@ -215,6 +217,45 @@ def test_refusals_name_what_is_wrong(faulty, tmp_path):
     assert (tmp_path / "b" / "notes.txt").read_text() == "mine"  # never deleted
     with pytest.raises(Vla0Error, match="video codec 'vp9'"):
         export(faulty, SPEC, tmp_path / "c", ExportOptions(video="vp9"))
+
+
+@pytest.mark.parametrize("video", ["libx264", "image"])
+def test_an_episode_recorded_at_another_size_is_resized_and_said(tmp_path, video):
+    bags = [
+        str(write_ros2_bag(tmp_path / "a", SynthConfig(duration_s=1.0, image_size=(96, 64), seed=1))),
+        str(write_ros2_bag(tmp_path / "b", SynthConfig(duration_s=1.0, image_size=(128, 96), seed=2))),
+    ]
+    r = export(bags, SPEC, tmp_path / "ds", ExportOptions(video=video), workers=1)
+    assert r.resized == {"observation.images.front": 1}
+    back = open_recording(r.out_dir).episodes(resolve_spec([r.out_dir]))
+    for ep, src in zip(back, bags, strict=True):
+        frames, source = list(ep.frames()), list(open_recording(src).episodes(SPEC)[0].frames())
+        assert {f.images["front"].shape for f in frames} == {(64, 96, 3)}
+        assert [camera_index(f.images["front"]) for f in frames] == [
+            camera_index(f.images["front"]) for f in source
+        ]
+    given = export(bags, SPEC, tmp_path / "sized", ExportOptions(video=video, image_size=(48, 32)))
+    assert given.resized == {}
+    info = json.loads((given.out_dir / "meta/info.json").read_text())
+    assert info["features"]["observation.images.front"]["shape"] == [32, 48, 3]
+
+
+def test_the_ray_engine_writes_the_same_dataset(faulty, tmp_path):
+    pytest.importorskip("ray")
+    opts = ExportOptions(video="libx264")
+    local = export(faulty, SPEC, tmp_path / "local", opts, workers=1).out_dir
+    ray = export(faulty, SPEC, tmp_path / "ray", opts, workers=2, engine="ray").out_dir
+    for f in sorted(p.relative_to(local) for p in local.rglob("*") if p.is_file()):
+        assert (ray / f).read_bytes() == (local / f).read_bytes(), f
+
+
+def test_a_run_that_died_is_named_and_can_be_replaced(faulty, tmp_path):
+    out = tmp_path / "ds"
+    (out / ".work").mkdir(parents=True)
+    with pytest.raises(Vla0Error, match="unfinished export; pass --overwrite"):
+        export(faulty, SPEC, out)
+    r = export(faulty, SPEC, out, ExportOptions(video="libx264"), overwrite=True)
+    assert r.frames > 0 and not (out / ".work").exists()
 
 
 def test_the_embedded_sample_lerobot_copy_is_this_exporter_output(tmp_path):

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from vla0_data.config.pipeline import ActionSpec, CameraSpec, PipelineSpec, VectorSpec
 from vla0_data.errors import Vla0Error
-from vla0_data.sources import LeRobotRecording, detect_format
+from vla0_data.sources import detect_format
 
 
 def camera_name(topic: str, taken: set[str]) -> str:
@@ -65,5 +65,7 @@ def resolve_spec(
                 "ROS bags and MCAP files need a spec: pass --pipeline FILE, or --state TOPIC "
                 "[--camera TOPIC ...] [--action TOPIC] [--fps HZ] (see vla0-data inspect --suggest-pipeline)"
             )
+        from vla0_data.sources.lerobot import LeRobotRecording
+
         spec = LeRobotRecording(sources[0]).default_spec()
     return spec.with_overrides(fps=fps, task=task, **output)

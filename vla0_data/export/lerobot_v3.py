@@ -149,19 +149,20 @@ class DatasetWriter:
         task_index = self._tasks.setdefault(task, len(self._tasks))
         ts = (np.asarray(ticks, dtype=np.float64) / lay.fps).astype(np.float32)
         first = self._frames
-        columns: dict[str, Any] = {"action": _fixed(action)}
+        values: dict[str, np.ndarray] = {"action": np.asarray(action, dtype=np.float32)}
         if lay.state_names is not None:
             assert state is not None
-            columns["observation.state"] = _fixed(state)
+            values["observation.state"] = np.asarray(state, dtype=np.float32)
+        values |= {
+            "timestamp": ts,
+            "frame_index": np.arange(n),
+            "episode_index": np.full(n, ep),
+            "index": first + np.arange(n),
+            "task_index": np.full(n, task_index),
+        }
+        columns: dict[str, Any] = {k: _fixed(v) if v.ndim == 2 else pa.array(v) for k, v in values.items()}
         if not lay.video:
             columns |= {key: cells for (key, _, _), cells in zip(lay.cameras, images, strict=True)}
-        columns |= {
-            "timestamp": pa.array(ts, pa.float32()),
-            "frame_index": pa.array(np.arange(n), pa.int64()),
-            "episode_index": pa.array(np.full(n, ep), pa.int64()),
-            "index": pa.array(first + np.arange(n), pa.int64()),
-            "task_index": pa.array(np.full(n, task_index), pa.int64()),
-        }
         if self._data.place(nbytes) and self._writer is not None:
             self._writer.close()
             self._writer = None
@@ -169,7 +170,9 @@ class DatasetWriter:
             path = self.root / V3_DATA.format(chunk_index=self._data.chunk, file_index=self._data.file)
             path.parent.mkdir(parents=True, exist_ok=True)
             self._writer = pq.ParquetWriter(path, lay.data_schema(), compression="snappy")
-        self._writer.write_table(pa.table(columns, schema=lay.data_schema()), row_group_size=max(n, 1))
+        schema = lay.data_schema()
+        table = pa.table({f.name: columns[f.name] for f in schema}, schema=schema)
+        self._writer.write_table(table, row_group_size=max(n, 1))
         row: dict[str, Any] = {
             "episode_index": ep,
             "tasks": [task],
@@ -199,7 +202,9 @@ class DatasetWriter:
                 f"videos/{key}/from_timestamp": start,
                 f"videos/{key}/to_timestamp": start + duration,
             }
-        ep_stats = self._vector_stats(columns, ts, n, ep, first, task_index, action, state)
+        ep_stats = {k: fs.vector_stats(v) for k, v in values.items()}
+        for k, v in values.items():
+            self._vectors.setdefault(k, []).append(v)
         for (key, _, _), hist in zip(lay.cameras, histograms, strict=False):
             self._histograms[key] = self._histograms.get(key, 0) + hist
             ep_stats[key] = fs.histogram_stats(hist, n)
@@ -207,31 +212,6 @@ class DatasetWriter:
         row |= {"meta/episodes/chunk_index": 0, "meta/episodes/file_index": 0}
         self._episodes.append(row)
         self._frames += n
-
-    def _vector_stats(
-        self,
-        columns: dict[str, Any],
-        ts: np.ndarray,
-        n: int,
-        ep: int,
-        first: int,
-        task_index: int,
-        action: np.ndarray,
-        state: np.ndarray | None,
-    ) -> dict[str, fs.Stats]:
-        values = {
-            "action": np.asarray(action, dtype=np.float32),
-            "timestamp": ts,
-            "frame_index": np.arange(n),
-            "episode_index": np.full(n, ep),
-            "index": first + np.arange(n),
-            "task_index": np.full(n, task_index),
-        }
-        if state is not None and self.layout.state_names is not None:
-            values["observation.state"] = np.asarray(state, dtype=np.float32)
-        for k, v in values.items():
-            self._vectors.setdefault(k, []).append(v)
-        return {k: fs.vector_stats(v) for k, v in values.items()}
 
     def close(self) -> dict[str, Any]:
         """Finish every file and write the metadata; returns ``info.json``'s document."""

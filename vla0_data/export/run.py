@@ -30,13 +30,14 @@ from vla0_data.export.lerobot_v3 import DatasetWriter, Layout
 from vla0_data.export.video import VideoSettings, available_encoder, transcode
 from vla0_data.io.jsonfile import read_json, write_json_atomic
 from vla0_data.io.lock import LOCK, FolderLock
+from vla0_data.io.schemas import validate
 from vla0_data.shards.manifest import source_fingerprint, source_names
 from vla0_data.sources import Episode
 from vla0_data.sources.lerobot.layout import INFO
 from vla0_data.sources.model import Drops
 
 Progress = Callable[[str, int, int], None]  # (phase, done, total)
-REPORT = "meta/vla0_export.json"  # what was read and dropped; lerobot ignores it
+REPORT = "meta/vla0_export.json"  # what was read and dropped (schemas/export_report.schema.json)
 WORK = ".work"
 
 
@@ -108,12 +109,14 @@ def _prepare(out: Path, overwrite: bool) -> None:
     entries = [p for p in out.iterdir() if p.name != LOCK]
     if not entries:
         return
-    ours = (out / REPORT).exists() or (out / WORK).exists()
-    if overwrite and ours:
+    done, unfinished = (out / REPORT).exists(), (out / WORK).exists()
+    if overwrite and (done or unfinished):
         for p in entries:
             shutil.rmtree(p) if p.is_dir() else p.unlink()
         return
-    if (out / INFO).exists() or ours:
+    if unfinished and not done:
+        raise Vla0Error(f"{out} holds an unfinished export; pass --overwrite to discard it")
+    if done or (out / INFO).exists():
         raise Vla0Error(f"{out} already holds a dataset; choose another --out or pass --overwrite")
     raise Vla0Error(f"{out} is not empty; choose an empty or new folder")
 
@@ -253,6 +256,7 @@ def _assemble(
         "dropped_episodes": len(scanned.episodes) - len(kept),
         "resized": resized,
     }
+    validate(report, "export_report", "export report")
     write_json_atomic(out / REPORT, report)
     return ExportResult(
         out,

@@ -14,14 +14,27 @@ import os
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from vla0_data.errors import Vla0Error
 from vla0_data.sources.backend import RecordingError
-from vla0_data.sources.lerobot import LeRobotRecording
 from vla0_data.sources.mcap_backend import McapBackend
 from vla0_data.sources.messages import MessageRecording
 from vla0_data.sources.model import Drops, Episode, Frame, Recording, StreamInfo
 from vla0_data.sources.rosbags_backend import RosbagsBackend
+
+if TYPE_CHECKING:
+    from vla0_data.sources.lerobot import LeRobotRecording
+
+
+def __getattr__(name: str) -> Any:
+    """``LeRobotRecording`` loads on first use: a bag's conversion never imports the LeRobot
+    reader (pyarrow.parquet and its metadata code, a fifth of a second of start-up)."""
+    if name == "LeRobotRecording":
+        from vla0_data.sources.lerobot import LeRobotRecording
+
+        return LeRobotRecording
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 @contextmanager
@@ -71,6 +84,8 @@ def open_recording(
 ) -> MessageRecording | LeRobotRecording:
     fmt = detect_format(path) if fmt == "auto" else fmt
     if fmt == "lerobot":
+        from vla0_data.sources.lerobot import LeRobotRecording
+
         return LeRobotRecording(path)
     if fmt == "rosbag":
         return MessageRecording(RosbagsBackend(path, msg_files), "rosbag", tuple(msg_files))
