@@ -53,6 +53,8 @@ demo: install
 		--report build/demo/validation.json --plot build/demo/validation.png
 	$(BIN)/vla0-data stats $(SAMPLE) --pipeline pipelines/so100_ros2.toml \
 		--out build/demo/stats.json
+	$(BIN)/vla0-data export $(SAMPLE) --pipeline pipelines/so100_ros2.toml \
+		--out build/demo/lerobot --robot-type so100_follower --overwrite
 
 # After editing a schema that another embeds (pipeline, stats): refresh the embedded copies.
 schemas: install
