@@ -1,6 +1,7 @@
 """One episode's share of an export, as a plain function of picklable arguments (any worker,
-process pool or Ray): its rows' vectors to a part file, each camera to its own mp4 (or PNG
-cells), and its image stats. Where the rows land in the dataset is decided later, in order."""
+process pool or Ray): its rows' ticks and vectors to a part file, each camera to its own mp4
+(or PNG cells), and the pixel histograms its image stats come from. Where the rows land in the
+dataset is decided later, in order."""
 
 from __future__ import annotations
 
@@ -49,7 +50,6 @@ class EpisodeTask:
 
 def part_schema(dims: int, state_dims: int | None, image_cameras: int) -> pa.Schema:
     cols = [
-        pa.field("frame", pa.int64()),
         pa.field("tick", pa.int64()),
         pa.field("action", pa.list_(pa.float32(), dims)),
     ]
@@ -100,7 +100,6 @@ def export_episode(task: EpisodeTask) -> dict[str, Any]:
         replace_durably(tmps[c], task.video_path(c))
     idx = np.array(rows, dtype=np.int64)
     columns: dict[str, Any] = {
-        "frame": idx,
         "tick": np.array(ticks, dtype=np.int64),
         "action": _fixed(actions[idx], actions.shape[1]),
     }
