@@ -14,8 +14,9 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from benchmarks.convert import _images, _spec
+from benchmarks.convert import ROOT, _command, _images, _spec
 from benchmarks.timing import Row
+from vla0_data.convert.engine import usable_cpus
 from vla0_data.testing.recordings import SynthConfig, write_ros2_bag
 
 SIZE = (320, 240)  # the recording's camera, exported as recorded
@@ -41,6 +42,14 @@ def ours(bags: list[Path], out: Path) -> int:
     return export([str(b) for b in bags], _spec(), out, workers=1).frames
 
 
+def _whole(bags: list[Path], out: Path) -> float:
+    """Seconds of one ``vla0-data export`` run as a process of its own, start-up included."""
+    cmd = [*_command(), "export", *map(str, bags), "--pipeline", str(ROOT / "pipelines/so100_ros2.toml")]
+    t0 = time.perf_counter()
+    subprocess.run([*cmd, "--out", str(out)], check=True, stdout=subprocess.DEVNULL)
+    return time.perf_counter() - t0
+
+
 def _peak_mb(bag: Path, out: Path) -> float:
     code = (
         "import resource, sys; from pathlib import Path; from benchmarks.convert import _spec; "
@@ -62,7 +71,7 @@ def run(seconds: float = 20.0, rounds: int = 3) -> list[Row]:
             for i in range(2)
         ]
         ours(bags, tmp / "warm")  # imports, page cache
-        t_ours = t_limit = float("inf")
+        t_ours = t_limit = t_whole = float("inf")
         n_ours = n_limit = 0
         for k in range(rounds):  # alternately, so that both meet the same load
             t0 = time.perf_counter()
@@ -71,6 +80,7 @@ def run(seconds: float = 20.0, rounds: int = 3) -> list[Row]:
             t0 = time.perf_counter()
             n_ours = ours(bags, tmp / f"o{k}")
             t_ours = min(t_ours, time.perf_counter() - t0)
+            t_whole = min(t_whole, _whole(bags, tmp / f"w{k}"))
         short = write_ros2_bag(tmp / "short", SynthConfig(duration_s=30, image_size=SIZE))
         long = write_ros2_bag(tmp / "long", SynthConfig(duration_s=300, image_size=SIZE))
         m_short, m_long = _peak_mb(short, tmp / "ms"), _peak_mb(long, tmp / "ml")
@@ -83,6 +93,15 @@ def run(seconds: float = 20.0, rounds: int = 3) -> list[Row]:
             "frames/s",
             0.8,
             note + "; limit: rosbags read + JPEG decode + PyAV encode, same encoder and options",
+        ),
+        Row(
+            "export, whole command vs limit",
+            n_ours / t_whole,
+            n_limit / t_limit,
+            "frames/s",
+            0.8,
+            f"`vla0-data export` of the same bags as a subprocess, start-up included, default workers "
+            f"({usable_cpus()} here): {t_whole:.2f} s; in-process at 1 worker: {t_ours:.2f} s",
         ),
         Row(
             "export peak memory, 30 s / 5 min recording",

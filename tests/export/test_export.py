@@ -270,3 +270,14 @@ def test_the_embedded_sample_lerobot_copy_is_this_exporter_output(tmp_path):
         "meta/info.json",
     ):
         assert (out / rel).read_bytes() == (committed / rel).read_bytes(), rel
+
+
+def test_a_lerobot_dataset_exports_again_with_its_robot_type(tmp_path):
+    src = ROOT / "examples/data/sim/lerobot"
+    r = export([str(src)], resolve_spec([src]), tmp_path / "again", ExportOptions(video="libx264"))
+    info = json.loads((r.out_dir / "meta/info.json").read_text())
+    assert info["robot_type"] == "so100_follower" and info["total_frames"] == 585
+    original = pq.read_table(src / "data/chunk-000/file-000.parquet")
+    again = pq.read_table(r.out_dir / "data/chunk-000/file-000.parquet")
+    for col in ("action", "observation.state", "timestamp", "episode_index", "index", "task_index"):
+        assert again.column(col).equals(original.column(col)), col

@@ -48,7 +48,7 @@ class ExportOptions:
     video: str = "auto"  # auto (AV1 where PyAV has it, else H.264), libsvtav1, libx264, or image (PNG)
     crf: int = 30
     image_size: tuple[int, int] | None = None  # per camera (w, h); None: as recorded
-    robot_type: str = "unknown"
+    robot_type: str = "unknown"  # unknown: a LeRobot source's own, when every source agrees
     data_files_size_in_mb: float = 100  # roll over to a new file past this (LeRobot's defaults)
     video_files_size_in_mb: float = 200
 
@@ -204,11 +204,11 @@ def _assemble(
     states = first_info.state_names if _has_state(kept[0][1]) else None
     layout = Layout(
         fps=round(spec.fps),
+        robot_type=_robot_type(srcs, options.robot_type),
         action_names=first_info.action_names,
         state_names=tuple(states) if states is not None else None,
         cameras=tuple((key, w, h) for key, (w, h) in zip(cams, sizes, strict=True)),
         video=video,
-        robot_type=options.robot_type,
         data_files_size_in_mb=options.data_files_size_in_mb,
         video_files_size_in_mb=options.video_files_size_in_mb,
     )
@@ -267,6 +267,19 @@ def _assemble(
         video.codec if video else None,
         workers,
     )
+
+
+def _robot_type(srcs: tuple[str, ...], given: str) -> str:
+    """``given``, or where it is ``unknown`` the robot_type every LeRobot source declares."""
+    if given != "unknown":
+        return given
+    declared = set()
+    for s in srcs:
+        info = Path(s) / INFO
+        if not info.is_file():
+            return given
+        declared.add(str(read_json(info).get("robot_type") or "unknown"))
+    return declared.pop() if len(declared) == 1 else given
 
 
 def _has_state(task: EpisodeTask) -> bool:
