@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from benchmarks.timing import Row
+from benchmarks.timing import PRINT_PEAK_MB, Row
 from vla0_data.config.pipeline import PipelineSpec
 from vla0_data.testing.recordings import SynthConfig, camera_image, write_ros2_bag
 
@@ -117,10 +117,10 @@ class MachineScaling:
 
 def _peak_convert_mb(bag: Path, out: Path) -> float:
     code = (
-        "import resource, sys; from pathlib import Path; from benchmarks.convert import _spec; "
+        "import sys; from pathlib import Path; from benchmarks.convert import _spec; "
         "from vla0_data.convert.run import convert; "
         "convert([sys.argv[1]], _spec().with_overrides(shard_size_mb=4.0), Path(sys.argv[2])); "
-        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)"
+        + PRINT_PEAK_MB
     )
     res = subprocess.run(
         [sys.executable, "-c", code, str(bag), str(out)], capture_output=True, text=True, check=True

@@ -15,7 +15,7 @@ import numpy as np
 from PIL import Image
 
 from benchmarks.convert import ROOT, _command, _images, _spec
-from benchmarks.timing import Row
+from benchmarks.timing import PRINT_PEAK_MB, Row
 from vla0_data.convert.engine import usable_cpus
 from vla0_data.testing.recordings import SynthConfig, write_ros2_bag
 
@@ -52,10 +52,9 @@ def _whole(bags: list[Path], out: Path) -> float:
 
 def _peak_mb(bag: Path, out: Path) -> float:
     code = (
-        "import resource, sys; from pathlib import Path; from benchmarks.convert import _spec; "
+        "import sys; from pathlib import Path; from benchmarks.convert import _spec; "
         "from vla0_data.export import export; "
-        "export([sys.argv[1]], _spec(), Path(sys.argv[2]), workers=1); "
-        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)"
+        "export([sys.argv[1]], _spec(), Path(sys.argv[2]), workers=1); " + PRINT_PEAK_MB
     )
     res = subprocess.run(
         [sys.executable, "-c", code, str(bag), str(out)], capture_output=True, text=True, check=True

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from PIL import Image
 
-from benchmarks.timing import Row, best_of_pair
+from benchmarks.timing import PRINT_PEAK_MB, Row, best_of_pair
 from vla0_data.config.pipeline import ActionSpec, AlignSpec, CameraSpec, PipelineSpec, VectorSpec
 from vla0_data.sources import open_recording
 from vla0_data.testing.recordings import SynthConfig, write_ros2_bag
@@ -53,8 +53,8 @@ def read_raw(bag: Path) -> int:
 
 def _peak_rss_mb(bag: Path) -> float:
     code = (
-        "import resource, sys; from pathlib import Path; from benchmarks.sources import read_ours; "
-        "read_ours(Path(sys.argv[1])); print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)"
+        "import sys; from pathlib import Path; from benchmarks.sources import read_ours; "
+        "read_ours(Path(sys.argv[1])); " + PRINT_PEAK_MB
     )
     out = subprocess.run([sys.executable, "-c", code, str(bag)], capture_output=True, text=True, check=True)
     return float(out.stdout.strip().splitlines()[-1])

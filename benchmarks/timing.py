@@ -6,6 +6,14 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
+# Python that prints this process's peak resident memory in MB, for a benchmark's subprocess to
+# end with. /proc's VmHWM, not getrusage's ru_maxrss: Linux carries ru_maxrss over from the
+# parent a subprocess was forked from, so a child of a large benchmark process reports the
+# parent's peak (every memory row read the same until this was found).
+PRINT_PEAK_MB = (
+    "print(int(next(l for l in open('/proc/self/status') if l.startswith('VmHWM')).split()[1]) / 1024)"
+)
+
 
 @dataclass(frozen=True)
 class Row:

@@ -4,6 +4,7 @@ pandas and PyAV (what lerobot itself uses), and by converting them again."""
 import io
 import json
 import sys
+from dataclasses import replace
 
 import av
 import jsonschema
@@ -25,7 +26,13 @@ from vla0_data.export import ExportOptions, export
 from vla0_data.shards.load import shard_paths
 from vla0_data.shards.manifest import read_manifest
 from vla0_data.sources import open_recording
-from vla0_data.testing.recordings import SynthConfig, camera_index, write_ros1_bag, write_ros2_bag
+from vla0_data.testing.recordings import (
+    SynthConfig,
+    camera_image,
+    camera_index,
+    write_ros1_bag,
+    write_ros2_bag,
+)
 
 SPEC = PipelineSpec.load(ROOT / "pipelines/so100_ros2.toml").with_overrides(fps=15.0)
 SAMPLE = sorted(str(p) for p in (ROOT / "examples/data/sim/ros2").iterdir())
@@ -137,6 +144,23 @@ def test_output_is_byte_identical_whatever_the_worker_count(faulty, tmp_path):
     assert files == sorted(p.relative_to(outs[1]) for p in outs[1].rglob("*") if p.is_file())
     for f in files:
         assert (outs[0] / f).read_bytes() == (outs[1] / f).read_bytes(), f
+
+
+def test_av1_is_the_same_whatever_the_encoder_threads(tmp_path):
+    """Each worker's SVT-AV1 encoder gets its share of the CPUs, so the worker count changes its
+    thread count: the bitstream must not depend on it."""
+    from vla0_data.export.video import VideoEncoder, VideoSettings
+
+    frames = [camera_image(i, (96, 64)) for i in range(40)]
+    out = []
+    for threads in (1, 2, 3):
+        settings = replace(VideoSettings.lerobot("libsvtav1"), threads=threads)
+        enc = VideoEncoder(tmp_path / f"t{threads}.mp4", 30.0, (96, 64), settings)
+        for i, f in enumerate(frames):
+            enc.add(i, f)
+        enc.close()
+        out.append((tmp_path / f"t{threads}.mp4").read_bytes())
+    assert out[0] == out[1] == out[2]
 
 
 def test_files_roll_over_by_size_and_still_read_back(faulty, tmp_path):

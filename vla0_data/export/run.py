@@ -12,7 +12,7 @@ from __future__ import annotations
 import os
 import shutil
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -21,7 +21,7 @@ import pyarrow.parquet as pq
 
 from vla0_data import __version__
 from vla0_data.config.pipeline import PipelineSpec
-from vla0_data.convert.engine import Engine, make_pool, resolve_workers, run_chained
+from vla0_data.convert.engine import Engine, make_pool, resolve_workers, run_chained, usable_cpus
 from vla0_data.convert.run import check_run
 from vla0_data.convert.tasks import EpisodeInfo, scan_task
 from vla0_data.errors import Vla0Error
@@ -87,6 +87,10 @@ def export(
         if options.video == "image"
         else VideoSettings.lerobot(available_encoder(options.video), options.crf)
     )
+    if video is not None and video.encoder == "libsvtav1":
+        # Each worker's encoder gets its share of the CPUs (SVT-AV1's output does not depend on
+        # its thread count, tested): 32 workers do not start 32 threads each.
+        video = replace(video, threads=max(1, usable_cpus() // workers))
     if options.image_size is not None:
         w, h = options.image_size
         spec = spec.with_overrides(image_width=w, image_height=h)
