@@ -110,7 +110,7 @@ def test_columns_built_from_buffers_are_pyarrows_own(tmp_path):
     so write the same parquet bytes."""
     import io
 
-    from vla0_data.convert._arrow import array, table, to_numpy
+    from vla0_data.io.arrow import array, table, to_numpy
 
     rng = np.random.default_rng(3)
     schema = row_schema(H, D)

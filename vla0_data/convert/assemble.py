@@ -17,10 +17,10 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from vla0_data.convert._arrow import array, to_numpy
 from vla0_data.core.codec import ActionCodec
 from vla0_data.core.prompt import completion_messages
 from vla0_data.core.stats import ActionStats
+from vla0_data.io.arrow import array, to_numpy
 from vla0_data.io.durable import replace_durably, temp_path
 from vla0_data.shards.manifest import ShardEntry, sha256_of
 

@@ -13,10 +13,10 @@ import numpy as np
 import pyarrow.parquet as pq
 
 from vla0_data.config.pipeline import OutputSpec, PipelineSpec
-from vla0_data.convert._arrow import table
 from vla0_data.convert.chunks import episode_chunks
 from vla0_data.core.prompt import prompt_messages, system_prompt
 from vla0_data.core.stats import ActionStats
+from vla0_data.io.arrow import table
 from vla0_data.io.durable import replace_durably, temp_path
 from vla0_data.io.jsonfile import write_json_atomic
 from vla0_data.shards.schema import part_schema

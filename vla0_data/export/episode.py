@@ -17,6 +17,7 @@ import pyarrow.parquet as pq
 
 from vla0_data.core import feature_stats as fs
 from vla0_data.export.video import VideoEncoder, VideoSettings
+from vla0_data.io.arrow import table
 from vla0_data.io.durable import replace_durably, temp_path
 from vla0_data.io.jsonfile import write_json_atomic
 from vla0_data.sources import Episode, naming
@@ -99,19 +100,16 @@ def export_episode(task: EpisodeTask) -> dict[str, Any]:
     for c in range(len(encoders)):  # none when the episode yielded no frame
         replace_durably(tmps[c], task.video_path(c))
     idx = np.array(rows, dtype=np.int64)
-    columns: dict[str, Any] = {
-        "tick": np.array(ticks, dtype=np.int64),
-        "action": _fixed(actions[idx], actions.shape[1]),
-    }
+    columns: dict[str, Any] = {"tick": np.array(ticks, dtype=np.int64), "action": actions[idx]}
     if states is not None:
-        columns["state"] = _fixed(states[idx], states.shape[1])
+        columns["state"] = states[idx]
     if task.video is None:
         columns |= {f"image{c}": cells[c] for c in range(len(cams))}
     schema = part_schema(
         actions.shape[1], None if states is None else states.shape[1], 0 if task.video else len(cams)
     )
     tmp = temp_path(task.part)
-    pq.write_table(pa.table(columns, schema=schema), tmp)
+    pq.write_table(table(columns, schema), tmp)
     replace_durably(tmp, task.part)
     doc = {
         "rows": len(rows),
@@ -142,8 +140,3 @@ def _png(image: np.ndarray) -> bytes:
     buf = io.BytesIO()
     Image.fromarray(image).save(buf, format="PNG", compress_level=1)
     return buf.getvalue()
-
-
-def _fixed(x: np.ndarray, dims: int) -> pa.Array:
-    flat = pa.array(np.ascontiguousarray(x, dtype=np.float32).ravel(), pa.float32())
-    return pa.FixedSizeListArray.from_arrays(flat, dims)

@@ -22,6 +22,7 @@ import pyarrow.parquet as pq
 
 from vla0_data.core import feature_stats as fs
 from vla0_data.export.video import VideoAppender, VideoSettings
+from vla0_data.io.arrow import table
 from vla0_data.sources.lerobot.layout import INFO, V3_DATA, V3_EPISODES, V3_TASKS, V3_VIDEO
 
 CODEBASE_VERSION = "v3.0"
@@ -160,7 +161,7 @@ class DatasetWriter:
             "index": first + np.arange(n),
             "task_index": np.full(n, task_index),
         }
-        columns: dict[str, Any] = {k: _fixed(v) if v.ndim == 2 else pa.array(v) for k, v in values.items()}
+        columns: dict[str, Any] = dict(values)
         if not lay.video:
             columns |= {key: cells for (key, _, _), cells in zip(lay.cameras, images, strict=True)}
         if self._data.place(nbytes) and self._writer is not None:
@@ -170,9 +171,7 @@ class DatasetWriter:
             path = self.root / V3_DATA.format(chunk_index=self._data.chunk, file_index=self._data.file)
             path.parent.mkdir(parents=True, exist_ok=True)
             self._writer = pq.ParquetWriter(path, lay.data_schema(), compression="snappy")
-        schema = lay.data_schema()
-        table = pa.table({f.name: columns[f.name] for f in schema}, schema=schema)
-        self._writer.write_table(table, row_group_size=max(n, 1))
+        self._writer.write_table(table(columns, lay.data_schema()), row_group_size=max(n, 1))
         row: dict[str, Any] = {
             "episode_index": ep,
             "tasks": [task],
@@ -223,7 +222,7 @@ class DatasetWriter:
             raise ValueError("no episode to write")
         meta = self.root / V3_EPISODES / "chunk-000" / "file-000.parquet"
         meta.parent.mkdir(parents=True, exist_ok=True)
-        pq.write_table(pa.Table.from_pylist(self._episodes), meta)
+        pq.write_table(_rows_table(self._episodes), meta)
         _write_tasks(self.root / V3_TASKS, list(self._tasks))
         stats = {k: fs.vector_stats(np.concatenate(v)) for k, v in self._vectors.items()}
         stats |= {k: fs.histogram_stats(h, self._frames) for k, h in self._histograms.items()}
@@ -248,18 +247,30 @@ class DatasetWriter:
         return info
 
 
-def _fixed(x: np.ndarray) -> pa.Array:
-    x = np.ascontiguousarray(x, dtype=np.float32)
-    return pa.FixedSizeListArray.from_arrays(pa.array(x.ravel(), pa.float32()), x.shape[1])
+def _rows_table(rows: list[dict[str, Any]]) -> pa.Table:
+    """The episodes' metadata rows as a table, each column typed by its first value (ints,
+    floats, strings, nested lists of them): what ``pa.Table.from_pylist`` infers, without
+    importing pandas."""
+    schema = pa.schema([pa.field(k, _type_of(v)) for k, v in rows[0].items()])
+    return table({f.name: [r[f.name] for r in rows] for f in schema}, schema)
+
+
+def _type_of(value: Any) -> pa.DataType:
+    if isinstance(value, list):
+        return pa.list_(_type_of(value[0]))
+    if isinstance(value, str):
+        return pa.string()
+    if isinstance(value, bool):
+        return pa.bool_()
+    return pa.int64() if isinstance(value, int) else pa.float64()
 
 
 def _write_tasks(path: Path, tasks: list[str]) -> None:
     """``tasks.parquet`` as pandas writes a frame indexed by ``task``: lerobot reads it with
     ``pandas.read_parquet`` and takes the task strings from the index, which only the pandas
     metadata restores (without it every task reads back as its number)."""
-    table = pa.table(
-        {"task_index": pa.array(range(len(tasks)), pa.int64()), "task": pa.array(tasks, pa.string())}
-    )
+    schema = pa.schema([pa.field("task_index", pa.int64()), pa.field("task", pa.string())])
+    tasks_table = table({"task_index": np.arange(len(tasks)), "task": tasks}, schema)
     pandas_meta = {
         "index_columns": ["task"],
         "column_indexes": [
@@ -290,6 +301,6 @@ def _write_tasks(path: Path, tasks: list[str]) -> None:
         "creator": {"library": "pyarrow", "version": pa.__version__},
         "pandas_version": "2.2.0",
     }
-    table = table.replace_schema_metadata({b"pandas": json.dumps(pandas_meta).encode()})
+    tasks_table = tasks_table.replace_schema_metadata({b"pandas": json.dumps(pandas_meta).encode()})
     path.parent.mkdir(parents=True, exist_ok=True)
-    pq.write_table(table, path)
+    pq.write_table(tasks_table, path)

@@ -28,6 +28,7 @@ from vla0_data.errors import Vla0Error
 from vla0_data.export.episode import EpisodeTask, export_episode
 from vla0_data.export.lerobot_v3 import DatasetWriter, Layout
 from vla0_data.export.video import VideoSettings, available_encoder, transcode
+from vla0_data.io.arrow import array, to_numpy
 from vla0_data.io.jsonfile import read_json, write_json_atomic
 from vla0_data.io.lock import LOCK, FolderLock
 from vla0_data.io.schemas import validate
@@ -219,7 +220,7 @@ def _assemble(
     writer = DatasetWriter(out, layout)
     resized: dict[str, int] = {}
     for n, (info, task, doc) in enumerate(kept):
-        table = pq.read_table(task.part)
+        table = pq.ParquetFile(task.part).read()  # read_table imports pyarrow.dataset: 0.5 s
         videos = []
         for c, key in enumerate(cams):
             path = task.video_path(c)
@@ -230,7 +231,7 @@ def _assemble(
                 else:  # PNG cells: resized when the part is read below
                     table = _resize_cells(table, c, sizes[c])
             videos.append(path)
-        ticks = table.column("tick").to_numpy()
+        ticks = to_numpy(table.column("tick"))
         writer.add(
             info.task,
             ticks - ticks[0],
@@ -291,14 +292,12 @@ def _has_state(task: EpisodeTask) -> bool:
 
 
 def _matrix(table: Any, column: str) -> np.ndarray:
-    col = table.column(column).combine_chunks()
-    return col.values.to_numpy(zero_copy_only=False).reshape(len(col), -1)
+    return to_numpy(table.column(column))
 
 
 def _resize_cells(table: Any, c: int, size: tuple[int, int]) -> Any:
     import io
 
-    import pyarrow as pa
     from PIL import Image
 
     cells = []
@@ -308,7 +307,7 @@ def _resize_cells(table: Any, c: int, size: tuple[int, int]) -> Any:
         img.save(buf, format="PNG", compress_level=1)
         cells.append({"bytes": buf.getvalue(), "path": None})
     i = table.schema.get_field_index(f"image{c}")
-    return table.set_column(i, table.schema.field(i), pa.array(cells, table.schema.field(i).type))
+    return table.set_column(i, table.schema.field(i), array(cells, table.schema.field(i).type))
 
 
 def _check_same(first: EpisodeInfo, e: EpisodeInfo) -> None:

@@ -15,6 +15,7 @@ import pyarrow.parquet as pq
 from vla0_data.export.episode import EpisodeTask, export_episode
 from vla0_data.export.lerobot_v3 import DatasetWriter, Layout
 from vla0_data.export.video import VideoSettings
+from vla0_data.io.arrow import to_numpy
 from vla0_data.sources.model import Drops, Frame
 
 ENCODERS = {"h264": "libx264", "av1": "libsvtav1", "mpeg4": "mpeg4"}
@@ -88,10 +89,10 @@ def write_lerobot_v3(
         for i, data in enumerate(episodes):
             task = EpisodeTask(_ArrayEpisode(data, fps, index=i), work, f"ep-{i:06d}", (w, h), video)  # type: ignore[arg-type]
             doc = export_episode(task)
-            part = pq.read_table(task.part)
+            part = pq.ParquetFile(task.part).read()
             writer.add(
                 data.task,
-                part.column("tick").to_numpy(),
+                to_numpy(part.column("tick")),
                 np.asarray(data.actions),
                 np.asarray(data.states),
                 images=[part.column(f"image{c}").combine_chunks() for c in range(len(cams))]

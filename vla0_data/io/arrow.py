@@ -3,8 +3,9 @@
 ``pa.array`` and ``pa.Table.from_pylist`` import pandas on their first call (pyarrow asks it
 whether the input is a pandas object): 0.6 s of every conversion's start-up, for a library the
 writer never uses. Building each column from its buffers needs no pandas and gives the same
-arrays, hence the same parquet bytes (``tests/test_shards.py`` checks both against pyarrow's own
-conversion). Only the types the shard schema uses are supported.
+arrays, hence the same parquet bytes (``tests/shards/test_shards.py`` checks both against
+pyarrow's own conversion). Numeric, boolean, string, binary, list, fixed-size list and struct
+types are supported: what the shards and the LeRobot export write.
 """
 
 from __future__ import annotations
@@ -29,8 +30,15 @@ def table(columns: Mapping[str, Any], schema: pa.Schema) -> pa.Table:
 
 
 def array(values: Any, type_: pa.DataType) -> pa.Array:
-    """One column: a list of Python values (``None`` is null) or, for numeric, boolean and
-    fixed-size list types, a numpy array with one leading axis per row."""
+    """One column: a list of Python values (``None`` is null), an Arrow array (taken as it is)
+    or, for numeric, boolean and fixed-size list types, a numpy array with one leading axis per
+    row."""
+    if isinstance(values, pa.ChunkedArray):
+        values = values.combine_chunks()
+    if isinstance(values, pa.Array):
+        if values.type != type_:
+            raise TypeError(f"an Arrow column of {values.type} where {type_} is wanted")
+        return values
     if isinstance(values, np.ndarray):
         return _from_numpy(values, type_)
     return _from_values(list(values), type_)
