@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Annotated
 
@@ -90,3 +90,42 @@ def bar(what: str, total: int, unit: str = "rows") -> Iterator[Callable[[int], N
             progress.update(task, rate=f"{speed:.2f} {unit}/s" if speed else "")
 
         yield advance
+
+
+@contextlib.contextmanager
+def phases() -> Iterator[Callable[[str, int, int], None]]:
+    """One progress bar per phase of a job (scan, write, ...) on stderr, gone when it ends;
+    yields the ``progress(phase, done, total)`` callback the Python API takes."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    with Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeRemainingColumn(),
+        console=Console(stderr=True),
+        transient=True,
+    ) as bar:
+        ids: dict[str, int] = {}
+
+        def progress(phase: str, done: int, total: int) -> None:
+            if phase not in ids:
+                ids[phase] = bar.add_task(phase, total=total)
+            bar.update(ids[phase], completed=done)
+
+        yield progress
+
+
+def print_dropped(dropped: Mapping[str, Mapping[str, int]]) -> None:
+    """What a job dropped, as a table of stream, reason and count (nothing when nothing was)."""
+    if not dropped:
+        return
+    from rich.table import Table
+
+    d = Table(title="dropped")
+    for col in ("stream", "reason", "count"):
+        d.add_column(col, justify="right" if col == "count" else "left")
+    for stream, reasons in dropped.items():
+        for reason, n in reasons.items():
+            d.add_row(stream, reason, str(n))
+    out.print(d)

@@ -7,7 +7,6 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.console import Console
 from rich.table import Table
 
 from vla0_data.cli import _shared as opt
@@ -48,8 +47,6 @@ def convert(
     ] = False,
 ) -> None:
     """Convert recordings into chunked (image, prompt, action text) SFT shards and a manifest."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
     from vla0_data.config.resolve import parse_image_size, resolve_spec
     from vla0_data.convert.engine import resolve_workers
     from vla0_data.convert.run import convert as convert_recordings
@@ -74,21 +71,7 @@ def convert(
         shard_size_mb=shard_size_mb,
     )
     given = load_stats(stats_path) if stats_path else None
-    with Progress(
-        TextColumn("{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeRemainingColumn(),
-        console=Console(stderr=True),
-        transient=True,
-    ) as bar:
-        ids: dict[str, int] = {}
-
-        def progress(phase: str, done: int, total: int) -> None:
-            if phase not in ids:
-                ids[phase] = bar.add_task(phase, total=total)
-            bar.update(ids[phase], completed=done)
-
+    with opt.phases() as progress:
         writing(out_dir)
         result = convert_recordings(sources, spec, out_dir, workers, engine, given, overwrite, progress)  # type: ignore[arg-type]
     m = result.manifest
@@ -107,14 +90,7 @@ def convert(
         )
     out.print(t)
     out.print(f"{workers} worker process(es)" + (" (engine ray)" if engine == "ray" else ""))
-    if m.counts.dropped:
-        d = Table(title="dropped")
-        for col in ("stream", "reason", "count"):
-            d.add_column(col, justify="right" if col == "count" else "left")
-        for stream, reasons in m.counts.dropped.items():
-            for reason, n in reasons.items():
-                d.add_row(stream, reason, str(n))
-        out.print(d)
+    opt.print_dropped(m.counts.dropped)
     if result.resumed_parts:
         out.print(f"resumed: {result.resumed_parts} part(s) were already written")
     for stream, n in m.counts.repeated.items():

@@ -6,8 +6,6 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.console import Console
-from rich.table import Table
 
 from vla0_data.cli import _shared as opt
 from vla0_data.cli._shared import out, writing
@@ -44,8 +42,6 @@ def export(
     ] = False,
 ) -> None:
     """Export recordings as a LeRobot v3.0 dataset (parquet, mp4, meta) that lerobot loads."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
     from vla0_data.config.resolve import parse_image_size, resolve_spec
     from vla0_data.export import ExportOptions
     from vla0_data.export import export as export_recordings
@@ -53,21 +49,7 @@ def export(
     size = parse_image_size(image_size) if image_size else None
     spec = resolve_spec(sources, pipeline, camera or (), state, action, fps, task)
     options = ExportOptions(video=video, crf=crf, image_size=size, robot_type=robot_type)  # type: ignore[arg-type]
-    with Progress(
-        TextColumn("{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeRemainingColumn(),
-        console=Console(stderr=True),
-        transient=True,
-    ) as bar:
-        ids: dict[str, int] = {}
-
-        def progress(phase: str, done: int, total: int) -> None:
-            if phase not in ids:
-                ids[phase] = bar.add_task(phase, total=total)
-            bar.update(ids[phase], completed=done)
-
+    with opt.phases() as progress:
         writing(out_dir)
         r = export_recordings(sources, spec, out_dir, options, workers, engine, overwrite, progress)  # type: ignore[arg-type]
     out.print(
@@ -78,11 +60,4 @@ def export(
     )
     for key, n in r.resized.items():
         out.print(f"{key}: {n} episode(s) recorded at another size, resized to the first episode's")
-    if r.dropped:
-        d = Table(title="dropped")
-        for col in ("stream", "reason", "count"):
-            d.add_column(col, justify="right" if col == "count" else "left")
-        for stream, reasons in r.dropped.items():
-            for reason, n in reasons.items():
-                d.add_row(stream, reason, str(n))
-        out.print(d)
+    opt.print_dropped(r.dropped)
