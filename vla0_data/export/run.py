@@ -25,7 +25,7 @@ from vla0_data.convert.engine import Engine, make_pool, resolve_workers, run_cha
 from vla0_data.convert.run import check_run
 from vla0_data.convert.tasks import EpisodeInfo, scan_task
 from vla0_data.errors import Vla0Error
-from vla0_data.export.episode import EpisodeTask, export_episode
+from vla0_data.export.episode import EpisodeTask, export_episode, trim_heap
 from vla0_data.export.lerobot_v3 import DatasetWriter, Layout
 from vla0_data.export.video import VideoSettings, available_encoder, transcode
 from vla0_data.io.arrow import array, to_numpy
@@ -103,6 +103,7 @@ def export(
         work = out / WORK
         work.mkdir(parents=True)
         scanned = _scan_and_encode(srcs, spec, options, video, work, engine, workers, pool, progress)
+        trim_heap()
         result = _assemble(out, srcs, spec, options, video, scanned, workers, progress)
         shutil.rmtree(work, ignore_errors=True)
     return result
