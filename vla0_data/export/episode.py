@@ -94,7 +94,7 @@ def export_episode(task: EpisodeTask) -> dict[str, Any]:
                     if encoders:
                         encoders[c].add(frame.tick - ticks[0], image)
                     else:
-                        cells[c].append({"bytes": _png(image), "path": None})
+                        cells[c].append({"bytes": png(image), "path": None})
     finally:
         for e in encoders:
             e.close()
@@ -155,7 +155,8 @@ def _sized(image: np.ndarray, size: Size) -> np.ndarray:
     return np.asarray(Image.fromarray(image).resize((w, h), Image.BILINEAR))
 
 
-def _png(image: np.ndarray) -> bytes:
+def png(image: np.ndarray) -> bytes:
+    """An HWC frame as the PNG bytes of a LeRobot ``image`` cell."""
     from PIL import Image
 
     buf = io.BytesIO()

@@ -25,7 +25,7 @@ from vla0_data.convert.engine import Engine, make_pool, resolve_workers, run_cha
 from vla0_data.convert.run import check_run
 from vla0_data.convert.tasks import EpisodeInfo, scan_task
 from vla0_data.errors import Vla0Error
-from vla0_data.export.episode import EpisodeTask, export_episode, trim_heap
+from vla0_data.export.episode import EpisodeTask, export_episode, png, trim_heap
 from vla0_data.export.lerobot_v3 import DatasetWriter, Layout
 from vla0_data.export.video import VideoSettings, available_encoder, transcode
 from vla0_data.io.arrow import array, to_numpy
@@ -236,8 +236,8 @@ def _assemble(
         writer.add(
             info.task,
             ticks - ticks[0],
-            _matrix(table, "action"),
-            _matrix(table, "state") if layout.state_names is not None else None,
+            to_numpy(table.column("action")),
+            to_numpy(table.column("state")) if layout.state_names is not None else None,
             images=[table.column(f"image{c}").combine_chunks() for c in range(len(cams))]
             if video is None
             else (),
@@ -292,10 +292,6 @@ def _has_state(task: EpisodeTask) -> bool:
     return "state" in pq.read_schema(task.part).names
 
 
-def _matrix(table: Any, column: str) -> np.ndarray:
-    return to_numpy(table.column(column))
-
-
 def _resize_cells(table: Any, c: int, size: tuple[int, int]) -> Any:
     import io
 
@@ -304,9 +300,7 @@ def _resize_cells(table: Any, c: int, size: tuple[int, int]) -> Any:
     cells = []
     for cell in table.column(f"image{c}").to_pylist():
         img = Image.open(io.BytesIO(cell["bytes"])).convert("RGB").resize(size, Image.BILINEAR)
-        buf = io.BytesIO()
-        img.save(buf, format="PNG", compress_level=1)
-        cells.append({"bytes": buf.getvalue(), "path": None})
+        cells.append({"bytes": png(np.asarray(img)), "path": None})
     i = table.schema.get_field_index(f"image{c}")
     return table.set_column(i, table.schema.field(i), array(cells, table.schema.field(i).type))
 
