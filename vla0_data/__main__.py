@@ -1,3 +1,3 @@
-from vla0_data.cli.app import main
+from vla0_data.cli.entry import main
 
 main()

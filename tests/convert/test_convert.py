@@ -265,7 +265,7 @@ def test_a_long_episode_is_written_in_parts_that_do_not_show_in_the_shards(long_
     n_whole, whole = run("whole", 1000, 1)
     n_split, split = run("split", 40, 1)
     n_pool, pooled = run("pooled", 25, 2)
-    assert (n_whole, n_split, n_pool) == (1, 3, 4)  # 90 frames: 40 + 40 + 10, 25 + 25 + 25 + 15
+    assert (n_whole, n_split, n_pool) == (1, 3, 4)  # 90 frames: 3 x 30, 22 + 23 + 22 + 23
     for other in (split, pooled):
         assert (other / "manifest.json").read_bytes() == (whole / "manifest.json").read_bytes()
         names = sorted(p.name for p in (whole / "data").iterdir())

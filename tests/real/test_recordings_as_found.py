@@ -368,7 +368,7 @@ def test_every_error_from_a_damaged_file_names_it(tmp_path, kind):
         spec = PipelineSpec.load(ROOT / "pipelines/foxglove_mcap.toml").with_overrides(fps=15.0)
     failed = 0
     for p in _damaged_copies(src, tmp_path / "damaged"):
-        for step in (lambda p=p: inspect_recording(p), lambda p=p: scan_source(str(p), spec.dumps())):
+        for step in (lambda p=p: inspect_recording(p), lambda p=p: scan_source(str(p), spec)):
             try:
                 step()
             except Vla0Error as e:

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import os
 import sys
-import warnings
 from typing import Annotated
 
 import typer
@@ -30,7 +29,8 @@ from vla0_data.cli import (
     validate,
 )
 from vla0_data.cli._shared import WRITING, out
-from vla0_data.errors import Vla0Error, Vla0Warning
+from vla0_data.cli.entry import show_warnings_as_ours
+from vla0_data.errors import Vla0Error
 
 app = typer.Typer(
     name="vla0-data",
@@ -58,18 +58,7 @@ for _command in (
     app.command()(_command)
 
 
-def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
-    """Our warnings as one line each (``vla0-data: warning: ...``); others as Python shows them."""
-    if issubclass(category, Vla0Warning):
-        print(f"vla0-data: warning: {message}", file=sys.stderr, flush=True)
-    else:
-        _python_show(message, category, filename, lineno, file, line)
-
-
-# Set at import, so that worker processes (whose fork server imports this command's script)
-# print warnings the same way.
-_python_show = warnings.showwarning
-warnings.showwarning = _show_warning
+show_warnings_as_ours()  # for callers of main() in this process (tests)
 
 
 def _version(value: bool) -> None:
@@ -87,28 +76,8 @@ def _root(
     pass
 
 
-def _will_pool(argv: list[str]) -> bool:
-    """Whether this command line will run a local process pool: ``convert`` or ``export`` with
-    more than one worker (the default on a machine with several CPUs). A guess from the raw
-    arguments, made before parsing them so that the fork server can start a second earlier; a wrong guess
-    costs one idle process, never a wrong result."""
-    if not argv or argv[0] not in ("convert", "export") or {"--help", "--engine"} & set(argv):
-        return False
-    for flag, value in zip(argv, [*argv[1:], ""], strict=True):
-        if flag in ("-w", "--workers"):
-            return value != "1"
-        if flag.startswith("--workers="):
-            return flag != "--workers=1"
-    from vla0_data.convert.engine import usable_cpus
-
-    return usable_cpus() > 1
-
-
 def main() -> None:
-    if _will_pool(sys.argv[1:]):
-        from vla0_data.convert.engine import start_fork_server
-
-        start_fork_server()
+    """The command line, parsed and run (the console script enters at :mod:`vla0_data.cli.entry`)."""
     try:
         rc = app(standalone_mode=False)  # click returns, not raises, an Exit's code in this mode
         if isinstance(rc, int) and rc:

@@ -3,21 +3,21 @@ task order whatever the engine, which is what makes the output independent of wo
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import os
 import threading
 import weakref
 from collections.abc import Callable, Sequence
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from typing import Any, Literal
 
 from vla0_data.errors import Vla0Error
 
 Engine = Literal["local", "ray"]
-# Imported once in the fork server rather than in every worker's first task (the ROS type stores
-# alone take a tenth of a second to import); a module that is not installed is skipped.
-# "__main__" (multiprocessing's own default) imports the calling script there once, instead of in
-# every worker (the ``vla0-data`` command's script imports the whole command line).
+# Imported once in the fork server rather than in every worker's first task (the ROS type store
+# alone takes a tenth of a second to import); a module that is not installed is skipped.
+# "__main__" is multiprocessing's own default: the calling script, imported there once.
 PRELOAD = [
     "__main__",
     "vla0_data.convert.tasks",
@@ -27,11 +27,11 @@ PRELOAD = [
     "rosbags.rosbag2",
     "rosbags.rosbag2.storage_mcap",
     "ruamel.yaml",
-    "rosbags.typesys.stores.ros2_humble",
-    "rosbags.typesys.stores.ros1_noetic",
+    "rosbags.typesys.stores.ros2_humble",  # for bags without definitions (see rosbags_backend)
     "mcap.reader",
     "PIL.JpegImagePlugin",
     "PIL.PngImagePlugin",
+    "numpy.ma",  # np.unique imports it on first use (numpy 2): 40 ms in each worker's first shard
 ]
 
 
@@ -75,16 +75,6 @@ def make_pool(engine: Engine, workers: int) -> ProcessPoolExecutor | None:
     return _POOLS[key]
 
 
-def start_fork_server() -> None:
-    """Start the fork server now, without waiting for it: it spends about a second importing
-    PRELOAD, on another core while this process goes on (parsing its command line, reading the
-    spec). Every pool of this process forks its workers from it."""
-    from multiprocessing import forkserver
-
-    multiprocessing.get_context("forkserver").set_forkserver_preload(PRELOAD)
-    forkserver.ensure_running()
-
-
 def new_pool(workers: int) -> ProcessPoolExecutor:
     """A pool like :func:`make_pool`'s that the caller owns (and shuts down)."""
     ctx = multiprocessing.get_context("forkserver")
@@ -94,11 +84,9 @@ def new_pool(workers: int) -> ProcessPoolExecutor:
     )
 
     def start() -> None:
-        try:
-            for _ in range(workers):
-                pool.submit(_started)
-        except RuntimeError:  # the process is exiting (or the pool shut down): none is needed
-            pass
+        # RuntimeError: the process is exiting (or the pool shut down), so none is needed
+        with contextlib.suppress(RuntimeError):
+            _STARTS[pool] = [pool.submit(_started) for _ in range(workers)]
 
     # Start every worker now, from a thread: the first start waits for the fork server's preload
     # (about a second), which this process spends preparing the first tasks instead. A submit
@@ -111,8 +99,14 @@ def new_pool(workers: int) -> ProcessPoolExecutor:
     return pool
 
 
-# Each pool's worker-starting thread, joined before the pool is shut down.
+# Each pool's worker-starting thread, joined before the pool is shut down, and what it submitted.
 _STARTERS: weakref.WeakKeyDictionary[ProcessPoolExecutor, threading.Thread] = weakref.WeakKeyDictionary()
+_STARTS: weakref.WeakKeyDictionary[ProcessPoolExecutor, list[Future[None]]] = weakref.WeakKeyDictionary()
+
+
+def _worker_up(pool: ProcessPoolExecutor) -> bool:
+    """Whether a worker of ``pool`` has started, and so would take a task at once."""
+    return any(f.done() for f in _STARTS.get(pool, ()))
 
 
 def _started_fully(pool: ProcessPoolExecutor) -> None:
@@ -254,15 +248,18 @@ def run_chained(
     assert pool is not None
     results: list[Any] = [None] * len(tasks)
     try:
-        # The first task runs here, while the pool's workers may still be starting (the fork
-        # server's preload takes about a second): the other first-stage tasks are queued for the
-        # workers, and the second stage of the first task follows as soon as it is done.
-        pending = {pool.submit(first, t): i for i, t in enumerate(tasks) if i > 0}
-        results[0] = first(tasks[0])
-        if on_first:
-            on_first(0)
-        for t in follow(0, results[0]):
-            pending[pool.submit(then, t)] = -1
+        # While the pool's workers are still starting (the fork server's preload takes most of a
+        # second), the first task runs here and the others queue for the workers; the second stage
+        # of the first task follows as soon as it is done. Once a worker is up, the first task
+        # goes to the pool too: a warm worker has every module it needs imported.
+        here = not _worker_up(pool)
+        pending = {pool.submit(first, t): i for i, t in enumerate(tasks) if i > 0 or not here}
+        if here:
+            results[0] = first(tasks[0])
+            if on_first:
+                on_first(0)
+            for t in follow(0, results[0]):
+                pending[pool.submit(then, t)] = -1
         while pending:
             done, _ = wait(pending, return_when=FIRST_COMPLETED)
             for fut in done:

@@ -130,12 +130,11 @@ def stats_of_recordings(
 
     workers = resolve_workers(workers)
     check_run(spec, workers)
-    plain = spec.dumps()
-    no_cameras = replace(spec, cameras=()).dumps()
+    no_cameras = replace(spec, cameras=())
     tasks: list[Any] = []
     for s in sources:
         fmt = detect_format(s) if spec.format == "auto" else spec.format
-        tasks.append((str(s), no_cameras if fmt == "lerobot" else plain))
+        tasks.append((str(s), no_cameras if fmt == "lerobot" else spec))
     per_source = run_tasks(scan_task, tasks, engine, workers)  # type: ignore[arg-type]
     infos = [info for per in per_source for info, _ in per]
     train, _ = split_episodes(len(infos), spec.output.val_fraction, spec.output.split_seed)

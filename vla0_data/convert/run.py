@@ -194,7 +194,6 @@ class _Scan:
 def _scan_and_write(plan: _Plan, progress: Progress | None, pool: Any) -> _Scan:
     """Scan each source; write its episodes' parts as soon as it is scanned."""
     spec, work, srcs = plan.spec, plan.work, plan.sources
-    spec_toml = spec.dumps()
     count = {"scanned": 0, "parts": 0, "resumed": 0, "written": 0}
 
     def parts_of(k: int, scanned: list[tuple[EpisodeInfo, Episode]]) -> list[WriteTask]:
@@ -220,7 +219,7 @@ def _scan_and_write(plan: _Plan, progress: Progress | None, pool: Any) -> _Scan:
 
     per_source = run_chained(
         scan_task,
-        [(s, spec_toml) for s in srcs],
+        [(s, spec) for s in srcs],
         parts_of,
         write_episode,
         plan.engine,

@@ -43,16 +43,15 @@ class EpisodeInfo:
     repeated: dict[str, int]  # stream -> ticks repeating the previous message (fps above its rate)
 
 
-def scan_source(path: str, spec_toml: str, native: bool = False) -> list[tuple[EpisodeInfo, Episode]]:
+def scan_source(path: str, spec: PipelineSpec, native: bool = False) -> list[tuple[EpisodeInfo, Episode]]:
     """Open and plan one source (no image decoded): every episode with what stats need.
 
     The episodes come back picklable (their plan travels, their open file does not), so any
     worker can write any of them without planning the recording again. Their images decode at
-    the spec's output size, or with ``native`` at the size they were recorded.
+    the spec's output size, or with ``native`` at the size they were recorded. The spec travels
+    as it is (it was validated where it was read): a worker parses no TOML and imports no JSON
+    Schema validator.
     """
-    import tomllib
-
-    spec = PipelineSpec.from_dict(tomllib.loads(spec_toml))
     with naming(path):
         return _scan(path, spec, native)
 
@@ -93,8 +92,10 @@ def _scan(path: str, spec: PipelineSpec, native: bool) -> list[tuple[EpisodeInfo
     return out
 
 
-def scan_task(args: tuple[str, str] | tuple[str, str, bool]) -> list[tuple[EpisodeInfo, Episode]]:
-    """:func:`scan_source` on one (path, spec TOML[, native]) tuple, the form the engines submit."""
+def scan_task(
+    args: tuple[str, PipelineSpec] | tuple[str, PipelineSpec, bool],
+) -> list[tuple[EpisodeInfo, Episode]]:
+    """:func:`scan_source` on one (path, spec[, native]) tuple, the form the engines submit."""
     return scan_source(*args)
 
 
@@ -166,6 +167,11 @@ def write_episode(task: WriteTask) -> PartResult:
 
     not_usable = 0
     before = Counter(ep.drops.counts)  # the scan's drops: reported by an episode's first part only
+    # A frame holding the same decoded images as the one before (a camera slower than the frame
+    # rate, or a late message held) reuses its encoded bytes: the arrays are kept, so `is` cannot
+    # be fooled by a reused id.
+    held: list[np.ndarray] = []
+    encoded = b""
     with pq.ParquetWriter(tmp, schema) as writer, naming(ep.source):
         for frame in ep.frames(task.start, task.stop):
             i = frame.index
@@ -174,14 +180,11 @@ def write_episode(task: WriteTask) -> PartResult:
                 continue
             images = []
             if cams:
-                images = [
-                    {
-                        "bytes": encode(
-                            compose(frame.images, cams, size), out.image_format, out.jpeg_quality
-                        ),
-                        "path": None,
-                    }
-                ]
+                arrays = [frame.images[c] for c in cams]
+                if len(arrays) != len(held) or any(a is not b for a, b in zip(arrays, held, strict=False)):
+                    encoded = encode(compose(frame.images, cams, size), out.image_format, out.jpeg_quality)
+                    held = arrays
+                images = [{"bytes": encoded, "path": None}]
             batch.append((i, frame.state, images, frame.timestamp_ns))
             if len(batch) == ROWS_PER_BATCH:
                 flush()

@@ -143,7 +143,6 @@ def _scan_and_encode(
     pool: Any,
     progress: Progress | None,
 ) -> _Scanned:
-    spec_toml = spec.dumps()
     native = options.image_size is None
     count = {"scanned": 0, "episodes": 0, "written": 0}
     tasks: dict[int, list[EpisodeTask]] = {}
@@ -168,7 +167,7 @@ def _scan_and_encode(
 
     per_source = run_chained(
         scan_task,
-        [(s, spec_toml, native) for s in srcs],
+        [(s, spec, native) for s in srcs],
         tasks_of,
         export_episode,
         engine,

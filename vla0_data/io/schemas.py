@@ -8,8 +8,6 @@ from functools import cache
 from pathlib import Path
 from typing import Any
 
-import jsonschema
-
 from vla0_data.errors import SchemaError
 
 _PACKAGE = Path(__file__).resolve().parent.parent
@@ -54,6 +52,8 @@ def validate(doc: Any, name: str, where: str) -> None:
         raise SchemaError(
             f"{where}: field {bad[0]!r}: {bad[1]} is not a finite number (schema {name}.schema.json)"
         )
+    import jsonschema  # a tenth of a second: not for every worker that imports this module
+
     validator = jsonschema.Draft202012Validator(load_schema(name), registry=_registry())
     error = jsonschema.exceptions.best_match(validator.iter_errors(doc))
     if error is not None:

@@ -517,7 +517,8 @@ class MessageEpisode(Episode):
         n = len(self.plan.ticks)
         if n == 0 or self._video:
             return [(0, n)]
-        return [(a, min(a + size, n)) for a in range(0, n, size)]
+        k = -(-n // size)  # as few ranges as fit, as even as can be: no short last one, so the
+        return [(i * n // k, (i + 1) * n // k) for i in range(k)]  # workers finish together
 
     def frames(self, start: int = 0, stop: int | None = None) -> Iterator[Frame]:
         n = len(self.plan.ticks)

@@ -123,8 +123,9 @@ class Episode(Protocol):
         ...
 
     def frame_ranges(self, size: int) -> list[tuple[int, int]]:
-        """Ranges of at most ``size`` planned frames that :meth:`frames` reads without decoding
-        what lies before them, so that several processes can write one long episode; a reader
+        """Ranges of at most ``size`` planned frames, as few and as even as can be, that
+        :meth:`frames` reads without decoding what lies before them, so that several processes
+        can write one long episode; a reader
         that must decode from the start (video) keeps the whole episode as one range."""
         return [(0, self.n_frames)]
 

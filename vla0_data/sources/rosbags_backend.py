@@ -85,19 +85,43 @@ def _with_msg_files(typestore: Any, defaults: Any, msg_files: Sequence[str]) -> 
     return merged
 
 
+class _DefaultTypes:
+    """ROS 2 Humble's types, with those of ``msg_files``, for bags that carry no definitions of
+    their own (rosbag2's sqlite3 storage before Iron). Built on first use: every ROS 1 bag and
+    MCAP file, and newer sqlite3 bags, carry theirs, and the store takes a tenth of a second to
+    import. Custom message files are read at once, so that a bad one is reported at open."""
+
+    def __init__(self, msg_files: Sequence[str]) -> None:
+        self._msg_files = msg_files
+        self._store: Any = None
+        if msg_files:
+            self.store()
+
+    def store(self) -> Any:
+        if self._store is None:
+            from rosbags.typesys import Stores, get_typestore
+
+            store = get_typestore(Stores.ROS2_HUMBLE)
+            _register_msg_files(store, self._msg_files)
+            self._store = store
+        return self._store
+
+    @property
+    def fielddefs(self) -> Any:  # all AnyReader reads of its default_typestore
+        return self.store().fielddefs
+
+
 class RosbagsBackend(Backend):
     """ROS 1 ``.bag``, ROS 2 bag folders (sqlite3 or MCAP storage, split), bare ``.db3``/``.mcap``."""
 
     def __init__(self, path: str | os.PathLike[str], msg_files: Sequence[str] = ()) -> None:
         from rosbags.highlevel import AnyReader
-        from rosbags.typesys import Stores, get_typestore
 
         self.path = str(path)
-        typestore = get_typestore(Stores.ROS2_HUMBLE)
-        _register_msg_files(typestore, msg_files)
+        defaults = _DefaultTypes(msg_files)
         paths = _bag_files(Path(path))
         try:
-            self._reader = AnyReader(paths, default_typestore=typestore)
+            self._reader = AnyReader(paths, default_typestore=defaults)
             self._reader.open()
         except Exception as e:  # rosbags raises many reader error types; all mean "cannot open"
             raise RecordingError(f"{path}: cannot open as a ROS bag: {_short(e)}") from None
@@ -105,7 +129,7 @@ class RosbagsBackend(Backend):
         if msg_files and self._reader.is2:
             # a bag that carries definitions gets a typestore of its own, built from them alone:
             # the custom types must reach that one too
-            self._reader.typestore = _with_msg_files(self._reader.typestore, typestore, msg_files)
+            self._reader.typestore = _with_msg_files(self._reader.typestore, defaults, msg_files)
         known = self._reader.typestore.fielddefs
         self._type: dict[int, str] = {}  # per connection: the type name to decode with
         self._by_topic: dict[str, list[Any]] = {}

@@ -1,0 +1,110 @@
+"""The ``vla0-data`` console script's entry point: as little as possible before the work starts,
+and nothing after it ends.
+
+A conversion's workers fork from a fork server that spends most of a second importing the task
+modules. The pool the command will use is started here, before the command line itself (typer,
+rich and every command module) is imported, so that the server imports and the workers start on
+another core while this process imports and parses.
+The module must stay light for a second reason: multiprocessing re-runs the parent's main script
+in every worker, and the script imports this module alone.
+"""
+
+from __future__ import annotations
+
+import atexit
+import contextlib
+import os
+import sys
+import warnings
+
+from vla0_data.errors import Vla0Warning
+
+
+def show_warnings_as_ours() -> None:
+    """Our warnings as one line each (``vla0-data: warning: ...``); others as Python shows them."""
+    python_show = warnings.showwarning
+    if getattr(python_show, "_vla0", False):
+        return
+
+    def show(message, category, filename, lineno, file=None, line=None) -> None:
+        if issubclass(category, Vla0Warning):
+            print(f"vla0-data: warning: {message}", file=sys.stderr, flush=True)
+        else:
+            python_show(message, category, filename, lineno, file, line)
+
+    show._vla0 = True  # type: ignore[attr-defined]
+    warnings.showwarning = show
+
+
+# At import: the workers, which re-run the console script, print warnings the same way.
+show_warnings_as_ours()
+
+
+def pool_size(argv: list[str]) -> int:
+    """How many workers this command line's local process pool will have, or 0 where it will
+    run none: ``convert`` and ``export`` pool all usable CPUs unless ``--workers`` says
+    otherwise. A guess from the raw arguments, made before they are parsed; a wrong guess costs
+    idle processes, never a wrong result."""
+    if not argv or argv[0] not in ("convert", "export") or {"--help", "--engine"} & set(argv):
+        return 0
+    for flag, value in zip(argv, [*argv[1:], ""], strict=True):
+        if flag.startswith("--workers="):
+            flag, value = "--workers", flag.removeprefix("--workers=")
+        if flag in ("-w", "--workers"):
+            n = int(value) if value.isdigit() else 0  # a bad count is the parser's to report
+            return n if n > 1 else 0
+    from vla0_data.convert.engine import usable_cpus
+
+    n = usable_cpus()
+    return n if n > 1 else 0
+
+
+def main() -> None:
+    fast_exit = _exit_after_handlers()
+    workers = pool_size(sys.argv[1:])
+    if workers:
+        from vla0_data.convert.engine import make_pool
+
+        make_pool("local", workers)  # the one the command will ask for, starting meanwhile
+    from vla0_data.cli.app import main as run
+
+    code = 1  # what Python exits with after an uncaught exception
+    try:
+        run()
+        code = 0
+    except SystemExit as e:
+        code = e.code if isinstance(e.code, int) else int(e.code is not None)
+        raise
+    except KeyboardInterrupt:
+        code = 130
+        raise
+    finally:
+        fast_exit.code = code
+
+
+class _ExitCode:
+    code = 0
+
+
+def _exit_after_handlers() -> _ExitCode:
+    """Register, as the first exit handler and so the last to run (they run in reverse order),
+    an ``os._exit`` with the command's exit code. Everything Python does at exit before it has
+    run: non-daemon threads and pools joined, every other handler (logging, multiprocessing,
+    Ray) called. What it skips is the interpreter's teardown of hundreds of modules, a fifth of
+    a second after a conversion, with nothing to write: every output file is closed (and synced)
+    before the command returns; the standard streams are flushed here. Where a handler was
+    registered before this one (a coverage tool's, at start-up), it would be skipped, so
+    nothing is registered and the exit is Python's own."""
+    state = _ExitCode()
+    count = getattr(atexit, "_ncallbacks", None)
+    if count is None or count() != 0:
+        return state
+
+    def exit_now() -> None:
+        for stream in (sys.stdout, sys.stderr):
+            with contextlib.suppress(OSError, ValueError):  # a closed pipe (``| head``) or stream
+                stream.flush()
+        os._exit(state.code)
+
+    atexit.register(exit_now)
+    return state
