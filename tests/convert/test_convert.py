@@ -322,3 +322,52 @@ def test_the_command_uses_every_usable_cpu_unless_told(long_bag, tmp_path):
     for other in ("one", "told"):
         for p in sorted((tmp_path / "all" / "data").iterdir()):
             assert (tmp_path / other / "data" / p.name).read_bytes() == p.read_bytes()
+
+
+def test_a_frame_holding_the_last_images_reuses_their_bytes_and_they_are_the_same(tmp_path):
+    """Two cameras at 10 Hz, 30 frames a second: most frames hold the images of the one before,
+    and their rows carry the bytes a fresh encode of those images gives."""
+    import pyarrow.parquet as pq
+
+    from vla0_data.config.pipeline import CameraSpec
+    from vla0_data.convert.tasks import WriteTask, scan_source, write_episode
+    from vla0_data.shards.tiling import compose, encode
+
+    cfg = SynthConfig(duration_s=2.0, image_size=(128, 96), camera_hz=10.0, cameras=("front", "wrist"))
+    bag = str(write_ros2_bag(tmp_path / "slow", cfg))
+    wrist = CameraSpec(name="wrist", topic="/camera/wrist/image/compressed", align=SPEC.cameras[0].align)
+    spec = replace(SPEC.with_overrides(fps=30.0), cameras=(*SPEC.cameras, wrist))
+    ((_, ep),) = scan_source(bag, spec)
+    out = spec.output
+    write_episode(WriteTask(ep, out, str(tmp_path / "part.parquet"), "slow"))
+    part = pq.read_table(tmp_path / "part.parquet", columns=["frame", "images"]).to_pylist()
+    written = {r["frame"]: r["images"][0]["bytes"] for r in part}
+    (fresh_ep,) = open_recording(bag).episodes(spec, (out.image_width, out.image_height))
+    size = (out.image_width, out.image_height)
+    fresh = {
+        f.index: encode(compose(f.images, ["front", "wrist"], size), out.image_format, out.jpeg_quality)
+        for f in fresh_ep.frames()
+        if f.index in written
+    }
+    assert len(written) > 30 and fresh == written
+    repeats = sum(written[i] == written.get(i - 1) for i in written)
+    assert repeats > len(written) // 2  # the reuse was exercised
+
+
+def test_the_planning_process_needs_no_pyarrow_until_the_workers_write(tmp_path):
+    """The scan and the write tasks' submission come first; pyarrow (a tenth of a second to
+    import) is imported while the workers write."""
+    bag = write_ros2_bag(tmp_path / "bag", SynthConfig(duration_s=1.0, image_size=(32, 24)))
+    code = (
+        "import sys\n"
+        "import vla0_data.cli.app, vla0_data.cli.convert, vla0_data.convert.run\n"
+        "from vla0_data.config.resolve import resolve_spec\n"
+        "from vla0_data.convert.tasks import WriteTask, scan_task\n"
+        f"spec = resolve_spec([{str(bag)!r}], {str(ROOT / 'pipelines/so100_ros2.toml')!r}, ())\n"
+        f"((_, ep),) = scan_task(({str(bag)!r}, spec))\n"
+        "WriteTask(ep, spec.output, 'part.parquet', 'bag')\n"
+        "print(sorted(m for m in sys.modules if m.split('.')[0] == 'pyarrow'))\n"
+    )
+    proc = procs.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "[]"

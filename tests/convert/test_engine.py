@@ -5,10 +5,11 @@ from __future__ import annotations
 import gc
 import importlib.util
 import os
+import time
 
 import pytest
 
-from vla0_data.convert.engine import discard_pool, make_pool, run_chained, run_tasks
+from vla0_data.convert.engine import _worker_up, discard_pool, make_pool, new_pool, run_chained, run_tasks
 
 ENGINES = [("local", 1), ("local", 2)] + ([("ray", 2)] if importlib.util.find_spec("ray") else [])
 
@@ -82,7 +83,31 @@ def test_a_pool_is_kept_between_calls_and_replaced_after_a_failure():
 def test_workers_freeze_what_they_inherit_out_of_the_collector():
     pool = make_pool("local", 2)
     states = run_tasks(worker_state, list(range(8)), "local", 2, pool=pool)
-    # the first task runs in this process while the workers start, every other in a worker
-    assert states[0][0] == os.getpid()
-    assert all(pid != os.getpid() for pid, _ in states[1:])
-    assert all(frozen > 1000 for _, frozen in states[1:])  # the preloaded modules' objects
+    # the first task may run in this process while the workers start; every other runs in one
+    in_workers = [frozen for pid, frozen in states if pid != os.getpid()]
+    assert len(in_workers) >= 7
+    assert all(frozen > 1000 for frozen in in_workers)  # the preloaded modules' objects
+
+
+def test_once_a_worker_is_up_the_first_task_goes_to_the_pool_too_and_meanwhile_runs_once():
+    pool = new_pool(2)
+    try:
+        deadline = time.monotonic() + 60
+        while not _worker_up(pool):
+            assert time.monotonic() < deadline, "no worker started in a minute"
+            time.sleep(0.01)
+        calls = []
+        states = run_chained(
+            worker_state,
+            list(range(3)),
+            lambda i, r: [],
+            None,
+            "local",
+            2,
+            pool=pool,
+            meanwhile=lambda: calls.append(len(calls)),
+        )
+        assert all(pid != os.getpid() for pid, _ in states)
+        assert calls == [0]
+    finally:
+        pool.shutdown()

@@ -275,3 +275,22 @@ def test_foxglove_raw_images(tmp_path, encoding, image):
     tl = make_timeline(cfg)
     want = expected_hold([f.timestamp_ns for f in frames], tl.cam_log, 70_000_000)
     assert frames and [camera_index(f.images["front"]) for f in frames] == want
+
+
+def test_a_reopened_recording_is_kept_while_its_file_is_unchanged(tmp_path):
+    """Each part's task reopens its file; a worker keeps the last one, until the file changes."""
+    import shutil
+
+    from vla0_data.sources.reopen import reopen_recording
+
+    bag = write_ros2_bag(tmp_path / "bag", replace(CFG, duration_s=1.0))
+    first = reopen_recording(str(bag), "rosbag", ())
+    assert reopen_recording(str(bag), "rosbag", ()) is first
+    assert reopen_recording(str(bag), "auto", ()) is not first  # other arguments: opened anew
+    longer = write_ros2_bag(tmp_path / "longer", replace(CFG, duration_s=2.0))
+    shutil.rmtree(bag)
+    shutil.copytree(longer, bag)  # the same path, rewritten
+    again = reopen_recording(str(bag), "rosbag", ())
+    assert again is not first
+    topics = again.backend.topics()
+    assert topics["/follower/joint_states"].count > first.backend.topics()["/follower/joint_states"].count

@@ -20,6 +20,7 @@ Engine = Literal["local", "ray"]
 # "__main__" is multiprocessing's own default: the calling script, imported there once.
 PRELOAD = [
     "__main__",
+    "vla0_data.cli.entry",  # our warnings as one line in the workers too, however this was started
     "vla0_data.convert.tasks",
     "vla0_data.convert.assemble",
     "rosbags.highlevel",
@@ -218,12 +219,14 @@ def run_chained(
     on_first: Callable[[int], None] | None = None,
     on_then: Callable[[], None] | None = None,
     pool: ProcessPoolExecutor | None = None,
+    meanwhile: Callable[[], None] | None = None,
 ) -> list[Any]:
     """``first`` on every task, and ``then`` on every task of ``follow(i, first(tasks[i]))`` as
     soon as that result is in, so the second stage of early tasks overlaps the first stage of
     later ones (no worker waits for the slowest first-stage task). Returns the first-stage
     results in task order; ``then``'s results are not kept (it writes its own output). Without
-    ``then``, ``follow`` must return no tasks.
+    ``then``, ``follow`` must return no tasks. ``meanwhile`` runs here once the pool has work, so
+    what this process needs later (imports) is done while it would otherwise wait.
 
     In one process the first stage runs to the end before any ``then``: a bad input among the
     first tasks is reported before any long second-stage work starts."""
@@ -260,6 +263,8 @@ def run_chained(
                 on_first(0)
             for t in follow(0, results[0]):
                 pending[pool.submit(then, t)] = -1
+        if meanwhile:
+            meanwhile()
         while pending:
             done, _ = wait(pending, return_when=FIRST_COMPLETED)
             for fut in done:

@@ -23,7 +23,6 @@ import numpy as np
 
 from vla0_data import __version__
 from vla0_data.config.pipeline import PipelineSpec
-from vla0_data.convert.assemble import plan_shards, write_shard
 from vla0_data.convert.engine import Engine, make_pool, resolve_workers, run_chained, run_tasks
 from vla0_data.convert.tasks import (
     FRAMES_PER_PART,
@@ -56,7 +55,6 @@ from vla0_data.shards.manifest import (
     source_fingerprint,
     source_names,
 )
-from vla0_data.shards.schema import row_schema
 from vla0_data.sources import Episode, detect_format
 from vla0_data.sources.model import Drops
 
@@ -227,6 +225,7 @@ def _scan_and_write(plan: _Plan, progress: Progress | None, pool: Any) -> _Scan:
         on_first=scanned_one,
         on_then=wrote_one,
         pool=pool,
+        meanwhile=_import_assembly,
     )
     episodes = [(k, i, info, ep) for k, per in enumerate(per_source) for i, (info, ep) in enumerate(per)]
     if not episodes:
@@ -234,6 +233,11 @@ def _scan_and_write(plan: _Plan, progress: Progress | None, pool: Any) -> _Scan:
     scan = _Scan(episodes, count["resumed"])
     _check_consistent(scan.infos)
     return scan
+
+
+def _import_assembly() -> None:
+    """What step 3 imports (pyarrow with it), while the workers write."""
+    import vla0_data.convert.assemble  # noqa: F401
 
 
 def _stats(plan: _Plan, infos: list[EpisodeInfo], train: list[int]) -> tuple[ActionStats, str]:
@@ -290,6 +294,11 @@ def _assemble(
     pool: Any,
 ) -> dict[str, Split]:
     """Step 3: each split's parts, in episode order, into shards of even row counts."""
+    # imported here, not at the top: the scan and the first writes need no pyarrow, and this
+    # process imports it while the workers write (_import_assembly)
+    from vla0_data.convert.assemble import plan_shards, write_shard
+    from vla0_data.shards.schema import row_schema
+
     out = plan.spec.output
     schema = row_schema(out.horizon, decoding.action.dims)
     schema = schema.with_metadata(

@@ -10,16 +10,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pyarrow.parquet as pq
 
 from vla0_data.config.pipeline import OutputSpec, PipelineSpec
 from vla0_data.convert.chunks import episode_chunks
 from vla0_data.core.prompt import prompt_messages, system_prompt
 from vla0_data.core.stats import ActionStats
-from vla0_data.io.arrow import table
 from vla0_data.io.durable import replace_durably, temp_path
 from vla0_data.io.jsonfile import write_json_atomic
-from vla0_data.shards.schema import part_schema
 from vla0_data.shards.tiling import compose, encode
 from vla0_data.sources import Episode, naming, open_recording
 from vla0_data.sources.model import Drops
@@ -136,6 +133,13 @@ def write_episode(task: WriteTask) -> PartResult:
 
     A part holds everything that does not depend on the stats, so it can be written while other
     sources are still being scanned; the action text (which does) is added at assembly."""
+    # pyarrow here, not at the top: the process that plans a conversion submits these tasks
+    # (so imports this module) before it needs pyarrow, which it imports while workers write
+    import pyarrow.parquet as pq
+
+    from vla0_data.io.arrow import table
+    from vla0_data.shards.schema import part_schema
+
     out = task.output
     ep = task.episode
     actions = ep.actions()

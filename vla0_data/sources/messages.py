@@ -589,9 +589,9 @@ class MessageEpisode(Episode):
 
     def _backend(self) -> Backend:
         if self.recording is None:  # unpickled in another process: reopen (reads the index only)
-            from vla0_data.sources import open_recording
+            from vla0_data.sources.reopen import reopen_recording
 
-            self.recording = open_recording(*self._reopen)  # type: ignore[assignment]
+            self.recording = reopen_recording(*self._reopen)
         return self.recording.backend  # type: ignore[union-attr]
 
     def __getstate__(self) -> dict[str, Any]:
