@@ -2,9 +2,8 @@
 and nothing after it ends.
 
 A conversion's workers fork from a fork server that spends most of a second importing the task
-modules. The pool the command will use is started here, before the command line itself (typer,
-rich and every command module) is imported, so that the server imports and the workers start on
-another core while this process imports and parses.
+modules. It is started here, before the command line itself (typer, rich and every command
+module) is imported, so that it imports on another core while this process imports and parses.
 The module must stay light for a second reason: multiprocessing re-runs the parent's main script
 in every worker, and the script imports this module alone.
 """
@@ -42,9 +41,9 @@ show_warnings_as_ours()
 
 def pool_size(argv: list[str]) -> int:
     """How many workers this command line's local process pool will have, or 0 where it will
-    run none: ``convert`` and ``export`` pool all usable CPUs unless ``--workers`` says
-    otherwise. A guess from the raw arguments, made before they are parsed; a wrong guess costs
-    idle processes, never a wrong result."""
+    run none (and needs no fork server): ``convert`` and ``export`` pool all usable CPUs unless
+    ``--workers`` says otherwise. A guess from the raw arguments, made before they are parsed; a
+    wrong guess costs an idle process, never a wrong result."""
     if not argv or argv[0] not in ("convert", "export") or {"--help", "--engine"} & set(argv):
         return 0
     for flag, value in zip(argv, [*argv[1:], ""], strict=True):
@@ -61,11 +60,12 @@ def pool_size(argv: list[str]) -> int:
 
 def main() -> None:
     fast_exit = _exit_after_handlers()
-    workers = pool_size(sys.argv[1:])
-    if workers:
-        from vla0_data.convert.engine import make_pool
+    if pool_size(sys.argv[1:]):
+        from vla0_data.convert.engine import start_fork_server
 
-        make_pool("local", workers)  # the one the command will ask for, starting meanwhile
+        # The server only: a pool started here would make a command refused at parsing wait
+        # for its workers to start before it exits.
+        start_fork_server()
     from vla0_data.cli.app import main as run
 
     code = 1  # what Python exits with after an uncaught exception

@@ -76,6 +76,16 @@ def make_pool(engine: Engine, workers: int) -> ProcessPoolExecutor | None:
     return _POOLS[key]
 
 
+def start_fork_server() -> None:
+    """Start the fork server now, without waiting for it: it spends most of a second importing
+    PRELOAD, on another core while this process goes on (importing its command line, reading
+    the spec). Every pool of this process forks its workers from it."""
+    from multiprocessing import forkserver
+
+    multiprocessing.get_context("forkserver").set_forkserver_preload(PRELOAD)
+    forkserver.ensure_running()
+
+
 def new_pool(workers: int) -> ProcessPoolExecutor:
     """A pool like :func:`make_pool`'s that the caller owns (and shuts down)."""
     ctx = multiprocessing.get_context("forkserver")

@@ -90,6 +90,14 @@ def check_run(spec: PipelineSpec, workers: int) -> None:
     validate(spec.to_dict(), "pipeline", "the pipeline spec (with the command-line options)")
 
 
+def check_sources_exist(sources: Sequence[str | os.PathLike[str]]) -> None:
+    """Refuse a missing source at once: before a pool starts, whose workers a refused run would
+    otherwise wait for before it exits."""
+    for s in sources:
+        if not os.path.exists(s):
+            raise Vla0Error(f"{s}: No such file or directory")
+
+
 def _resolve_format(spec: PipelineSpec, sources: Sequence[str]) -> list[str]:
     fmts = [detect_format(s) if spec.format == "auto" else spec.format for s in sources]
     return fmts
@@ -141,8 +149,9 @@ def convert(
         )
     srcs = tuple(str(s) for s in sources)
     out = Path(out_dir)
-    pool = make_pool(engine, workers)  # new workers start while the sources are fingerprinted
+    check_sources_exist(srcs)
     fmts = tuple(_resolve_format(spec, srcs))
+    pool = make_pool(engine, workers)  # new workers start while the sources are fingerprinted
     names = tuple(source_names(srcs))
     fingerprints = tuple(source_fingerprint(s) for s in srcs)
     fingerprint = canonical_sha256(

@@ -22,7 +22,7 @@ import pyarrow.parquet as pq
 from vla0_data import __version__
 from vla0_data.config.pipeline import PipelineSpec
 from vla0_data.convert.engine import Engine, make_pool, resolve_workers, run_chained, usable_cpus
-from vla0_data.convert.run import check_run
+from vla0_data.convert.run import check_run, check_sources_exist
 from vla0_data.convert.tasks import EpisodeInfo, scan_task
 from vla0_data.errors import Vla0Error
 from vla0_data.export.episode import EpisodeTask, export_episode, png, trim_heap
@@ -97,6 +97,7 @@ def export(
         spec = spec.with_overrides(image_width=w, image_height=h)
     out = Path(out_dir)
     srcs = tuple(str(s) for s in sources)
+    check_sources_exist(srcs)
     pool = make_pool(engine, workers)
     with FolderLock(out, "export"):
         _prepare(out, overwrite)
