@@ -199,10 +199,13 @@ def _whole(bag: Path, out: Path, *flags: str) -> float:
     return time.perf_counter() - t0
 
 
-def whole_command(tmp: Path, rounds: int = 3) -> list[Row]:
+def whole_command(tmp: Path, rounds: int = 5) -> list[Row]:
     """The command a user times, against the limit timed in turn with it: one 640x480 JPEG ROS 2
-    bag (30 Hz camera, 200 Hz joints), at the default worker count and at ``--workers 1``."""
-    from vla0_data.convert.engine import usable_cpus
+    bag (30 Hz camera, 200 Hz joints), at the default worker count and at ``--workers 1``. This
+    process's own pools end first: the command's workers get the machine to themselves."""
+    from vla0_data.convert.engine import shutdown_pools, usable_cpus
+
+    shutdown_pools()
 
     rows = []
     for seconds, target in ((30, 0.8), (120, 0.9)):
