@@ -10,6 +10,7 @@ import pytest
 
 from tests import procs
 from tests.conftest import ROOT
+from vla0_data import __version__
 from vla0_data.cli.entry import pool_size
 from vla0_data.convert.engine import usable_cpus
 from vla0_data.testing.recordings import SynthConfig, write_ros2_bag
@@ -65,7 +66,7 @@ def test_an_exit_handler_registered_before_the_command_is_not_skipped():
         "main()\n"
     )
     assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.splitlines() == ["vla0-data 0.1.0", "registered at start-up"]
+    assert proc.stdout.splitlines() == [f"vla0-data {__version__}", "registered at start-up"]
 
 
 def test_the_console_script_exits_with_the_commands_code(tmp_path):

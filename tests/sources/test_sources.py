@@ -294,3 +294,40 @@ def test_a_reopened_recording_is_kept_while_its_file_is_unchanged(tmp_path):
     assert again is not first
     topics = again.backend.topics()
     assert topics["/follower/joint_states"].count > first.backend.topics()["/follower/joint_states"].count
+
+
+def test_the_ros2_humble_type_store_is_built_only_for_a_bag_without_definitions(tmp_path):
+    """Most bags carry their message definitions; rosbag2's sqlite3 storage before Iron does not,
+    and only such a bag pays for the default store (a tenth of a second to import)."""
+    import sqlite3
+    import sys
+
+    from tests import procs
+
+    with_defs = write_ros2_bag(tmp_path / "with", replace(CFG, duration_s=1.0), storage="sqlite3")
+    without = write_ros2_bag(tmp_path / "without", replace(CFG, duration_s=1.0), storage="sqlite3")
+    (db,) = without.glob("*.db3")
+    with sqlite3.connect(db) as con:
+        con.execute("DELETE FROM message_definitions")  # as a Humble recorder leaves it
+    ROS_SPEC.save(tmp_path / "spec.toml")
+    code = (
+        "import sys\n"
+        "from vla0_data.config.pipeline import PipelineSpec\n"
+        "from vla0_data.sources import open_recording\n"
+        "(ep,) = open_recording(sys.argv[1]).episodes(PipelineSpec.load(sys.argv[2]))\n"
+        "print(ep.n_frames, 'rosbags.typesys.stores.ros2_humble' in sys.modules)\n"
+    )
+    runs = [
+        procs.run(
+            [sys.executable, "-c", code, str(p), str(tmp_path / "spec.toml")],
+            capture_output=True,
+            text=True,
+            cwd=ROOT,
+            timeout=120,
+        )
+        for p in (with_defs, without)
+    ]
+    assert all(r.returncode == 0 for r in runs), [r.stderr for r in runs]
+    (n_with, humble_with), (n_without, humble_without) = (r.stdout.split() for r in runs)
+    assert (humble_with, humble_without) == ("False", "True")
+    assert n_with == n_without and int(n_with) > 0  # read the same, from the default store's types

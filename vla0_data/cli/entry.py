@@ -59,6 +59,7 @@ def pool_size(argv: list[str]) -> int:
 
 
 def main() -> None:
+    """``vla0-data``: the fork server if the command will pool, then the command line."""
     fast_exit = _exit_after_handlers()
     if pool_size(sys.argv[1:]):
         from vla0_data.convert.engine import start_fork_server
