@@ -8,10 +8,12 @@ it instead of stalling the suite.
 
 from __future__ import annotations
 
+import ast
 import contextlib
 import os
 import signal
 import subprocess
+import sys
 from collections.abc import Sequence
 from typing import Any
 
@@ -75,3 +77,16 @@ def session_members(sid: int) -> list[int]:
         if fields[0] != "Z" and int(fields[3]) == sid:
             pids.append(int(entry))
     return pids
+
+
+def imported_after(code: str, modules: Sequence[str], timeout: float = 300.0, **popen: Any) -> list[str]:
+    """The modules named in ``modules``, or inside them, that a fresh interpreter has imported
+    once it has run ``code``: how a test holds a path to the imports it can do without."""
+    probe = (
+        "\nimport sys as _sys\n"
+        f"_wanted = {tuple(modules)!r}\n"
+        "print(sorted(m for m in _sys.modules if any(m == w or m.startswith(w + '.') for w in _wanted)))\n"
+    )
+    res = run([sys.executable, "-c", code + probe], capture_output=True, text=True, timeout=timeout, **popen)
+    assert res.returncode == 0, res.stderr
+    return ast.literal_eval(res.stdout.strip().splitlines()[-1])

@@ -359,15 +359,11 @@ def test_the_planning_process_needs_no_pyarrow_until_the_workers_write(tmp_path)
     import) is imported while the workers write."""
     bag = write_ros2_bag(tmp_path / "bag", SynthConfig(duration_s=1.0, image_size=(32, 24)))
     code = (
-        "import sys\n"
         "import vla0_data.cli.app, vla0_data.cli.convert, vla0_data.convert.run\n"
         "from vla0_data.config.resolve import resolve_spec\n"
         "from vla0_data.convert.tasks import WriteTask, scan_task\n"
         f"spec = resolve_spec([{str(bag)!r}], {str(ROOT / 'pipelines/so100_ros2.toml')!r}, ())\n"
         f"((_, ep),) = scan_task(({str(bag)!r}, spec))\n"
         "WriteTask(ep, spec.output, 'part.parquet', 'bag')\n"
-        "print(sorted(m for m in sys.modules if m.split('.')[0] == 'pyarrow'))\n"
     )
-    proc = procs.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
-    assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.strip() == "[]"
+    assert procs.imported_after(code, ("pyarrow",), timeout=120, cwd=ROOT) == []

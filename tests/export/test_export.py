@@ -311,13 +311,9 @@ def test_an_export_imports_neither_pandas_nor_pyarrow_dataset(tmp_path):
     """0.4 s and 0.5 s of the command's start-up that no step needs (``pa.array`` imports
     pandas on its first call, ``pq.read_table`` pyarrow.dataset)."""
     code = (
-        "import sys\n"
         "from vla0_data.config.pipeline import PipelineSpec\n"
         "from vla0_data.export import export\n"
         f"spec = PipelineSpec.load({str(ROOT / 'pipelines/so100_ros2.toml')!r})\n"
         f"export([{SAMPLE[0]!r}], spec, {str(tmp_path / 'o')!r})\n"
-        "print(sorted(m for m in ('pandas', 'pyarrow.dataset', 'datasets') if m in sys.modules))\n"
     )
-    res = procs.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
-    assert res.returncode == 0, res.stderr
-    assert res.stdout.strip().splitlines()[-1] == "[]"
+    assert procs.imported_after(code, ("pandas", "pyarrow.dataset", "datasets")) == []

@@ -154,19 +154,13 @@ def test_columns_built_from_buffers_are_pyarrows_own(tmp_path):
 def test_a_conversion_imports_neither_pandas_nor_datasets(tmp_path):
     """0.6 s and 0.8 s of start-up that no step of the writer needs (pyarrow imports pandas
     on its first ``pa.array`` call)."""
-    import subprocess
-    import sys
-
+    from tests import procs
     from tests.conftest import ROOT
 
     code = (
-        "import sys\n"
         "from vla0_data.config.pipeline import PipelineSpec\n"
         "from vla0_data.convert.run import convert\n"
         f"spec = PipelineSpec.load({str(ROOT / 'pipelines/so100_ros2.toml')!r})\n"
         f"convert([{str(ROOT / 'examples/data/sim/ros2/episode_0')!r}], spec, {str(tmp_path / 'o')!r})\n"
-        "print(sorted(m for m in ('pandas', 'datasets', 'pyarrow.compute') if m in sys.modules))\n"
     )
-    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
-    assert res.returncode == 0, res.stderr
-    assert res.stdout.strip().splitlines()[-1] == "[]"
+    assert procs.imported_after(code, ("pandas", "datasets", "pyarrow.compute")) == []
