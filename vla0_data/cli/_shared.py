@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import contextlib
+import os
+import sys
+import time
 from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Annotated
@@ -12,7 +15,39 @@ from rich.console import Console
 
 from vla0_data.errors import Vla0Error
 
-out = Console()
+# Piped into a file, a script or a CI log, a table keeps its full width (rich would cut it at 80
+# columns, and with it the topic names a user must copy) and nothing is coloured.
+out = Console() if sys.stdout.isatty() else Console(width=100_000, no_color=True)
+
+
+class _Lines:
+    """Progress for a log, not a terminal: a line on stderr every few seconds
+    (``VLA0_PROGRESS_SECONDS``, 5 by default), and one when a phase that printed completes; a job
+    quicker than that prints nothing."""
+
+    def __init__(self) -> None:
+        self.every = float(os.environ.get("VLA0_PROGRESS_SECONDS", "5"))
+        self.start: dict[str, float] = {}
+        self.last: dict[str, float] = {}
+
+    def __call__(self, what: str, done: int, total: int, unit: str = "") -> None:
+        now = time.monotonic()
+        first = self.start.setdefault(what, now)
+        finished = total > 0 and done >= total
+        if now - self.last.get(what, first) < self.every and not (finished and what in self.last):
+            return
+        self.last[what] = now
+        elapsed = now - first
+        rate = done / elapsed if elapsed > 0 else 0.0
+        parts = [f"{what}: {done}/{total}{' ' + unit if unit else ''}"]
+        if total:
+            parts.append(f"{100 * done // total}%")
+        if finished:
+            parts.append(f"done in {elapsed:.1f} s")
+        elif rate > 0:
+            parts.append(f"{rate:.1f}/s, {(total - done) / rate:.0f} s left")
+        print(", ".join(parts), file=sys.stderr, flush=True)
+
 
 Repeat = list[str] | None
 # How to read recordings, from a spec or from topic flags (stats, convert, validate).
@@ -62,7 +97,18 @@ def names(text: str | None) -> tuple[str, ...]:
 
 @contextlib.contextmanager
 def bar(what: str, total: int, unit: str = "rows") -> Iterator[Callable[[int], None]]:
-    """A progress bar on stderr with its rate and the time left; yields ``advance(count)``."""
+    """A progress bar on stderr with its rate and the time left (lines, when stderr is not a
+    terminal); yields ``advance(count)``."""
+    if not sys.stderr.isatty():
+        lines, done = _Lines(), [0]
+
+        def step(rows: int) -> None:
+            done[0] += rows
+            lines(what, done[0], total, unit)
+
+        lines(what, 0, total, unit)
+        yield step
+        return
     from rich.progress import (
         BarColumn,
         MofNCompleteColumn,
@@ -95,7 +141,11 @@ def bar(what: str, total: int, unit: str = "rows") -> Iterator[Callable[[int], N
 @contextlib.contextmanager
 def phases() -> Iterator[Callable[[str, int, int], None]]:
     """One progress bar per phase of a job (scan, write, ...) on stderr, gone when it ends;
-    yields the ``progress(phase, done, total)`` callback the Python API takes."""
+    yields the ``progress(phase, done, total)`` callback the Python API takes. When stderr is
+    not a terminal, a line every few seconds instead."""
+    if not sys.stderr.isatty():
+        yield _Lines()
+        return
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
     with Progress(

@@ -30,13 +30,14 @@ from vla0_data.cli import (
 )
 from vla0_data.cli._shared import WRITING, out
 from vla0_data.cli.entry import show_warnings_as_ours
+from vla0_data.cli.examples import epilog
 from vla0_data.errors import Vla0Error
+from vla0_data.extras import missing_extra_message
 
 app = typer.Typer(
     name="vla0-data",
     help="Turn robot recordings into VLA-0 training data, train on it, and check it.",
     no_args_is_help=True,
-    add_completion=False,
     pretty_exceptions_enable=False,
     # plain click help: rich-rendered help imports rich.markdown and typer.rich_utils, a third
     # of `--help`'s time
@@ -55,7 +56,7 @@ for _command in (
     preview.preview,
     prompt.prompt,
 ):
-    app.command()(_command)
+    app.command(epilog=epilog(_command.__name__))(_command)
 
 
 show_warnings_as_ours()  # for callers of main() in this process (tests)
@@ -94,9 +95,16 @@ def main() -> None:
         if callable(getattr(e, "show", None)) and isinstance(getattr(e, "exit_code", None), int):
             e.show()
             sys.exit(e.exit_code)
+        if isinstance(e, ModuleNotFoundError) and (missing := missing_extra_message(e, _command_name())):
+            _fail(missing)  # an optional dependency: name the extra that brings it
         if os.environ.get("VLA0_DEBUG"):
             raise
         _fail(f"internal error: {type(e).__name__}: {e} (set VLA0_DEBUG=1 for a traceback)", code=1)
+
+
+def _command_name() -> str | None:
+    """The subcommand on the command line (its first word that is not an option)."""
+    return next((a for a in sys.argv[1:] if not a.startswith("-")), None)
 
 
 def _os_error(e: OSError) -> str:

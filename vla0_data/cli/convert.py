@@ -18,7 +18,9 @@ def convert(
     sources: Annotated[
         list[Path], typer.Argument(help="Recordings: ROS bags, .mcap files, LeRobot datasets.")
     ],
-    out_dir: Annotated[Path, typer.Option("--out", "-o", help="Output folder for shards and manifest.json.")],
+    out_dir: Annotated[
+        Path, typer.Option("--out", "--output", "-o", help="Output folder for shards and manifest.json.")
+    ],
     pipeline: opt.PipelineOpt = None,
     horizon: Annotated[int | None, typer.Option("--horizon", "-H", help="Action chunk length H.")] = None,
     bins: Annotated[int | None, typer.Option("--bins", "-B", help="Quantisation levels B.")] = None,

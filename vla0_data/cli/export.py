@@ -15,7 +15,9 @@ def export(
     sources: Annotated[
         list[Path], typer.Argument(help="Recordings: ROS bags, .mcap files, LeRobot datasets.")
     ],
-    out_dir: Annotated[Path, typer.Option("--out", "-o", help="Folder for the LeRobot v3.0 dataset.")],
+    out_dir: Annotated[
+        Path, typer.Option("--out", "--output", "-o", help="Folder for the LeRobot v3.0 dataset.")
+    ],
     pipeline: opt.PipelineOpt = None,
     camera: opt.CameraOpt = None,
     state: opt.StateOpt = None,

@@ -51,7 +51,9 @@ def inspect(
         suggestion = suggest_spec(source)
         suggestion.save(suggest_pipeline)
         for note in suggestion.notes:
-            Console(stderr=True).print(f"{suggest_pipeline}: {note}", markup=False, highlight=False)
+            Console(stderr=True).print(
+                f"{suggest_pipeline}: {note}", markup=False, highlight=False, soft_wrap=True
+            )
     if as_json:
         typer.echo(json.dumps(info, indent=2))
         return

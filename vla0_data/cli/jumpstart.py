@@ -32,6 +32,9 @@ def jumpstart(
     plot: Annotated[Path | None, typer.Option("--plot", help="Write the success curves (PNG) here.")] = None,
 ) -> None:
     """PPO alone vs PPO with a VLA-0 policy as a sparse, transient teacher (VLAJS)."""
+    from vla0_data.extras import require
+
+    require("jumpstart", "torch", "gymnasium")
     from vla0_data.io.jsonfile import write_json_atomic
     from vla0_data.jumpstart.experiment import JumpstartConfig, compare, plot_curves
     from vla0_data.jumpstart.guidance import ScheduleConfig

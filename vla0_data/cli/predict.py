@@ -22,7 +22,10 @@ def predict(
     out_path: Annotated[
         Path | None,
         typer.Option(
-            "--out", "-o", help="Write one JSON line per row here (what validate --predictions reads)."
+            "--out",
+            "--output",
+            "-o",
+            help="Write one JSON line per row here (what validate --predictions reads).",
         ),
     ] = None,
     report: Annotated[Path | None, typer.Option("--report", help="Write the report as JSON.")] = None,

@@ -12,7 +12,7 @@ from vla0_data.cli._shared import out, writing
 
 def preview(
     shards: Annotated[Path, typer.Argument(help="A folder written by vla0-data convert.")],
-    out_path: Annotated[Path, typer.Option("--out", "-o", help="The PNG to write.")],
+    out_path: Annotated[Path, typer.Option("--out", "--output", "-o", help="The PNG to write.")],
     n: Annotated[int, typer.Option("--n", help="How many rows, spread over the split.")] = 16,
     masked: Annotated[
         bool, typer.Option("--masked", help="Also show the input text after masked action augmentation.")

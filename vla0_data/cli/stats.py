@@ -20,7 +20,9 @@ def stats(
             help="Recordings (bags, .mcap, LeRobot datasets), or action arrays (.npy (N, D), .parquet)."
         ),
     ] = None,
-    out_path: Annotated[Path | None, typer.Option("--out", "-o", help="Write the stats JSON here.")] = None,
+    out_path: Annotated[
+        Path | None, typer.Option("--out", "--output", "-o", help="Write the stats JSON here.")
+    ] = None,
     pipeline: opt.PipelineOpt = None,
     camera: opt.CameraOpt = None,
     state: opt.StateOpt = None,
@@ -58,16 +60,18 @@ def stats(
         if not sources:
             raise Vla0Error("no SOURCES given (see vla0-data stats --help)")
         origin = [str(p) for p in sources]
-        rec = stats_of_sources(
-            sources,
-            lambda: resolve_spec(
-                sources, pipeline, camera or (), state, action, fps, val_fraction=val_fraction
-            ),
-            column,
-            names(dim_names) or None,
-            quantiles,
-            workers,
-        )
+        with opt.phases() as progress:
+            rec = stats_of_sources(
+                sources,
+                lambda: resolve_spec(
+                    sources, pipeline, camera or (), state, action, fps, val_fraction=val_fraction
+                ),
+                column,
+                names(dim_names) or None,
+                quantiles,
+                workers,
+                progress=progress,
+            )
         result = rec.stats
         if rec.dropped.total:
             out.print(

@@ -79,9 +79,11 @@ def stats_of_sources(
     names: Sequence[str] | None = None,
     quantiles: bool = False,
     workers: int | None = 1,
+    progress: Callable[[str, int, int], None] | None = None,
 ) -> RecordingStats:
     """Stats over action arrays (every source a ``.npy``/``.parquet`` file) or over recordings,
-    read with the spec ``spec()`` resolves to (asked only for recordings)."""
+    read with the spec ``spec()`` resolves to (asked only for recordings); ``progress(phase,
+    done, total)`` after each recording is scanned."""
     from pathlib import Path
 
     from vla0_data.sources.model import Drops
@@ -97,7 +99,7 @@ def stats_of_sources(
             )
     if all(p.is_file() and p.suffix.lower() in ARRAY_SUFFIXES for p in paths):
         return RecordingStats(stats_of_files(paths, column, names, quantiles), 0, Drops())
-    return stats_of_recordings(paths, spec(), workers)
+    return stats_of_recordings(paths, spec(), workers, progress=progress)
 
 
 @dataclass(frozen=True)
@@ -114,6 +116,7 @@ def stats_of_recordings(
     spec: PipelineSpec,
     workers: int | None = 1,
     engine: str = "local",
+    progress: Callable[[str, int, int], None] | None = None,
 ) -> RecordingStats:
     """Action stats over the training episodes of recordings, exactly as ``convert`` computes
     them: per-episode stats (computed in parallel, one task per source) merged in order;
@@ -135,7 +138,14 @@ def stats_of_recordings(
     for s in sources:
         fmt = detect_format(s) if spec.format == "auto" else spec.format
         tasks.append((str(s), no_cameras if fmt == "lerobot" else spec))
-    per_source = run_tasks(scan_task, tasks, engine, workers)  # type: ignore[arg-type]
+    scanned = [0]
+
+    def on_done(_: int) -> None:
+        scanned[0] += 1
+        if progress:
+            progress("scan", scanned[0], len(tasks))
+
+    per_source = run_tasks(scan_task, tasks, engine, workers, on_done=on_done)  # type: ignore[arg-type]
     infos = [info for per in per_source for info, _ in per]
     train, _ = split_episodes(len(infos), spec.output.val_fraction, spec.output.split_seed)
     parts = [ActionStats.from_dict(infos[i].stats) for i in train if infos[i].stats]

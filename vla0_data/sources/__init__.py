@@ -79,10 +79,26 @@ def detect_format(path: str | os.PathLike[str]) -> str:
     )
 
 
+_KIND = {"lerobot": "LeRobot dataset", "rosbag": "ROS bag", "mcap": "non-ROS MCAP file"}
+
+
+def _incompatible(asked: str, found: str) -> bool:
+    """Whether a reader for ``asked`` cannot read what was ``found`` (an MCAP file of the ROS 2
+    profile reads as either a ROS bag or plain MCAP; nothing else crosses)."""
+    return asked in _KIND and asked != found and not (asked == "mcap" and found == "rosbag")
+
+
 def open_recording(
     path: str | os.PathLike[str], fmt: str = "auto", msg_files: Sequence[str] = ()
 ) -> MessageRecording | LeRobotRecording:
-    fmt = detect_format(path) if fmt == "auto" else fmt
+    found = detect_format(path)
+    if fmt == "auto":
+        fmt = found
+    elif _incompatible(fmt, found):
+        raise Vla0Error(
+            f"{path}: the pipeline spec asks for format {fmt!r}, but this is a {_KIND[found]}; "
+            f'set format = {found!r} (or "auto") in the spec, or use a spec written for {found}'
+        )
     if fmt == "lerobot":
         from vla0_data.sources.lerobot import LeRobotRecording
 

@@ -4,7 +4,9 @@ files, through rosbags' ``AnyReader``."""
 from __future__ import annotations
 
 import os
+import shutil
 import struct
+import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -120,10 +122,19 @@ class RosbagsBackend(Backend):
         self.path = str(path)
         defaults = _DefaultTypes(msg_files)
         paths = _bag_files(Path(path))
+        self._alias: str | None = None
+        if len(paths) == 1 and paths[0].is_dir() and paths[0].suffix.lower() == ".bag":
+            # AnyReader takes any path ending in .bag for a ROS 1 bag; a ROS 2 bag folder named
+            # so is read through a link without the suffix
+            self._alias = tempfile.mkdtemp(prefix="vla0-ros2-")
+            link = Path(self._alias) / "bag"
+            link.symlink_to(paths[0].resolve(), target_is_directory=True)
+            paths = [link]
         try:
             self._reader = AnyReader(paths, default_typestore=defaults)
             self._reader.open()
         except Exception as e:  # rosbags raises many reader error types; all mean "cannot open"
+            self._remove_alias()
             raise RecordingError(f"{path}: cannot open as a ROS bag: {_short(e)}") from None
         self._ros1 = not self._reader.is2
         if msg_files and self._reader.is2:
@@ -222,3 +233,9 @@ class RosbagsBackend(Backend):
 
     def close(self) -> None:
         self._reader.close()
+        self._remove_alias()
+
+    def _remove_alias(self) -> None:
+        if self._alias is not None:
+            shutil.rmtree(self._alias, ignore_errors=True)  # the link only, never its target
+            self._alias = None

@@ -81,12 +81,12 @@ def _suggest_from_streams(rec: Recording, streams: list[StreamInfo]) -> Suggesti
     others = [s for s in commands if s is not state]
     command = max(others, key=lambda s: (s.role == "joints", s.count)) if others else None
     periods = _periods_ms(rec, [c.name for c in cams] + [state.name] + ([command.name] if command else []))
-    # No faster than the slowest stream a frame needs, so that no tick repeats a message.
-    rates = [c.rate_hz for c in cams] + [state.rate_hz] + ([command.rate_hz] if command else [])
-    fps = float(max(1, min(1000, math.floor(min(rates) + 1e-6))))
+    # The rate of the slowest stream a frame needs, so that ticks rarely repeat a message.
+    slowest = min([*cams, state, *([command] if command else [])], key=lambda s: s.rate_hz)
+    fps, why = control_rate(slowest.rate_hz)
     taken: set[str] = set()
     names = {c.name: camera_name(c.name, taken) for c in cams}
-    notes = []
+    notes = [f"fps = {fps:g}: {slowest.name} (the slowest stream a frame needs) {why}"]
     if not cams:
         notes.append("no camera topic found: add a [[cameras]] entry; VLA-0 rows need an image")
     if command is None:
@@ -94,10 +94,13 @@ def _suggest_from_streams(rec: Recording, streams: list[StreamInfo]) -> Suggesti
             f"no command topic found (named like action, command, leader or target): the action is the "
             f"next state of {state.name}; set [action] source = 'topic' and [action.vector] to use one"
         )
+    task, task_note = _task_from_streams(rec, streams)
+    notes.append(task_note)
     spec = PipelineSpec(
         name=os.path.basename(os.path.normpath(rec.path)) or "recording",
         format=rec.format,  # type: ignore[arg-type]
         fps=fps,
+        task=task,
         cameras=tuple(CameraSpec(names[c.name], c.name, _hold(periods.get(c.name))) for c in cams),
         state=VectorSpec(state.name, align=_hold(periods.get(state.name))),
         action=ActionSpec("topic", VectorSpec(command.name, align=_hold(periods.get(command.name))))
@@ -105,6 +108,69 @@ def _suggest_from_streams(rec: Recording, streams: list[StreamInfo]) -> Suggesti
         else ActionSpec("next_state"),
     )
     return Suggestion(spec, tuple(notes))
+
+
+_TASK_TOPIC = re.compile(r"(task|instruction|prompt|language|goal_text)", re.IGNORECASE)
+
+
+def _task_from_streams(rec: Recording, streams: list[StreamInfo]) -> tuple[str, str]:
+    """The instruction a recording carries (the first message of a string topic named like a
+    task), and a note saying where it came from or what the user must write."""
+    for s in streams:
+        if s.count and s.type.split("/")[-1] == "String" and _TASK_TOPIC.search(s.name):
+            for topic, _, raw in rec.backend.iter_raw([s.name]):
+                text = str(getattr(rec.backend.decode(topic, raw), "data", "")).strip()
+                if text:
+                    return text, f"task: the first message of {s.name}; check that it holds for every episode"
+                break
+    return "", (
+        "task: the recording names no instruction (no string topic named like task or instruction); "
+        'write it in task = "..." (convert refuses an empty one unless given --task "")'
+    )
+
+
+# Rates recorders and cameras are set to; a measured rate this close to one was recorded at it.
+USUAL_HZ = (
+    1,
+    2,
+    5,
+    10,
+    12,
+    15,
+    20,
+    24,
+    25,
+    30,
+    40,
+    50,
+    60,
+    90,
+    100,
+    120,
+    125,
+    150,
+    200,
+    240,
+    250,
+    300,
+    400,
+    500,
+    1000,
+)
+_NEAR = 0.03
+
+
+def control_rate(measured_hz: float) -> tuple[float, str]:
+    """The rate a stream measured at ``measured_hz`` was recorded at, and why: the nearest usual
+    rate within 3 % (49.996 Hz is 50, 19.8 is 20, 29.97 is 30), else the measured rate itself to
+    0.01 Hz, within 0.01 .. 1000 Hz."""
+    if not math.isfinite(measured_hz) or measured_hz <= 0:
+        return 1.0, "has no measurable rate; 1 Hz, set fps to the rate it was recorded at"
+    nearest = min(USUAL_HZ, key=lambda r: abs(r - measured_hz))
+    if abs(nearest - measured_hz) <= _NEAR * nearest:
+        return float(nearest), f"runs at {measured_hz:.6g} Hz, within {_NEAR:.0%} of the usual {nearest} Hz"
+    exact = min(1000.0, max(0.01, round(measured_hz, 2)))
+    return exact, f"runs at {measured_hz:.6g} Hz, no usual rate within {_NEAR:.0%}: its measured rate"
 
 
 def _hold(p99_ms: float | None) -> AlignSpec:

@@ -1,0 +1,177 @@
+"""A new user's first hour, as a script or a CI log sees it: every command run as a subprocess
+with its output piped."""
+
+import os
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from tests import procs
+from tests.cli.test_cli import assert_one_line_error
+from tests.conftest import ROOT
+from vla0_data.cli.examples import EXAMPLES
+from vla0_data.sources.suggest import control_rate, suggest_spec
+from vla0_data.testing import recordings
+from vla0_data.testing.recordings import START_NS, SynthConfig, write_ros2_bag, write_ros2_messages
+
+SMALL = SynthConfig(duration_s=1.0, image_size=(64, 48))
+BLOCKER = """
+import os, sys
+_blocked = set(os.environ["VLA0_TEST_BLOCK"].split(","))
+class _Block:
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in _blocked:
+            raise ModuleNotFoundError(f"No module named {name!r}", name=name)
+sys.meta_path.insert(0, _Block())
+"""
+
+
+def run(*args, env=None, cwd=ROOT):
+    return procs.run(
+        [sys.executable, "-m", "vla0_data", *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        env={**os.environ, **(env or {})},
+    )
+
+
+@pytest.fixture
+def without_train_extras(tmp_path):
+    """An environment in which torch, transformers, trl and stable-baselines3 cannot be imported."""
+    site = tmp_path / "site"
+    site.mkdir()
+    (site / "sitecustomize.py").write_text(textwrap.dedent(BLOCKER))
+    return {
+        "PYTHONPATH": os.pathsep.join([str(site), str(ROOT), os.environ.get("PYTHONPATH", "")]),
+        "VLA0_TEST_BLOCK": "torch,transformers,trl,accelerate,peft,stable_baselines3,gymnasium",
+    }
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ("train", "shards", "--out", "run"),
+        ("predict", "run", "--shards", "shards"),
+        ("jumpstart", "--steps", "8"),
+    ],
+)
+def test_a_missing_extra_is_one_line_naming_it(args, tmp_path, without_train_extras):
+    proc = run(*args, env=without_train_extras, cwd=tmp_path)
+    assert_one_line_error(proc, f"vla0-data {args[0]}", "pip install 'vla0-data[train]'")
+    assert "internal error" not in proc.stderr
+
+
+def test_every_command_help_shows_an_example():
+    listed = run("--help").stdout
+    for command, example in EXAMPLES.items():
+        assert command in listed
+        proc = run(command, "--help")
+        assert proc.returncode == 0, proc.stderr
+        assert "Example:" in proc.stdout and example in proc.stdout, command
+        assert example.split()[1] == command
+
+
+def test_shell_completion_is_enabled():
+    script = Path(sys.executable).with_name("vla0-data")
+    proc = procs.run([script, "--show-completion", "bash"], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    complete = [ln for ln in proc.stdout.splitlines() if ln.startswith("complete ")]
+    assert complete and complete[0].endswith(" vla0-data"), proc.stdout
+
+
+@pytest.mark.parametrize("command", ["train", "convert", "export", "stats", "predict", "preview"])
+def test_out_and_output_are_one_option(command):
+    text = run(command, "--help").stdout
+    assert "--out" in text and "--output" in text
+
+
+def test_piped_tables_keep_long_topic_names(tmp_path):
+    topic = "/robot/" + "very_long_namespace_segment/" * 4 + "joint_states"
+
+    def messages(ts):
+        out = recordings._ros_messages(SMALL, ts, ros1=False)
+        return sorted(
+            out + [(topic, t, ns + 1, msg) for name, t, ns, msg in out if name == "/follower/joint_states"],
+            key=lambda m: m[2],
+        )
+
+    bag = write_ros2_messages(tmp_path / "bag", messages)
+    proc = run("inspect", bag)
+    assert proc.returncode == 0, proc.stderr
+    assert len(topic) > 80
+    assert any(topic in line for line in proc.stdout.splitlines()), proc.stdout
+    assert "\x1b[" not in proc.stdout  # no colour codes in a log
+
+
+def test_piped_progress_is_lines_on_stderr(tmp_path):
+    bag = write_ros2_bag(tmp_path / "bag", SMALL)
+    spec = ROOT / "pipelines" / "so100_ros2.toml"
+    proc = run(
+        "convert", bag, "-p", spec, "--out", tmp_path / "out", "-w", "1", env={"VLA0_PROGRESS_SECONDS": "0"}
+    )
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stderr.splitlines()
+    assert any(ln.startswith("scan: 1/1") and "done in" in ln for ln in lines), proc.stderr
+    assert any(ln.startswith("write: ") for ln in lines), proc.stderr
+    assert "\r" not in proc.stderr and "\x1b[" not in proc.stderr
+
+
+def test_stats_shows_progress(tmp_path):
+    bag = write_ros2_bag(tmp_path / "bag", SMALL)
+    spec = ROOT / "pipelines" / "so100_ros2.toml"
+    proc = run("stats", bag, "-p", spec, "-w", "1", env={"VLA0_PROGRESS_SECONDS": "0"})
+    assert proc.returncode == 0, proc.stderr
+    assert "scan: 1/1" in proc.stderr
+
+
+def test_a_spec_for_another_format_names_both(tmp_path):
+    lerobot = ROOT / "examples" / "data" / "sim" / "lerobot"
+    proc = run("convert", lerobot, "-p", ROOT / "pipelines" / "so100_ros2.toml", "--out", tmp_path / "o")
+    assert_one_line_error(proc, str(lerobot), "'rosbag'", "LeRobot dataset", "format = 'lerobot'")
+
+
+def test_a_ros2_bag_folder_named_dot_bag(tmp_path):
+    bag = write_ros2_bag(tmp_path / "run.bag", SMALL)
+    assert bag.is_dir()
+    proc = run("inspect", bag, "--json")
+    assert proc.returncode == 0, proc.stderr
+    assert "/follower/joint_states" in proc.stdout
+    out = tmp_path / "shards"
+    proc = run("convert", bag, "-p", ROOT / "pipelines" / "so100_ros2.toml", "--out", out, "-w", "1")
+    assert proc.returncode == 0, proc.stderr
+    assert (out / "manifest.json").is_file()
+    assert not list(tmp_path.glob("vla0-ros2-*"))
+
+
+@pytest.mark.parametrize(
+    ("measured", "expected"),
+    [(49.996, 50), (19.8, 20), (29.97, 30), (15.02, 15), (200.3, 200), (7.3, 7.3), (33.3, 33.3)],
+)
+def test_control_rate_is_the_rate_recorded_at(measured, expected):
+    fps, why = control_rate(measured)
+    assert fps == expected
+    assert f"{measured:.6g}" in why
+
+
+def test_suggestion_takes_the_recorded_rate_and_task(tmp_path):
+    cfg = SynthConfig(duration_s=3.0, camera_hz=19.8, image_size=(64, 48), jitter_ms=0.5)
+
+    def messages(ts):
+        task = ts.types["std_msgs/msg/String"](data="stack the red block")
+        return [("/task", "std_msgs/msg/String", START_NS, task), *recordings._ros_messages(cfg, ts, ros1=False)]
+
+    bag = write_ros2_messages(tmp_path / "bag", messages)
+    s = suggest_spec(bag)
+    assert s.spec.fps == 20.0
+    assert s.spec.task == "stack the red block"
+    assert any("fps = 20" in n and "runs at 19.7" in n for n in s.notes), s.notes
+    assert any("/task" in n for n in s.notes)
+
+
+def test_suggestion_without_a_task_says_what_to_write(tmp_path):
+    s = suggest_spec(write_ros2_bag(tmp_path / "bag", SMALL))
+    assert s.spec.task == ""
+    assert any('task = "..."' in n for n in s.notes)
