@@ -94,7 +94,7 @@ class MachineScaling:
     both meet the same load; the best of each side over the samples."""
 
     def __init__(self, n: int = 300) -> None:
-        from vla0_data.convert.engine import new_pool
+        from vla0_data.runner.engine import new_pool
 
         self.n, self.t1, self.t2 = n, float("inf"), float("inf")
         self.pool = new_pool(2)
@@ -203,7 +203,7 @@ def whole_command(tmp: Path, rounds: int = 5) -> list[Row]:
     """The command a user times, against the limit timed in turn with it: one 640x480 JPEG ROS 2
     bag (30 Hz camera, 200 Hz joints), at the default worker count and at ``--workers 1``. This
     process's own pools end first: the command's workers get the machine to themselves."""
-    from vla0_data.convert.engine import shutdown_pools, usable_cpus
+    from vla0_data.runner.engine import shutdown_pools, usable_cpus
 
     shutdown_pools()
 

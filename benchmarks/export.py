@@ -16,7 +16,7 @@ from PIL import Image
 
 from benchmarks.convert import ROOT, _command, _images, _spec
 from benchmarks.timing import PRINT_PEAK_MB, Row
-from vla0_data.convert.engine import usable_cpus
+from vla0_data.runner.engine import usable_cpus
 from vla0_data.testing.recordings import SynthConfig, write_ros2_bag
 
 SIZE = (320, 240)  # the recording's camera, exported as recorded

@@ -12,7 +12,7 @@ from tests import procs
 from tests.conftest import ROOT
 from vla0_data import __version__
 from vla0_data.cli.entry import pool_size
-from vla0_data.convert.engine import usable_cpus
+from vla0_data.runner.engine import usable_cpus
 from vla0_data.testing.recordings import SynthConfig, write_ros2_bag
 
 SCRIPT = Path(sys.executable).with_name("vla0-data")

@@ -294,7 +294,7 @@ def test_drops_are_counted_once_however_an_episode_is_cut_into_parts(tmp_path, m
 
 
 def test_the_command_uses_every_usable_cpu_unless_told(long_bag, tmp_path):
-    from vla0_data.convert.engine import usable_cpus
+    from vla0_data.runner.engine import usable_cpus
 
     cpus = sorted(os.sched_getaffinity(0))
     base = [

@@ -20,7 +20,7 @@ from tests import procs
 from tests.conftest import ROOT
 from vla0_data import Vla0Error
 from vla0_data.config.pipeline import PipelineSpec
-from vla0_data.convert.measure import stats_of_recordings
+from vla0_data.stats.measure import stats_of_recordings
 from vla0_data.sources import open_recording
 from vla0_data.testing.lerobot_datasets import EpisodeData, write_lerobot_v3
 from vla0_data.testing.recordings import SynthConfig, camera_image, write_ros2_bag

@@ -52,7 +52,7 @@ def pool_size(argv: list[str]) -> int:
         if flag in ("-w", "--workers"):
             n = int(value) if value.isdigit() else 0  # a bad count is the parser's to report
             return n if n > 1 else 0
-    from vla0_data.convert.engine import usable_cpus
+    from vla0_data.runner.engine import usable_cpus
 
     n = usable_cpus()
     return n if n > 1 else 0
@@ -62,7 +62,7 @@ def main() -> None:
     """``vla0-data``: the fork server if the command will pool, then the command line."""
     fast_exit = _exit_after_handlers()
     if pool_size(sys.argv[1:]):
-        from vla0_data.convert.engine import start_fork_server
+        from vla0_data.runner.engine import start_fork_server
 
         # The server only: a pool started here would make a command refused at parsing wait
         # for its workers to start before it exits.

@@ -46,7 +46,7 @@ def stats(
 ) -> None:
     """Per-dimension count/min/max/mean/std of actions: exact, and mergeable across files."""
     from vla0_data.config.resolve import resolve_spec
-    from vla0_data.convert.measure import merge_stats_files, stats_of_sources
+    from vla0_data.stats.measure import merge_stats_files, stats_of_sources
 
     writing(out_path)
     if merge:

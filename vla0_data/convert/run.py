@@ -23,7 +23,7 @@ import numpy as np
 
 from vla0_data import __version__
 from vla0_data.config.pipeline import PipelineSpec
-from vla0_data.convert.engine import Engine, make_pool, resolve_workers, run_chained, run_tasks
+from vla0_data.runner.engine import Engine, make_pool, resolve_workers, run_chained, run_tasks
 from vla0_data.convert.tasks import (
     FRAMES_PER_PART,
     EpisodeInfo,

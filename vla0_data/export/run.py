@@ -21,7 +21,7 @@ import pyarrow.parquet as pq
 
 from vla0_data import __version__
 from vla0_data.config.pipeline import PipelineSpec
-from vla0_data.convert.engine import Engine, make_pool, resolve_workers, run_chained, usable_cpus
+from vla0_data.runner.engine import Engine, make_pool, resolve_workers, run_chained, usable_cpus
 from vla0_data.convert.run import check_run, check_sources_exist
 from vla0_data.convert.tasks import EpisodeInfo, scan_task
 from vla0_data.errors import Vla0Error

@@ -9,7 +9,7 @@ import time
 
 import pytest
 
-from vla0_data.convert.engine import _worker_up, discard_pool, make_pool, new_pool, run_chained, run_tasks
+from vla0_data.runner.engine import _worker_up, discard_pool, make_pool, new_pool, run_chained, run_tasks
 
 ENGINES = [("local", 1), ("local", 2)] + ([("ray", 2)] if importlib.util.find_spec("ray") else [])
 

@@ -348,7 +348,7 @@ def _ray(workers: int):
 
 
 def _watch_local_ray() -> None:
-    """Start :mod:`vla0_data.convert._reaper` for the local cluster this process just started,
+    """Start :mod:`vla0_data.runner._reaper` for the local cluster this process just started,
     so that nothing of it outlives this process (see there). Skipped where Ray does not say
     where its session lies, or without pidfds."""
     import subprocess
@@ -363,7 +363,7 @@ def _watch_local_ray() -> None:
     if not hasattr(os, "pidfd_open") or not os.path.isdir("/proc"):
         return
     subprocess.Popen(
-        [sys.executable, "-m", "vla0_data.convert._reaper", str(os.getpid()), session],
+        [sys.executable, "-m", "vla0_data.runner._reaper", str(os.getpid()), session],
         stdin=subprocess.DEVNULL,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,

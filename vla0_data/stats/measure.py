@@ -122,7 +122,7 @@ def stats_of_recordings(
     No image is decoded, so a LeRobot dataset is read without its cameras: its videos need not
     be there (whether a frame survives does not depend on them there, unlike a bag's camera
     topics, whose message times decide which ticks are kept)."""
-    from vla0_data.convert.engine import resolve_workers, run_tasks
+    from vla0_data.runner.engine import resolve_workers, run_tasks
     from vla0_data.convert.run import check_run, split_episodes
     from vla0_data.convert.tasks import scan_task
     from vla0_data.sources import detect_format

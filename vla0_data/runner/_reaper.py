@@ -1,4 +1,4 @@
-"""``python -m vla0_data.convert._reaper OWNER SESSION_DIR``: when process OWNER ends, however it
+"""``python -m vla0_data.runner._reaper OWNER SESSION_DIR``: when process OWNER ends, however it
 ends, kill every process that still has a file open in the Ray session folder SESSION_DIR.
 
 A driver that started a local Ray cluster and is then ``kill -9``-ed takes its tasks with it
