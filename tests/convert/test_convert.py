@@ -16,7 +16,8 @@ from tests import procs
 from tests.conftest import ROOT
 from vla0_data import ActionStats, SchemaError, Vla0Error, chunk_actions, save_stats
 from vla0_data.config.pipeline import PipelineSpec
-from vla0_data.convert.run import convert, split_episodes
+from vla0_data.convert.run import convert
+from vla0_data.runner.scan import split_episodes
 from vla0_data.shards import load_shards, manifest_codec
 from vla0_data.shards.manifest import read_manifest
 from vla0_data.sources import open_recording
@@ -330,7 +331,8 @@ def test_a_frame_holding_the_last_images_reuses_their_bytes_and_they_are_the_sam
     import pyarrow.parquet as pq
 
     from vla0_data.config.pipeline import CameraSpec
-    from vla0_data.convert.tasks import WriteTask, scan_source, write_episode
+    from vla0_data.convert.tasks import WriteTask, write_episode
+    from vla0_data.runner.scan import scan_source
     from vla0_data.shards.tiling import compose, encode
 
     cfg = SynthConfig(duration_s=2.0, image_size=(128, 96), camera_hz=10.0, cameras=("front", "wrist"))
@@ -361,7 +363,8 @@ def test_the_planning_process_needs_no_pyarrow_until_the_workers_write(tmp_path)
     code = (
         "import vla0_data.cli.app, vla0_data.cli.convert, vla0_data.convert.run\n"
         "from vla0_data.config.resolve import resolve_spec\n"
-        "from vla0_data.convert.tasks import WriteTask, scan_task\n"
+        "from vla0_data.convert.tasks import WriteTask\n"
+        "from vla0_data.runner.scan import scan_task\n"
         f"spec = resolve_spec([{str(bag)!r}], {str(ROOT / 'pipelines/so100_ros2.toml')!r}, ())\n"
         f"((_, ep),) = scan_task(({str(bag)!r}, spec))\n"
         "WriteTask(ep, spec.output, 'part.parquet', 'bag')\n"

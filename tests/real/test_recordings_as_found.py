@@ -20,8 +20,8 @@ from tests import procs
 from tests.conftest import ROOT
 from vla0_data import Vla0Error
 from vla0_data.config.pipeline import PipelineSpec
-from vla0_data.stats.measure import stats_of_recordings
 from vla0_data.sources import open_recording
+from vla0_data.stats.measure import stats_of_recordings
 from vla0_data.testing.lerobot_datasets import EpisodeData, write_lerobot_v3
 from vla0_data.testing.recordings import SynthConfig, camera_image, write_ros2_bag
 
@@ -353,7 +353,7 @@ def _damaged_copies(src: Path, tmp: Path, n: int = 12) -> list[Path]:
 
 @pytest.mark.parametrize("kind", ["ros2-mcap", "ros1", "foxglove-mcap"])
 def test_every_error_from_a_damaged_file_names_it(tmp_path, kind):
-    from vla0_data.convert.tasks import scan_source
+    from vla0_data.runner.scan import scan_source
     from vla0_data.sources.inspect import inspect_recording
     from vla0_data.testing.recordings import write_foxglove_mcap, write_ros1_bag
 

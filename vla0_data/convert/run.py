@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import os
 import shutil
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -23,21 +23,17 @@ import numpy as np
 
 from vla0_data import __version__
 from vla0_data.config.pipeline import PipelineSpec
-from vla0_data.runner.engine import Engine, make_pool, resolve_workers, run_chained, run_tasks
-from vla0_data.convert.tasks import (
-    FRAMES_PER_PART,
-    EpisodeInfo,
-    WriteTask,
-    part_meta_path,
-    scan_task,
-    write_episode,
-)
+from vla0_data.convert.tasks import FRAMES_PER_PART, WriteTask, part_meta_path, write_episode
 from vla0_data.core.prompt import system_prompt
 from vla0_data.core.stats import ActionStats
 from vla0_data.errors import Vla0Error
 from vla0_data.io.durable import replace_durably, temp_path
 from vla0_data.io.jsonfile import read_json
 from vla0_data.io.lock import LOCK, FolderLock
+from vla0_data.runner.checks import check_run, check_sources_exist
+from vla0_data.runner.engine import Engine, make_pool, resolve_workers, run_chained, run_tasks
+from vla0_data.runner.progress import ChainProgress, Progress
+from vla0_data.runner.scan import EpisodeInfo, scan_task, split_episodes
 from vla0_data.shards.manifest import (
     BINDING_KEY,
     MANIFEST,
@@ -58,8 +54,6 @@ from vla0_data.shards.manifest import (
 from vla0_data.sources import Episode, detect_format
 from vla0_data.sources.model import Drops
 
-Progress = Callable[[str, int, int], None]  # (phase, done, total)
-
 
 @dataclass(frozen=True)
 class ConvertResult:
@@ -67,35 +61,6 @@ class ConvertResult:
     manifest: Manifest
     resumed_parts: int
     up_to_date: bool
-
-
-def split_episodes(n: int, val_fraction: float, seed: int) -> tuple[list[int], list[int]]:
-    """(train, val) episode ids: a seeded permutation picks round(n * fraction) for validation,
-    at least one when the fraction is positive and there are two episodes or more."""
-    if not 0 <= val_fraction < 1:
-        raise Vla0Error(f"val_fraction must lie in [0, 1), got {val_fraction}")
-    n_val = round(n * val_fraction)
-    if val_fraction > 0 and n >= 2:
-        n_val = min(max(n_val, 1), n - 1)
-    val = sorted(np.random.default_rng(seed).permutation(n)[:n_val].tolist())
-    return [i for i in range(n) if i not in set(val)], val
-
-
-def check_run(spec: PipelineSpec, workers: int) -> None:
-    """Refuse absurd settings before any work: the schema's bounds, finite numbers, workers."""
-    from vla0_data.io.schemas import validate
-
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise Vla0Error(f"workers must be a whole number of at least 1, got {workers!r}")
-    validate(spec.to_dict(), "pipeline", "the pipeline spec (with the command-line options)")
-
-
-def check_sources_exist(sources: Sequence[str | os.PathLike[str]]) -> None:
-    """Refuse a missing source at once: before a pool starts, whose workers a refused run would
-    otherwise wait for before it exits."""
-    for s in sources:
-        if not os.path.exists(s):
-            raise Vla0Error(f"{s}: No such file or directory")
 
 
 def _resolve_format(spec: PipelineSpec, sources: Sequence[str]) -> list[str]:
@@ -201,7 +166,7 @@ class _Scan:
 def _scan_and_write(plan: _Plan, progress: Progress | None, pool: Any) -> _Scan:
     """Scan each source; write its episodes' parts as soon as it is scanned."""
     spec, work, srcs = plan.spec, plan.work, plan.sources
-    count = {"scanned": 0, "parts": 0, "resumed": 0, "written": 0}
+    count = ChainProgress(progress, len(srcs), "write")
 
     def parts_of(k: int, scanned: list[tuple[EpisodeInfo, Episode]]) -> list[WriteTask]:
         tasks = [
@@ -210,19 +175,8 @@ def _scan_and_write(plan: _Plan, progress: Progress | None, pool: Any) -> _Scan:
             for r, (a, b) in enumerate(ep.frame_ranges(FRAMES_PER_PART))
         ]
         todo = [t for t in tasks if not _part_done(t.part_path)]  # a resumed run keeps its parts
-        count["parts"] += len(tasks)
-        count["resumed"] += len(tasks) - len(todo)
+        count.plan(len(tasks), resumed=len(tasks) - len(todo))
         return todo
-
-    def scanned_one(_: int) -> None:
-        count["scanned"] += 1
-        if progress:
-            progress("scan", count["scanned"], len(srcs))
-
-    def wrote_one() -> None:
-        count["written"] += 1
-        if progress:
-            progress("write", count["resumed"] + count["written"], count["parts"])
 
     per_source = run_chained(
         scan_task,
@@ -231,15 +185,15 @@ def _scan_and_write(plan: _Plan, progress: Progress | None, pool: Any) -> _Scan:
         write_episode,
         plan.engine,
         plan.workers,
-        on_first=scanned_one,
-        on_then=wrote_one,
+        on_first=count.scanned_one,
+        on_then=count.did_one,
         pool=pool,
         meanwhile=_import_assembly,
     )
     episodes = [(k, i, info, ep) for k, per in enumerate(per_source) for i, (info, ep) in enumerate(per)]
     if not episodes:
         raise Vla0Error(f"no episodes in {', '.join(srcs)}")
-    scan = _Scan(episodes, count["resumed"])
+    scan = _Scan(episodes, count.resumed)
     _check_consistent(scan.infos)
     return scan
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import os
 import shutil
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -21,9 +21,6 @@ import pyarrow.parquet as pq
 
 from vla0_data import __version__
 from vla0_data.config.pipeline import PipelineSpec
-from vla0_data.runner.engine import Engine, make_pool, resolve_workers, run_chained, usable_cpus
-from vla0_data.convert.run import check_run, check_sources_exist
-from vla0_data.convert.tasks import EpisodeInfo, scan_task
 from vla0_data.errors import Vla0Error
 from vla0_data.export.episode import EpisodeTask, export_episode, png, trim_heap
 from vla0_data.export.lerobot_v3 import DatasetWriter, Layout
@@ -32,12 +29,15 @@ from vla0_data.io.arrow import array, to_numpy
 from vla0_data.io.jsonfile import read_json, write_json_atomic
 from vla0_data.io.lock import LOCK, FolderLock
 from vla0_data.io.schemas import validate
+from vla0_data.runner.checks import check_run, check_sources_exist
+from vla0_data.runner.engine import Engine, make_pool, resolve_workers, run_chained, usable_cpus
+from vla0_data.runner.progress import ChainProgress, Progress
+from vla0_data.runner.scan import EpisodeInfo, scan_task
 from vla0_data.shards.manifest import source_fingerprint, source_names
 from vla0_data.sources import Episode
 from vla0_data.sources.lerobot.layout import INFO
 from vla0_data.sources.model import Drops
 
-Progress = Callable[[str, int, int], None]  # (phase, done, total)
 REPORT = "meta/vla0_export.json"  # what was read and dropped (schemas/export_report.schema.json)
 WORK = ".work"
 
@@ -145,7 +145,7 @@ def _scan_and_encode(
     progress: Progress | None,
 ) -> _Scanned:
     native = options.image_size is None
-    count = {"scanned": 0, "episodes": 0, "written": 0}
+    count = ChainProgress(progress, len(srcs), "encode")
     tasks: dict[int, list[EpisodeTask]] = {}
 
     def tasks_of(k: int, scanned: list[tuple[EpisodeInfo, Episode]]) -> list[EpisodeTask]:
@@ -153,18 +153,8 @@ def _scan_and_encode(
             EpisodeTask(ep, str(work), f"ep-{k:05d}-{i:06d}", options.image_size, video)
             for i, (_, ep) in enumerate(scanned)
         ]
-        count["episodes"] += len(tasks[k])
+        count.plan(len(tasks[k]))
         return tasks[k]
-
-    def scanned_one(_: int) -> None:
-        count["scanned"] += 1
-        if progress:
-            progress("scan", count["scanned"], len(srcs))
-
-    def wrote_one() -> None:
-        count["written"] += 1
-        if progress:
-            progress("encode", count["written"], count["episodes"])
 
     per_source = run_chained(
         scan_task,
@@ -173,8 +163,8 @@ def _scan_and_encode(
         export_episode,
         engine,
         workers,
-        on_first=scanned_one,
-        on_then=wrote_one,
+        on_first=count.scanned_one,
+        on_then=count.did_one,
         pool=pool,
     )
     episodes = [(info, tasks[k][i]) for k, per in enumerate(per_source) for i, (info, _) in enumerate(per)]

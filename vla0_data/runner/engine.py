@@ -21,6 +21,7 @@ Engine = Literal["local", "ray"]
 PRELOAD = [
     "__main__",
     "vla0_data.cli.entry",  # our warnings as one line in the workers too, however this was started
+    "vla0_data.runner.scan",
     "vla0_data.convert.tasks",
     "vla0_data.convert.assemble",
     "rosbags.highlevel",

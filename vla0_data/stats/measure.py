@@ -122,9 +122,9 @@ def stats_of_recordings(
     No image is decoded, so a LeRobot dataset is read without its cameras: its videos need not
     be there (whether a frame survives does not depend on them there, unlike a bag's camera
     topics, whose message times decide which ticks are kept)."""
+    from vla0_data.runner.checks import check_run
     from vla0_data.runner.engine import resolve_workers, run_tasks
-    from vla0_data.convert.run import check_run, split_episodes
-    from vla0_data.convert.tasks import scan_task
+    from vla0_data.runner.scan import scan_task, split_episodes
     from vla0_data.sources import detect_format
     from vla0_data.sources.model import Drops
 

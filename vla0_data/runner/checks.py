@@ -1,0 +1,26 @@
+"""The checks every job makes before any work: settings that make sense, sources that exist."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+
+from vla0_data.config.pipeline import PipelineSpec
+from vla0_data.errors import Vla0Error
+
+
+def check_run(spec: PipelineSpec, workers: int) -> None:
+    """Refuse absurd settings before any work: the schema's bounds, finite numbers, workers."""
+    from vla0_data.io.schemas import validate
+
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise Vla0Error(f"workers must be a whole number of at least 1, got {workers!r}")
+    validate(spec.to_dict(), "pipeline", "the pipeline spec (with the command-line options)")
+
+
+def check_sources_exist(sources: Sequence[str | os.PathLike[str]]) -> None:
+    """Refuse a missing source at once: before a pool starts, whose workers a refused run would
+    otherwise wait for before it exits."""
+    for s in sources:
+        if not os.path.exists(s):
+            raise Vla0Error(f"{s}: No such file or directory")
