@@ -71,7 +71,7 @@ def _cli(*args):
 
 def test_predict_writes_the_records_validate_reads(policy_and_shards, tmp_path):
     from vla0_data.io.schemas import validate as check_schema
-    from vla0_data.validate.run import from_shards
+    from vla0_data.validate.inputs import from_shards
 
     run, shards = policy_and_shards
     frames = len(from_shards(shards, episodes=[0]).episodes[0].actions)

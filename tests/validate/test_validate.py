@@ -28,8 +28,9 @@ from vla0_data.shards.manifest import read_manifest
 from vla0_data.sim.robot import EMBEDDED, load_arm, map_dims
 from vla0_data.sim.units import plausible_units, to_joint
 from vla0_data.testing.sim_sample import SampleConfig, write_sample
+from vla0_data.validate.inputs import from_recordings, from_shards, read_predictions
 from vla0_data.validate.replay import make_drive, replay
-from vla0_data.validate.run import from_recordings, from_shards, read_predictions, validate
+from vla0_data.validate.report import validate
 
 SAMPLE = ROOT / "examples" / "data" / "sim"
 SPEC = PipelineSpec.load(ROOT / "pipelines" / "so100_ros2.toml")
