@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from vla0_data.config.pipeline import ActionSpec, PipelineSpec, VectorSpec
-from vla0_data.sources import fastcdr, messages, open_recording
+from vla0_data.sources import fastcdr, open_recording
+from vla0_data.sources.messages import planning
 from vla0_data.sources.rosbags_backend import RosbagsBackend
 from vla0_data.testing.recordings import START_NS, write_ros1_messages, write_ros2_messages
 
@@ -64,7 +65,7 @@ def _episodes(path, spec, columns: bool, monkeypatch):
         return out
 
     monkeypatch.setattr(RosbagsBackend, "joint_state_columns", spy)
-    monkeypatch.setattr(messages, "JOINT_BATCH", 128)  # several batches, some of them irregular
+    monkeypatch.setattr(planning, "JOINT_BATCH", 128)  # several batches, some of them irregular
     (ep,) = open_recording(path).episodes(spec)
     return ep, used
 
