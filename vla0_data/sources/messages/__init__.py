@@ -11,6 +11,7 @@ Two passes, so memory stays flat however long the recording is:
 ``recording`` is the file itself: its streams, and its episodes planned.
 """
 
-from vla0_data.sources.messages.planning import EpisodePlan, MessageEpisode, MessageRecording
+from vla0_data.sources.messages.episode import EpisodePlan, MessageEpisode
+from vla0_data.sources.messages.recording import MessageRecording
 
 __all__ = ["EpisodePlan", "MessageEpisode", "MessageRecording"]

@@ -1,21 +1,13 @@
-"""Episodes from message recordings (ROS bags, MCAP), aligned onto the control-rate timeline.
-
-Two passes, so memory stays flat however long the recording is:
-
-1. *Plan*: read the numeric topics (decoded to small vectors) and only the timestamps of the
-   camera topics; split episodes, build the tick timeline, align every stream and decide which
-   ticks survive, counting every drop by stream and reason.
-2. *Frames*: stream the camera topics again and decode only the images a kept frame uses, each
-   once, emitting frames in order as soon as every camera's image is in.
-"""
+"""Pass 1 over a message recording, the plan: read the numeric topics (decoded to small vectors)
+and only the timestamps of the camera topics; split episodes, build the tick timeline, align
+every stream and decide which ticks survive, counting every drop by stream and reason."""
 
 from __future__ import annotations
 
 from array import array
 from collections import defaultdict
-from collections.abc import Iterator
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -24,11 +16,13 @@ from vla0_data.core import align as al
 from vla0_data.core.actions import derive_actions, derived_names, has_next
 from vla0_data.core.segments import split_on_gaps, split_on_markers
 from vla0_data.errors import Vla0Error
-from vla0_data.sources.backend import Backend
-from vla0_data.sources.camera import CameraDecoder
-from vla0_data.sources.extract import detect_kind, is_image_type, make_extractor, numeric_leaves
-from vla0_data.sources.images import ImageDecodeError, Size
-from vla0_data.sources.model import Drops, Episode, Frame, StreamInfo, rate_of
+from vla0_data.sources.extract import detect_kind, is_image_type, make_extractor
+from vla0_data.sources.images import Size
+from vla0_data.sources.messages.episode import EpisodePlan, MessageEpisode
+from vla0_data.sources.model import Drops
+
+if TYPE_CHECKING:
+    from vla0_data.sources.messages.recording import MessageRecording
 
 JOINT_BATCH = 4096  # JointState messages held raw at a time (bounded memory)
 
@@ -68,57 +62,7 @@ class _Camera:
         return t[order], order, np.asarray(self.log, dtype=np.int64)
 
 
-class MessageRecording:
-    """One ROS bag or MCAP file (or bag folder) read through a :class:`Backend`."""
-
-    def __init__(self, backend: Backend, fmt: str, msg_files: tuple[str, ...] = ()) -> None:
-        self.backend = backend
-        self.path = backend.path
-        self.format = fmt
-        self.msg_files = tuple(msg_files)
-
-    def streams(self) -> list[StreamInfo]:
-        """Every topic with type, count, rate and time span (one pass over timestamps)."""
-        info = self.backend.topics()
-        first: dict[str, int] = {}
-        last: dict[str, int] = {}
-        count: dict[str, int] = defaultdict(int)
-        has_numbers: dict[str, bool] = {}
-        for topic, t, raw in self.backend.iter_raw(list(info)):
-            if topic not in first:
-                first[topic] = t
-                kind = detect_kind(info[topic].msgtype)
-                if not kind and not is_image_type(info[topic].msgtype):
-                    try:  # an unknown type counts as numeric if its first message has numbers
-                        has_numbers[topic] = bool(numeric_leaves(self.backend.decode(topic, raw)))
-                    except Vla0Error:
-                        has_numbers[topic] = False
-            last[topic] = t
-            count[topic] += 1
-        out = []
-        for topic, ti in info.items():
-            n = count.get(topic, 0)
-            s, e = first.get(topic, 0), last.get(topic, 0)
-            kind = detect_kind(ti.msgtype)
-            if is_image_type(ti.msgtype):
-                role = "camera"
-            elif kind == "joint_state":
-                role = "joints"
-            elif kind or has_numbers.get(topic):
-                role = "numeric"
-            else:
-                role = "other"
-            out.append(StreamInfo(topic, ti.msgtype, n, rate_of(n, s, e), s, e, role))
-        return out
-
-    def episodes(self, spec: PipelineSpec, decode_size: Size | None = None) -> list[MessageEpisode]:
-        return _plan(self, spec, decode_size)
-
-    def close(self) -> None:
-        self.backend.close()
-
-
-def _require_topics(rec: MessageRecording, topics: list[str]) -> None:
+def require_topics(rec: MessageRecording, topics: list[str]) -> None:
     have = rec.backend.topics()
     missing = [t for t in topics if t not in have]
     if missing:
@@ -126,7 +70,9 @@ def _require_topics(rec: MessageRecording, topics: list[str]) -> None:
         raise Vla0Error(f"{rec.path}: topic(s) {', '.join(missing)} not in the recording; it has: {listing}")
 
 
-def _plan(rec: MessageRecording, spec: PipelineSpec, decode_size: Size | None) -> list[MessageEpisode]:
+def plan_episodes(
+    rec: MessageRecording, spec: PipelineSpec, decode_size: Size | None
+) -> list[MessageEpisode]:
     if spec.state is None and spec.action.source != "topic":
         raise Vla0Error(
             f"{rec.path}: the pipeline names no state topic, "
@@ -146,7 +92,7 @@ def _plan(rec: MessageRecording, spec: PipelineSpec, decode_size: Size | None) -
         | {c.topic for c in cams.values()}
         | ({marker} if marker else set())
     )
-    _require_topics(rec, topics)
+    require_topics(rec, topics)
     types = rec.backend.topics()
     for c in cams.values():
         if not is_image_type(types[c.topic].msgtype):
@@ -446,26 +392,6 @@ def _align_segment(tl: _Timeline, start: int, end: int, index: int) -> MessageEp
     return MessageEpisode(rec, plan, drops, tl.decode_size)
 
 
-@dataclass(frozen=True)
-class EpisodePlan:
-    """One episode's aligned timeline: the kept ticks and, for each, its state, its action and
-    the camera messages it shows. What a worker needs to write the episode's rows."""
-
-    index: int
-    task: str
-    fps: float
-    ticks: np.ndarray  # (n,) ns of each kept tick
-    tick_index: np.ndarray  # (n,) its position on the fixed-rate timeline
-    state: np.ndarray | None
-    action: np.ndarray
-    cam_topics: dict[str, str]  # camera -> topic
-    cam_ordinals: dict[str, np.ndarray]  # camera -> (n,) ordinal of the message each tick shows
-    cam_log: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]
-    state_names: tuple[str, ...]
-    action_names: tuple[str, ...]
-    repeated: dict[str, int]
-
-
 def _repeated_ticks(ticks, times, policy, fps: float, start: int, end: int) -> int:
     """Kept ticks served by the same message as the tick before, when ``fps`` is above the
     stream's own rate over the segment (below it, a repeat is only jitter)."""
@@ -477,135 +403,3 @@ def _repeated_ticks(ticks, times, policy, fps: float, start: int, end: int) -> i
         return 0
     idx, _ = al.align_indices(ticks, times, policy)
     return int((idx[1:] == idx[:-1]).sum())
-
-
-class MessageEpisode(Episode):
-    def __init__(
-        self, recording: MessageRecording, plan: EpisodePlan, drops: Drops, decode_size: Size | None
-    ) -> None:
-        self.recording: MessageRecording | None = recording
-        self._reopen = (recording.path, recording.format, recording.msg_files)
-        self.source = recording.path
-        self.index = plan.index
-        self.task = plan.task
-        self.fps = plan.fps
-        self.plan = plan
-        self.state_names = plan.state_names
-        self.action_names = plan.action_names
-        self.camera_names = tuple(plan.cam_topics)
-        self.drops = drops
-        self.reordered: dict[str, int] = {}  # per stream: timestamps that ran backwards (sorted, kept)
-        self.repeated = dict(plan.repeated)
-        self._decode_size = decode_size
-        types = recording.backend.topics()
-        self._video = any(CameraDecoder(types[t].msgtype).is_video for t in plan.cam_topics.values())
-
-    @property
-    def n_frames(self) -> int:
-        return len(self.plan.ticks)
-
-    def actions(self) -> np.ndarray:
-        return self.plan.action
-
-    def states(self) -> np.ndarray | None:
-        return self.plan.state
-
-    def ticks(self) -> np.ndarray:
-        return self.plan.tick_index
-
-    def frame_ranges(self, size: int) -> list[tuple[int, int]]:
-        n = len(self.plan.ticks)
-        if n == 0 or self._video:
-            return [(0, n)]
-        k = -(-n // size)  # as few ranges as fit, as even as can be: no short last one, so the
-        return [(i * n // k, (i + 1) * n // k) for i in range(k)]  # workers finish together
-
-    def frames(self, start: int = 0, stop: int | None = None) -> Iterator[Frame]:
-        n = len(self.plan.ticks)
-        stop = n if stop is None else min(stop, n)
-        if start >= stop:
-            return
-        if not self.plan.cam_topics:
-            for i in range(start, stop):
-                yield self._frame(i, {})
-            return
-        backend = self._backend()
-        types = backend.topics()
-        cams = list(self.plan.cam_topics)
-        decoders = {
-            c: CameraDecoder(types[t].msgtype, self._decode_size) for c, t in self.plan.cam_topics.items()
-        }
-        # A camera message is known by (log time, occurrence among equal log times): that survives
-        # time-windowed reads and files whose messages are not in log-time order.
-        keys: dict[str, list[tuple[int, int]]] = {}
-        last_use: dict[str, dict[tuple[int, int], int]] = {}
-        for c in cams:
-            log = self.plan.cam_log[c][2]
-            occurrence: dict[int, int] = defaultdict(int)
-            key_of = []
-            for t in log.tolist():
-                key_of.append((t, occurrence[t]))
-                occurrence[t] += 1
-            keys[c] = [key_of[o] for o in self.plan.cam_ordinals[c].tolist()]
-            last_use[c] = {keys[c][i]: i for i in range(start, stop)}
-        # Log-time window holding every needed message (a video needs its stream from the start).
-        lo = min(0 if decoders[c].is_video else min(k[0] for k in keys[c][start:stop]) for c in cams)
-        hi = max(max(k[0] for k in keys[c][start:stop]) for c in cams)
-        by_topic = defaultdict(list)
-        for c in cams:
-            by_topic[self.plan.cam_topics[c]].append(c)
-        seen: dict[str, dict[int, int]] = {c: defaultdict(int) for c in cams}
-        images: dict[str, dict[tuple[int, int], np.ndarray | None]] = {c: {} for c in cams}
-        nxt = start
-        for topic, t, raw in backend.iter_raw(list(by_topic), lo, hi + 1):
-            msg = None
-            for c in by_topic[topic]:
-                key = (t, seen[c][t])
-                seen[c][t] += 1
-                want = key in last_use[c]
-                dec = decoders[c]
-                if not (want or dec.is_video):
-                    continue
-                msg = msg if msg is not None else backend.decode(topic, raw)
-                try:
-                    img = dec.feed(msg, want) if dec.is_video else dec.decode(msg)
-                except ImageDecodeError:
-                    img = None  # the frames using it are dropped and counted below
-                if want:
-                    images[c][key] = img
-            while nxt < stop and all(keys[c][nxt] in images[c] for c in cams):
-                frame_imgs = {c: images[c][keys[c][nxt]] for c in cams}
-                bad = [c for c, im in frame_imgs.items() if im is None]
-                for c in bad:
-                    self.drops.add(f"camera:{c}", "decode_error")
-                if not bad:
-                    yield self._frame(nxt, frame_imgs)  # type: ignore[arg-type]
-                for c in cams:  # forget images no later frame needs
-                    if last_use[c][keys[c][nxt]] == nxt:
-                        del images[c][keys[c][nxt]]
-                nxt += 1
-        if nxt < stop:
-            self.drops.add("camera", "missing_message", stop - nxt)
-
-    def _backend(self) -> Backend:
-        if self.recording is None:  # unpickled in another process: reopen (reads the index only)
-            from vla0_data.sources.reopen import reopen_recording
-
-            self.recording = reopen_recording(*self._reopen)
-        return self.recording.backend  # type: ignore[union-attr]
-
-    def __getstate__(self) -> dict[str, Any]:
-        """Picklable: the plan (arrays) travels, the open file does not."""
-        state = self.__dict__.copy()
-        state["recording"] = None
-        return state
-
-    def _frame(self, i: int, images: dict[str, np.ndarray]) -> Frame:
-        return Frame(
-            index=i,
-            tick=int(self.plan.tick_index[i]),
-            timestamp_ns=int(self.plan.ticks[i]),
-            images=images,
-            state=self.plan.state[i] if self.plan.state is not None else None,
-            action=self.plan.action[i],
-        )

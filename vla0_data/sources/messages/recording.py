@@ -1,0 +1,65 @@
+"""One ROS bag or MCAP file (or bag folder) read through a :class:`Backend`: its streams, and its
+episodes as :mod:`~vla0_data.sources.messages.planning` plans them."""
+
+from __future__ import annotations
+
+from collections import defaultdict
+
+from vla0_data.config.pipeline import PipelineSpec
+from vla0_data.errors import Vla0Error
+from vla0_data.sources.backend import Backend
+from vla0_data.sources.extract import detect_kind, is_image_type, numeric_leaves
+from vla0_data.sources.images import Size
+from vla0_data.sources.messages.episode import MessageEpisode
+from vla0_data.sources.messages.planning import plan_episodes
+from vla0_data.sources.model import StreamInfo, rate_of
+
+
+class MessageRecording:
+    """One ROS bag or MCAP file (or bag folder) read through a :class:`Backend`."""
+
+    def __init__(self, backend: Backend, fmt: str, msg_files: tuple[str, ...] = ()) -> None:
+        self.backend = backend
+        self.path = backend.path
+        self.format = fmt
+        self.msg_files = tuple(msg_files)
+
+    def streams(self) -> list[StreamInfo]:
+        """Every topic with type, count, rate and time span (one pass over timestamps)."""
+        info = self.backend.topics()
+        first: dict[str, int] = {}
+        last: dict[str, int] = {}
+        count: dict[str, int] = defaultdict(int)
+        has_numbers: dict[str, bool] = {}
+        for topic, t, raw in self.backend.iter_raw(list(info)):
+            if topic not in first:
+                first[topic] = t
+                kind = detect_kind(info[topic].msgtype)
+                if not kind and not is_image_type(info[topic].msgtype):
+                    try:  # an unknown type counts as numeric if its first message has numbers
+                        has_numbers[topic] = bool(numeric_leaves(self.backend.decode(topic, raw)))
+                    except Vla0Error:
+                        has_numbers[topic] = False
+            last[topic] = t
+            count[topic] += 1
+        out = []
+        for topic, ti in info.items():
+            n = count.get(topic, 0)
+            s, e = first.get(topic, 0), last.get(topic, 0)
+            kind = detect_kind(ti.msgtype)
+            if is_image_type(ti.msgtype):
+                role = "camera"
+            elif kind == "joint_state":
+                role = "joints"
+            elif kind or has_numbers.get(topic):
+                role = "numeric"
+            else:
+                role = "other"
+            out.append(StreamInfo(topic, ti.msgtype, n, rate_of(n, s, e), s, e, role))
+        return out
+
+    def episodes(self, spec: PipelineSpec, decode_size: Size | None = None) -> list[MessageEpisode]:
+        return plan_episodes(self, spec, decode_size)
+
+    def close(self) -> None:
+        self.backend.close()
