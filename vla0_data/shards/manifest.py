@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from vla0_data.errors import Vla0Error
+from vla0_data.io.folders import MANIFEST, WORK
 from vla0_data.io.jsonfile import read_json, write_json_atomic
 
 if TYPE_CHECKING:
@@ -26,9 +27,7 @@ if TYPE_CHECKING:
     from vla0_data.core.codec import ActionCodec
     from vla0_data.core.stats import ActionStats
 
-MANIFEST = "manifest.json"
 RUN_MANIFEST = "vla0_manifest.json"  # the verified copy a training run keeps beside its weights
-WORK = ".work"  # a conversion's parts while it runs; removed when the manifest is written
 FORMAT = "vla0-data/manifest"
 VERSION = 2
 STATS_KEY = b"vla0_data.stats_sha256"
@@ -268,8 +267,8 @@ class Manifest:
     counts: Counts
     splits: Mapping[str, Split]
     sources: tuple[SourceEntry, ...]
+    tool_version: str  # the vla0-data that wrote it (the package sits above this module)
     stats_source: str = "computed"  # or "given"
-    tool_version: str = ""
 
     @property
     def action(self) -> ActionLayout:
@@ -318,12 +317,10 @@ class Manifest:
         return {e: name for name, s in self.splits.items() for e in s.episodes}
 
     def to_dict(self) -> dict[str, Any]:
-        from vla0_data import __version__
-
         return {
             "format": FORMAT,
             "version": VERSION,
-            "tool_version": self.tool_version or __version__,
+            "tool_version": self.tool_version,
             "fingerprint": self.fingerprint,
             "config": self.config,
             "action": self.action.to_dict(),

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from vla0_data.errors import Vla0Error
+from vla0_data.io.folders import MANIFEST, WORK
 from vla0_data.sources.backend import RecordingError
 from vla0_data.sources.mcap_backend import McapBackend
 from vla0_data.sources.messages import MessageRecording
@@ -55,8 +56,6 @@ def detect_format(path: str | os.PathLike[str]) -> str:
     if not p.exists():
         raise Vla0Error(f"{p}: no such file or folder")
     if p.is_dir():
-        from vla0_data.shards.manifest import MANIFEST, WORK  # names only: no import cycle at load
-
         if (p / MANIFEST).exists():
             raise Vla0Error(f"{p}: a vla0-data shards folder ({MANIFEST}), not a recording")
         if (p / WORK).is_dir():
