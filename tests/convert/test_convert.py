@@ -362,7 +362,7 @@ def test_the_planning_process_needs_no_pyarrow_until_the_workers_write(tmp_path)
     bag = write_ros2_bag(tmp_path / "bag", SynthConfig(duration_s=1.0, image_size=(32, 24)))
     code = (
         "import vla0_data.cli.app, vla0_data.cli.convert, vla0_data.convert.run\n"
-        "from vla0_data.config.resolve import resolve_spec\n"
+        "from vla0_data.sources.resolve import resolve_spec\n"
         "from vla0_data.convert.tasks import WriteTask\n"
         "from vla0_data.runner.scan import scan_task\n"
         f"spec = resolve_spec([{str(bag)!r}], {str(ROOT / 'pipelines/so100_ros2.toml')!r}, ())\n"

@@ -18,7 +18,6 @@ from PIL import Image
 from tests import procs
 from tests.conftest import ROOT
 from vla0_data.config.pipeline import PipelineSpec
-from vla0_data.config.resolve import resolve_spec
 from vla0_data.convert.run import convert
 from vla0_data.core.codec import ActionCodec
 from vla0_data.errors import Vla0Error
@@ -26,6 +25,7 @@ from vla0_data.export import ExportOptions, export
 from vla0_data.shards.load import shard_paths
 from vla0_data.shards.manifest import read_manifest
 from vla0_data.sources import open_recording
+from vla0_data.sources.resolve import resolve_spec
 from vla0_data.testing.recordings import (
     SynthConfig,
     camera_image,

@@ -18,7 +18,6 @@ from tests import procs
 from tests.conftest import ROOT
 from vla0_data import ActionStats, Vla0Error, save_stats
 from vla0_data.config.pipeline import PipelineSpec, RobotSpec
-from vla0_data.config.resolve import resolve_spec
 from vla0_data.convert.run import convert
 from vla0_data.core.chunking import chunk_actions
 from vla0_data.core.codec import ActionCodec
@@ -27,6 +26,7 @@ from vla0_data.shards.load import shard_paths
 from vla0_data.shards.manifest import read_manifest
 from vla0_data.sim.robot import EMBEDDED, load_arm, map_dims
 from vla0_data.sim.units import plausible_units, to_joint
+from vla0_data.sources.resolve import resolve_spec
 from vla0_data.testing.sim_sample import SampleConfig, write_sample
 from vla0_data.validate.inputs import from_recordings, from_shards, read_predictions
 from vla0_data.validate.replay import make_drive, replay

@@ -47,10 +47,10 @@ def convert(
     ] = False,
 ) -> None:
     """Convert recordings into chunked (image, prompt, action text) SFT shards and a manifest."""
-    from vla0_data.config.resolve import parse_image_size, resolve_spec
     from vla0_data.convert.run import convert as convert_recordings
     from vla0_data.io.stats_file import load_stats
     from vla0_data.runner.engine import resolve_workers
+    from vla0_data.sources.resolve import parse_image_size, resolve_spec
 
     workers = resolve_workers(workers)
     w, h = parse_image_size(image_size)

@@ -42,9 +42,9 @@ def export(
     ] = False,
 ) -> None:
     """Export recordings as a LeRobot v3.0 dataset (parquet, mp4, meta) that lerobot loads."""
-    from vla0_data.config.resolve import parse_image_size, resolve_spec
     from vla0_data.export import ExportOptions
     from vla0_data.export import export as export_recordings
+    from vla0_data.sources.resolve import parse_image_size, resolve_spec
 
     size = parse_image_size(image_size) if image_size else None
     spec = resolve_spec(sources, pipeline, camera or (), state, action, fps, task)

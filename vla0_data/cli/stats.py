@@ -45,7 +45,7 @@ def stats(
     ] = None,
 ) -> None:
     """Per-dimension count/min/max/mean/std of actions: exact, and mergeable across files."""
-    from vla0_data.config.resolve import resolve_spec
+    from vla0_data.sources.resolve import resolve_spec
     from vla0_data.stats.measure import merge_stats_files, stats_of_sources
 
     writing(out_path)

@@ -69,8 +69,8 @@ def validate(
     fps: opt.FpsOpt = None,
 ) -> None:
     """Replay original and decoded actions on a simulated arm: what quantisation costs."""
-    from vla0_data.config.resolve import resolve_spec
     from vla0_data.io.jsonfile import write_json_atomic
+    from vla0_data.sources.resolve import resolve_spec
     from vla0_data.validate.run import ValidateRequest, run_validation
 
     eps = ints(episodes, "--episodes")

@@ -11,10 +11,10 @@ from pathlib import Path
 import numpy as np
 
 from vla0_data.config.pipeline import ActionSpec, AlignSpec, CameraSpec, PipelineSpec, VectorSpec
-from vla0_data.config.resolve import camera_name
 from vla0_data.errors import Vla0Error
 from vla0_data.sources import LeRobotRecording, Recording, naming, open_recording
 from vla0_data.sources.model import StreamInfo
+from vla0_data.sources.resolve import camera_name
 
 _COMMAND = re.compile(r"(command|cmd|leader|action|target|goal)", re.IGNORECASE)
 _STATE = re.compile(r"(joint|state|pose|position|odom|follower)", re.IGNORECASE)
