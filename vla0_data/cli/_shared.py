@@ -11,8 +11,12 @@ import typer
 from rich.console import Console
 
 from vla0_data.errors import Vla0Error
+from vla0_data.sources import registry
 
 out = Console()
+
+# The recordings the commands read, from the format registry (light: it imports no reader).
+RECORDINGS = registry.labels()
 
 Repeat = list[str] | None
 # How to read recordings, from a spec or from topic flags (stats, convert, validate).

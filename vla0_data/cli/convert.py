@@ -15,9 +15,7 @@ from vla0_data.errors import Vla0Warning
 
 
 def convert(
-    sources: Annotated[
-        list[Path], typer.Argument(help="Recordings: ROS bags, .mcap files, LeRobot datasets.")
-    ],
+    sources: Annotated[list[Path], typer.Argument(help=f"Recordings: {opt.RECORDINGS}.")],
     out_dir: Annotated[Path, typer.Option("--out", "-o", help="Output folder for shards and manifest.json.")],
     pipeline: opt.PipelineOpt = None,
     horizon: Annotated[int | None, typer.Option("--horizon", "-H", help="Action chunk length H.")] = None,
@@ -47,6 +45,7 @@ def convert(
     ] = False,
 ) -> None:
     """Convert recordings into chunked (image, prompt, action text) SFT shards and a manifest."""
+    from vla0_data.config.pipeline import Overrides
     from vla0_data.convert.run import convert as convert_recordings
     from vla0_data.io.stats_file import load_stats
     from vla0_data.runner.engine import resolve_workers
@@ -62,13 +61,15 @@ def convert(
         action,
         fps,
         task,
-        horizon=horizon,
-        bins=bins,
-        val_fraction=val_fraction,
-        image_width=w,
-        image_height=h,
-        image_format=image_format,
-        shard_size_mb=shard_size_mb,
+        Overrides(
+            horizon=horizon,
+            bins=bins,
+            val_fraction=val_fraction,
+            image_width=w,
+            image_height=h,
+            image_format=image_format,  # type: ignore[arg-type]  (the schema checks it)
+            shard_size_mb=shard_size_mb,
+        ),
     )
     given = load_stats(stats_path) if stats_path else None
     with opt.phases() as progress:

@@ -12,9 +12,7 @@ from vla0_data.cli._shared import out, writing
 
 
 def export(
-    sources: Annotated[
-        list[Path], typer.Argument(help="Recordings: ROS bags, .mcap files, LeRobot datasets.")
-    ],
+    sources: Annotated[list[Path], typer.Argument(help=f"Recordings: {opt.RECORDINGS}.")],
     out_dir: Annotated[Path, typer.Option("--out", "-o", help="Folder for the LeRobot v3.0 dataset.")],
     pipeline: opt.PipelineOpt = None,
     camera: opt.CameraOpt = None,

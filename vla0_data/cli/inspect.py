@@ -10,16 +10,14 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from vla0_data.cli._shared import out
+from vla0_data.cli._shared import RECORDINGS, out
 from vla0_data.errors import Vla0Error
 
 
 def inspect(
     source: Annotated[
         Path,
-        typer.Argument(
-            help="A ROS bag (.bag, bag folder, .db3), an .mcap file, a LeRobot dataset, or a shards folder."
-        ),
+        typer.Argument(help=f"A recording ({RECORDINGS}), or a shards folder."),
     ],
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object instead of tables.")] = False,
     suggest_pipeline: Annotated[

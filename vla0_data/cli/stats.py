@@ -16,9 +16,7 @@ from vla0_data.errors import Vla0Error
 def stats(
     sources: Annotated[
         list[Path] | None,
-        typer.Argument(
-            help="Recordings (bags, .mcap, LeRobot datasets), or action arrays (.npy (N, D), .parquet)."
-        ),
+        typer.Argument(help=f"Recordings ({opt.RECORDINGS}), or action arrays (.npy (N, D), .parquet)."),
     ] = None,
     out_path: Annotated[Path | None, typer.Option("--out", "-o", help="Write the stats JSON here.")] = None,
     pipeline: opt.PipelineOpt = None,
@@ -45,6 +43,7 @@ def stats(
     ] = None,
 ) -> None:
     """Per-dimension count/min/max/mean/std of actions: exact, and mergeable across files."""
+    from vla0_data.config.pipeline import Overrides
     from vla0_data.sources.resolve import resolve_spec
     from vla0_data.stats.measure import merge_stats_files, stats_of_sources
 
@@ -61,7 +60,13 @@ def stats(
         rec = stats_of_sources(
             sources,
             lambda: resolve_spec(
-                sources, pipeline, camera or (), state, action, fps, val_fraction=val_fraction
+                sources,
+                pipeline,
+                camera or (),
+                state,
+                action,
+                fps,
+                overrides=Overrides(val_fraction=val_fraction),
             ),
             column,
             names(dim_names) or None,

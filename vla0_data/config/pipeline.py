@@ -21,7 +21,9 @@ from vla0_data.errors import Vla0Error
 from vla0_data.io.schemas import validate
 
 SPEC_VERSION = 1
-Format = Literal["auto", "rosbag", "mcap", "lerobot"]
+# "auto" or a registered recording format (vla0_data.sources.registry, above this module: the name
+# is checked against it where a spec is used, by open_recording and the runner's check_run)
+Format = str
 
 
 @dataclass(frozen=True)
@@ -121,6 +123,37 @@ class RobotSpec:
 
 
 @dataclass(frozen=True)
+class Overrides:
+    """Settings given beside a spec (the command-line options) that replace its own; None keeps
+    the spec's. ``fps``, ``task``, ``name``, ``timeline`` and ``strict`` are the spec's fields, the
+    rest its ``output``'s (:class:`OutputSpec`)."""
+
+    name: str | None = None
+    fps: float | None = None
+    task: str | None = None
+    timeline: Literal["log", "header"] | None = None
+    strict: bool | None = None
+    horizon: int | None = None
+    bins: int | None = None
+    end: Literal["repeat", "drop"] | None = None
+    image_width: int | None = None
+    image_height: int | None = None
+    image_format: Literal["jpeg", "png"] | None = None
+    jpeg_quality: int | None = None
+    val_fraction: float | None = None
+    split_seed: int | None = None
+    shard_size_mb: float | None = None
+
+    def apply(self, spec: PipelineSpec) -> PipelineSpec:
+        given = {f.name: getattr(self, f.name) for f in fields(self) if getattr(self, f.name) is not None}
+        top = {k: given.pop(k) for k in _TOP_LEVEL if k in given}
+        return replace(spec, **top, output=replace(spec.output, **given))
+
+
+_TOP_LEVEL = ("name", "fps", "task", "timeline", "strict")
+
+
+@dataclass(frozen=True)
 class PipelineSpec:
     name: str = "pipeline"
     format: Format = "auto"
@@ -138,11 +171,9 @@ class PipelineSpec:
     version: int = SPEC_VERSION
 
     def with_overrides(self, **changes: Any) -> PipelineSpec:
-        """A copy with top-level fields and ``output`` fields (by name) replaced; None keeps."""
-        out_fields = {f.name for f in fields(OutputSpec)}
-        top = {k: v for k, v in changes.items() if v is not None and k not in out_fields}
-        out = {k: v for k, v in changes.items() if v is not None and k in out_fields}
-        return replace(self, **top, output=replace(self.output, **out))
+        """:class:`Overrides` in keyword form: ``spec.with_overrides(horizon=4)`` is
+        ``Overrides(horizon=4).apply(spec)`` (an unknown name is a TypeError there)."""
+        return Overrides(**changes).apply(self)
 
     # -- dict / TOML -------------------------------------------------------------------------------
 

@@ -7,6 +7,7 @@ from collections.abc import Sequence
 
 from vla0_data.config.pipeline import PipelineSpec
 from vla0_data.errors import Vla0Error
+from vla0_data.sources import registry
 
 
 def check_run(spec: PipelineSpec, workers: int) -> None:
@@ -16,6 +17,7 @@ def check_run(spec: PipelineSpec, workers: int) -> None:
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise Vla0Error(f"workers must be a whole number of at least 1, got {workers!r}")
     validate(spec.to_dict(), "pipeline", "the pipeline spec (with the command-line options)")
+    registry.check_name(spec.format)
 
 
 def check_sources_exist(sources: Sequence[str | os.PathLike[str]]) -> None:

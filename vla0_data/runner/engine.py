@@ -22,6 +22,9 @@ PRELOAD = [
     "__main__",
     "vla0_data.cli.entry",  # our warnings as one line in the workers too, however this was started
     "vla0_data.runner.scan",
+    "vla0_data.sources.messages",  # the readers of the built-in message formats (sources loads none)
+    "vla0_data.sources.rosbags_backend",
+    "vla0_data.sources.mcap_backend",
     "vla0_data.convert.tasks",
     "vla0_data.convert.assemble",
     "rosbags.highlevel",

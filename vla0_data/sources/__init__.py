@@ -1,11 +1,14 @@
-"""Recording sources: one facade over ROS bags, MCAP and LeRobot datasets.
+"""Recording sources: one facade over every registered recording format.
 
 ``open_recording(path)`` detects the format and returns a :class:`~vla0_data.sources.model.Recording`:
 ``streams()`` (what is in it) and ``episodes(spec)`` (lazily read, aligned episodes).
 
-Message recordings (``messages``) read any :class:`~vla0_data.sources.backend.Backend`:
-``rosbags_backend`` (ROS 1/ROS 2 bags) or ``mcap_backend`` (non-ROS MCAP). LeRobot datasets
-have their own reader (``lerobot/``).
+The formats are registered in ``registry`` (the built-in ones in ``formats``): message recordings
+(``messages``) read any :class:`~vla0_data.sources.backend.Backend`, ``rosbags_backend`` (ROS 1/ROS 2
+bags) or ``mcap_backend`` (non-ROS MCAP); LeRobot datasets have their own reader (``lerobot/``).
+
+Importing this package loads no reader: the names below load on first use, so the command line
+and a bag's conversion import only what they read.
 """
 
 from __future__ import annotations
@@ -18,23 +21,32 @@ from typing import TYPE_CHECKING, Any
 
 from vla0_data.errors import Vla0Error
 from vla0_data.io.folders import MANIFEST, WORK
-from vla0_data.sources.backend import RecordingError
-from vla0_data.sources.mcap_backend import McapBackend
-from vla0_data.sources.messages import MessageRecording
-from vla0_data.sources.model import Drops, Episode, Frame, Recording, StreamInfo
-from vla0_data.sources.rosbags_backend import RosbagsBackend
+from vla0_data.sources import registry
 
 if TYPE_CHECKING:
+    from vla0_data.sources.backend import RecordingError
     from vla0_data.sources.lerobot import LeRobotRecording
+    from vla0_data.sources.messages import MessageRecording
+    from vla0_data.sources.model import Drops, Episode, Frame, Recording, StreamInfo
+
+_LAZY = {
+    "Drops": "vla0_data.sources.model",
+    "Episode": "vla0_data.sources.model",
+    "Frame": "vla0_data.sources.model",
+    "Recording": "vla0_data.sources.model",
+    "StreamInfo": "vla0_data.sources.model",
+    "RecordingError": "vla0_data.sources.backend",
+    "MessageRecording": "vla0_data.sources.messages",
+    "LeRobotRecording": "vla0_data.sources.lerobot",
+}
 
 
 def __getattr__(name: str) -> Any:
-    """``LeRobotRecording`` loads on first use: a bag's conversion never imports the LeRobot
-    reader (pyarrow.parquet and its metadata code, a fifth of a second of start-up)."""
-    if name == "LeRobotRecording":
-        from vla0_data.sources.lerobot import LeRobotRecording
+    """The model and the readers load on first use (numpy, a bag library, pyarrow)."""
+    if name in _LAZY:
+        import importlib
 
-        return LeRobotRecording
+        return getattr(importlib.import_module(_LAZY[name]), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
@@ -51,7 +63,8 @@ def naming(path: str | os.PathLike[str]) -> Iterator[None]:
 
 
 def detect_format(path: str | os.PathLike[str]) -> str:
-    """``lerobot``, ``rosbag`` or ``mcap`` (non-ROS MCAP), from the path and file header."""
+    """The registered format that claims ``path`` (``lerobot``, ``rosbag``, ``mcap`` (non-ROS
+    MCAP), ...), from the path and file header; a shards folder is refused by name."""
     p = Path(path)
     if not p.exists():
         raise Vla0Error(f"{p}: no such file or folder")
@@ -60,37 +73,17 @@ def detect_format(path: str | os.PathLike[str]) -> str:
             raise Vla0Error(f"{p}: a vla0-data shards folder ({MANIFEST}), not a recording")
         if (p / WORK).is_dir():
             raise Vla0Error(f"{p}: conversion not finished: no {MANIFEST}; rerun convert (it resumes)")
-        if (p / "meta" / "info.json").exists():
-            return "lerobot"
-        if (p / "metadata.yaml").exists() or any(p.glob("*.db3")) or any(p.glob("*.mcap")):
-            return "rosbag"
-        raise Vla0Error(f"{p}: not a LeRobot dataset (meta/info.json) nor a ROS 2 bag (metadata.yaml)")
-    if p.stat().st_size == 0:
+    elif p.stat().st_size == 0:
         raise Vla0Error(f"{p}: empty file")
-    suffix = p.suffix.lower()
-    if suffix in (".bag", ".db3"):
-        return "rosbag"
-    if suffix == ".mcap":
-        with McapBackend(p) as b:
-            return "rosbag" if b.profile == "ros2" else "mcap"
-    raise Vla0Error(
-        f"{p}: unknown recording type {suffix or '(no suffix)'}; expected .bag, .db3, .mcap or a folder"
-    )
+    return registry.detect(p)
 
 
 def open_recording(
     path: str | os.PathLike[str], fmt: str = "auto", msg_files: Sequence[str] = ()
-) -> MessageRecording | LeRobotRecording:
-    fmt = detect_format(path) if fmt == "auto" else fmt
-    if fmt == "lerobot":
-        from vla0_data.sources.lerobot import LeRobotRecording
-
-        return LeRobotRecording(path)
-    if fmt == "rosbag":
-        return MessageRecording(RosbagsBackend(path, msg_files), "rosbag", tuple(msg_files))
-    if fmt == "mcap":
-        return MessageRecording(McapBackend(path), "mcap")
-    raise Vla0Error(f"unknown recording format {fmt!r}; use auto, rosbag, mcap or lerobot")
+) -> Recording:
+    """The recording at ``path``, read by the format ``fmt`` names (detected when ``auto``)."""
+    fmt = detect_format(path) if fmt == registry.AUTO else fmt
+    return registry.get(fmt).open(path, tuple(msg_files))
 
 
 __all__ = [
@@ -103,5 +96,6 @@ __all__ = [
     "RecordingError",
     "StreamInfo",
     "detect_format",
+    "naming",
     "open_recording",
 ]

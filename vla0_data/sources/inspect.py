@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 from typing import Any
 
-from vla0_data.sources import LeRobotRecording, naming, open_recording
+from vla0_data.sources import naming, open_recording
 
 
 def inspect_recording(path: str | os.PathLike[str]) -> dict[str, Any]:
@@ -18,17 +18,15 @@ def _inspect(path: str | os.PathLike[str]) -> dict[str, Any]:
     rec = open_recording(path)
     try:
         streams = rec.streams()
-        out: dict[str, Any] = {
+        facts = rec.describe()
+        return {
             "path": str(path),
             "format": rec.format,
             "streams": [s.to_dict() for s in streams],
-            "episodes": len(rec.meta) if isinstance(rec, LeRobotRecording) else 1,
+            "episodes": facts.pop("episodes", 1),
             "cameras": [s.name for s in streams if s.role == "camera"],
             "joint_topics": [s.name for s in streams if s.role == "joints"],
+            **facts,
         }
-        if isinstance(rec, LeRobotRecording):
-            out["fps"] = rec.fps
-            out["problems"] = rec.problems()
-        return out
     finally:
         rec.close()

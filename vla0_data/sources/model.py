@@ -10,13 +10,14 @@ from collections import Counter
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import TYPE_CHECKING, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
 if TYPE_CHECKING:
     from vla0_data.config.pipeline import PipelineSpec
     from vla0_data.sources.images import Size
+    from vla0_data.sources.suggest import Suggestion
 
 
 @dataclass(frozen=True)
@@ -142,13 +143,38 @@ class Episode(Protocol):
 
 
 class Recording(Protocol):
-    """What every reader opens: a recording's streams, and its episodes under a pipeline spec."""
+    """What every reader opens: a recording's streams, and its episodes under a pipeline spec.
 
-    format: str  # rosbag, mcap or lerobot
+    Everything the commands ask of a recording is here, so that a format is one reader and one
+    registration (:mod:`vla0_data.sources.registry`): no caller looks at a reader's own class."""
+
+    format: str  # its registered format name (lerobot, rosbag, mcap, ...)
     path: str
 
     def streams(self) -> list[StreamInfo]: ...
 
     def episodes(self, spec: PipelineSpec, decode_size: Size | None = None) -> Sequence[Episode]: ...
+
+    def describe(self) -> dict[str, Any]:
+        """What ``inspect`` reports beside the streams: ``episodes`` (how many it holds; 1 where
+        only a spec splits them), then facts of the format's own (a LeRobot dataset's fps and
+        problems), JSON-ready."""
+        ...
+
+    def default_spec(self) -> PipelineSpec:
+        """The spec the recording carries of itself (a format registered with ``own_spec``, as
+        LeRobot datasets are); a recording without one refuses, saying a spec is needed."""
+        ...
+
+    def suggest(self) -> Suggestion | None:
+        """A spec to start from that the recording knows better than its streams tell (a LeRobot
+        dataset's own), or None: ``inspect --suggest-pipeline`` then guesses one from
+        :meth:`streams` and :meth:`message_times`."""
+        ...
+
+    def message_times(self, streams: Sequence[str]) -> dict[str, np.ndarray]:
+        """The log time (ns) of every message of each named stream, read without decoding; a
+        format sampled at a fixed rate (no messages) returns none."""
+        ...
 
     def close(self) -> None: ...

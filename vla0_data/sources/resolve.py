@@ -1,14 +1,16 @@
-"""The pipeline spec a command runs with: a file, a LeRobot dataset's defaults, or topic flags."""
+"""The pipeline spec a command runs with: a file, topic flags, or the spec a recording carries of
+itself (a LeRobot dataset's defaults: a format registered with ``own_spec``)."""
 
 from __future__ import annotations
 
 import re
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 
-from vla0_data.config.pipeline import ActionSpec, CameraSpec, PipelineSpec, VectorSpec
+from vla0_data.config.pipeline import ActionSpec, CameraSpec, Overrides, PipelineSpec, VectorSpec
 from vla0_data.errors import Vla0Error
-from vla0_data.sources import detect_format
+from vla0_data.sources import detect_format, open_recording, registry
 
 
 def camera_name(topic: str, taken: set[str]) -> str:
@@ -39,10 +41,11 @@ def resolve_spec(
     action: str | None = None,
     fps: float | None = None,
     task: str | None = None,
-    **output: object,
+    overrides: Overrides | None = None,
 ) -> PipelineSpec:
-    """The spec from ``pipeline``, else from topic flags, else a LeRobot dataset's info.json;
-    ``fps``, ``task`` and ``output`` fields (horizon, bins, ...) override it."""
+    """The spec from ``pipeline``, else from topic flags, else the one the recordings carry (a
+    LeRobot dataset's info.json); ``fps``, ``task`` and ``overrides`` (horizon, bins, ...)
+    replace its settings."""
     flags = bool(cameras or state or action)
     if pipeline is not None:
         if flags:
@@ -59,13 +62,17 @@ def resolve_spec(
             action=ActionSpec("topic", VectorSpec(action)) if action else ActionSpec("next_state"),
         )
     else:
-        fmts = {detect_format(s) for s in sources}
-        if fmts != {"lerobot"}:
+        fmts = [detect_format(s) for s in sources]
+        if not fmts or not all(registry.get(f).own_spec for f in fmts):
             raise Vla0Error(
-                "ROS bags and MCAP files need a spec: pass --pipeline FILE, or --state TOPIC "
+                f"{registry.without_own_spec()} need a spec: pass --pipeline FILE, or --state TOPIC "
                 "[--camera TOPIC ...] [--action TOPIC] [--fps HZ] (see vla0-data inspect --suggest-pipeline)"
             )
-        from vla0_data.sources.lerobot import LeRobotRecording
-
-        spec = LeRobotRecording(sources[0]).default_spec()
-    return spec.with_overrides(fps=fps, task=task, **output)
+        rec = open_recording(sources[0], fmts[0])
+        try:
+            spec = rec.default_spec()
+        finally:
+            rec.close()
+    given = overrides or Overrides()
+    fps = fps if fps is not None else given.fps
+    return replace(given, fps=fps, task=task if task is not None else given.task).apply(spec)

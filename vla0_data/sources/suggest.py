@@ -12,11 +12,11 @@ import numpy as np
 
 from vla0_data.config.pipeline import ActionSpec, AlignSpec, CameraSpec, PipelineSpec, VectorSpec
 from vla0_data.errors import Vla0Error
-from vla0_data.sources import LeRobotRecording, Recording, naming, open_recording
-from vla0_data.sources.model import StreamInfo
+from vla0_data.sources import naming, open_recording
+from vla0_data.sources.model import Recording, StreamInfo
 from vla0_data.sources.resolve import camera_name
 
-_COMMAND = re.compile(r"(command|cmd|leader|action|target|goal)", re.IGNORECASE)
+COMMAND = re.compile(r"(command|cmd|leader|action|target|goal)", re.IGNORECASE)
 _STATE = re.compile(r"(joint|state|pose|position|odom|follower)", re.IGNORECASE)
 
 
@@ -46,9 +46,8 @@ def suggest_spec(path: str | os.PathLike[str]) -> Suggestion:
 def _suggest(path: str | os.PathLike[str]) -> Suggestion:
     rec = open_recording(path)
     try:
-        if isinstance(rec, LeRobotRecording):
-            return _suggest_lerobot(rec)
-        return _suggest_from_streams(rec, rec.streams())
+        own = rec.suggest()
+        return own if own is not None else _suggest_from_streams(rec, rec.streams())
     finally:
         rec.close()
 
@@ -75,7 +74,7 @@ def _suggest_from_streams(rec: Recording, streams: list[StreamInfo]) -> Suggesti
     if not vectors:
         listing = ", ".join(f"{s.name} ({s.type})" for s in streams) or "none"
         raise Vla0Error(f"{rec.path}: no joint or numeric topic to use as state; topics: {listing}")
-    commands = [s for s in vectors if _COMMAND.search(s.name)]
+    commands = [s for s in vectors if COMMAND.search(s.name)]
     states = [s for s in vectors if s not in commands] or vectors
     state = max(states, key=lambda s: (s.role == "joints", bool(_STATE.search(s.name)), s.count))
     others = [s for s in commands if s is not state]
@@ -118,34 +117,9 @@ def _hold(p99_ms: float | None) -> AlignSpec:
 
 def _periods_ms(rec: Recording, topics: list[str]) -> dict[str, float]:
     """99th-percentile interval between consecutive messages of each topic (log time; no decode)."""
-    times: dict[str, list[int]] = {t: [] for t in topics}
-    for topic, t, _ in rec.backend.iter_raw(topics):
-        times[topic].append(t)
     out = {}
-    for topic, ts in times.items():
+    for topic, ts in rec.message_times(topics).items():
         if len(ts) > 2:
-            gaps = np.diff(np.sort(np.asarray(ts, dtype=np.int64)))
+            gaps = np.diff(np.sort(ts))
             out[topic] = float(np.percentile(gaps, 99)) / 1e6
     return out
-
-
-def _suggest_lerobot(rec: LeRobotRecording) -> Suggestion:
-    """The dataset's own defaults; when no feature is named like an action, a spec whose action
-    the user fills in, with a note saying so."""
-    try:
-        return Suggestion(rec.default_spec())
-    except Vla0Error:
-        pass
-    candidates = [k for k, f in rec.features.items() if f.get("dtype") not in ("video", "image")]
-    named = [k for k in candidates if _COMMAND.search(k)]
-    action = named[0] if named else None
-    spec = rec.default_spec(action=action or PLACEHOLDER, check=False)
-    notes = (
-        (f"the action feature was guessed from its name: {action!r}; check it",)
-        if action
-        else (
-            f"no feature is named like an action: replace {PLACEHOLDER!r} in [action.vector] with the "
-            f"feature holding the actions (features: {', '.join(candidates)})",
-        )
-    )
-    return Suggestion(spec, notes)

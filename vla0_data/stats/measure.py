@@ -69,7 +69,6 @@ def merge_stats_files(paths: Sequence[str | os.PathLike[str]]) -> ActionStats:
 
 
 ARRAY_SUFFIXES = (".npy", ".parquet")
-RECORDING_SUFFIXES = (".bag", ".db3", ".mcap")
 
 
 def stats_of_sources(
@@ -84,16 +83,19 @@ def stats_of_sources(
     read with the spec ``spec()`` resolves to (asked only for recordings)."""
     from pathlib import Path
 
+    from vla0_data.sources import registry
     from vla0_data.sources.model import Drops
 
     paths = [Path(p) for p in sources]
     if not paths:
         raise StatsError("no sources given")
+    recording_suffixes = registry.suffixes()
     for p in paths:
-        if p.is_file() and p.suffix.lower() not in (*ARRAY_SUFFIXES, *RECORDING_SUFFIXES):
+        if p.is_file() and p.suffix.lower() not in (*ARRAY_SUFFIXES, *recording_suffixes):
             raise StatsError(
                 f"{p}: unsupported file type {p.suffix or '(none)'}; expected action arrays "
-                "(.npy, .parquet) or recordings (.bag, .db3, .mcap, a ROS 2 bag or LeRobot folder)"
+                f"(.npy, .parquet) or recordings ({', '.join(recording_suffixes)}, or a folder: "
+                f"{' or '.join(registry.folders())})"
             )
     if all(p.is_file() and p.suffix.lower() in ARRAY_SUFFIXES for p in paths):
         return RecordingStats(stats_of_files(paths, column, names, quantiles), 0, Drops())
@@ -119,13 +121,14 @@ def stats_of_recordings(
     them: per-episode stats (computed in parallel, one task per source) merged in order;
     ``workers=None`` uses every usable CPU.
 
-    No image is decoded, so a LeRobot dataset is read without its cameras: its videos need not
-    be there (whether a frame survives does not depend on them there, unlike a bag's camera
-    topics, whose message times decide which ticks are kept)."""
+    No image is decoded, so a format whose cameras do not decide which frames survive (a LeRobot
+    dataset, registered with ``cameras_decide_frames=False``) is read without its cameras: its
+    videos need not be there (unlike a bag's camera topics, whose message times decide which
+    ticks are kept)."""
     from vla0_data.runner.checks import check_run
     from vla0_data.runner.engine import resolve_workers, run_tasks
     from vla0_data.runner.scan import scan_task, split_episodes
-    from vla0_data.sources import detect_format
+    from vla0_data.sources import detect_format, registry
     from vla0_data.sources.model import Drops
 
     workers = resolve_workers(workers)
@@ -134,7 +137,7 @@ def stats_of_recordings(
     tasks: list[Any] = []
     for s in sources:
         fmt = detect_format(s) if spec.format == "auto" else spec.format
-        tasks.append((str(s), no_cameras if fmt == "lerobot" else spec))
+        tasks.append((str(s), spec if registry.get(fmt).cameras_decide_frames else no_cameras))
     per_source = run_tasks(scan_task, tasks, engine, workers)  # type: ignore[arg-type]
     infos = [info for per in per_source for info, _ in per]
     train, _ = split_episodes(len(infos), spec.output.val_fraction, spec.output.split_seed)

@@ -11,8 +11,9 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyarrow as pa
@@ -25,6 +26,9 @@ from vla0_data.sources.lerobot import layout, meta_v2, meta_v3
 from vla0_data.sources.lerobot.episode import LeRobotEpisode
 from vla0_data.sources.lerobot.meta import EpisodeMeta
 from vla0_data.sources.model import Drops, StreamInfo
+
+if TYPE_CHECKING:
+    from vla0_data.sources.suggest import Suggestion
 
 _NUMPY_OF = {"float32": "float", "float64": "double", "int64": "int64", "int32": "int32", "bool": "bool"}
 _LEROBOT_DTYPES = {*_NUMPY_OF, "video", "image", "string", "float16", "int8", "int16", "uint8"}
@@ -285,6 +289,17 @@ class LeRobotRecording:
             first = next(p for m in self.meta for p in m.problems)
             raise Vla0Error(f"{self.root}: every episode has problems; the first: {first}")
         return eps
+
+    def describe(self) -> dict[str, Any]:
+        return {"episodes": len(self.meta), "fps": self.fps, "problems": self.problems()}
+
+    def suggest(self) -> Suggestion:
+        from vla0_data.sources.lerobot.suggest import suggest
+
+        return suggest(self)
+
+    def message_times(self, streams: Sequence[str]) -> dict[str, np.ndarray]:
+        return {}  # rows at the dataset's fps, no messages
 
     def close(self) -> None:
         pass

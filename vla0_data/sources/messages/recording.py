@@ -4,6 +4,10 @@ episodes as :mod:`~vla0_data.sources.messages.planning` plans them."""
 from __future__ import annotations
 
 from collections import defaultdict
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
 
 from vla0_data.config.pipeline import PipelineSpec
 from vla0_data.errors import Vla0Error
@@ -13,6 +17,9 @@ from vla0_data.sources.images import Size
 from vla0_data.sources.messages.episode import MessageEpisode
 from vla0_data.sources.messages.planning import plan_episodes
 from vla0_data.sources.model import StreamInfo, rate_of
+
+if TYPE_CHECKING:
+    from vla0_data.sources.suggest import Suggestion
 
 
 class MessageRecording:
@@ -60,6 +67,23 @@ class MessageRecording:
 
     def episodes(self, spec: PipelineSpec, decode_size: Size | None = None) -> list[MessageEpisode]:
         return plan_episodes(self, spec, decode_size)
+
+    def describe(self) -> dict[str, Any]:
+        return {"episodes": 1}  # split only under a spec (gaps, markers)
+
+    def default_spec(self) -> PipelineSpec:
+        raise Vla0Error(
+            f"{self.path}: a {self.format} recording carries no pipeline spec; pass --pipeline FILE"
+        )
+
+    def suggest(self) -> Suggestion | None:
+        return None  # guessed from the streams
+
+    def message_times(self, streams: Sequence[str]) -> dict[str, np.ndarray]:
+        times: dict[str, list[int]] = {t: [] for t in streams}
+        for topic, t, _ in self.backend.iter_raw(list(streams)):
+            times[topic].append(t)
+        return {topic: np.asarray(ts, dtype=np.int64) for topic, ts in times.items()}
 
     def close(self) -> None:
         self.backend.close()
