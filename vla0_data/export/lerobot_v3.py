@@ -1,4 +1,5 @@
-"""The LeRobot v3.0 layout, filled episode by episode in dataset order.
+"""The LeRobot v3.0 layout, filled episode by episode in dataset order: the first export target
+(:class:`LeRobotV3`, see :mod:`vla0_data.export.target`).
 
 What lerobot (0.4 and later) reads: ``meta/info.json`` (features, fps, path templates, totals),
 ``meta/tasks.parquet`` (pandas-indexed by the task string), ``meta/episodes/chunk-XXX/file-YYY.parquet``
@@ -14,19 +15,26 @@ import json
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
 from vla0_data.core import feature_stats as fs
-from vla0_data.export.video import VideoAppender, VideoSettings
+from vla0_data.errors import Vla0Error
+from vla0_data.export.target import DatasetShape, ExportedEpisode, TargetReport
+from vla0_data.export.video import VideoAppender, VideoSettings, available_encoder
 from vla0_data.io.arrow import table
 from vla0_data.sources.lerobot.layout import INFO, V3_DATA, V3_EPISODES, V3_TASKS, V3_VIDEO
 
+if TYPE_CHECKING:
+    from vla0_data.config.pipeline import PipelineSpec
+    from vla0_data.export.run import ExportOptions
+
 CODEBASE_VERSION = "v3.0"
 STATS = "meta/stats.json"
+REPORT = "meta/vla0_export.json"  # export's own report: what was read and dropped
 INDEX_FEATURES = ("frame_index", "episode_index", "index", "task_index")
 IMAGE_STRUCT = pa.struct([("bytes", pa.binary()), ("path", pa.string())])
 
@@ -212,6 +220,14 @@ class DatasetWriter:
         self._episodes.append(row)
         self._frames += n
 
+    def add_episode(self, episode: ExportedEpisode) -> None:
+        e = episode
+        self.add(e.task, e.ticks, e.action, e.state, e.images, e.videos, e.histograms, e.nbytes)
+
+    def finish(self) -> TargetReport:
+        info = self.close()
+        return TargetReport(info["total_episodes"], info["total_frames"])
+
     def close(self) -> dict[str, Any]:
         """Finish every file and write the metadata; returns ``info.json``'s document."""
         if self._writer is not None:
@@ -245,6 +261,44 @@ class DatasetWriter:
         }
         (self.root / INFO).write_text(json.dumps(info, indent=4))
         return info
+
+
+class LeRobotV3:
+    """The LeRobot v3.0 target: what lerobot (0.4 and later) loads."""
+
+    name = "lerobot_v3"
+    report_path = REPORT
+
+    def check(self, spec: PipelineSpec, options: ExportOptions) -> None:
+        if abs(spec.fps - round(spec.fps)) > 1e-9:
+            raise Vla0Error(f"LeRobot datasets have a whole-number fps; got --fps {spec.fps:g}")
+
+    def video(self, options: ExportOptions) -> VideoSettings | None:
+        if options.video == "image":
+            return None
+        return VideoSettings.lerobot(available_encoder(options.video), options.crf)
+
+    def camera_key(self, camera: str) -> str:
+        return f"observation.images.{camera}"
+
+    def holds_dataset(self, out: Path) -> bool:
+        return (out / INFO).exists()
+
+    def begin(self, out: Path, shape: DatasetShape, options: ExportOptions) -> DatasetWriter:
+        layout = Layout(
+            fps=round(shape.fps),
+            robot_type=shape.robot_type,
+            action_names=shape.action_names,
+            state_names=shape.state_names,
+            cameras=shape.cameras,
+            video=shape.video,
+            data_files_size_in_mb=options.data_files_size_in_mb,
+            video_files_size_in_mb=options.video_files_size_in_mb,
+        )
+        return DatasetWriter(out, layout)
+
+
+LEROBOT_V3 = LeRobotV3()
 
 
 def _rows_table(rows: list[dict[str, Any]]) -> pa.Table:

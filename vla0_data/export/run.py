@@ -1,10 +1,11 @@
-"""``vla0-data export``: recordings to a LeRobot v3.0 dataset.
+"""``vla0-data export``: recordings to a dataset of an export target (LeRobot v3.0 by default).
 
 The same reading as ``convert`` (pipeline spec, alignment, episode splitting, drops), then,
 per episode and in parallel, its vectors to a part file and each camera to its own mp4; then,
-in episode order, every part into the dataset's data files and every mp4 appended to its
-camera's video file. The dataset depends only on the inputs and the options, never on the
-worker count or engine.
+in episode order, every episode handed to the target's writer (for LeRobot: every part into the
+dataset's data files and every mp4 appended to its camera's video file; see
+:mod:`vla0_data.export.target`). The dataset depends only on the inputs and the options, never
+on the worker count or engine.
 """
 
 from __future__ import annotations
@@ -23,8 +24,9 @@ from vla0_data import __version__
 from vla0_data.config.pipeline import PipelineSpec
 from vla0_data.errors import Vla0Error
 from vla0_data.export.episode import EpisodeTask, export_episode, png, trim_heap
-from vla0_data.export.lerobot_v3 import DatasetWriter, Layout
-from vla0_data.export.video import VideoSettings, available_encoder, transcode
+from vla0_data.export.lerobot_v3 import LEROBOT_V3
+from vla0_data.export.target import DatasetShape, ExportedEpisode, ExportTarget
+from vla0_data.export.video import VideoSettings, transcode
 from vla0_data.io.arrow import array, to_numpy
 from vla0_data.io.jsonfile import read_json, write_json_atomic
 from vla0_data.io.lock import LOCK, FolderLock
@@ -38,8 +40,9 @@ from vla0_data.sources import Episode
 from vla0_data.sources.lerobot.layout import INFO
 from vla0_data.sources.model import Drops
 
-REPORT = "meta/vla0_export.json"  # what was read and dropped (schemas/export_report.schema.json)
 WORK = ".work"
+# The targets export writes, by name: a new one is a module implementing export.target's Protocol.
+TARGETS: dict[str, ExportTarget] = {t.name: t for t in (LEROBOT_V3,)}
 
 
 @dataclass(frozen=True)
@@ -74,20 +77,17 @@ def export(
     engine: Engine = "local",
     overwrite: bool = False,
     progress: Progress | None = None,
+    target: str | ExportTarget = LEROBOT_V3.name,
 ) -> ExportResult:
-    """Export ``sources`` as one LeRobot v3.0 dataset in ``out_dir`` (a new or empty folder, or
-    with ``overwrite`` one this command wrote)."""
+    """Export ``sources`` as one dataset of ``target`` (a name in ``TARGETS``, or a target) in
+    ``out_dir`` (a new or empty folder, or with ``overwrite`` one this command wrote)."""
     if not sources:
         raise Vla0Error("no sources given")
+    into = _target(target)
     workers = resolve_workers(workers)
     check_run(spec, workers)
-    if abs(spec.fps - round(spec.fps)) > 1e-9:
-        raise Vla0Error(f"LeRobot datasets have a whole-number fps; got --fps {spec.fps:g}")
-    video = (
-        None
-        if options.video == "image"
-        else VideoSettings.lerobot(available_encoder(options.video), options.crf)
-    )
+    into.check(spec, options)
+    video = into.video(options)
     if video is not None and video.encoder == "libsvtav1":
         # Each worker's encoder gets its share of the CPUs (SVT-AV1's output does not depend on
         # its thread count, tested): 32 workers do not start 32 threads each.
@@ -100,30 +100,38 @@ def export(
     check_sources_exist(srcs)
     pool = make_pool(engine, workers)
     with FolderLock(out, "export"):
-        _prepare(out, overwrite)
+        _prepare(out, overwrite, into)
         work = out / WORK
         work.mkdir(parents=True)
         scanned = _scan_and_encode(srcs, spec, options, video, work, engine, workers, pool, progress)
         trim_heap()
-        result = _assemble(out, srcs, spec, options, video, scanned, workers, progress)
+        result = _assemble(out, srcs, spec, options, video, scanned, workers, progress, into)
         shutil.rmtree(work, ignore_errors=True)
     return result
 
 
-def _prepare(out: Path, overwrite: bool) -> None:
+def _target(target: str | ExportTarget) -> ExportTarget:
+    if not isinstance(target, str):
+        return target
+    if target not in TARGETS:
+        raise Vla0Error(f"unknown export target {target!r}; use {', '.join(TARGETS)}")
+    return TARGETS[target]
+
+
+def _prepare(out: Path, overwrite: bool, into: ExportTarget) -> None:
     if not out.exists():
         return
     entries = [p for p in out.iterdir() if p.name != LOCK]
     if not entries:
         return
-    done, unfinished = (out / REPORT).exists(), (out / WORK).exists()
+    done, unfinished = (out / into.report_path).exists(), (out / WORK).exists()
     if overwrite and (done or unfinished):
         for p in entries:
             shutil.rmtree(p) if p.is_dir() else p.unlink()
         return
     if unfinished and not done:
         raise Vla0Error(f"{out} holds an unfinished export; pass --overwrite to discard it")
-    if done or (out / INFO).exists():
+    if done or into.holds_dataset(out):
         raise Vla0Error(f"{out} already holds a dataset; choose another --out or pass --overwrite")
     raise Vla0Error(f"{out} is not empty; choose an empty or new folder")
 
@@ -182,8 +190,9 @@ def _assemble(
     scanned: _Scanned,
     workers: int,
     progress: Progress | None,
+    into: ExportTarget,
 ) -> ExportResult:
-    """Every episode's part and videos into the dataset, in order, then its metadata."""
+    """Every episode's part and videos into the target's writer, in order, then the report."""
     docs = [read_json(task.meta) for _, task in scanned.episodes]
     drops = Drops.merged([info.drops for info, _ in scanned.episodes] + [d["read_drops"] for d in docs])
     kept = [
@@ -195,20 +204,18 @@ def _assemble(
     first_info, _, first_doc = kept[0]
     for info, _, _ in kept[1:]:
         _check_same(first_info, info)
-    cams = tuple(f"observation.images.{c}" for c in first_info.camera_names)
+    cams = tuple(into.camera_key(c) for c in first_info.camera_names)
     sizes = [tuple(s) for s in first_doc["sizes"]]
     states = first_info.state_names if _has_state(kept[0][1]) else None
-    layout = Layout(
-        fps=round(spec.fps),
+    shape = DatasetShape(
+        fps=spec.fps,
         robot_type=_robot_type(srcs, options.robot_type),
         action_names=first_info.action_names,
         state_names=tuple(states) if states is not None else None,
         cameras=tuple((key, w, h) for key, (w, h) in zip(cams, sizes, strict=True)),
         video=video,
-        data_files_size_in_mb=options.data_files_size_in_mb,
-        video_files_size_in_mb=options.video_files_size_in_mb,
     )
-    writer = DatasetWriter(out, layout)
+    writer = into.begin(out, shape, options)
     resized: dict[str, int] = {}
     for n, (info, task, doc) in enumerate(kept):
         table = pq.ParquetFile(task.part).read()  # read_table imports pyarrow.dataset: 0.5 s
@@ -223,21 +230,23 @@ def _assemble(
                     table = _resize_cells(table, c, sizes[c])
             videos.append(path)
         ticks = to_numpy(table.column("tick"))
-        writer.add(
-            info.task,
-            ticks - ticks[0],
-            to_numpy(table.column("action")),
-            to_numpy(table.column("state")) if layout.state_names is not None else None,
-            images=[table.column(f"image{c}").combine_chunks() for c in range(len(cams))]
-            if video is None
-            else (),
-            videos=videos if video is not None else (),
-            histograms=[np.asarray(h) for h in doc["pixel_histograms"] if h is not None],
-            nbytes=task.part.stat().st_size,
+        writer.add_episode(
+            ExportedEpisode(
+                info.task,
+                ticks - ticks[0],
+                to_numpy(table.column("action")),
+                to_numpy(table.column("state")) if shape.state_names is not None else None,
+                images=[table.column(f"image{c}").combine_chunks() for c in range(len(cams))]
+                if video is None
+                else (),
+                videos=videos if video is not None else (),
+                histograms=[np.asarray(h) for h in doc["pixel_histograms"] if h is not None],
+                nbytes=task.part.stat().st_size,
+            )
         )
         if progress:
             progress("assemble", n + 1, len(kept))
-    info_doc = writer.close()
+    wrote = writer.finish()
     report = {
         "tool": f"vla0-data {__version__}",
         "config": spec.to_dict(),
@@ -246,18 +255,18 @@ def _assemble(
             {"name": n, "fingerprint": source_fingerprint(s)}
             for n, s in zip(source_names(srcs), srcs, strict=True)
         ],
-        "episodes": info_doc["total_episodes"],
-        "frames": info_doc["total_frames"],
+        "episodes": wrote.episodes,
+        "frames": wrote.frames,
         "dropped": drops.to_dict(),
         "dropped_episodes": len(scanned.episodes) - len(kept),
         "resized": resized,
     }
     validate(report, "export_report", "export report")
-    write_json_atomic(out / REPORT, report)
+    write_json_atomic(out / into.report_path, report)
     return ExportResult(
         out,
-        info_doc["total_episodes"],
-        info_doc["total_frames"],
+        wrote.episodes,
+        wrote.frames,
         drops.to_dict(),
         resized,
         video.codec if video else None,
