@@ -86,3 +86,30 @@ def test_msg_files_resolve_relative_to_the_spec(tmp_path):
     (tmp_path / "spec.toml").write_text("msg_files = ['msgs/my_pkg/msg/Grip.msg']")
     spec = PipelineSpec.load(tmp_path / "spec.toml")
     assert spec.msg_files == (str(tmp_path / "msgs/my_pkg/msg/Grip.msg"),)
+
+
+def test_overrides_are_typed_fields_routed_to_the_spec_or_its_output():
+    from dataclasses import replace
+
+    from vla0_data.config.pipeline import Overrides
+
+    base = PipelineSpec()
+    spec = Overrides(fps=15.0, task="pick", horizon=4, bins=100, image_width=64).apply(base)
+    assert (spec.fps, spec.task) == (15.0, "pick")
+    assert (spec.output.horizon, spec.output.bins, spec.output.image_width) == (4, 100, 64)
+    assert spec.output == replace(base.output, horizon=4, bins=100, image_width=64)
+    assert Overrides().apply(base) == base  # None keeps the spec's
+    assert base.with_overrides(horizon=4, fps=15.0) == Overrides(horizon=4, fps=15.0).apply(base)
+    with pytest.raises(TypeError, match="horizn"):
+        base.with_overrides(horizn=4)
+
+
+def test_resolve_spec_takes_its_overrides_typed(tmp_path):
+    from vla0_data.config.pipeline import Overrides
+    from vla0_data.sources.resolve import resolve_spec
+
+    path = ROOT / "pipelines" / "so100_ros2.toml"
+    spec = resolve_spec([tmp_path], path, fps=10.0, overrides=Overrides(fps=20.0, bins=256, val_fraction=0.5))
+    assert spec.fps == 10.0  # the fps argument wins over the overrides' own
+    assert (spec.output.bins, spec.output.val_fraction) == (256, 0.5)
+    assert spec.output.horizon == PipelineSpec.load(path).output.horizon

@@ -14,7 +14,7 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
-from vla0_data import __version__
+from vla0_data._version import __version__
 from vla0_data.cli import (
     convert,
     encode,

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from vla0_data import __version__
+from vla0_data._version import __version__
 from vla0_data.config.pipeline import PipelineSpec
 from vla0_data.convert.tasks import FRAMES_PER_PART, WriteTask, part_meta_path, write_episode
 from vla0_data.core.prompt import system_prompt

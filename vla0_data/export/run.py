@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 import pyarrow.parquet as pq
 
-from vla0_data import __version__
+from vla0_data._version import __version__
 from vla0_data.config.pipeline import PipelineSpec
 from vla0_data.errors import Vla0Error
 from vla0_data.export.episode import EpisodeTask, export_episode, png, trim_heap
