@@ -130,7 +130,9 @@ def test_stats_shows_progress(tmp_path):
 def test_a_spec_for_another_format_names_both(tmp_path):
     lerobot = ROOT / "examples" / "data" / "sim" / "lerobot"
     proc = run("convert", lerobot, "-p", ROOT / "pipelines" / "so100_ros2.toml", "--out", tmp_path / "o")
-    assert_one_line_error(proc, str(lerobot), "'rosbag'", "LeRobot dataset", "format = 'lerobot'")
+    assert_one_line_error(
+        proc, str(lerobot), "'rosbag'", "'lerobot' (LeRobot datasets)", "format = 'lerobot'"
+    )
 
 
 def test_a_ros2_bag_folder_named_dot_bag(tmp_path):
@@ -161,7 +163,10 @@ def test_suggestion_takes_the_recorded_rate_and_task(tmp_path):
 
     def messages(ts):
         task = ts.types["std_msgs/msg/String"](data="stack the red block")
-        return [("/task", "std_msgs/msg/String", START_NS, task), *recordings._ros_messages(cfg, ts, ros1=False)]
+        return [
+            ("/task", "std_msgs/msg/String", START_NS, task),
+            *recordings._ros_messages(cfg, ts, ros1=False),
+        ]
 
     bag = write_ros2_messages(tmp_path / "bag", messages)
     s = suggest_spec(bag)

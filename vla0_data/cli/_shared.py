@@ -14,6 +14,7 @@ import typer
 from rich.console import Console
 
 from vla0_data.errors import Vla0Error
+from vla0_data.sources import registry
 
 # Piped into a file, a script or a CI log, a table keeps its full width (rich would cut it at 80
 # columns, and with it the topic names a user must copy) and nothing is coloured.
@@ -48,6 +49,9 @@ class _Lines:
             parts.append(f"{rate:.1f}/s, {(total - done) / rate:.0f} s left")
         print(", ".join(parts), file=sys.stderr, flush=True)
 
+
+# The recordings the commands read, from the format registry (light: it imports no reader).
+RECORDINGS = registry.labels()
 
 Repeat = list[str] | None
 # How to read recordings, from a spec or from topic flags (stats, convert, validate).

@@ -14,7 +14,7 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
-from vla0_data import __version__
+from vla0_data._version import __version__
 from vla0_data.cli import (
     convert,
     encode,
@@ -32,7 +32,7 @@ from vla0_data.cli._shared import WRITING, out
 from vla0_data.cli.entry import show_warnings_as_ours
 from vla0_data.cli.examples import epilog
 from vla0_data.errors import Vla0Error
-from vla0_data.extras import missing_extra_message
+from vla0_data.cli.extras import missing_extra_message
 
 app = typer.Typer(
     name="vla0-data",
