@@ -31,8 +31,8 @@ from vla0_data.cli import (
 from vla0_data.cli._shared import WRITING, out
 from vla0_data.cli.entry import show_warnings_as_ours
 from vla0_data.cli.examples import epilog
-from vla0_data.errors import Vla0Error
 from vla0_data.cli.extras import missing_extra_message
+from vla0_data.errors import Vla0Error
 
 app = typer.Typer(
     name="vla0-data",
