@@ -244,9 +244,7 @@ class LeRobotEpisode(Episode):
             for name, col in image_cols.items():
                 cell = col[rows[i]]
                 try:
-                    images[name] = decode_compressed(
-                        (cell or {}).get("bytes") or b"", "png", self._decode_size
-                    )
+                    images[name] = decode_compressed(image_bytes(cell), "png", self._decode_size)
                 except ImageDecodeError:
                     bad.append((name, "decode_error"))
             if not keep[i]:
@@ -263,6 +261,16 @@ class LeRobotEpisode(Episode):
                 state=state[i] if state is not None else None,
                 action=action[i],
             )
+
+
+def image_bytes(cell: Any) -> bytes:
+    """The encoded image of an image column's cell: LeRobot's struct of bytes and path, or the
+    bytes themselves (a binary column, as some writers store images)."""
+    if isinstance(cell, dict):
+        return cell.get("bytes") or b""
+    if isinstance(cell, bytes | bytearray | memoryview):
+        return bytes(cell)
+    return b""
 
 
 def _grid_positions(ts: np.ndarray, fps: float) -> np.ndarray:

@@ -314,7 +314,8 @@ def _dtype_problem(feat: dict[str, Any], t: pa.DataType) -> str | None:
     elif pa.types.is_list(t) or pa.types.is_large_list(t):
         inner = t.value_type
     if declared == "image":
-        return None if pa.types.is_struct(t) else f"declared image, stored as {t}"
+        readable = pa.types.is_struct(t) or pa.types.is_binary(t) or pa.types.is_large_binary(t)
+        return None if readable else f"declared image, stored as {t}"
     want = _NUMPY_OF.get(str(declared))
     if want and str(inner) != want:
         return f"declared {declared}, stored as {inner}"
