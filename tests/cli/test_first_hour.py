@@ -1,6 +1,7 @@
 """A new user's first hour, as a script or a CI log sees it: every command run as a subprocess
 with its output piped."""
 
+import json
 import os
 import sys
 import textwrap
@@ -180,3 +181,45 @@ def test_suggestion_without_a_task_says_what_to_write(tmp_path):
     s = suggest_spec(write_ros2_bag(tmp_path / "bag", SMALL))
     assert s.spec.task == ""
     assert any('task = "..."' in n for n in s.notes)
+
+
+def _with_one_bad_episode(tmp_path):
+    """The embedded sample's LeRobot copy with episode 1's video pointing at a file that is not there."""
+    import shutil
+
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    root = tmp_path / "ds"
+    shutil.copytree(ROOT / "examples" / "data" / "sim" / "lerobot", root)
+    meta = next((root / "meta" / "episodes").rglob("*.parquet"))
+    table = pq.read_table(meta)
+    col = "videos/observation.images.front/file_index"
+    index = table.column_names.index(col)
+    values = table.column(col).to_pylist()
+    values[1] = 7
+    pq.write_table(
+        table.set_column(index, table.schema.field(index), pa.array(values, table.schema.field(index).type)),
+        meta,
+    )
+    return root
+
+
+def test_skip_bad_episodes_from_the_command_line(tmp_path):
+    root = _with_one_bad_episode(tmp_path)
+    refused = run("convert", root, "--out", tmp_path / "refused", "-w", "1")
+    assert_one_line_error(refused, "is missing", "--skip-bad-episodes")
+    flag = run("convert", root, "--out", tmp_path / "flag", "-w", "1", "--skip-bad-episodes")
+    assert flag.returncode == 0, flag.stderr
+    assert "skipped_problem" in flag.stdout
+    # a spec that says only that keeps every other default the dataset gives
+    spec = tmp_path / "lenient.toml"
+    spec.write_text("strict = false\n")
+    partial = run("convert", root, "-p", spec, "--out", tmp_path / "partial", "-w", "1")
+    assert partial.returncode == 0, partial.stderr
+    for shard in sorted((tmp_path / "flag").rglob("*.parquet")):
+        assert (
+            shard.read_bytes() == (tmp_path / "partial" / shard.relative_to(tmp_path / "flag")).read_bytes()
+        )
+    a, b = (json.loads((tmp_path / d / "manifest.json").read_text()) for d in ("flag", "partial"))
+    assert a["config"] == b["config"] and a["counts"] == b["counts"]

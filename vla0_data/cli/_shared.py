@@ -62,6 +62,14 @@ CameraOpt = Annotated[Repeat, typer.Option("--camera", help="Camera topic (repea
 StateOpt = Annotated[str | None, typer.Option("--state", help="State topic, without a spec.")]
 ActionOpt = Annotated[str | None, typer.Option("--action", help="Action topic (absent: the next state).")]
 FpsOpt = Annotated[float | None, typer.Option("--fps", help="Control rate (Hz).")]
+SkipBadOpt = Annotated[
+    bool,
+    typer.Option(
+        "--skip-bad-episodes",
+        help="Skip (and count) episodes a LeRobot dataset flags as bad instead of refusing the run "
+        "(the spec's strict = false).",
+    ),
+]
 WorkersOpt = Annotated[
     int | None,
     typer.Option(

@@ -45,6 +45,7 @@ def convert(
     overwrite: Annotated[
         bool, typer.Option("--overwrite", help="Replace a conversion with another config.")
     ] = False,
+    skip_bad_episodes: opt.SkipBadOpt = False,
 ) -> None:
     """Convert recordings into chunked (image, prompt, action text) SFT shards and a manifest."""
     from vla0_data.config.pipeline import Overrides
@@ -71,6 +72,7 @@ def convert(
             image_height=h,
             image_format=image_format,  # type: ignore[arg-type]  (the schema checks it)
             shard_size_mb=shard_size_mb,
+            strict=False if skip_bad_episodes else None,
         ),
     )
     given = load_stats(stats_path) if stats_path else None

@@ -40,14 +40,25 @@ def export(
     overwrite: Annotated[
         bool, typer.Option("--overwrite", help="Replace a dataset this command wrote.")
     ] = False,
+    skip_bad_episodes: opt.SkipBadOpt = False,
 ) -> None:
     """Export recordings as a LeRobot v3.0 dataset (parquet, mp4, meta) that lerobot loads."""
+    from vla0_data.config.pipeline import Overrides
     from vla0_data.export import ExportOptions
     from vla0_data.export import export as export_recordings
     from vla0_data.sources.resolve import parse_image_size, resolve_spec
 
     size = parse_image_size(image_size) if image_size else None
-    spec = resolve_spec(sources, pipeline, camera or (), state, action, fps, task)
+    spec = resolve_spec(
+        sources,
+        pipeline,
+        camera or (),
+        state,
+        action,
+        fps,
+        task,
+        Overrides(strict=False if skip_bad_episodes else None),
+    )
     options = ExportOptions(video=video, crf=crf, image_size=size, robot_type=robot_type)  # type: ignore[arg-type]
     with opt.phases() as progress:
         writing(out_dir)

@@ -43,6 +43,7 @@ def stats(
     merge: Annotated[
         list[Path] | None, typer.Option("--merge", help="Merge these stats JSON files instead (repeatable).")
     ] = None,
+    skip_bad_episodes: opt.SkipBadOpt = False,
 ) -> None:
     """Per-dimension count/min/max/mean/std of actions: exact, and mergeable across files."""
     from vla0_data.config.pipeline import Overrides
@@ -69,7 +70,9 @@ def stats(
                     state,
                     action,
                     fps,
-                    overrides=Overrides(val_fraction=val_fraction),
+                    overrides=Overrides(
+                        val_fraction=val_fraction, strict=False if skip_bad_episodes else None
+                    ),
                 ),
                 column,
                 names(dim_names) or None,

@@ -186,7 +186,10 @@ class PipelineSpec:
         return _build(cls, doc)
 
     @classmethod
-    def load(cls, path: str | os.PathLike[str]) -> PipelineSpec:
+    def load(cls, path: str | os.PathLike[str], base: PipelineSpec | None = None) -> PipelineSpec:
+        """The spec in the TOML file ``path``; with ``base``, what the file says is laid over
+        ``base`` (a table over a table, key by key; any other value, lists included, replaces),
+        so a file that names one setting keeps every other of ``base``."""
         path = Path(path)
         try:
             doc = tomllib.loads(path.read_text())
@@ -194,6 +197,8 @@ class PipelineSpec:
             raise Vla0Error(f"{path}: no such pipeline spec") from None
         except tomllib.TOMLDecodeError as e:
             raise Vla0Error(f"{path}: not valid TOML: {e}") from None
+        if base is not None:
+            doc = _laid_over(base.to_dict(), doc)
         spec = cls.from_dict(doc, str(path))
         # Relative .msg paths are relative to the spec file.
         msg_files = tuple(
@@ -209,6 +214,13 @@ class PipelineSpec:
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(self.dumps())
         return path
+
+
+def _laid_over(base: dict[str, Any], doc: dict[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for k, v in doc.items():
+        out[k] = _laid_over(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
 
 
 def _prune(d: Any) -> Any:

@@ -33,6 +33,29 @@ def parse_image_size(text: str | None) -> tuple[int | None, int | None]:
     return int(m.group(1)), int(m.group(2))
 
 
+def _own_spec(sources: Sequence[str | Path], under_a_file: bool = False) -> PipelineSpec | None:
+    """The spec the first recording carries of itself, when every one carries one; else None.
+    ``under_a_file``: a spec file will be laid over it, and may supply what the recording's own
+    lacks (its action feature), so the recording's refusal is not final."""
+    try:
+        fmts = [detect_format(s) for s in sources]
+    except Vla0Error:
+        if under_a_file:
+            return None  # a missing or unknown source: the command refuses it by name later
+        raise
+    if not fmts or not all(registry.get(f).own_spec for f in fmts):
+        return None
+    rec = open_recording(sources[0], fmts[0])
+    try:
+        return rec.default_spec()
+    except Vla0Error:
+        if under_a_file:
+            return None
+        raise
+    finally:
+        rec.close()
+
+
 def resolve_spec(
     sources: Sequence[str | Path],
     pipeline: str | Path | None = None,
@@ -50,7 +73,9 @@ def resolve_spec(
     if pipeline is not None:
         if flags:
             raise Vla0Error("give either --pipeline or --camera/--state/--action, not both")
-        spec = PipelineSpec.load(pipeline)
+        # over recordings that carry a spec of their own, a spec file needs to name only what it
+        # changes (strict = false, a task, ...): the rest comes from the recording, as with no file
+        spec = PipelineSpec.load(pipeline, _own_spec(sources, under_a_file=True))
     elif flags:
         if not state and not action:
             raise Vla0Error("name the state topic (--state) or a command topic (--action)")
@@ -62,17 +87,13 @@ def resolve_spec(
             action=ActionSpec("topic", VectorSpec(action)) if action else ActionSpec("next_state"),
         )
     else:
-        fmts = [detect_format(s) for s in sources]
-        if not fmts or not all(registry.get(f).own_spec for f in fmts):
+        own = _own_spec(sources)
+        if own is None:
             raise Vla0Error(
                 f"{registry.without_own_spec()} need a spec: pass --pipeline FILE, or --state TOPIC "
                 "[--camera TOPIC ...] [--action TOPIC] [--fps HZ] (see vla0-data inspect --suggest-pipeline)"
             )
-        rec = open_recording(sources[0], fmts[0])
-        try:
-            spec = rec.default_spec()
-        finally:
-            rec.close()
+        spec = own
     given = overrides or Overrides()
     fps = fps if fps is not None else given.fps
     return replace(given, fps=fps, task=task if task is not None else given.task).apply(spec)

@@ -278,7 +278,7 @@ class LeRobotRecording:
                     raise Vla0Error(
                         f"{self.root}: {relevant[0]}"
                         + (f" (and {len(relevant) - 1} more problem(s))" if len(relevant) > 1 else "")
-                        + "; set strict = false to skip such episodes"
+                        + "; pass --skip-bad-episodes (the spec's strict = false) to skip such episodes"
                     )
                 skipped.add("episode", "skipped_problem")
                 continue
