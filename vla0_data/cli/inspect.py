@@ -68,10 +68,14 @@ def _print_recording(info: dict[str, Any]) -> None:
         span = (s["end_ns"] - s["start_ns"]) / 1e9
         t.add_row(s["name"], s["type"], str(s["count"]), f"{s['rate_hz']:.1f}", f"{span:.1f}", s["role"])
     out.print(t)
-    for p in info.get("problems", [])[:20]:
-        out.print(f"[yellow]problem[/yellow]: {p}", highlight=False)
-    if len(info.get("problems", [])) > 20:
-        out.print(f"... and {len(info['problems']) - 20} more problem(s) (see --json)")
+    from vla0_data.sources.inspect import problem_classes
+
+    problems = info.get("problems", [])
+    for example, n in problem_classes(problems):
+        like = f" (and {n - 1} more like it)" if n > 1 else ""
+        out.print(f"[yellow]problem[/yellow]: {example}{like}", highlight=False)
+    if any(n > 1 for _, n in problem_classes(problems)):
+        out.print(f"{len(problems)} problem(s) in all: --json lists every one")
 
 
 def _print_shards(s: dict[str, Any]) -> None:

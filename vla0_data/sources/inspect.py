@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 from typing import Any
 
 from vla0_data.sources import naming, open_recording
@@ -30,3 +31,17 @@ def _inspect(path: str | os.PathLike[str]) -> dict[str, Any]:
         }
     finally:
         rec.close()
+
+
+_QUOTED = re.compile(r"'[^']*'|\([^)]*\)")  # names, and paths or details in brackets
+_NUMBER = re.compile(r"\d+")
+
+
+def problem_classes(problems: list[str]) -> list[tuple[str, int]]:
+    """Problems that differ only in names and numbers (one per column, per file, per episode) as
+    one class each: (the first instance, how many), in order of first appearance."""
+    classes: dict[str, list] = {}
+    for p in problems:
+        key = _NUMBER.sub("N", _QUOTED.sub("*", p))
+        classes.setdefault(key, [p, 0])[1] += 1
+    return [(example, n) for example, n in classes.values()]
