@@ -199,7 +199,7 @@ def test_a_second_writer_is_refused_naming_the_pid_and_a_dead_ones_lock_is_taken
     assert (out / ".lock").read_text().strip() == str(holder.pid)  # what a killed run leaves
     res = convert([str(b) for b in bags], SPEC, out)
     assert not res.up_to_date and not (out / ".lock").exists()
-    assert sorted(p.name for p in out.iterdir()) == ["data", "manifest.json"]
+    assert sorted(p.name for p in out.iterdir()) == ["README.md", "data", "manifest.json"]
     (out / ".lock").write_text("999999999\n")  # a stale pid, no flock held
     with FolderLock(out) as lock:
         assert lock.stale_pid == 999999999

@@ -34,6 +34,7 @@ from vla0_data.runner.checks import check_run, check_sources_exist
 from vla0_data.runner.engine import Engine, make_pool, resolve_workers, run_chained, run_tasks
 from vla0_data.runner.progress import ChainProgress, Progress
 from vla0_data.runner.scan import EpisodeInfo, scan_task, split_episodes
+from vla0_data.shards.card import CARD, shards_card
 from vla0_data.shards.manifest import (
     BINDING_KEY,
     MANIFEST,
@@ -135,6 +136,12 @@ def convert(
         return _convert(plan, progress, pool)
 
 
+def write_card(path: Path, text: str) -> None:
+    tmp = temp_path(path)
+    tmp.write_text(text)
+    replace_durably(tmp, path)
+
+
 def _convert(plan: _Plan, progress: Progress | None, pool: Any) -> ConvertResult:
     """Scan and write parts (steps 1 and 2), stats, assemble (3), manifest (4)."""
     scan = _scan_and_write(plan, progress, pool)
@@ -146,6 +153,7 @@ def _convert(plan: _Plan, progress: Progress | None, pool: Any) -> ConvertResult
     decoding = _decoding(spec, stats, scan.infos[0])
     splits = _assemble(plan, parts, decoding, ids, progress, pool)
     manifest = _manifest(plan, scan, parts, _Outcome(decoding, stats, stats_source, ids, splits))
+    write_card(plan.out / CARD, shards_card(manifest))  # before the manifest, the commit point
     manifest.write(plan.out / MANIFEST)
     shutil.rmtree(plan.work, ignore_errors=True)
     return ConvertResult(plan.out, manifest, scan.resumed, False)
@@ -387,7 +395,7 @@ def _prepare_dir(out: Path, fingerprint: str, overwrite: bool) -> bool | None:
     work = out / WORK
     marker = work / "fingerprint"
     if overwrite:
-        for p in (out / MANIFEST, out / "data", work):
+        for p in (out / MANIFEST, out / CARD, out / "data", work):
             if p.is_dir():
                 shutil.rmtree(p)
             elif p.exists():
@@ -404,7 +412,8 @@ def _prepare_dir(out: Path, fingerprint: str, overwrite: bool) -> bool | None:
         raise Vla0Error(
             f"{out} holds an unfinished conversion with a different config; pass --overwrite to discard it"
         )
-    if out.exists() and any(p for p in out.iterdir() if p.name not in (WORK, "data", LOCK)):
+    ours = (WORK, "data", LOCK, CARD) if work.is_dir() else (WORK, "data", LOCK)  # a card only beside work
+    if out.exists() and any(p for p in out.iterdir() if p.name not in ours):
         raise Vla0Error(
             f"{out} is not empty and holds no vla0-data conversion; choose an empty or new folder"
         )
