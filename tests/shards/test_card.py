@@ -55,6 +55,45 @@ def test_datasets_reads_the_folder_by_its_card(shards):
     assert ds["validation"].num_rows == manifest.counts.frames["val"]
 
 
-@pytest.mark.parametrize(("rows", "label"), [(0, "n<1K"), (999, "n<1K"), (1000, "1K<n<10K"), (10**8, "n>100M")])
+@pytest.mark.parametrize(
+    ("rows", "label"), [(0, "n<1K"), (999, "n<1K"), (1000, "1K<n<10K"), (10**8, "n>100M")]
+)
 def test_size_categories(rows, label):
     assert size_category(rows) == label
+
+
+def test_time_is_stored_the_same_way_for_every_source(tmp_path):
+    """``timestamp`` counts seconds from the episode's first tick whatever the source;
+    ``log_time_ns`` is the recording's own clock where it has one (a bag), null where not."""
+    import numpy as np
+    import pyarrow.parquet as pq
+
+    from vla0_data.sources import open_recording
+
+    def rows(out):
+        t = pq.read_table(out / "data", columns=["episode", "frame", "timestamp", "log_time_ns"])
+        return sorted(t.to_pylist(), key=lambda r: (r["episode"], r["frame"]))
+
+    bag = SAMPLE[0]
+    spec = PipelineSpec.load(ROOT / "pipelines" / "so100_ros2.toml").with_overrides(
+        image_width=16, image_height=16, val_fraction=0.0
+    )
+    convert([bag], spec, tmp_path / "bag")
+    lerobot = ROOT / "examples" / "data" / "sim" / "lerobot"
+    convert(
+        [lerobot],
+        open_recording(lerobot)
+        .default_spec()
+        .with_overrides(image_width=16, image_height=16, val_fraction=0.0),
+        tmp_path / "lerobot",
+    )
+    from_bag, from_lerobot = rows(tmp_path / "bag"), rows(tmp_path / "lerobot")
+    (ep,) = open_recording(bag).episodes(spec)
+    want_log = [f.timestamp_ns for f in ep.frames()]
+    ticks = [f.tick for f in ep.frames()]
+    assert [r["log_time_ns"] for r in from_bag] == want_log and want_log[0] > 10**18
+    assert np.allclose([r["timestamp"] for r in from_bag], np.asarray(ticks) / spec.fps)
+    assert from_bag[0]["timestamp"] == 0.0
+    assert all(r["log_time_ns"] is None for r in from_lerobot)
+    first = [r for r in from_lerobot if r["frame"] == 0]
+    assert first and all(r["timestamp"] == 0.0 for r in first)

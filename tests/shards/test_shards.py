@@ -30,6 +30,7 @@ def _part(path, rows: int, seed: int) -> np.ndarray:
                 "state": [],
                 "frame": i,
                 "timestamp": i / 10,
+                "log_time_ns": 1_700_000_000_000_000_000 + i,
                 "task": "task",
                 "source": f"src{seed}",
             }
@@ -60,6 +61,7 @@ def _datasets_features(horizon: int, dims: int):
             "episode": Value("int64"),
             "frame": Value("int64"),
             "timestamp": Value("float64"),
+            "log_time_ns": Value("int64"),
             "task": Value("string"),
             "source": Value("string"),
         }
@@ -129,6 +131,7 @@ def test_columns_built_from_buffers_are_pyarrows_own(tmp_path):
                 "episode": None if i == 9 else i,
                 "frame": i,
                 "timestamp": i / 7,
+                "log_time_ns": None if i % 3 else i * 10**15,
                 "task": "",
                 "source": None if i == 3 else "s",
             }

@@ -78,7 +78,7 @@ def write_episode(task: WriteTask) -> PartResult:
     tmp = temp_path(task.part_path)
     tmp.parent.mkdir(parents=True, exist_ok=True)
     rows = 0
-    batch: list[tuple[int, Any, list[dict[str, Any]], int]] = []  # frame, state, images, stamp
+    batch: list[tuple[int, Any, list[dict[str, Any]], int, int]] = []  # frame, state, images, stamp, tick
 
     def flush() -> None:
         idx = np.array([b[0] for b in batch], dtype=np.int64)
@@ -90,7 +90,8 @@ def write_episode(task: WriteTask) -> PartResult:
             "action_pad": pad[idx],
             "state": [[] if b[1] is None else b[1].tolist() for b in batch],
             "frame": idx,
-            "timestamp": np.array([b[3] for b in batch], dtype=np.int64) / 1e9,
+            "timestamp": np.array([b[4] for b in batch], dtype=np.int64) / ep.fps,
+            "log_time_ns": np.array([b[3] for b in batch], dtype=np.int64) if ep.absolute_clock else [None] * n,
             "task": [ep.task] * n,
             "source": [task.source_name] * n,
         }
@@ -116,7 +117,7 @@ def write_episode(task: WriteTask) -> PartResult:
                     encoded = encode(compose(frame.images, cams, size), out.image_format, out.jpeg_quality)
                     held = arrays
                 images = [{"bytes": encoded, "path": None}]
-            batch.append((i, frame.state, images, frame.timestamp_ns))
+            batch.append((i, frame.state, images, frame.timestamp_ns, frame.tick))
             if len(batch) == ROWS_PER_BATCH:
                 flush()
                 rows += len(batch)

@@ -45,6 +45,7 @@ def _features(horizon: int, dims: int) -> dict[str, Any]:
         "episode": _value("int64"),
         "frame": _value("int64"),
         "timestamp": _value("float64"),
+        "log_time_ns": _value("int64"),
         "task": _value("string"),
         "source": _value("string"),
     }
@@ -64,7 +65,8 @@ def row_schema(horizon: int, dims: int) -> pa.Schema:
         ("state", pa.list_(pa.float64())),
         ("episode", pa.int64()),
         ("frame", pa.int64()),
-        ("timestamp", pa.float64()),
+        ("timestamp", pa.float64()),  # seconds since the episode's first tick, for every source
+        ("log_time_ns", pa.int64()),  # the recording's own clock (a bag's log time); null where it has none
         ("task", s),
         ("source", s),
     ]

@@ -113,6 +113,9 @@ class Episode(Protocol):
     # Per stream: kept ticks that reuse the previous tick's message because the output rate is
     # above the stream's own (each vector repeated, not new information). Set by readers.
     repeated: Mapping[str, int] = MappingProxyType({})
+    # Whether a frame's ``timestamp_ns`` is a clock time of the recording (a bag's log or header
+    # time) rather than time since the episode's start (a LeRobot dataset's ``timestamp``).
+    absolute_clock: bool = False
 
     @property
     def n_frames(self) -> int:
