@@ -91,7 +91,9 @@ def write_episode(task: WriteTask) -> PartResult:
             "state": [[] if b[1] is None else b[1].tolist() for b in batch],
             "frame": idx,
             "timestamp": np.array([b[4] for b in batch], dtype=np.int64) / ep.fps,
-            "log_time_ns": np.array([b[3] for b in batch], dtype=np.int64) if ep.absolute_clock else [None] * n,
+            "log_time_ns": (
+                np.array([b[3] for b in batch], dtype=np.int64) if ep.absolute_clock else [None] * n
+            ),
             "task": [ep.task] * n,
             "source": [task.source_name] * n,
         }
