@@ -69,7 +69,7 @@ def _usable(s: StreamInfo) -> bool:
 
 
 def _suggest_from_streams(rec: Recording, streams: list[StreamInfo]) -> Suggestion:
-    cams = [s for s in streams if s.role == "camera" and s.count]
+    cams, twins = distinct_cameras([s for s in streams if s.role == "camera" and s.count])
     vectors = [s for s in streams if s.role in ("joints", "numeric") and _usable(s)]
     if not vectors:
         listing = ", ".join(f"{s.name} ({s.type})" for s in streams) or "none"
@@ -86,6 +86,11 @@ def _suggest_from_streams(rec: Recording, streams: list[StreamInfo]) -> Suggesti
     taken: set[str] = set()
     names = {c.name: camera_name(c.name, taken) for c in cams}
     notes = [f"fps = {fps:g}: {slowest.name} (the slowest stream a frame needs) {why}"]
+    notes += [
+        f"{left} left out: the same camera as {kept} (same frame count, rate and span), and {kept} "
+        "decodes every frame on its own"
+        for left, kept in twins
+    ]
     if not cams:
         notes.append("no camera topic found: add a [[cameras]] entry; VLA-0 rows need an image")
     if command is None:
@@ -107,6 +112,36 @@ def _suggest_from_streams(rec: Recording, streams: list[StreamInfo]) -> Suggesti
         else ActionSpec("next_state"),
     )
     return Suggestion(spec, tuple(notes))
+
+
+def _is_video(s: StreamInfo) -> bool:
+    return s.type.replace("/msg/", "/").split("/")[-1].split(".")[-1] == "CompressedVideo"
+
+
+def _same_frames(a: StreamInfo, b: StreamInfo) -> bool:
+    """Two camera streams that carry the same frames: as many messages (within 1 %, at least 1),
+    over the same span (within a frame period)."""
+    period = 1e9 / max(a.rate_hz, b.rate_hz, 1e-9)
+    return (
+        abs(a.count - b.count) <= max(1, 0.01 * max(a.count, b.count))
+        and abs(a.start_ns - b.start_ns) <= period
+        and abs(a.end_ns - b.end_ns) <= period
+    )
+
+
+def distinct_cameras(cams: list[StreamInfo]) -> tuple[list[StreamInfo], list[tuple[str, str]]]:
+    """The camera streams less those that repeat another's frames as a compressed video stream
+    (a camera published both as images and as video is one camera): the images are kept, since
+    each decodes on its own where video needs every frame before it. Also (left out, kept)."""
+    stills = [c for c in cams if not _is_video(c)]
+    kept, twins = [], []
+    for c in cams:
+        twin = next((s for s in stills if s is not c and _same_frames(c, s)), None) if _is_video(c) else None
+        if twin is None:
+            kept.append(c)
+        else:
+            twins.append((c.name, twin.name))
+    return kept, twins
 
 
 _TASK_TOPIC = re.compile(r"(task|instruction|prompt|language|goal_text)", re.IGNORECASE)

@@ -289,10 +289,15 @@ def _write_all(writer: Any, ts: Any, serialize: Callable[[Any, str], Any], messa
 
 
 def write_foxglove_mcap(
-    path: str | os.PathLike[str], cfg: SynthConfig = SynthConfig(), encoding: str = "json"
+    path: str | os.PathLike[str],
+    cfg: SynthConfig = SynthConfig(),
+    encoding: str = "json",
+    also_video: bool = False,
 ) -> Path:
     """Foxglove-schema MCAP: ``foxglove.CompressedImage`` (or ``RawImage``) plus joint positions
-    as a JSON object or a ``foxglove.PoseInFrame``-free protobuf-compatible JSON schema."""
+    as a JSON object or a ``foxglove.PoseInFrame``-free protobuf-compatible JSON schema.
+    ``also_video`` (JSON only): the same camera published a second time, as a
+    ``foxglove.CompressedVideo`` stream of the same frames on ``/camera/<name>/video``."""
     import base64
     import json
 
@@ -356,6 +361,28 @@ def write_foxglove_mcap(
         )
         joint_ch = w.register_channel(topic="/joints", message_encoding="json", schema_id=joint_schema)
         events = []
+        if also_video:
+            if enc != "json" or video:
+                raise ValueError("also_video needs JSON encoding and still images")
+            video_schema = w.register_schema(
+                name="foxglove.CompressedVideo",
+                encoding="jsonschema",
+                data=json.dumps({"type": "object"}).encode(),
+            )
+            video_ch = w.register_channel(
+                topic=f"/camera/{cfg.cameras[0]}/video", message_encoding="json", schema_id=video_schema
+            )
+            for t, log, packet in zip(
+                tl.cam_t, tl.cam_log, _h264_packets(len(tl.cam_t), cfg.image_size), strict=True
+            ):
+                ns = START_NS + round(t * 1e9)
+                body = {
+                    "timestamp": {"sec": ns // 10**9, "nsec": ns % 10**9},
+                    "frame_id": "cam",
+                    "data": base64.b64encode(packet).decode(),
+                    "format": "h264",
+                }
+                events.append((int(log) + 1, video_ch, json.dumps(body).encode()))
         for i, (t, log) in enumerate(zip(tl.joint_t, tl.joint_log, strict=True)):
             ns = START_NS + round(t * 1e9)
             body = {
