@@ -52,7 +52,10 @@ def _parse_path(path: str) -> tuple[tuple[str, str | None, str | None, bool], ..
 
 
 def resolve_path(msg: Any, path: str) -> Any:
-    """``a.b[3]`` or ``a.b[0:6]`` on a message; errors list the fields that do exist."""
+    """``a.b[3]`` or ``a.b[0:6]`` on a message; errors list the fields that do exist. A JSON
+    object's key that itself holds dots (``observation.state``) is taken whole."""
+    if isinstance(msg, dict) and path in msg:
+        return msg[path]
     cur = msg
     for name, i, j, is_slice in _parse_path(path):
         try:

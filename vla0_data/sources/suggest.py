@@ -13,6 +13,7 @@ import numpy as np
 from vla0_data.config.pipeline import ActionSpec, AlignSpec, CameraSpec, PipelineSpec, VectorSpec
 from vla0_data.errors import Vla0Error
 from vla0_data.sources import naming, open_recording
+from vla0_data.sources.extract import numeric_leaves
 from vla0_data.sources.model import Recording, StreamInfo
 from vla0_data.sources.resolve import camera_name
 
@@ -93,7 +94,24 @@ def _suggest_from_streams(rec: Recording, streams: list[StreamInfo]) -> Suggesti
     ]
     if not cams:
         notes.append("no camera topic found: add a [[cameras]] entry; VLA-0 rows need an image")
-    if command is None:
+    align = _hold(periods.get(state.name))
+    state_vec = VectorSpec(state.name, align=align)
+    action = (
+        ActionSpec("topic", VectorSpec(command.name, align=_hold(periods.get(command.name))))
+        if command
+        else ActionSpec("next_state")
+    )
+    table = _table_fields(rec, state) if command is None and state.role == "numeric" else None
+    if table is not None:
+        state_paths, action_paths, left = table
+        state_vec = VectorSpec(state.name, kind="fields", paths=state_paths, align=align)
+        action = ActionSpec("topic", VectorSpec(state.name, kind="fields", paths=action_paths, align=align))
+        notes.append(
+            f"{state.name} carries state and action side by side: state = {', '.join(state_paths)}; "
+            f"action = {', '.join(action_paths)}"
+            + (f"; left out as counters or times: {', '.join(left)}" if left else "")
+        )
+    elif command is None:
         notes.append(
             f"no command topic found (named like action, command, leader or target): the action is the "
             f"next state of {state.name}; set [action] source = 'topic' and [action.vector] to use one"
@@ -106,12 +124,32 @@ def _suggest_from_streams(rec: Recording, streams: list[StreamInfo]) -> Suggesti
         fps=fps,
         task=task,
         cameras=tuple(CameraSpec(names[c.name], c.name, _hold(periods.get(c.name))) for c in cams),
-        state=VectorSpec(state.name, align=_hold(periods.get(state.name))),
-        action=ActionSpec("topic", VectorSpec(command.name, align=_hold(periods.get(command.name))))
-        if command
-        else ActionSpec("next_state"),
+        state=state_vec,
+        action=action,
     )
     return Suggestion(spec, tuple(notes))
+
+
+# Bookkeeping a table message carries beside the vectors: never a state or action dimension.
+_COUNTER = re.compile(
+    r"(^|[._])(episode|frame|index|idx|task|timestamp|time|stamp|step|seq|count)s?([._]|$)", re.I
+)
+
+
+def _table_fields(
+    rec: Recording, stream: StreamInfo
+) -> tuple[tuple[str, ...], tuple[str, ...], list[str]] | None:
+    """A message that holds the state, the action and bookkeeping columns side by side (one
+    message per frame, as some MCAP writers log a dataset's rows): its numeric fields split by
+    name into (state paths, action paths, left out), or None when it is not such a message."""
+    first = next(iter(rec.backend.iter_raw([stream.name])), None)
+    if first is None:
+        return None
+    paths = numeric_leaves(rec.backend.decode(first[0], first[2]))
+    left = [p for p in paths if _COUNTER.search(p)]
+    actions = tuple(p for p in paths if p not in left and COMMAND.search(p))
+    states = tuple(p for p in paths if p not in left and p not in actions)
+    return (states, actions, left) if states and actions else None
 
 
 def _is_video(s: StreamInfo) -> bool:
