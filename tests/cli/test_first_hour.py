@@ -223,3 +223,26 @@ def test_skip_bad_episodes_from_the_command_line(tmp_path):
         )
     a, b = (json.loads((tmp_path / d / "manifest.json").read_text()) for d in ("flag", "partial"))
     assert a["config"] == b["config"] and a["counts"] == b["counts"]
+
+
+def test_every_report_has_a_json_form(tmp_path):
+    bag = ROOT / "examples" / "data" / "sim" / "ros2" / "episode_0"
+    spec = ROOT / "pipelines" / "so100_ros2.toml"
+    shards = tmp_path / "shards"
+    common = ("-p", spec, "-w", "1")
+    conv = run("convert", bag, *common, "--out", shards, "--image-size", "32x32", "--json")
+    assert conv.returncode == 0, conv.stderr
+    doc = json.loads(conv.stdout)
+    manifest = json.loads((shards / "manifest.json").read_text())
+    assert doc["splits"]["train"]["frames"] == manifest["counts"]["frames"]["train"]
+    assert doc["up_to_date"] is False and doc["horizon"] == manifest["action"]["horizon"]
+    stats = json.loads(run("stats", bag, *common, "--json").stdout)
+    assert stats["stats"]["count"] == manifest["stats"]["count"]
+    val = run("validate", shards, "--json")
+    assert val.returncode == 0, val.stderr
+    assert json.loads(val.stdout)["frames"] == manifest["counts"]["frames"]["train"]
+    exp = run("export", bag, *common, "--out", tmp_path / "lerobot", "--video", "image", "--json")
+    assert exp.returncode == 0, exp.stderr
+    exported = json.loads(exp.stdout)
+    info = json.loads((tmp_path / "lerobot" / "meta" / "info.json").read_text())
+    assert exported["frames"] == info["total_frames"] and exported["episodes"] == 1

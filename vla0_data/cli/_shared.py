@@ -62,6 +62,9 @@ CameraOpt = Annotated[Repeat, typer.Option("--camera", help="Camera topic (repea
 StateOpt = Annotated[str | None, typer.Option("--state", help="State topic, without a spec.")]
 ActionOpt = Annotated[str | None, typer.Option("--action", help="Action topic (absent: the next state).")]
 FpsOpt = Annotated[float | None, typer.Option("--fps", help="Control rate (Hz).")]
+JsonOpt = Annotated[
+    bool, typer.Option("--json", help="Print the report as one JSON object on stdout instead of tables.")
+]
 SkipBadOpt = Annotated[
     bool,
     typer.Option(
@@ -176,6 +179,13 @@ def phases() -> Iterator[Callable[[str, int, int], None]]:
             bar.update(ids[phase], completed=done)
 
         yield progress
+
+
+def print_json(doc: object) -> None:
+    """A report for a script: one JSON object on stdout."""
+    import json
+
+    typer.echo(json.dumps(doc, indent=2, default=str))
 
 
 def print_dropped(dropped: Mapping[str, Mapping[str, int]]) -> None:

@@ -46,6 +46,7 @@ def convert(
         bool, typer.Option("--overwrite", help="Replace a conversion with another config.")
     ] = False,
     skip_bad_episodes: opt.SkipBadOpt = False,
+    as_json: opt.JsonOpt = False,
 ) -> None:
     """Convert recordings into chunked (image, prompt, action text) SFT shards and a manifest."""
     from vla0_data.config.pipeline import Overrides
@@ -80,6 +81,31 @@ def convert(
         writing(out_dir)
         result = convert_recordings(sources, spec, out_dir, workers, engine, given, overwrite, progress)  # type: ignore[arg-type]
     m = result.manifest
+    if as_json:
+        opt.print_json(
+            {
+                "out": str(out_dir),
+                "up_to_date": result.up_to_date,
+                "resumed_parts": result.resumed_parts,
+                "workers": workers,
+                "engine": engine,
+                "horizon": m.action.horizon,
+                "dims": m.action.dims,
+                "bins": m.action.bins,
+                "splits": {
+                    split: {
+                        "episodes": m.counts.episodes[split],
+                        "frames": m.counts.frames[split],
+                        "shards": len(info.shards),
+                        "clipped": sum(m.counts.clipped[split]),
+                    }
+                    for split, info in m.splits.items()
+                },
+                "dropped": m.counts.dropped,
+                "repeated": m.counts.repeated,
+            }
+        )
+        return
     if result.up_to_date:
         out.print(f"{out_dir} is up to date (same sources and config)")
     t = Table(title=f"{out_dir}: {m.action.horizon}x{m.action.dims} actions, B={m.action.bins}")

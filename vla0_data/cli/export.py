@@ -41,6 +41,7 @@ def export(
         bool, typer.Option("--overwrite", help="Replace a dataset this command wrote.")
     ] = False,
     skip_bad_episodes: opt.SkipBadOpt = False,
+    as_json: opt.JsonOpt = False,
 ) -> None:
     """Export recordings as a LeRobot v3.0 dataset (parquet, mp4, meta) that lerobot loads."""
     from vla0_data.config.pipeline import Overrides
@@ -63,6 +64,11 @@ def export(
     with opt.phases() as progress:
         writing(out_dir)
         r = export_recordings(sources, spec, out_dir, options, workers, engine, overwrite, progress)  # type: ignore[arg-type]
+    if as_json:
+        from dataclasses import asdict
+
+        opt.print_json(asdict(r))
+        return
     out.print(
         f"wrote {out_dir}: LeRobot v3.0, {r.episodes} episode(s), {r.frames} frames, "
         + (f"video {r.codec}" if r.codec else "images as PNG")

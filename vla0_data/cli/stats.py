@@ -44,6 +44,7 @@ def stats(
         list[Path] | None, typer.Option("--merge", help="Merge these stats JSON files instead (repeatable).")
     ] = None,
     skip_bad_episodes: opt.SkipBadOpt = False,
+    as_json: opt.JsonOpt = False,
 ) -> None:
     """Per-dimension count/min/max/mean/std of actions: exact, and mergeable across files."""
     from vla0_data.config.pipeline import Overrides
@@ -81,16 +82,23 @@ def stats(
                 progress=progress,
             )
         result = rec.stats
-        if rec.dropped.total:
+        dropped = rec.dropped.to_dict()
+        if rec.dropped.total and not as_json:
             out.print(
                 f"{rec.episodes} episode(s); {rec.dropped.total} tick(s) dropped and not counted "
                 f"({rec.dropped.summary()})"
             )
-    out.print(stats_table(result, f"{result.count} action vectors, {result.dims} dimensions"))
     if out_path is not None:
         from vla0_data.io.stats_file import save_stats
 
         save_stats(result, out_path, origin)
+    if as_json:
+        opt.print_json(
+            {"stats": result.to_dict(), "dropped": dropped if not merge else {}, "sources": origin}
+        )
+        return
+    out.print(stats_table(result, f"{result.count} action vectors, {result.dims} dimensions"))
+    if out_path is not None:
         out.print(f"wrote {out_path}")
 
 

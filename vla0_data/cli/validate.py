@@ -67,6 +67,7 @@ def validate(
     state: opt.StateOpt = None,
     action: opt.ActionOpt = None,
     fps: opt.FpsOpt = None,
+    as_json: opt.JsonOpt = False,
 ) -> None:
     """Replay original and decoded actions on a simulated arm: what quantisation costs."""
     from vla0_data.io.jsonfile import write_json_atomic
@@ -95,12 +96,15 @@ def validate(
     )
     writing(report)
     rep = run_validation(req, bar)
-    _print_report(rep)
     if report is not None:
         write_json_atomic(report, rep)
-        out.print(f"wrote {report}")
-    if plot is not None:
-        out.print(f"wrote {plot}")
+    if as_json:
+        opt.print_json(rep)
+    else:
+        _print_report(rep)
+        for path in (report, plot):
+            if path is not None:
+                out.print(f"wrote {path}")
     if not rep["passed"]:
         err = Console(stderr=True)
         for f in rep["failures"]:
