@@ -9,7 +9,6 @@ describes the file). ``from_dict(to_dict(spec)) == spec`` for every spec.
 from __future__ import annotations
 
 import os
-import tomllib
 from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import Any, Literal
@@ -17,7 +16,7 @@ from typing import Any, Literal
 import tomli_w
 
 from vla0_data.core.align import AlignPolicy
-from vla0_data.errors import Vla0Error
+from vla0_data.io.jsonfile import read_toml
 from vla0_data.io.schemas import validate
 
 SPEC_VERSION = 1
@@ -157,12 +156,7 @@ class PipelineSpec:
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> PipelineSpec:
         path = Path(path)
-        try:
-            doc = tomllib.loads(path.read_text())
-        except FileNotFoundError:
-            raise Vla0Error(f"{path}: no such pipeline spec") from None
-        except tomllib.TOMLDecodeError as e:
-            raise Vla0Error(f"{path}: not valid TOML: {e}") from None
+        doc = read_toml(path, "pipeline spec")
         spec = cls.from_dict(doc, str(path))
         # Relative .msg paths are relative to the spec file.
         msg_files = tuple(

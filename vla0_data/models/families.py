@@ -8,7 +8,6 @@ and the policy derive them from the tokenizer and its chat template.
 
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -181,7 +180,11 @@ def family_of(model: Any) -> Family:
         return family_named(str(config.model_type), type(model).__name__)
     path = Path(os.fspath(model))
     if (path / "config.json").is_file():
-        return family_named(str(json.loads((path / "config.json").read_text()).get("model_type")), str(path))
+        from vla0_data.io.jsonfile import read_json
+
+        config_doc = read_json(path / "config.json", what="model config")
+        model_type = config_doc.get("model_type") if isinstance(config_doc, dict) else None
+        return family_named(str(model_type), str(path))
     from transformers import AutoConfig
 
     return family_named(str(AutoConfig.from_pretrained(str(model)).model_type), str(model))

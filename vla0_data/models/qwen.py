@@ -57,15 +57,13 @@ def save_processor(processor: Any, folder: str | os.PathLike[str]) -> None:
     """Save tokenizer, chat template and image-processor config beside a model's weights, naming
     stock classes: ``AutoProcessor.from_pretrained(folder)`` then works wherever torchvision is
     installed, ``AutoImageProcessor`` and :func:`processor_from_folder` everywhere."""
-    import json
-
-    from vla0_data.io.jsonfile import write_json_atomic
+    from vla0_data.io.jsonfile import read_json, write_json_atomic
 
     family = family_of_processor(processor)
     folder = Path(folder)
     processor.save_pretrained(str(folder))
     config_path = folder / "processor_config.json"
-    doc = json.loads(config_path.read_text())
+    doc = read_json(config_path)
     doc["processor_class"] = family.processor_class
     if isinstance(doc.get("image_processor"), dict):
         doc["image_processor"]["image_processor_type"] = STOCK_IMAGE_PROCESSOR
@@ -76,13 +74,13 @@ def save_processor(processor: Any, folder: str | os.PathLike[str]) -> None:
 
 def processor_from_folder(folder: str | os.PathLike[str], batched: bool = True) -> Any:
     """The processor of a folder :func:`save_processor` wrote, rebuilt without torchvision."""
-    import json
+    from vla0_data.io.jsonfile import read_json
 
     folder = Path(folder)
     config_path = folder / "processor_config.json"
     if not config_path.is_file():
         raise Vla0Error(f"{folder}: no processor_config.json; not a folder written by vla0-data train")
-    doc = json.loads(config_path.read_text())
+    doc = read_json(config_path)
     family = family_of_processor(str(doc.get("processor_class")))
     size = doc.get("image_processor", {}).get("size", {})
     lo, hi = size.get("shortest_edge", 224 * 224), size.get("longest_edge", 224 * 224 * 2)

@@ -3,7 +3,6 @@ the ``mcap`` library."""
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Callable
 from typing import Any
@@ -20,7 +19,10 @@ def _mcap_decoder_factories() -> list[Any]:
         def decoder_for(self, message_encoding: str, schema: Any) -> Callable[[bytes], Any] | None:
             if message_encoding != "json":
                 return None
-            return lambda data: json.loads(data)
+            from vla0_data.io.jsonfile import parse_json
+
+            topic = "a JSON message"
+            return lambda data: parse_json(data, topic)
 
     factories: list[Any] = [JsonDecoderFactory()]
     try:

@@ -490,26 +490,17 @@ def read_predictions(path: str | os.PathLike[str], episodes: Sequence[int]) -> d
     """Predicted action strings: JSON lines ``{"episode", "frame", "text", ...}``
     (``schemas/predictions.schema.json``, as ``vla0-data predict --out`` writes them), or plain
     text with one string per line for a single episode (the first one validated)."""
-    import json
-
+    from vla0_data.io.jsonfile import parse_json, read_text
     from vla0_data.io.schemas import validate as check_schema
 
     p = Path(path)
-    try:
-        lines = p.read_text().splitlines()
-    except OSError as e:
-        raise Vla0Error(f"{p}: cannot read predictions: {e.strerror}") from None
+    lines = read_text(p, "predictions file").splitlines()
     if lines and lines[0].lstrip().startswith("{"):
         rows: dict[int, dict[int, str]] = {}
         for n, line in enumerate(lines, 1):
             if not line.strip():
                 continue
-            try:
-                d = json.loads(line)
-            except ValueError as e:
-                raise Vla0Error(
-                    f"{p}:{n}: not a JSON prediction record {{episode, frame, text}}: {e}"
-                ) from None
+            d = parse_json(line, f"{p}:{n}")
             check_schema(d, "predictions", f"{p}:{n}")
             frames = rows.setdefault(d["episode"], {})
             if d["frame"] in frames:

@@ -3,10 +3,10 @@ and one video per camera for each episode."""
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from vla0_data.errors import Vla0Error
+from vla0_data.io.jsonfile import parse_json, read_text
 from vla0_data.sources.lerobot import layout
 from vla0_data.sources.lerobot.meta import EpisodeMeta
 
@@ -16,7 +16,19 @@ def load_tasks(root: Path, problems: list[str]) -> dict[int, str]:
     if not p.exists():
         problems.append(f"{layout.V2_TASKS} is missing")
         return {}
-    return {int(d["task_index"]): str(d["task"]) for d in map(json.loads, p.read_text().splitlines()) if d}
+    out: dict[int, str] = {}
+    for n, line in enumerate(read_text(p, "task list").splitlines(), 1):
+        if not line.strip():
+            continue
+        at = f"{p} line {n}"
+        d = parse_json(line, at)
+        if not isinstance(d, dict):
+            raise Vla0Error(f"{at}: not a JSON object")
+        try:
+            out[layout.index(d["task_index"], "task_index", at)] = str(d["task"])
+        except (KeyError, TypeError) as e:
+            raise Vla0Error(f"{at}: field {e.args[0]!r} is missing") from None
+    return out
 
 
 def load_episodes(
@@ -26,16 +38,16 @@ def load_episodes(
     if not p.exists():
         raise Vla0Error(f"{root}: {layout.V2_EPISODES} is missing")
     out: list[EpisodeMeta] = []
-    for n, line in enumerate(p.read_text().splitlines(), 1):
+    for n, line in enumerate(read_text(p, "episode list").splitlines(), 1):
         if not line.strip():
             continue
         at = f"{p} line {n}"
+        d = parse_json(line, at)
+        if not isinstance(d, dict):
+            raise Vla0Error(f"{at}: not a JSON object")
         try:
-            d = json.loads(line)
             i = layout.index(d["episode_index"], "episode_index", at)
             length = layout.index(d["length"], "length", at)
-        except json.JSONDecodeError as e:
-            raise Vla0Error(f"{at}: not valid JSON: {e.msg}") from None
         except (KeyError, TypeError) as e:
             raise Vla0Error(f"{at}: field {e.args[0]!r} is missing") from None
         values = layout.fields(i // chunks_size, i, i)
