@@ -9,7 +9,6 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.parquet as pq
 
 from vla0_data.config.pipeline import PipelineSpec
 from vla0_data.core import align as al
@@ -17,6 +16,7 @@ from vla0_data.core.actions import derive_actions, derived_names, has_next
 from vla0_data.errors import Vla0Error, Vla0Warning
 from vla0_data.sources.images import ImageDecodeError, Size, decode_compressed
 from vla0_data.sources.lerobot.meta import EpisodeMeta, flat_names
+from vla0_data.sources.lerobot.parquet import read_schema, read_table
 from vla0_data.sources.model import Drops, Episode, Frame
 
 if TYPE_CHECKING:
@@ -55,15 +55,12 @@ class LeRobotEpisode(Episode):
         cols |= {k for k in (self._state_key, self._action_key) if k}
         cols |= {c.topic for c in self.spec.cameras if self.rec.features[c.topic].get("dtype") == "image"}
         path = self.meta.data_file
-        try:
-            schema = pq.read_schema(path)
-            have = [c for c in cols if c in schema.names]
-            if self.meta.from_index is not None:
-                t = pq.read_table(path, columns=have, filters=[("episode_index", "=", self.meta.index)])
-            else:
-                t = pq.read_table(path, columns=have)
-        except (pa.ArrowException, OSError) as e:
-            raise Vla0Error(f"{path}: cannot read episode {self.meta.index}: {e}") from None
+        what = f"data file (episode {self.meta.index})"
+        have = [c for c in cols if c in read_schema(path, what).names]
+        if self.meta.from_index is not None:
+            t = read_table(path, what, columns=have, filters=[("episode_index", "=", self.meta.index)])
+        else:
+            t = read_table(path, what, columns=have)
         if "frame_index" in t.column_names:
             t = t.sort_by("frame_index")
         return t

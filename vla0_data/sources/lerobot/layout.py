@@ -49,6 +49,8 @@ def check_template(template: Any, key: str, where: str) -> str:
     """The template itself, or one line saying what is wrong with it."""
     if not isinstance(template, str) or not template:
         raise Vla0Error(f"{where}: {key!r} must be a path template string, got {template!r}")
+    if "\0" in template:
+        raise Vla0Error(f"{where}: {key!r} template {template!r} holds a NUL byte")
     try:
         parts = list(string.Formatter().parse(template))
     except ValueError as e:
@@ -79,8 +81,12 @@ def fill(root: Path, template: str, values: Mapping[str, int | str], key: str, w
         if name is not None:
             out.append(format(values[name], spec or ""))
     path = root / "".join(out)
-    base = root.resolve()
-    resolved = path.resolve()
+    if "\0" in str(path):  # a NUL from a field value (a video key in info.json)
+        raise Vla0Error(f"{where}: {key!r} template {template!r} gives a path with a NUL byte: {str(path)!r}")
+    try:
+        base, resolved = root.resolve(), path.resolve()
+    except (RuntimeError, OSError) as e:  # RuntimeError: a symlink loop (Python 3.11/3.12)
+        raise Vla0Error(f"{where}: {key!r} template {template!r} gives {path}: {e}") from None
     if resolved != base and base not in resolved.parents:
         raise Vla0Error(f"{where}: {key!r} template {template!r} gives {path}, outside the dataset {root}")
     return path

@@ -6,11 +6,10 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import pyarrow.parquet as pq
-
 from vla0_data.errors import Vla0Error
 from vla0_data.sources.lerobot import layout
 from vla0_data.sources.lerobot.meta import EpisodeMeta
+from vla0_data.sources.lerobot.parquet import read_schema, read_table
 
 
 def load_tasks(root: Path, problems: list[str]) -> dict[int, str]:
@@ -19,10 +18,14 @@ def load_tasks(root: Path, problems: list[str]) -> dict[int, str]:
         problems.append(f"{layout.V3_TASKS} is missing")
         return {}
     out = {}
-    for row in pq.read_table(p).to_pylist():
+    rows = read_table(p, "task table").to_pylist()
+    for k, row in enumerate(rows):
         # pandas-written files keep the task text as the index column
         text = row.get("task") or row.get("__index_level_0__")
-        out[int(row["task_index"])] = str(text)
+        try:
+            out[layout.index(row["task_index"], "task_index", f"{p} row {k}")] = str(text)
+        except KeyError:
+            raise Vla0Error(f"{p}: column 'task_index' is missing") from None
     return out
 
 
@@ -32,8 +35,8 @@ def load_episodes(root: Path, paths: layout.Templates, video_keys: list[str]) ->
         raise Vla0Error(f"{root}: no episode metadata under {layout.V3_EPISODES}/")
     out: list[EpisodeMeta] = []
     for f in files:
-        cols = [c for c in pq.read_schema(f).names if not c.startswith("stats/")]
-        for k, row in enumerate(pq.read_table(f, columns=cols).to_pylist()):
+        cols = [c for c in read_schema(f, "episode table").names if not c.startswith("stats/")]
+        for k, row in enumerate(read_table(f, "episode table", columns=cols).to_pylist()):
             out.append(_episode(row, f"{f} row {k}", paths, video_keys))
     return out
 

@@ -9,7 +9,6 @@ or skipped and counted.
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 from typing import Any
@@ -20,10 +19,13 @@ import pyarrow.parquet as pq
 
 from vla0_data.config.pipeline import ActionSpec, CameraSpec, PipelineSpec, VectorSpec
 from vla0_data.errors import Vla0Error
+from vla0_data.io.jsonfile import read_json
+from vla0_data.io.paths import check_readable
 from vla0_data.sources.images import Size
 from vla0_data.sources.lerobot import layout, meta_v2, meta_v3
 from vla0_data.sources.lerobot.episode import LeRobotEpisode
 from vla0_data.sources.lerobot.meta import EpisodeMeta
+from vla0_data.sources.lerobot.parquet import guarded, parquet_file
 from vla0_data.sources.model import Drops, StreamInfo
 
 _NUMPY_OF = {"float32": "float", "float64": "double", "int64": "int64", "int32": "int32", "bool": "bool"}
@@ -37,12 +39,9 @@ class LeRobotRecording:
         self.root = Path(root)
         self.path = str(root)
         info_path = self.root / layout.INFO
-        try:
-            self.info = json.loads(info_path.read_text())
-        except FileNotFoundError:
-            raise Vla0Error(f"{self.root}: not a LeRobot dataset (no {layout.INFO})") from None
-        except json.JSONDecodeError as e:
-            raise Vla0Error(f"{info_path}: not valid JSON: {e.msg} at line {e.lineno}") from None
+        if not check_readable(info_path, "LeRobot info.json"):
+            raise Vla0Error(f"{self.root}: not a LeRobot dataset (no {layout.INFO})")
+        self.info = read_json(info_path, what="LeRobot info.json")
         self.info_path = info_path
         odd = layout.check_info(self.info, str(info_path))
         self.version = str(self.info["codebase_version"])
@@ -126,12 +125,9 @@ class LeRobotRecording:
                 continue
             if ep.data_file not in schemas:
                 try:
-                    pf = pq.ParquetFile(ep.data_file)
-                except (pa.ArrowException, OSError) as e:
-                    ep.problems.append(
-                        f"episode {ep.index}: data file {ep.data_file.relative_to(self.root)} "
-                        f"is unreadable: {e}"
-                    )
+                    pf = parquet_file(ep.data_file, "data file")
+                except Vla0Error as e:
+                    ep.problems.append(f"episode {ep.index}: {e}")
                     continue
                 schemas[ep.data_file] = pf.schema_arrow
                 if not checked_files:
@@ -148,7 +144,7 @@ class LeRobotRecording:
             for name, feat in self.features.items():
                 if feat.get("dtype") == "video":
                     path = ep.videos.get(name, (None, 0.0))[0]
-                    if path is not None and not path.exists():
+                    if path is not None and not check_readable(path, "video"):
                         ep.problems.append(
                             f"episode {ep.index}: video for {name!r} is missing "
                             f"({path.relative_to(self.root)}){self._video_hint}"
@@ -178,7 +174,10 @@ class LeRobotRecording:
             return
         names = [n for n, f in self.features.items() if f.get("dtype") not in ("video", "image")]
         present = [n for n in names if n in pf.schema_arrow.names]
-        first = pf.read_row_group(0, columns=present).slice(0, 1).to_pylist()[0] if present else {}
+        first = {}
+        if present:
+            head = guarded(path, "data file", lambda: pf.read_row_group(0, columns=present).slice(0, 1))
+            first = head.to_pylist()[0]
         for name in names:
             feat = self.features[name]
             if str(feat.get("dtype")) not in _LEROBOT_DTYPES:
