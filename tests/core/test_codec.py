@@ -209,6 +209,18 @@ def test_decode_takes_ascii_digits_only(text):
     assert statuses == [DecodeStatus.INVALID] * 3
 
 
+@pytest.mark.parametrize("token", ["0" * 4300 + "5", "9" * 5000, "-" + "1" * 4301, "0" * 33])
+def test_a_token_past_the_length_cap_makes_the_sample_invalid(token):
+    codec = ActionCodec(make_stats([0.0, 0.0, 0.0], [1.0, 1.0, 1.0]), horizon=2)
+    text = f"5 1 2 {token} 4 5"
+    assert codec.decode(text).status is DecodeStatus.INVALID
+    assert [r.status for r in codec.decode_batch([text, "5 1 2 3 4 5"])] == [
+        DecodeStatus.INVALID,
+        DecodeStatus.OK,
+    ]
+    assert codec.decode_array([text])[1] == [DecodeStatus.INVALID]
+
+
 def test_codec_rejects_bad_settings():
     stats = make_stats([0.0], [1.0])
     with pytest.raises(CodecError, match="horizon"):

@@ -9,7 +9,13 @@ from hypothesis import given
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from vla0_data.core.codec import ActionCodec, DecodeStatus, decode_reference, encode_reference
+from vla0_data.core.codec import (
+    MAX_TOKEN_CHARS,
+    ActionCodec,
+    DecodeStatus,
+    decode_reference,
+    encode_reference,
+)
 from vla0_data.core.stats import ActionStats
 
 finite = st.floats(-1e3, 1e3, allow_nan=False, allow_infinity=False, width=64)
@@ -126,3 +132,24 @@ def test_decode_of_nearly_clean_text_equals_the_reference(case, changes):
         ref = decode_reference(t, codec.stats, codec.horizon, codec.bins)
         assert s == ref.status, t
         assert a.tobytes() == ref.actions.tobytes(), t
+
+
+# digit runs of any length up to past int()'s 4300-digit limit, leading zeros included
+long_token = st.tuples(st.sampled_from(["", "-", "0" * 4300]), st.integers(1, 5000)).map(
+    lambda t: t[0] + "7" * t[1]
+)
+
+
+@given(
+    codecs(),
+    st.lists(st.lists(st.one_of(token, long_token), min_size=1, max_size=12), min_size=1, max_size=8),
+)
+def test_long_tokens_make_a_sample_invalid_and_never_raise(codec, samples):
+    texts = [" ".join(tokens) for tokens in samples]
+    got, statuses = codec.decode_array(texts)
+    for t, tokens, a, s, r in zip(texts, samples, got, statuses, codec.decode_batch(texts), strict=True):
+        ref = decode_reference(t, codec.stats, codec.horizon, codec.bins)
+        assert (s, r.status) == (ref.status, ref.status)
+        assert a.tobytes() == ref.actions.tobytes() == r.actions.tobytes()
+        if any(len(tok) > MAX_TOKEN_CHARS for tok in tokens):
+            assert s is DecodeStatus.INVALID

@@ -30,6 +30,9 @@ DEFAULT_BINS = 1000
 # give a negative): \d would also take Arabic-Indic or full-width digits, int() a leading "+".
 _INT_TOKEN = re.compile(r"-?[0-9]+", re.ASCII)
 _SEPARATORS = re.compile(r"[ \t\r\n]+")
+# A token longer than this is not a number a model meant (B < 10^6: at most 6 digits): that sample is
+# invalid, and int() never sees it (it refuses strings past 4300 digits, leading zeros included).
+MAX_TOKEN_CHARS = 32
 
 
 class DecodeStatus(StrEnum):
@@ -90,7 +93,7 @@ def decode_reference(text: str, stats: ActionStats, horizon: int, bins: int = DE
     whole step decodes to the mid-range action, ``invalid``."""
     d, step = stats.dims, (stats.max - stats.min) / bins
     tokens = [t for t in _SEPARATORS.split(text) if t]
-    whole = all(_INT_TOKEN.fullmatch(t) for t in tokens)
+    whole = all(len(t) <= MAX_TOKEN_CHARS and _INT_TOKEN.fullmatch(t) for t in tokens)
     values = np.array([_saturated(t, bins) for t in tokens] if whole else [], dtype=np.int64)
     n_steps = len(values) // d
     if n_steps == 0:
