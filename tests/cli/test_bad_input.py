@@ -153,3 +153,46 @@ def test_wrong_joint_count_in_a_later_message(tmp_path):
             w.write(c, 10**9 + i * 10**7, ts.serialize_cdr(m, "sensor_msgs/msg/JointState"))
     with pytest.raises(Vla0Error, match="topic '/js': message has 2 position values, the first had 3"):
         read_all(bag, PipelineSpec(fps=100.0, state=VectorSpec("/js")))
+
+
+def test_a_decompression_bomb_among_good_frames_is_dropped_and_counted(tmp_path):
+    """Images whose header claims 60000x60000 pixels: each one frame dropped (decode_error), in
+    reading, convert and export alike, exactly as truncated images are."""
+    from vla0_data.convert.run import convert
+    from vla0_data.export import ExportOptions, export
+
+    bomb = write_ros2_bag(tmp_path / "bomb", replace(CFG, faults=("bomb_image:4",)))
+    cut = write_ros2_bag(tmp_path / "cut", replace(CFG, faults=("corrupt_image:4",)))
+    (ep,), (fr,) = read_all(bomb)
+    bad = ep.drops.to_dict()["camera:front"]["decode_error"]
+    assert bad > 0 and len(fr) + bad == ep.n_frames
+    assert all(camera_index(f.images["front"]) % 4 != 3 for f in fr)
+    assert read_all(cut)[0][0].drops.to_dict() == ep.drops.to_dict()  # counted as a cut image is
+
+    manifest = convert([bomb], ROS_SPEC, tmp_path / "shards", workers=1).manifest
+    assert manifest.counts.dropped["camera:front"]["decode_error"] == bad
+    exported = export([bomb], ROS_SPEC, tmp_path / "ds", ExportOptions(video="libx264"), workers=1)
+    assert exported.dropped["camera:front"]["decode_error"] == bad
+
+
+@pytest.mark.parametrize(
+    ("encoder", "size", "problem"),
+    [
+        ("libsvtav1", (16, 8800), "more than 16384x8704"),
+        ("libx264", (97, 72), "odd"),
+        ("mpeg4", (8200, 16), "more than 8191x8191"),
+    ],
+)
+def test_export_refuses_image_sizes_the_encoder_cannot_take(tmp_path, encoder, size, problem):
+    from vla0_data.export import ExportOptions, export
+
+    bag = write_ros2_bag(tmp_path / "bag", replace(CFG, duration_s=0.5, image_size=size))
+    with pytest.raises(Vla0Error) as e:
+        export([bag], ROS_SPEC, tmp_path / "ds", ExportOptions(video=encoder), workers=1)
+    msg = str(e.value)
+    assert "camera 'front'" in msg and problem in msg and encoder in msg and "\n" not in msg, msg
+    with pytest.raises(
+        Vla0Error, match=r"--image-size: images of 20000x64 are more than 16384x8704 for the libsvtav1"
+    ):
+        export([bag], ROS_SPEC, tmp_path / "ds2", ExportOptions(video="libsvtav1", image_size=(20000, 64)))
+    assert not (tmp_path / "ds2").exists()  # refused before anything was written

@@ -17,7 +17,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from vla0_data.core import feature_stats as fs
-from vla0_data.export.video import VideoEncoder, VideoSettings
+from vla0_data.export.video import VideoEncoder, VideoSettings, check_video_size
 from vla0_data.io.arrow import table
 from vla0_data.io.durable import replace_durably, temp_path
 from vla0_data.io.jsonfile import write_json_atomic
@@ -83,6 +83,8 @@ def export_episode(task: EpisodeTask) -> dict[str, Any]:
                 if not rows:
                     sizes = [task.size or _size_of(frame.images[cam]) for cam in cams]
                     if task.video is not None:
+                        for cam, size in zip(cams, sizes, strict=True):
+                            check_video_size(size, task.video.encoder, f"camera {cam!r}")
                         encoders = [VideoEncoder(t, ep.fps, sizes[c], task.video) for c, t in enumerate(tmps)]
                 rows.append(frame.index)
                 ticks.append(frame.tick)

@@ -27,7 +27,7 @@ from vla0_data.convert.tasks import EpisodeInfo, scan_task
 from vla0_data.errors import Vla0Error
 from vla0_data.export.episode import EpisodeTask, export_episode, png, trim_heap
 from vla0_data.export.lerobot_v3 import DatasetWriter, Layout
-from vla0_data.export.video import VideoSettings, available_encoder, transcode
+from vla0_data.export.video import VideoSettings, available_encoder, check_video_size, transcode
 from vla0_data.io.arrow import array, to_numpy
 from vla0_data.io.jsonfile import read_json, write_json_atomic
 from vla0_data.io.lock import LOCK, FolderLock
@@ -94,6 +94,8 @@ def export(
         video = replace(video, threads=max(1, usable_cpus() // workers))
     if options.image_size is not None:
         w, h = options.image_size
+        if video is not None:
+            check_video_size((w, h), video.encoder, "--image-size")
         spec = spec.with_overrides(image_width=w, image_height=h)
     out = Path(out_dir)
     srcs = tuple(str(s) for s in sources)

@@ -24,6 +24,13 @@ from vla0_data.errors import Vla0Error
 
 # Encoder name -> how LeRobot's info.json names the codec (the stream's canonical name).
 CODEC_NAMES = {"libsvtav1": "av1", "libx264": "h264", "mpeg4": "mpeg4"}
+# The frame sizes each encoder opens with (found with this PyAV's builds): (smallest side, widest,
+# tallest, whether both sides must be even). Outside them avcodec_open2 fails mid-export.
+SIZE_LIMITS = {
+    "libsvtav1": (2, 16384, 8704, False),
+    "libx264": (2, 16384, 16384, True),  # yuv420p: 4:2:0 subsampling with whole chroma pixels
+    "mpeg4": (1, 8191, 8191, False),
+}
 
 
 def available_encoder(preferred: str = "auto") -> str:
@@ -90,6 +97,26 @@ class VideoSettings:
             "video.preset": self.preset,
             "has_audio": False,
         }
+
+
+def check_video_size(size: tuple[int, int], encoder: str, where: str) -> None:
+    """Refuse a (w, h) frame size ``encoder`` cannot take, before anything is encoded."""
+    w, h = size
+    low, wide, tall, even = SIZE_LIMITS[encoder]
+    problem = (
+        f"below {low} pixels a side"
+        if min(w, h) < low
+        else f"more than {wide}x{tall}"
+        if w > wide or h > tall
+        else "odd (it needs even sides)"
+        if even and (w % 2 or h % 2)
+        else ""
+    )
+    if problem:
+        raise Vla0Error(
+            f"{where}: images of {w}x{h} are {problem} for the {encoder} encoder "
+            "(pass --image-size WxH to resize, or --video image)"
+        )
 
 
 class VideoEncoder:

@@ -16,6 +16,10 @@ from PIL import Image, UnidentifiedImageError
 from vla0_data.errors import Vla0Error
 
 Size = tuple[int, int]  # (width, height)
+# The largest image decoded: a header claiming more (a decompression bomb, or a flipped size field)
+# makes that one frame a decode error, counted as dropped, before any pixel memory is allocated.
+MAX_IMAGE_SIDE = 16_384
+MAX_IMAGE_PIXELS = 8192 * 8192
 
 
 class ImageDecodeError(Vla0Error):
@@ -41,12 +45,23 @@ def decode_compressed(
         raise ImageDecodeError(f"empty compressed image (format {fmt!r})")
     try:
         img = Image.open(io.BytesIO(buf))
+        _check_size(*img.size, f"compressed image (format {fmt!r})")
         if min_size is not None and img.format == "JPEG":
             img.draft("RGB", min_size)
         img.load()
+    except Image.DecompressionBombError as e:  # PIL's own limit, where ours would let it pass
+        raise ImageDecodeError(f"compressed image (format {fmt!r}) refused: {e}") from None
     except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as e:
         raise ImageDecodeError(f"corrupt or unsupported compressed image (format {fmt!r}): {e}") from None
     return _to_rgb(img)
+
+
+def _check_size(width: int, height: int, what: str) -> None:
+    if max(width, height) > MAX_IMAGE_SIDE or width * height > MAX_IMAGE_PIXELS:
+        raise ImageDecodeError(
+            f"{what} claims {width}x{height} pixels, more than this reader decodes "
+            f"({MAX_IMAGE_SIDE} a side, {MAX_IMAGE_PIXELS} in all): dropped"
+        )
 
 
 _CHANNELS = {"rgb8": 3, "bgr8": 3, "rgba8": 4, "bgra8": 4, "mono8": 1, "8uc1": 1, "8uc3": 3, "8uc4": 4}
@@ -76,6 +91,7 @@ def decode_raw(
     step = step or row
     if width <= 0 or height <= 0:
         raise ImageDecodeError(f"raw image has size {width}x{height}")
+    _check_size(width, height, f"raw {encoding} image")
     if step < row:
         raise ImageDecodeError(f"raw image step {step} is smaller than a {encoding} row of {row} bytes")
     buf = (

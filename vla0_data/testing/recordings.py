@@ -40,7 +40,8 @@ class SynthConfig:
     episode_gap_s: float = 3.0  # pause between episodes inside one recording
     # Deliberate defects for tests: "corrupt_image:K" (every K-th image is garbage), "nan_joint:K"
     # (every K-th follower state has a NaN), "backwards_stamp:K" (every K-th joint header stamp
-    # jumps 30 ms back).
+    # jumps 30 ms back), "bomb_image:K" (every K-th compressed image is a PNG whose header claims
+    # 60000x60000 pixels: a decompression bomb).
     faults: tuple[str, ...] = ()
 
     def fault(self, name: str) -> int:
@@ -126,6 +127,23 @@ def make_timeline(cfg: SynthConfig) -> Timeline:
     return Timeline(joint_t, log_of(joint_t), cam_t, log_of(cam_t), np.array(starts))
 
 
+def bomb_png(width: int = 60_000, height: int = 60_000) -> bytes:
+    """A PNG that claims ``width`` x ``height`` RGB pixels in its header and holds a few bytes."""
+    import struct
+    import zlib
+
+    def chunk(kind: bytes, body: bytes) -> bytes:
+        return struct.pack(">I", len(body)) + kind + body + struct.pack(">I", zlib.crc32(kind + body))
+
+    header = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
+    return (
+        b"\x89PNG\r\n\x1a\n"
+        + chunk(b"IHDR", header)
+        + chunk(b"IDAT", zlib.compress(b"\0" * 64))
+        + chunk(b"IEND", b"")
+    )
+
+
 def _encode_image(img: np.ndarray, encoding: str) -> tuple[bytes, str, int]:
     """(bytes, format-or-encoding string, step) for one image."""
     h, w = img.shape[:2]
@@ -202,10 +220,11 @@ def _ros_messages(cfg: SynthConfig, typestore, ros1: bool):
     lead = joint_positions(tl.joint_t + cfg.command_lead_s, len(cfg.joints), cfg.seed)
     out = []
     header_kw = {"seq": 0} if ros1 else {}
-    nan_every, back_every, bad_every = (
+    nan_every, back_every, bad_every, bomb_every = (
         cfg.fault("nan_joint"),
         cfg.fault("backwards_stamp"),
         cfg.fault("corrupt_image"),
+        cfg.fault("bomb_image"),
     )
     for i, (t, log) in enumerate(zip(tl.joint_t, tl.joint_log, strict=True)):
         follower = q[i].copy()
@@ -221,6 +240,8 @@ def _ros_messages(cfg: SynthConfig, typestore, ros1: bool):
             data, fmt, step = _encode_image(camera_image(i, cfg.image_size, ci), cfg.image_encoding)
             if bad_every and i % bad_every == bad_every - 1:
                 data = data[: len(data) // 3]  # cut short: undecodable
+            if bomb_every and i % bomb_every == bomb_every - 1:
+                data = bomb_png()
             h = T["std_msgs/msg/Header"](stamp=_ros_stamp(T, t), frame_id=cam, **header_kw)
             if compressed:
                 msg = compressed_image_msg(typestore, t, cam, data, fmt, ros1)
