@@ -38,6 +38,7 @@ from vla0_data.errors import Vla0Error
 from vla0_data.io.durable import replace_durably, temp_path
 from vla0_data.io.jsonfile import read_json
 from vla0_data.io.lock import LOCK, FolderLock
+from vla0_data.io.paths import check_recording_path
 from vla0_data.shards.manifest import (
     BINDING_KEY,
     MANIFEST,
@@ -94,8 +95,7 @@ def check_sources_exist(sources: Sequence[str | os.PathLike[str]]) -> None:
     """Refuse a missing source at once: before a pool starts, whose workers a refused run would
     otherwise wait for before it exits."""
     for s in sources:
-        if not os.path.exists(s):
-            raise Vla0Error(f"{s}: No such file or directory")
+        check_recording_path(s)
 
 
 def _resolve_format(spec: PipelineSpec, sources: Sequence[str]) -> list[str]:

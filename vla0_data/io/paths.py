@@ -35,3 +35,15 @@ def check_readable(path: str | os.PathLike[str], what: str = "file", folder_ok: 
         return True
     kind = "a folder" if stat.S_ISDIR(st.st_mode) else _KINDS.get(stat.S_IFMT(st.st_mode), "not a file")
     raise Vla0Error(f"{path}: {kind}, not a regular file; refused as a {what} (reading it could block)")
+
+
+def check_recording_path(path: str | os.PathLike[str]) -> None:
+    """A recording's path, and for a folder the files in it that a bag reader opens
+    (``metadata.yaml``, ``.db3``, ``.mcap``): present, and each a regular file. A LeRobot
+    dataset's files are checked as they are opened."""
+    if not check_readable(path, "recording", folder_ok=True):
+        raise Vla0Error(f"{path}: no such file or folder")
+    if os.path.isdir(path):
+        for entry in sorted(os.scandir(path), key=lambda e: e.name):
+            if entry.name == "metadata.yaml" or entry.name.endswith((".db3", ".mcap")):
+                check_readable(entry.path, "bag file")

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from vla0_data.errors import Vla0Error
+from vla0_data.io.paths import check_recording_path
 from vla0_data.sources.backend import RecordingError
 from vla0_data.sources.mcap_backend import McapBackend
 from vla0_data.sources.messages import MessageRecording
@@ -52,8 +53,7 @@ def naming(path: str | os.PathLike[str]) -> Iterator[None]:
 def detect_format(path: str | os.PathLike[str]) -> str:
     """``lerobot``, ``rosbag`` or ``mcap`` (non-ROS MCAP), from the path and file header."""
     p = Path(path)
-    if not p.exists():
-        raise Vla0Error(f"{p}: no such file or folder")
+    check_recording_path(p)
     if p.is_dir():
         from vla0_data.shards.manifest import MANIFEST, WORK  # names only: no import cycle at load
 
@@ -82,6 +82,7 @@ def detect_format(path: str | os.PathLike[str]) -> str:
 def open_recording(
     path: str | os.PathLike[str], fmt: str = "auto", msg_files: Sequence[str] = ()
 ) -> MessageRecording | LeRobotRecording:
+    check_recording_path(path)
     fmt = detect_format(path) if fmt == "auto" else fmt
     if fmt == "lerobot":
         from vla0_data.sources.lerobot import LeRobotRecording

@@ -85,8 +85,10 @@ def fill(root: Path, template: str, values: Mapping[str, int | str], key: str, w
         raise Vla0Error(f"{where}: {key!r} template {template!r} gives a path with a NUL byte: {str(path)!r}")
     try:
         base, resolved = root.resolve(), path.resolve()
-    except (RuntimeError, OSError) as e:  # RuntimeError: a symlink loop (Python 3.11/3.12)
-        raise Vla0Error(f"{where}: {key!r} template {template!r} gives {path}: {e}") from None
+    except RuntimeError:  # how resolve() reports a symlink loop (Python 3.11/3.12)
+        raise Vla0Error(f"{where}: {key!r} template {template!r} gives {path}: a symlink loop") from None
+    except OSError as e:
+        raise Vla0Error(f"{where}: {key!r} template {template!r} gives {path}: {e.strerror}") from None
     if resolved != base and base not in resolved.parents:
         raise Vla0Error(f"{where}: {key!r} template {template!r} gives {path}, outside the dataset {root}")
     return path

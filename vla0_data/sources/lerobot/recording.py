@@ -118,7 +118,7 @@ class LeRobotRecording:
         rows_total = 0
         checked_files: set[Path] = set()
         for ep in self.meta:
-            if not ep.data_file.exists():
+            if not check_readable(ep.data_file, "data file"):  # a FIFO or a loop: refused
                 ep.problems.append(
                     f"episode {ep.index}: data file {ep.data_file.relative_to(self.root)} is missing"
                 )
