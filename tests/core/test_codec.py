@@ -43,7 +43,7 @@ finite = st.floats(-1e4, 1e4, allow_nan=False, allow_infinity=False)
 def codec_and_chunk(draw):
     d = draw(st.integers(1, 8))
     h = draw(st.integers(1, 10))
-    bins = draw(st.sampled_from([1, 7, 250, 1000, 4000]))
+    bins = draw(st.sampled_from([2, 7, 250, 1000, 4000]))
     lo = np.array(draw(st.lists(finite, min_size=d, max_size=d)))
     span = np.array(draw(st.lists(st.floats(1e-3, 1e3), min_size=d, max_size=d)))
     u = draw(hnp.arrays(np.float64, (h, d), elements=st.floats(0, 1)))

@@ -25,7 +25,7 @@ finite = st.floats(-1e3, 1e3, allow_nan=False, allow_infinity=False, width=64)
 def codecs(draw: st.DrawFn) -> ActionCodec:
     d = draw(st.integers(1, 7))
     h = draw(st.integers(1, 6))
-    bins = draw(st.sampled_from([1, 7, 10, 255, 999, 1000, 1001, 4096, 99_999, 999_999]))
+    bins = draw(st.sampled_from([2, 7, 10, 255, 999, 1000, 1001, 4096, 99_999, 999_999]))
     lo = np.array(draw(st.lists(finite, min_size=d, max_size=d)))
     width = np.array(
         draw(st.lists(st.sampled_from([0.0, 1e-9, 0.5, 1.0, 3.7, 250.0]), min_size=d, max_size=d))

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import os
 import sys
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 from rich.console import Console
@@ -92,11 +92,22 @@ def main() -> None:
         sys.exit(e.exit_code)
     except Exception as e:  # click usage errors (typer may vendor click) and anything unforeseen
         if callable(getattr(e, "show", None)) and isinstance(getattr(e, "exit_code", None), int):
-            e.show()
-            sys.exit(e.exit_code)
+            _usage_error(e)
         if os.environ.get("VLA0_DEBUG"):
             raise
         _fail(f"internal error: {type(e).__name__}: {e} (set VLA0_DEBUG=1 for a traceback)", code=1)
+
+
+def _usage_error(e: Any) -> None:
+    """A usage error (a value that is not a number, a missing argument) as one line, like every
+    other error, naming where the help is. Help shown for a bare command stays as it is."""
+    if e.exit_code == 0 or type(e).__name__ == "NoArgsIsHelpError":
+        e.show()
+        sys.exit(e.exit_code)
+    message = e.format_message() if callable(getattr(e, "format_message", None)) else str(e)
+    ctx = getattr(e, "ctx", None)
+    command = ctx.command_path if ctx is not None else "vla0-data"
+    _fail(f"{' '.join(message.split())} (see {command} --help)", code=e.exit_code)
 
 
 def _os_error(e: OSError) -> str:

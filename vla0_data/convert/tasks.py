@@ -13,7 +13,7 @@ import numpy as np
 
 from vla0_data.config.pipeline import OutputSpec, PipelineSpec
 from vla0_data.convert.chunks import episode_chunks
-from vla0_data.core.prompt import prompt_messages, system_prompt
+from vla0_data.core.prompt import check_instruction, prompt_messages, system_prompt
 from vla0_data.core.stats import ActionStats
 from vla0_data.io.durable import replace_durably, temp_path
 from vla0_data.io.jsonfile import write_json_atomic
@@ -67,6 +67,7 @@ def _scan(path: str, spec: PipelineSpec, native: bool) -> list[tuple[EpisodeInfo
                 if len(actions)
                 else None
             )
+            check_instruction(ep.task, f"{path} episode {ep.index}")
             ep.ticks()  # computed now, so that it travels with the episode
             info = EpisodeInfo(
                 source=path,

@@ -22,8 +22,8 @@ from typing import Literal
 import numpy as np
 
 from vla0_data.core import _codec_fast as fast
-from vla0_data.core.stats import ActionStats
-from vla0_data.errors import CodecError
+from vla0_data.core.stats import ActionStats, check_magnitudes
+from vla0_data.errors import CodecError, StatsError
 
 DEFAULT_BINS = 1000
 # ASCII digits only, with an optional minus (clipped to 0, as the official code's int() would
@@ -134,12 +134,18 @@ class ActionCodec:
     ) -> None:
         if horizon < 1:
             raise CodecError(f"horizon must be >= 1, got {horizon}")
-        if not 1 <= bins <= 999_999:
-            raise CodecError(f"bins must lie in 1..999999, got {bins}")
+        if not 2 <= bins <= 999_999:
+            raise CodecError(
+                f"bins must lie in 2..999999 (B = 1 leaves each value only min or max), got {bins}"
+            )
         if out_of_range not in ("clip", "error"):
             raise CodecError(f"out_of_range must be 'clip' or 'error', got {out_of_range!r}")
         if stats.count == 0:
             raise CodecError("stats of zero samples cannot define an action range")
+        try:
+            check_magnitudes({"min": stats.min, "max": stats.max}, stats.names, "action stats")
+        except StatsError as e:
+            raise CodecError(str(e)) from None
         self.stats = stats
         self.horizon = horizon
         self.dims = stats.dims

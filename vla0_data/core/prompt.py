@@ -9,7 +9,20 @@ from __future__ import annotations
 
 from typing import Any
 
+from vla0_data.errors import Vla0Error
+
 Message = dict[str, Any]
+# The longest instruction taken (the pipeline schema's bound on ``task``, too): it is repeated in
+# every row's prompt, so a megabyte of text costs a megabyte a row; real instructions are a line.
+MAX_TASK_CHARS = 4096
+
+
+def check_instruction(text: str, where: str) -> None:
+    if len(text) > MAX_TASK_CHARS:
+        raise Vla0Error(
+            f"{where}: the task is {len(text)} characters, more than {MAX_TASK_CHARS} "
+            "(it is repeated in every row's prompt)"
+        )
 
 
 def system_prompt(horizon: int, dims: int, bins: int = 1000) -> str:

@@ -26,6 +26,11 @@ STATS_VERSION = 1
 
 DEFAULT_ALPHA = 0.005
 DEFAULT_ZERO_BAND = 1e-6
+# The largest |value| an action, or a stats file's min, max, mean, std or quantile, may hold: far
+# past any unit a robot reports (encoder ticks, microradians, millimetres), and small enough that
+# the range max - min, the bin width and m2 = std^2 * count stay finite (at 1e308 they overflow,
+# and a dimension would encode as zeros).
+MAX_ACTION_MAGNITUDE = 1e12
 
 
 def _as_2d(x: np.ndarray | Sequence[Sequence[float]], where: str) -> np.ndarray:
@@ -46,6 +51,28 @@ def check_finite(x: np.ndarray, names: Sequence[str], where: str, row_offset: in
             f"{where}: non-finite value {x[row, dim]!r} at row {row + row_offset}, "
             f"dimension {dim} ({names[dim]!r}); {int(bad.sum())} non-finite value(s) in total"
         )
+    big = np.abs(x) > MAX_ACTION_MAGNITUDE
+    if big.any():
+        row, dim = (int(i) for i in np.argwhere(big)[0])
+        raise StatsError(
+            f"{where}: value {x[row, dim]:g} at row {row + row_offset}, dimension {dim} ({names[dim]!r}) "
+            f"is past +-{MAX_ACTION_MAGNITUDE:g}: {_WHY_BOUND}"
+        )
+
+
+_WHY_BOUND = "the action range and its spread would overflow (a wrong unit, or damaged data?)"
+
+
+def check_magnitudes(fields: dict[str, np.ndarray], names: Sequence[str], where: str) -> None:
+    """Refuse stats whose values lie past :data:`MAX_ACTION_MAGNITUDE`, naming field and dimension."""
+    for key, values in fields.items():
+        bad = np.flatnonzero(~(np.abs(np.asarray(values, dtype=np.float64)) <= MAX_ACTION_MAGNITUDE))
+        if bad.size:
+            i = int(bad[0])
+            raise StatsError(
+                f"{where}: {key} of dimension {i} ({names[i]!r}) is {float(values[i]):g}, past "
+                f"+-{MAX_ACTION_MAGNITUDE:g}: {_WHY_BOUND}"
+            )
 
 
 @dataclass(frozen=True, eq=False)

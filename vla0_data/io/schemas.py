@@ -58,7 +58,22 @@ def validate(doc: Any, name: str, where: str) -> None:
     error = jsonschema.exceptions.best_match(validator.iter_errors(doc))
     if error is not None:
         field = "/".join(str(p) for p in error.absolute_path) or "(top level)"
-        raise SchemaError(f"{where}: field {field!r}: {error.message} (schema {name}.schema.json)")
+        why = error.schema.get("description") if isinstance(error.schema, dict) else None
+        reason = f" ({why})" if why and error.validator in _BOUNDS else ""
+        raise SchemaError(f"{where}: field {field!r}: {_said(error)}{reason} (schema {name}.schema.json)")
+
+
+def _said(error: Any) -> str:
+    """The violation in a line: a long string by its length, not quoted whole (a 2 MB task)."""
+    if error.validator in ("maxLength", "minLength") and isinstance(error.instance, str):
+        side = "more" if error.validator == "maxLength" else "fewer"
+        return f"a string of {len(error.instance)} characters, {side} than {error.validator_value}"
+    text = " ".join(str(error.message).split())
+    return text if len(text) <= 300 else text[:297] + "..."
+
+
+# a value out of bounds: the message adds the field's description, which says why the bound is there
+_BOUNDS = {"minimum", "maximum", "exclusiveMinimum", "exclusiveMaximum", "minLength", "maxLength"}
 
 
 def _non_finite(doc: Any, path: str = "") -> tuple[str, float] | None:

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vla0_data.core.stats import ActionStats
+from vla0_data.core.stats import ActionStats, check_magnitudes
 from vla0_data.errors import SchemaError
 from vla0_data.io.jsonfile import read_json, write_json_atomic
 
@@ -28,6 +28,9 @@ def load_stats(path: str | os.PathLike[str]) -> ActionStats:
             raise SchemaError(f"{path}: field {key!r} has {len(doc[key])} values for {d} names")
     if "quantile_sketch" in doc and len(doc["quantile_sketch"]["dims"]) != d:
         raise SchemaError(f"{path}: field 'quantile_sketch/dims' has the wrong length for {d} names")
+    check_magnitudes(
+        {k: doc[k] for k in ("min", "max", "mean", "std", "q01", "q99") if k in doc}, doc["names"], str(path)
+    )
     lo, hi = np.asarray(doc["min"]), np.asarray(doc["max"])
     if (lo > hi).any():
         i = int(np.argmax(lo > hi))
