@@ -54,7 +54,7 @@ class McapBackend(Backend):
         self.path = str(path)
         try:
             self._file = open(path, "rb")  # noqa: SIM115 (closed in close())
-            self._reader = make_reader(self._file)
+            self._reader = make_reader(self._file, validate_crcs=True)
             self._header = self._reader.get_header()
         except Exception as e:
             raise RecordingError(f"{path}: cannot open as MCAP: {_short(e)}") from None
@@ -97,6 +97,7 @@ class McapBackend(Backend):
 
     def _iter(self, topics, start_ns, stop_ns):
         from mcap.reader import NonSeekingReader
+        from mcap.stream_reader import CRCValidationError
 
         topics = list(topics) if topics is not None else None
         try:
@@ -106,13 +107,19 @@ class McapBackend(Backend):
                 )
                 return
             with open(self.path, "rb") as f:
-                for schema, channel, message in NonSeekingReader(f).iter_messages(topics=topics):
+                for schema, channel, message in NonSeekingReader(f, validate_crcs=True).iter_messages(
+                    topics=topics
+                ):
                     if (start_ns is None or message.log_time >= start_ns) and (
                         stop_ns is None or message.log_time < stop_ns
                     ):
                         yield schema, channel, message
         except Vla0Error:
             raise
+        except CRCValidationError as e:
+            raise RecordingError(
+                f"{self.path}: damaged MCAP data: {_short(e)} (bytes changed since it was written)"
+            ) from None
         except Exception as e:
             raise RecordingError(
                 f"{self.path}: unreadable MCAP data: {type(e).__name__}: {_short(e)}"

@@ -310,14 +310,17 @@ def _write_all(writer: Any, ts: Any, serialize: Callable[[Any, str], Any], messa
 
 
 def write_foxglove_mcap(
-    path: str | os.PathLike[str], cfg: SynthConfig = SynthConfig(), encoding: str = "json"
+    path: str | os.PathLike[str],
+    cfg: SynthConfig = SynthConfig(),
+    encoding: str = "json",
+    compression: str = "zstd",  # zstd | lz4 | none (chunks as written, for byte-flip tests)
 ) -> Path:
     """Foxglove-schema MCAP: ``foxglove.CompressedImage`` (or ``RawImage``) plus joint positions
     as a JSON object or a ``foxglove.PoseInFrame``-free protobuf-compatible JSON schema."""
     import base64
     import json
 
-    from mcap.writer import Writer
+    from mcap.writer import CompressionType, Writer
 
     tl = make_timeline(cfg)
     q = joint_positions(tl.joint_t, len(cfg.joints), cfg.seed)
@@ -325,7 +328,7 @@ def write_foxglove_mcap(
     video = cfg.image_encoding == "h264"
     packets = _h264_packets(len(tl.cam_t), cfg.image_size) if video else []
     with open(path, "wb") as f:
-        w = Writer(f)
+        w = Writer(f, compression=CompressionType[compression.upper()])
         w.start(profile="", library="vla0-data synth")
         if encoding == "json":
             img_schema = w.register_schema(
