@@ -11,12 +11,12 @@ from pathlib import Path
 import numpy as np
 
 from vla0_data.config.pipeline import ActionSpec, AlignSpec, CameraSpec, PipelineSpec, VectorSpec
-from vla0_data.config.resolve import camera_name
 from vla0_data.errors import Vla0Error
-from vla0_data.sources import LeRobotRecording, Recording, naming, open_recording
-from vla0_data.sources.model import StreamInfo
+from vla0_data.sources import naming, open_recording
+from vla0_data.sources.model import Recording, StreamInfo
+from vla0_data.sources.resolve import camera_name
 
-_COMMAND = re.compile(r"(command|cmd|leader|action|target|goal)", re.IGNORECASE)
+COMMAND = re.compile(r"(command|cmd|leader|action|target|goal)", re.IGNORECASE)
 _STATE = re.compile(r"(joint|state|pose|position|odom|follower)", re.IGNORECASE)
 
 
@@ -46,9 +46,8 @@ def suggest_spec(path: str | os.PathLike[str]) -> Suggestion:
 def _suggest(path: str | os.PathLike[str]) -> Suggestion:
     rec = open_recording(path)
     try:
-        if isinstance(rec, LeRobotRecording):
-            return _suggest_lerobot(rec)
-        return _suggest_from_streams(rec, rec.streams())
+        own = rec.suggest()
+        return own if own is not None else _suggest_from_streams(rec, rec.streams())
     finally:
         rec.close()
 
@@ -75,18 +74,18 @@ def _suggest_from_streams(rec: Recording, streams: list[StreamInfo]) -> Suggesti
     if not vectors:
         listing = ", ".join(f"{s.name} ({s.type})" for s in streams) or "none"
         raise Vla0Error(f"{rec.path}: no joint or numeric topic to use as state; topics: {listing}")
-    commands = [s for s in vectors if _COMMAND.search(s.name)]
+    commands = [s for s in vectors if COMMAND.search(s.name)]
     states = [s for s in vectors if s not in commands] or vectors
     state = max(states, key=lambda s: (s.role == "joints", bool(_STATE.search(s.name)), s.count))
     others = [s for s in commands if s is not state]
     command = max(others, key=lambda s: (s.role == "joints", s.count)) if others else None
     periods = _periods_ms(rec, [c.name for c in cams] + [state.name] + ([command.name] if command else []))
-    # No faster than the slowest stream a frame needs, so that no tick repeats a message.
-    rates = [c.rate_hz for c in cams] + [state.rate_hz] + ([command.rate_hz] if command else [])
-    fps = float(max(1, min(1000, math.floor(min(rates) + 1e-6))))
+    # The rate of the slowest stream a frame needs, so that ticks rarely repeat a message.
+    slowest = min([*cams, state, *([command] if command else [])], key=lambda s: s.rate_hz)
+    fps, why = control_rate(slowest.rate_hz)
     taken: set[str] = set()
     names = {c.name: camera_name(c.name, taken) for c in cams}
-    notes = []
+    notes = [f"fps = {fps:g}: {slowest.name} (the slowest stream a frame needs) {why}"]
     if not cams:
         notes.append("no camera topic found: add a [[cameras]] entry; VLA-0 rows need an image")
     if command is None:
@@ -94,10 +93,13 @@ def _suggest_from_streams(rec: Recording, streams: list[StreamInfo]) -> Suggesti
             f"no command topic found (named like action, command, leader or target): the action is the "
             f"next state of {state.name}; set [action] source = 'topic' and [action.vector] to use one"
         )
+    task, task_note = _task_from_streams(rec, streams)
+    notes.append(task_note)
     spec = PipelineSpec(
         name=os.path.basename(os.path.normpath(rec.path)) or "recording",
         format=rec.format,  # type: ignore[arg-type]
         fps=fps,
+        task=task,
         cameras=tuple(CameraSpec(names[c.name], c.name, _hold(periods.get(c.name))) for c in cams),
         state=VectorSpec(state.name, align=_hold(periods.get(state.name))),
         action=ActionSpec("topic", VectorSpec(command.name, align=_hold(periods.get(command.name))))
@@ -105,6 +107,69 @@ def _suggest_from_streams(rec: Recording, streams: list[StreamInfo]) -> Suggesti
         else ActionSpec("next_state"),
     )
     return Suggestion(spec, tuple(notes))
+
+
+_TASK_TOPIC = re.compile(r"(task|instruction|prompt|language|goal_text)", re.IGNORECASE)
+
+
+def _task_from_streams(rec: Recording, streams: list[StreamInfo]) -> tuple[str, str]:
+    """The instruction a recording carries (the first message of a string topic named like a
+    task), and a note saying where it came from or what the user must write."""
+    for s in streams:
+        if s.count and s.type.split("/")[-1] == "String" and _TASK_TOPIC.search(s.name):
+            for topic, _, raw in rec.backend.iter_raw([s.name]):
+                text = str(getattr(rec.backend.decode(topic, raw), "data", "")).strip()
+                if text:
+                    return text, f"task: the first message of {s.name}; check that it holds for every episode"
+                break
+    return "", (
+        "task: the recording names no instruction (no string topic named like task or instruction); "
+        'write it in task = "..." (convert refuses an empty one unless given --task "")'
+    )
+
+
+# Rates recorders and cameras are set to; a measured rate this close to one was recorded at it.
+USUAL_HZ = (
+    1,
+    2,
+    5,
+    10,
+    12,
+    15,
+    20,
+    24,
+    25,
+    30,
+    40,
+    50,
+    60,
+    90,
+    100,
+    120,
+    125,
+    150,
+    200,
+    240,
+    250,
+    300,
+    400,
+    500,
+    1000,
+)
+_NEAR = 0.03
+
+
+def control_rate(measured_hz: float) -> tuple[float, str]:
+    """The rate a stream measured at ``measured_hz`` was recorded at, and why: the nearest usual
+    rate within 3 % (49.996 Hz is 50, 19.8 is 20, 29.97 is 30), else the measured rate itself to
+    0.01 Hz, within 0.01 .. 1000 Hz."""
+    if not math.isfinite(measured_hz) or measured_hz <= 0:
+        return 1.0, "has no measurable rate; 1 Hz, set fps to the rate it was recorded at"
+    nearest = min(USUAL_HZ, key=lambda r: abs(r - measured_hz))
+    if abs(nearest - measured_hz) <= _NEAR * nearest:
+        return float(nearest), f"runs at {measured_hz:.6g} Hz, within {_NEAR:.0%} of the usual {nearest} Hz"
+    exact = min(1000.0, max(0.01, round(measured_hz, 2)))
+    return exact, f"runs at {measured_hz:.6g} Hz, no usual rate within {_NEAR:.0%}: its measured rate"
 
 
 def _hold(p99_ms: float | None) -> AlignSpec:
@@ -118,34 +183,9 @@ def _hold(p99_ms: float | None) -> AlignSpec:
 
 def _periods_ms(rec: Recording, topics: list[str]) -> dict[str, float]:
     """99th-percentile interval between consecutive messages of each topic (log time; no decode)."""
-    times: dict[str, list[int]] = {t: [] for t in topics}
-    for topic, t, _ in rec.backend.iter_raw(topics):
-        times[topic].append(t)
     out = {}
-    for topic, ts in times.items():
+    for topic, ts in rec.message_times(topics).items():
         if len(ts) > 2:
-            gaps = np.diff(np.sort(np.asarray(ts, dtype=np.int64)))
+            gaps = np.diff(np.sort(ts))
             out[topic] = float(np.percentile(gaps, 99)) / 1e6
     return out
-
-
-def _suggest_lerobot(rec: LeRobotRecording) -> Suggestion:
-    """The dataset's own defaults; when no feature is named like an action, a spec whose action
-    the user fills in, with a note saying so."""
-    try:
-        return Suggestion(rec.default_spec())
-    except Vla0Error:
-        pass
-    candidates = [k for k, f in rec.features.items() if f.get("dtype") not in ("video", "image")]
-    named = [k for k in candidates if _COMMAND.search(k)]
-    action = named[0] if named else None
-    spec = rec.default_spec(action=action or PLACEHOLDER, check=False)
-    notes = (
-        (f"the action feature was guessed from its name: {action!r}; check it",)
-        if action
-        else (
-            f"no feature is named like an action: replace {PLACEHOLDER!r} in [action.vector] with the "
-            f"feature holding the actions (features: {', '.join(candidates)})",
-        )
-    )
-    return Suggestion(spec, notes)

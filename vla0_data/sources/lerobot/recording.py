@@ -10,8 +10,9 @@ or skipped and counted.
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyarrow as pa
@@ -27,6 +28,9 @@ from vla0_data.sources.lerobot.episode import LeRobotEpisode
 from vla0_data.sources.lerobot.meta import EpisodeMeta
 from vla0_data.sources.lerobot.parquet import guarded, parquet_file
 from vla0_data.sources.model import Drops, StreamInfo
+
+if TYPE_CHECKING:
+    from vla0_data.sources.suggest import Suggestion
 
 _NUMPY_OF = {"float32": "float", "float64": "double", "int64": "int64", "int32": "int32", "bool": "bool"}
 _LEROBOT_DTYPES = {*_NUMPY_OF, "video", "image", "string", "float16", "int8", "int16", "uint8"}
@@ -273,7 +277,7 @@ class LeRobotRecording:
                     raise Vla0Error(
                         f"{self.root}: {relevant[0]}"
                         + (f" (and {len(relevant) - 1} more problem(s))" if len(relevant) > 1 else "")
-                        + "; set strict = false to skip such episodes"
+                        + "; pass --skip-bad-episodes (the spec's strict = false) to skip such episodes"
                     )
                 skipped.add("episode", "skipped_problem")
                 continue
@@ -284,6 +288,17 @@ class LeRobotRecording:
             first = next(p for m in self.meta for p in m.problems)
             raise Vla0Error(f"{self.root}: every episode has problems; the first: {first}")
         return eps
+
+    def describe(self) -> dict[str, Any]:
+        return {"episodes": len(self.meta), "fps": self.fps, "problems": self.problems()}
+
+    def suggest(self) -> Suggestion:
+        from vla0_data.sources.lerobot.suggest import suggest
+
+        return suggest(self)
+
+    def message_times(self, streams: Sequence[str]) -> dict[str, np.ndarray]:
+        return {}  # rows at the dataset's fps, no messages
 
     def close(self) -> None:
         pass
@@ -298,7 +313,8 @@ def _dtype_problem(feat: dict[str, Any], t: pa.DataType) -> str | None:
     elif pa.types.is_list(t) or pa.types.is_large_list(t):
         inner = t.value_type
     if declared == "image":
-        return None if pa.types.is_struct(t) else f"declared image, stored as {t}"
+        readable = pa.types.is_struct(t) or pa.types.is_binary(t) or pa.types.is_large_binary(t)
+        return None if readable else f"declared image, stored as {t}"
     want = _NUMPY_OF.get(str(declared))
     if want and str(inner) != want:
         return f"declared {declared}, stored as {inner}"
