@@ -75,8 +75,8 @@ def test_a_2mb_task_is_one_line_naming_the_field(tmp_path):
 
 
 def test_a_dataset_task_past_the_bound_is_refused_by_episode(tmp_path):
-    from vla0_data.sources.resolve import resolve_spec
     from vla0_data.convert.run import convert as convert_api
+    from vla0_data.sources.resolve import resolve_spec
     from vla0_data.testing.lerobot_datasets import EpisodeData, write_lerobot_v3
     from vla0_data.testing.recordings import camera_image
 

@@ -31,6 +31,7 @@ DEFAULT_ZERO_BAND = 1e-6
 # the range max - min, the bin width and m2 = std^2 * count stay finite (at 1e308 they overflow,
 # and a dimension would encode as zeros).
 MAX_ACTION_MAGNITUDE = 1e12
+_WHY_BOUND = "the action range and its spread would overflow (a wrong unit, or damaged data?)"
 
 
 def _as_2d(x: np.ndarray | Sequence[Sequence[float]], where: str) -> np.ndarray:
@@ -58,9 +59,6 @@ def check_finite(x: np.ndarray, names: Sequence[str], where: str, row_offset: in
             f"{where}: value {x[row, dim]:g} at row {row + row_offset}, dimension {dim} ({names[dim]!r}) "
             f"is past +-{MAX_ACTION_MAGNITUDE:g}: {_WHY_BOUND}"
         )
-
-
-_WHY_BOUND = "the action range and its spread would overflow (a wrong unit, or damaged data?)"
 
 
 def check_magnitudes(fields: dict[str, np.ndarray], names: Sequence[str], where: str) -> None:

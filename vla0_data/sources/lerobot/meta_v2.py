@@ -3,12 +3,26 @@ and one video per camera for each episode."""
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 from vla0_data.errors import Vla0Error
 from vla0_data.io.jsonfile import parse_json, read_text
 from vla0_data.sources.lerobot import layout
 from vla0_data.sources.lerobot.meta import EpisodeMeta
+
+
+def _records(p: Path, what: str) -> Iterator[tuple[str, dict[str, Any]]]:
+    """Each non-blank line of a JSON-lines file as (where, object)."""
+    for n, line in enumerate(read_text(p, what).splitlines(), 1):
+        if not line.strip():
+            continue
+        at = f"{p} line {n}"
+        d = parse_json(line, at)
+        if not isinstance(d, dict):
+            raise Vla0Error(f"{at}: not a JSON object")
+        yield at, d
 
 
 def load_tasks(root: Path, problems: list[str]) -> dict[int, str]:
@@ -17,13 +31,7 @@ def load_tasks(root: Path, problems: list[str]) -> dict[int, str]:
         problems.append(f"{layout.V2_TASKS} is missing")
         return {}
     out: dict[int, str] = {}
-    for n, line in enumerate(read_text(p, "task list").splitlines(), 1):
-        if not line.strip():
-            continue
-        at = f"{p} line {n}"
-        d = parse_json(line, at)
-        if not isinstance(d, dict):
-            raise Vla0Error(f"{at}: not a JSON object")
+    for at, d in _records(p, "task list"):
         try:
             out[layout.index(d["task_index"], "task_index", at)] = str(d["task"])
         except (KeyError, TypeError) as e:
@@ -38,13 +46,7 @@ def load_episodes(
     if not p.exists():
         raise Vla0Error(f"{root}: {layout.V2_EPISODES} is missing")
     out: list[EpisodeMeta] = []
-    for n, line in enumerate(read_text(p, "episode list").splitlines(), 1):
-        if not line.strip():
-            continue
-        at = f"{p} line {n}"
-        d = parse_json(line, at)
-        if not isinstance(d, dict):
-            raise Vla0Error(f"{at}: not a JSON object")
+    for at, d in _records(p, "episode list"):
         try:
             i = layout.index(d["episode_index"], "episode_index", at)
             length = layout.index(d["length"], "length", at)
