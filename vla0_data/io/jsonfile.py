@@ -62,14 +62,14 @@ def read_text(path: str | os.PathLike[str], what: str = "file") -> str:
     return text.removeprefix(_BOM)
 
 
+class _TooLong(ValueError):
+    """An integer literal past :data:`MAX_INT_DIGITS` (its digit count in ``args[0]``)."""
+
+
 def _json_int(digits: str) -> int:
     if len(digits.lstrip("-")) > MAX_INT_DIGITS:
         raise _TooLong(len(digits.lstrip("-")))
     return int(digits)
-
-
-class _TooLong(ValueError):
-    pass
 
 
 def parse_json(text: str | bytes, where: str) -> Any:
