@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Any
 
 from vla0_data.errors import Vla0Error
 from vla0_data.io.folders import MANIFEST, WORK
+from vla0_data.io.paths import check_recording_path
 from vla0_data.sources import registry
 
 if TYPE_CHECKING:
@@ -66,8 +67,7 @@ def detect_format(path: str | os.PathLike[str]) -> str:
     """The registered format that claims ``path`` (``lerobot``, ``rosbag``, ``mcap`` (non-ROS
     MCAP), ...), from the path and file header; a shards folder is refused by name."""
     p = Path(path)
-    if not p.exists():
-        raise Vla0Error(f"{p}: no such file or folder")
+    check_recording_path(p)  # present, and no FIFO, NUL byte or symlink loop
     if p.is_dir():
         if (p / MANIFEST).exists():
             raise Vla0Error(f"{p}: a vla0-data shards folder ({MANIFEST}), not a recording")
@@ -83,6 +83,7 @@ def open_recording(
 ) -> Recording:
     """The recording at ``path``, read by the format ``fmt`` names (detected when ``auto``); a
     format that cannot read what the path is, is refused naming both."""
+    check_recording_path(path)
     if fmt == registry.AUTO:
         return registry.get(detect_format(path)).open(path, tuple(msg_files))
     asked = registry.get(fmt)
