@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 EXTRAS ?= train,sim,ray,rl,dev
 
-.PHONY: install test bench lint demo schemas clean interop
+.PHONY: install test test-fast bench pictures lint demo schemas clean interop
 
 install: $(STAMP)
 
@@ -21,8 +21,19 @@ $(STAMP): pyproject.toml constraints.txt
 test: install
 	$(BIN)/python -m pytest -q
 
+# The tests not marked slow (the ones that train, replay or draw take minutes on two cores).
+test-fast: install
+	$(BIN)/python -m pytest -q -m "not slow"
+
 bench: install
-	$(BIN)/python -m benchmarks --out build/bench.md
+	$(BIN)/python -m benchmarks --out build/bench.md --doc docs/benchmarks.md
+
+# The documentation's pictures in docs/img/, drawn from the embedded sample; tests/test_pictures.py
+# draws them again and fails while a committed one is stale. Each picture is registered in
+# docs/pictures.py (PICTURES); the doctor's picture (docs/img/doctor.png, drawn by `vla0-data
+# doctor`) is registered there beside the others once that command exists.
+pictures: install
+	$(BIN)/python docs/pictures.py docs/img
 
 # The exported datasets as the real lerobot loads them. lerobot needs Python >= 3.12, so it gets its
 # own environment (several minutes to build the first time; not part of `make test`).

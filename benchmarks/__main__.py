@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import datetime
 import platform
 import sys
 from pathlib import Path
 
-from benchmarks import codec, convert, export, jumpstart, sources, train
+from benchmarks import codec, convert, export, jumpstart, report, sources, train
 from benchmarks.timing import markdown
 
 SECTIONS = {
@@ -24,6 +25,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks")
     ap.add_argument("--out", type=Path, help="also write the table to this markdown file")
     ap.add_argument("--only", choices=sorted(SECTIONS), action="append", help="run only these sections")
+    ap.add_argument(
+        "--doc", type=Path, help="refresh the measured rows of this file's table (docs/benchmarks.md)"
+    )
     args = ap.parse_args(argv)
     rows = []
     for name, fn in SECTIONS.items():
@@ -32,11 +36,19 @@ def main(argv: list[str] | None = None) -> int:
         print(f"running {name} ...", file=sys.stderr, flush=True)
         rows += fn()
     table = markdown(rows)
-    header = f"# vla0-data benchmarks\n\nPython {platform.python_version()} on {platform.machine()}\n\n"
+    cpus = report.usable_cpus()
+    header = (
+        f"# vla0-data benchmarks\n\nPython {platform.python_version()} on {platform.machine()}, "
+        f"{cpus} usable CPUs\n\n"
+    )
     print(table)
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(header + table + "\n")
+    if args.doc:
+        only = "".join(f" --only {name}" for name in args.only or [])
+        command = f"python -m benchmarks{only}" if only else "make bench"
+        report.refresh(args.doc, rows, command, datetime.date.today().isoformat(), cpus)
     return 0
 
 

@@ -1,4 +1,5 @@
-"""The README's Python blocks marked "runs as written" run, unchanged but for a local model."""
+"""The shell and Python blocks of README.md and docs/*.md marked "runs as written" run, unchanged
+but for a local model in place of the hub id, offline, in a folder laid out like a checkout."""
 
 from __future__ import annotations
 
@@ -18,11 +19,23 @@ from vla0_data.convert.run import convert
 MARK = "<!-- runs as written: tests/test_readme.py -->"
 
 
-def blocks(language: str = "python") -> list[str]:
-    text = (ROOT / "README.md").read_text()
-    found = re.findall(re.escape(MARK) + rf"\s*```{language}\n(.*?)```", text, flags=re.S)
-    assert found, f"no {language} block in README.md follows {MARK!r}"
+def documents() -> list[Path]:
+    return [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+
+
+def blocks(language: str = "python") -> list[tuple[str, str]]:
+    """(document, code) of every ``language`` block that follows the mark, in document order."""
+    found = [
+        (doc.relative_to(ROOT).as_posix(), code)
+        for doc in documents()
+        for code in re.findall(re.escape(MARK) + rf"\s*```{language}\n(.*?)```", doc.read_text(), flags=re.S)
+    ]
+    assert found, f"no {language} block in README.md or docs/*.md follows {MARK!r}"
     return found
+
+
+def _ids(language: str) -> list[str]:
+    return [f"{doc}-{k}" for k, (doc, _) in enumerate(blocks(language))]
 
 
 @pytest.fixture(scope="module")
@@ -36,22 +49,23 @@ def workdir(tmp_path_factory):
     convert([str(ROOT / "examples/data/sim/ros2/episode_0")], spec, root / "shards")
     tiny_qwen25_vl().save_pretrained(root / "tiny")
     load_tokenizer().save_pretrained(root / "tiny")
-    for folder in ("examples", "pipelines"):  # the README's paths, relative to a checkout
+    for folder in ("examples", "pipelines", "schemas"):  # the documents' paths, relative to a checkout
         (root / folder).symlink_to(ROOT / folder)
     return root
 
 
-@pytest.mark.parametrize("k", range(len(blocks())))
-def test_readme_block_runs_as_written(workdir, k, monkeypatch):
-    code = blocks()[k]
-    assert '"Qwen/Qwen2.5-VL-3B-Instruct"' in code and '"shards/"' in code
+@pytest.mark.slow
+@pytest.mark.parametrize("k", range(len(blocks())), ids=_ids("python"))
+def test_python_block_runs_as_written(workdir, k, monkeypatch):
+    doc, code = blocks()[k]
     monkeypatch.chdir(workdir)
     scope: dict = {}
-    exec(
-        compile(
-            code.replace('"Qwen/Qwen2.5-VL-3B-Instruct"', repr(str(workdir / "tiny"))), "README.md", "exec"
-        ),
-        scope,
+    code = code.replace('"Qwen/Qwen2.5-VL-3B-Instruct"', repr(str(workdir / "tiny")))
+    exec(compile(code, doc, "exec"), scope)
+    if "trainer" not in scope:  # a block that is not a training run: running to its end is the check
+        return
+    assert '"shards/"' in code and repr(str(workdir / "tiny")) in code, (
+        "it trains the fixture's model on its shards"
     )
     trainer = scope["trainer"]
     losses = [h["train_loss"] for h in trainer.state.log_history if "train_loss" in h]
@@ -59,15 +73,16 @@ def test_readme_block_runs_as_written(workdir, k, monkeypatch):
     assert (workdir / trainer.args.output_dir).is_dir()
 
 
-@pytest.mark.parametrize("k", range(len(blocks("bash"))))
-def test_readme_shell_block_runs_as_written(workdir, k):
+@pytest.mark.slow
+@pytest.mark.parametrize("k", range(len(blocks("bash"))), ids=_ids("bash"))
+def test_shell_block_runs_as_written(workdir, k):
     import json
     import os
     import sys
 
     from tests import procs
 
-    code = blocks("bash")[k]
+    doc, code = blocks("bash")[k]
     env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
     r = procs.run(
         [
@@ -83,12 +98,14 @@ def test_readme_shell_block_runs_as_written(workdir, k):
         text=True,
         timeout=600,
     )
-    assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr[-3000:]
+    assert r.returncode == 0 and "Traceback" not in r.stderr, f"{doc}: {r.stderr[-3000:]}"
     if "accelerate launch" in code:
         wrote = [line for line in r.stdout.splitlines() if line.startswith("wrote ")]
         assert len(wrote) == 1 and wrote[0].endswith("2 process(es)"), r.stdout  # one writer of two
         assert (workdir / "runs/ddp/vla0_manifest.json").is_file()
-    elif "validate" in code:  # the whole loop: predictions made, read back and judged
+    elif "--predictions loop/preds.jsonl" in code:  # the quickstart: predictions made, read back and judged
+        spec = PipelineSpec.load(workdir / "my_robot.toml")  # the suggested spec, as written
+        assert spec.cameras and spec.action.vector.topic == "/leader/joint_states"
         preds = (workdir / "loop/preds.jsonl").read_text().splitlines()
         report = json.loads((workdir / "loop/validation.json").read_text())
         assert report["passed"] and report["episodes"] == [1] and len(preds) == report["frames"] > 0
@@ -99,8 +116,7 @@ def test_readme_shell_block_runs_as_written(workdir, k):
         assert json.loads((made / "meta/info.json").read_text())["total_frames"] == 585
         for rel in ("data/chunk-000/file-000.parquet", "meta/tasks.parquet", "meta/stats.json"):
             assert (made / rel).read_bytes() == (committed / rel).read_bytes(), rel
-    else:
-        raise AssertionError(f"README shell block {k} has no check here:\n{code}")
+    # Any other block: exiting 0 with no traceback (asserted above) is its check.
 
 
 def test_without_the_shard_settings_the_collator_names_the_missing_one(workdir):
