@@ -10,6 +10,7 @@ from pathlib import Path
 
 from benchmarks import codec, convert, export, jumpstart, report, sources, train
 from benchmarks.timing import markdown
+from vla0_data.runner.engine import usable_cpus
 
 SECTIONS = {
     "codec": codec.run,
@@ -36,7 +37,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"running {name} ...", file=sys.stderr, flush=True)
         rows += fn()
     table = markdown(rows)
-    cpus = report.usable_cpus()
+    cpus = usable_cpus()
     header = (
         f"# vla0-data benchmarks\n\nPython {platform.python_version()} on {platform.machine()}, "
         f"{cpus} usable CPUs\n\n"

@@ -8,7 +8,6 @@ with the date and machine of its own run, so the table never mixes up where a fi
 from __future__ import annotations
 
 import math
-import os
 import re
 from pathlib import Path
 
@@ -22,11 +21,6 @@ HEADER = [
 ]
 
 
-def usable_cpus() -> int:
-    """The CPUs this process may use (a container's or ``taskset``'s share)."""
-    return len(os.sched_getaffinity(0))
-
-
 def table_line(row: Row, measured: str) -> str:
     ratio = "not measured" if math.isnan(row.ratio) else f"{row.ratio:.2f}x"
     met = "yes" if row.meets else "no"
@@ -38,14 +32,14 @@ def _name(line: str) -> str:
     return line.split("|")[1].strip()
 
 
-def refresh(doc: Path, rows: list[Row], command: str, date: str, cpus: int | None = None) -> None:
+def refresh(doc: Path, rows: list[Row], command: str, date: str, cpus: int) -> None:
     """Replace the rows of ``rows`` (by benchmark name) in ``doc``'s generated table, in place."""
     text = doc.read_text()
     found = re.search(re.escape(BEGIN) + r"\n(.*?)" + re.escape(END), text, flags=re.S)
     if not found:
         raise SystemExit(f"{doc}: no generated table (the lines {BEGIN!r} ... {END!r})")
     old = [line for line in found.group(1).splitlines() if line.startswith("| ") and line not in HEADER]
-    measured = f"{date}, {usable_cpus() if cpus is None else cpus} CPUs, `{command}`"
+    measured = f"{date}, {cpus} CPUs, `{command}`"
     new = {r.name: table_line(r, measured) for r in rows}
     lines = [new.pop(_name(line), line) for line in old] + list(new.values())
     body = "\n".join([*HEADER, *lines]) + "\n"

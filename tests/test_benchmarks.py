@@ -2,6 +2,8 @@
 
 import sys
 
+import pytest
+
 from tests import procs
 from tests.conftest import ROOT
 
@@ -14,3 +16,38 @@ def test_benchmarks_import_and_find_their_inputs():
     assert convert.ROOT == ROOT and convert._spec().fps == 30.0
     r = procs.run([sys.executable, "-m", "benchmarks", "--help"], cwd=ROOT, capture_output=True, text=True)
     assert r.returncode == 0 and "--only" in r.stdout
+
+
+def test_a_run_refreshes_its_own_rows_of_the_documented_table(tmp_path):
+    from benchmarks import report
+    from benchmarks.timing import Row
+
+    doc = tmp_path / "benchmarks.md"
+    committed = (ROOT / "docs/benchmarks.md").read_text()
+    doc.write_text(committed)
+    report.refresh(doc, [], "make bench", "2027-01-01", 4)
+    assert doc.read_text() == committed  # nothing measured, nothing changed
+    rows = [
+        Row("codec encode", 30.0, 1.0, "chunks/s", 20, "a note | with a bar"),
+        Row("new row", 1, 2, "x", 1),
+    ]
+    report.refresh(doc, rows, "python -m benchmarks --only codec", "2027-01-01", 4)
+    text = doc.read_text()
+    table = text[text.index(report.BEGIN) : text.index(report.END)].splitlines()
+    codec = [line for line in table if line.startswith("| codec encode |")]
+    assert codec == [
+        "| codec encode | 30.00x | ≥ 20x | yes | 2027-01-01, 4 CPUs, `python -m benchmarks --only codec` "
+        "| a note / with a bar |"
+    ]
+    assert table[-1].startswith("| new row | 0.50x | ≥ 1x | no | 2027-01-01, 4 CPUs")
+    assert [line for line in table if line.startswith("| codec decode |")] == [
+        line for line in committed.splitlines() if line.startswith("| codec decode |")
+    ]
+
+    def around(t: str) -> tuple[str, str]:
+        return t[: t.index(report.BEGIN)], t[t.index(report.END) :]
+
+    assert around(text) == around(committed)  # the text around the table is left as it is
+    doc.write_text("# no table here\n")
+    with pytest.raises(SystemExit, match="no generated table"):
+        report.refresh(doc, rows, "make bench", "2027-01-01", 4)
