@@ -9,6 +9,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -25,28 +26,54 @@ def _spec() -> PipelineSpec:
     return PipelineSpec.load(ROOT / "pipelines/so100_ros2.toml").with_overrides(fps=30.0)
 
 
-def _images(bags: list[Path]):
+def _images(bags: list[Path], share: int = 0, shares: int = 1):
+    """Every message of ``bags`` deserialized (joints included), yielding the bytes of every
+    ``shares``-th camera image from the ``share``-th on."""
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
+    k = 0
     for bag in bags:
         with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as r:
             for conn, _, raw in r.messages():
                 msg = r.deserialize(raw, conn.msgtype)
                 if conn.msgtype.endswith("CompressedImage"):
-                    yield msg.data.tobytes()
+                    if k % shares == share:
+                        yield msg.data.tobytes()
+                    k += 1
 
 
-def limit(bags: list[Path]) -> int:
-    """Raw rosbags read + reduced-size JPEG decode + resize + JPEG encode, writing nothing."""
+def limit(bags: list[Path], share: int = 0, shares: int = 1) -> int:
+    """Raw rosbags read + reduced-size JPEG decode + resize + JPEG encode, writing nothing (of
+    every ``shares``-th image: one process's share of :class:`AllCpuLimit`)."""
+    quality = _spec().output.jpeg_quality
     n = 0
-    for data in _images(bags):
+    for data in _images(bags, share, shares):
         img = Image.open(io.BytesIO(data))
         img.draft("RGB", (224, 224))
         out = io.BytesIO()
-        img.convert("RGB").resize((224, 224), Image.BILINEAR).save(out, format="JPEG", quality=95)
+        img.convert("RGB").resize((224, 224), Image.BILINEAR).save(out, format="JPEG", quality=quality)
         n += 1
     return n
+
+
+class AllCpuLimit:
+    """The limit on every usable CPU: N processes at once, each reading every message of the
+    bags and encoding every N-th image. Its processes are started (and their imports done)
+    before the first timed call, as a user's machine has Python's start-up behind it."""
+
+    def __init__(self) -> None:
+        from vla0_data.runner.engine import new_pool, usable_cpus
+
+        self.n = usable_cpus()
+        self.pool = new_pool(self.n)
+        list(self.pool.map(_ref_work, [1] * self.n))
+
+    def __call__(self, bags: list[Path]) -> int:
+        return sum(self.pool.map(limit, [bags] * self.n, range(self.n), [self.n] * self.n))
+
+    def close(self) -> None:
+        self.pool.shutdown()
 
 
 def naive(bags: list[Path]) -> int:
@@ -59,7 +86,7 @@ def naive(bags: list[Path]) -> int:
     return n
 
 
-def ours(bags: list[Path], out: Path, workers: int) -> int:
+def ours(bags: list[Path], out: Path, workers: int | None) -> int:
     from vla0_data.convert.run import convert
 
     res = convert([str(b) for b in bags], _spec(), out, workers=workers)
@@ -199,37 +226,70 @@ def _whole(bag: Path, out: Path, *flags: str) -> float:
     return time.perf_counter() - t0
 
 
-def whole_command(tmp: Path, rounds: int = 5) -> list[Row]:
-    """The command a user times, against the limit timed in turn with it: one 640x480 JPEG ROS 2
-    bag (30 Hz camera, 200 Hz joints), at the default worker count and at ``--workers 1``. This
-    process's own pools end first: the command's workers get the machine to themselves."""
+def _whole_sides(bag: Path, base: Path, limit_all: AllCpuLimit) -> dict[str, Callable[[int], object]]:
+    """The sides of the whole-command rows, each called with the round's number."""
+    return {
+        "limit": lambda k: limit([bag]),
+        "limit_all": lambda k: limit_all([bag]),
+        "all": lambda k: _whole(bag, base.with_name(f"{base.name}-all-{k}")),
+        "one": lambda k: _whole(bag, base.with_name(f"{base.name}-one-{k}"), "--workers", "1"),
+        "in_all": lambda k: ours([bag], base.with_name(f"{base.name}-in-all-{k}"), None),
+        "in_one": lambda k: ours([bag], base.with_name(f"{base.name}-in-one-{k}"), 1),
+    }
+
+
+def _best_in_turn(sides: dict[str, Callable[[int], object]], rounds: int) -> dict[str, float]:
+    """Each side's fastest wall time over ``rounds`` rounds, every side timed in turn in each."""
+    best = dict.fromkeys(sides, float("inf"))
+    for k in range(rounds):
+        for name, fn in sides.items():
+            t0 = time.perf_counter()
+            fn(k)
+            best[name] = min(best[name], time.perf_counter() - t0)
+    return best
+
+
+def whole_command(tmp: Path, rounds: int = 4) -> list[Row]:
+    """The command a user times, against the limit, every side timed in turn in each round: one
+    640x480 JPEG ROS 2 bag (30 Hz camera, 200 Hz joints), ``vla0-data convert`` as a process at
+    the default worker count against the limit on every CPU, and at ``--workers 1`` against the
+    limit on one; the in-process conversion (warm pool) beside each. This process's own pools end
+    first: the command's workers get the machine to themselves."""
     from vla0_data.runner.engine import shutdown_pools, usable_cpus
 
     shutdown_pools()
-
+    cpus = usable_cpus()
+    limit_all = AllCpuLimit()
     rows = []
-    for seconds, target in ((30, 0.8), (120, 0.9)):
+    for seconds, target_all, target_one in ((30, 0.8, 0.8), (120, 0.9, 0.9)):
         bag = write_ros2_bag(tmp / f"whole{seconds}", SynthConfig(duration_s=seconds, image_size=(640, 480)))
-        limit([bag])  # the page cache
-        t_limit = t_all = t_one = float("inf")
-        n = 0
-        for k in range(rounds):
-            t0 = time.perf_counter()
-            n = limit([bag])
-            t_limit = min(t_limit, time.perf_counter() - t0)
-            t_all = min(t_all, _whole(bag, tmp / f"whole{seconds}-all-{k}"))
-            t_one = min(t_one, _whole(bag, tmp / f"whole{seconds}-one-{k}", "--workers", "1"))
-        rows.append(
+        n = limit([bag])  # the page cache
+        ours([bag], tmp / f"whole{seconds}-warm", None)  # the in-process pool's imports
+        t = _best_in_turn(_whole_sides(bag, tmp / f"whole{seconds}", limit_all), rounds)
+        rows += [
             Row(
-                f"whole command, {seconds} s recording vs limit",
-                n / t_all,
-                n / t_limit,
+                f"whole command, {seconds} s recording vs all-CPU limit",
+                n / t["all"],
+                n / t["limit_all"],
                 "frames/s",
-                target,
-                f"`vla0-data convert` as a subprocess, default workers ({usable_cpus()} here): "
-                f"{t_all:.2f} s; --workers 1: {t_one:.2f} s ({t_limit / t_one:.2f}x); limit {t_limit:.2f} s",
-            )
-        )
+                target_all,
+                f"`vla0-data convert` as a process at the default workers ({cpus} here) {t['all']:.2f} s, "
+                f"the limit in {cpus} processes {t['limit_all']:.2f} s (the limit's own {cpus}-process "
+                f"scaling: {t['limit'] / t['limit_all']:.2f}x); in-process {t['in_all']:.2f} s "
+                f"({t['limit_all'] / t['in_all']:.2f}x); {rounds} rounds",
+            ),
+            Row(
+                f"whole command at 1 worker, {seconds} s recording vs limit",
+                n / t["one"],
+                n / t["limit"],
+                "frames/s",
+                target_one,
+                f"`vla0-data convert --workers 1` as a process {t['one']:.2f} s, the limit on one core "
+                f"{t['limit']:.2f} s; in-process {t['in_one']:.2f} s ({t['limit'] / t['in_one']:.2f}x)",
+            ),
+        ]
+    limit_all.close()
+    shutdown_pools()
     return rows
 
 

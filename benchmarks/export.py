@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from benchmarks.convert import ROOT, _command, _images, _spec
+from benchmarks.convert import ROOT, _command, _images, _ref_work, _spec
 from benchmarks.timing import PRINT_PEAK_MB, Row
 from vla0_data.runner.engine import usable_cpus
 from vla0_data.testing.recordings import SynthConfig, write_ros2_bag
@@ -22,18 +22,43 @@ from vla0_data.testing.recordings import SynthConfig, write_ros2_bag
 SIZE = (320, 240)  # the recording's camera, exported as recorded
 
 
-def limit(bags: list[Path], tmp: Path) -> int:
-    """rosbags read + full-size JPEG decode + PyAV encode (LeRobot's encoder settings)."""
+def limit(bags: list[Path], tmp: Path, threads: int | None = None) -> int:
+    """rosbags read + full-size JPEG decode + PyAV encode (LeRobot's encoder settings, with
+    ``threads`` encoder threads: None lets the encoder take every core), one video per bag."""
+    from dataclasses import replace
+
     from vla0_data.export.video import VideoEncoder, VideoSettings, available_encoder
 
     settings = VideoSettings.lerobot(available_encoder("auto"))
-    enc = VideoEncoder(tmp / "limit.mp4", 30.0, SIZE, settings)
+    if threads is not None and settings.encoder == "libsvtav1":
+        settings = replace(settings, threads=threads)
     n = 0
-    for data in _images(bags):
-        enc.add(n, np.asarray(Image.open(io.BytesIO(data)).convert("RGB")))
-        n += 1
-    enc.close()
+    for bag in bags:
+        enc = VideoEncoder(tmp / f"limit-{bag.name}.mp4", 30.0, SIZE, settings)
+        for k, data in enumerate(_images([bag])):
+            enc.add(k, np.asarray(Image.open(io.BytesIO(data)).convert("RGB")))
+            n += 1
+        enc.close()
     return n
+
+
+class AllCpuLimit:
+    """The limit on every usable CPU as ``export`` shares them: N processes, each encoding every
+    N-th bag with one encoder thread: ``usable_cpus() // workers`` at the default worker count."""
+
+    def __init__(self) -> None:
+        from vla0_data.runner.engine import new_pool
+
+        self.n = usable_cpus()
+        self.pool = new_pool(self.n)
+        list(self.pool.map(_ref_work, [1] * self.n))
+
+    def __call__(self, bags: list[Path], tmp: Path) -> int:
+        shares = [bags[k :: self.n] for k in range(self.n)]
+        return sum(self.pool.map(limit, shares, [tmp] * self.n, [1] * self.n))
+
+    def close(self) -> None:
+        self.pool.shutdown()
 
 
 def ours(bags: list[Path], out: Path) -> int:
@@ -63,6 +88,7 @@ def _peak_mb(bag: Path, out: Path) -> float:
 
 
 def run(seconds: float = 20.0, rounds: int = 3) -> list[Row]:
+    cpus = usable_cpus()
     with tempfile.TemporaryDirectory() as tmp_s:
         tmp = Path(tmp_s)
         bags = [
@@ -70,20 +96,26 @@ def run(seconds: float = 20.0, rounds: int = 3) -> list[Row]:
             for i in range(2)
         ]
         ours(bags, tmp / "warm")  # imports, page cache
-        t_ours = t_limit = t_whole = float("inf")
+        limit_all = AllCpuLimit()
+        t_ours = t_limit = t_whole = t_all = float("inf")
         n_ours = n_limit = 0
-        for k in range(rounds):  # alternately, so that both meet the same load
+        for k in range(rounds):  # in turn, so that all sides meet the same load
             t0 = time.perf_counter()
             n_limit = limit(bags, tmp)
             t_limit = min(t_limit, time.perf_counter() - t0)
             t0 = time.perf_counter()
+            limit_all(bags, tmp)
+            t_all = min(t_all, time.perf_counter() - t0)
+            t0 = time.perf_counter()
             n_ours = ours(bags, tmp / f"o{k}")
             t_ours = min(t_ours, time.perf_counter() - t0)
             t_whole = min(t_whole, _whole(bags, tmp / f"w{k}"))
+        limit_all.close()
         short = write_ros2_bag(tmp / "short", SynthConfig(duration_s=30, image_size=SIZE))
         long = write_ros2_bag(tmp / "long", SynthConfig(duration_s=300, image_size=SIZE))
         m_short, m_long = _peak_mb(short, tmp / "ms"), _peak_mb(long, tmp / "ml")
     note = f"2 x {seconds:.0f} s ROS 2 bags, {SIZE[0]}x{SIZE[1]} JPEG 30 Hz -> LeRobot v3.0, 1 worker"
+    t_best = min(t_limit, t_all)
     return [
         Row(
             "export, 1 worker vs limit",
@@ -94,13 +126,15 @@ def run(seconds: float = 20.0, rounds: int = 3) -> list[Row]:
             note + "; limit: rosbags read + JPEG decode + PyAV encode, same encoder and options",
         ),
         Row(
-            "export, whole command vs limit",
+            "export, whole command vs all-CPU limit",
             n_ours / t_whole,
-            n_limit / t_limit,
+            n_limit / t_best,
             "frames/s",
             0.8,
-            f"`vla0-data export` of the same bags as a subprocess, start-up included, default workers "
-            f"({usable_cpus()} here): {t_whole:.2f} s; in-process at 1 worker: {t_ours:.2f} s",
+            f"`vla0-data export` of the same bags as a process, start-up included, default workers "
+            f"({cpus} here): {t_whole:.2f} s; the limit in {cpus} processes, each with one encoder "
+            f"thread as the command gives each worker: {t_all:.2f} s; in one process "
+            f"with every thread: {t_limit:.2f} s (the faster is the baseline)",
         ),
         Row(
             "export peak memory, 30 s / 5 min recording",

@@ -42,6 +42,8 @@ class _Numeric:
         v = (np.frombuffer(self.values, dtype=np.float64) if len(self.values) else np.zeros(0)).reshape(
             len(t), -1
         )
+        if not (t[1:] < t[:-1]).any():  # in order, as recorded: views, not sorted copies (at the
+            return t, v  # peak of a long recording's scan the copies were a second set of streams)
         order = np.argsort(t, kind="stable")
         return t[order], v[order]
 
