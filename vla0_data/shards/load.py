@@ -76,6 +76,8 @@ def load_shards(
         raise Vla0Error(f"{path}: the shards were encoded with other stats than the ones given")
     files = _split_files(Path(path), m, split, verify)
     ds = datasets.load_dataset("parquet", data_files=files, split="train", streaming=streaming)
+    if streaming:
+        ds = _decoded_once(ds)
     if masking is None:
         return ds
 
@@ -96,3 +98,25 @@ def load_shards(
 
     ds.set_transform(transform)
     return ds
+
+
+def _decoded_once(ds: Any) -> Any:
+    """``ds`` with each row's images decoded once, by the dataset's own image feature.
+
+    datasets 5.2 decodes a list of images twice: it decodes the first element to learn whether
+    decoding changes it, then every element (``decode_nested_example``), so a row of one image
+    costs two JPEG decodes. Here the list is read undecoded and decoded in a batched map that
+    declares the same features: the rows and ``features`` are as before."""
+    features = ds.features
+    image = getattr(features.get("images"), "feature", None) if features else None
+    if image is None or not getattr(image, "decode", False):
+        return ds
+
+    def decode(batch: dict[str, list]) -> dict[str, list]:
+        return {
+            "images": [
+                [None if c is None else image.decode_example(c) for c in cells] for cells in batch["images"]
+            ]
+        }
+
+    return ds.decode(False).map(decode, batched=True, features=features)
