@@ -269,6 +269,33 @@ def _best_in_turn(sides: dict[str, Callable[[int], object]], rounds: int) -> dic
     return best
 
 
+def _phases(bag: Path, out: Path) -> dict[str, float]:
+    """CPU seconds of each phase of an in-process conversion at one worker (everything in this
+    process, so the figures count work, not the machine's other load): the scan (with the
+    checks before it), the parts, stats + assembly, the card and manifest."""
+    marks: dict[str, float] = {}
+
+    def progress(phase: str, done: int, total: int) -> None:
+        marks[phase.split(":")[0]] = time.process_time()
+
+    from vla0_data.convert.run import convert
+
+    t0 = time.process_time()
+    convert([str(bag)], _spec(), out, workers=1, progress=progress)
+    t1 = time.process_time()
+    return {
+        "scan": marks["scan"] - t0,
+        "parts": marks["write"] - marks["scan"],
+        "assembly": marks["shards"] - marks["write"],
+        "manifest": t1 - marks["shards"],
+    }
+
+
+def _amdahl(serial: float, parallel: float, cpus: int) -> float:
+    f = serial / (serial + parallel)
+    return 1 / (f + (1 - f) / cpus)
+
+
 def whole_command(tmp: Path, rounds: int = 4) -> list[Row]:
     """The command a user times, against the limit, every side timed in turn in each round: one
     640x480 JPEG ROS 2 bag (30 Hz camera, 200 Hz joints), ``vla0-data convert`` as a process at
@@ -286,6 +313,15 @@ def whole_command(tmp: Path, rounds: int = 4) -> list[Row]:
         n = limit([bag])  # the page cache
         ours([bag], tmp / f"whole{seconds}-warm", None)  # the in-process pool's imports
         t = _best_in_turn(_whole_sides(bag, tmp / f"whole{seconds}", limit_all), rounds)
+        runs = [_phases(bag, tmp / f"whole{seconds}-phases-{k}") for k in range(2)]
+        ph = min(runs, key=lambda d: sum(d.values()))
+        # Serial on any CPU count: start-up (the whole command at one worker less the same work
+        # in-process), the scan of the one recording, the card and manifest. Parallel: the parts
+        # and the shards (assembly is one task per shard).
+        serial = max(0.0, t["one"] - t["in_one"]) + ph["scan"] + ph["manifest"]
+        parallel = ph["parts"] + ph["assembly"]
+        share = serial / (serial + parallel)
+        amdahl = ", ".join(f"{c} CPUs {_amdahl(serial, parallel, c):.1f}x" for c in (2, 16, 64))
         rows += [
             Row(
                 f"whole command, {seconds} s recording vs all-CPU limit",
@@ -305,7 +341,11 @@ def whole_command(tmp: Path, rounds: int = 4) -> list[Row]:
                 "frames/s",
                 target_one,
                 f"`vla0-data convert --workers 1` as a process {t['one']:.2f} s, the limit on one core "
-                f"{t['limit']:.2f} s; in-process {t['in_one']:.2f} s ({t['limit'] / t['in_one']:.2f}x)",
+                f"{t['limit']:.2f} s; in-process {t['in_one']:.2f} s ({t['limit'] / t['in_one']:.2f}x); "
+                f"serial work (start-up {max(0.0, t['one'] - t['in_one']):.2f} s, scan {ph['scan']:.2f} s, "
+                f"manifest {ph['manifest']:.3f} s) {share:.1%} of the one-worker total, parallel (parts "
+                f"{ph['parts']:.2f} s, shards {ph['assembly']:.2f} s): Amdahl speed-up at the default "
+                f"workers on {amdahl}",
             ),
         ]
     limit_all.close()

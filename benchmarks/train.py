@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.timing import Row, best_of
+from benchmarks.timing import Row, best_of, best_of_pair
 
 
 def _official_collate(processor, rows, masking, mask_id: int):
@@ -130,7 +130,14 @@ def run(frames: int = 256, batch: int = 8) -> list[Row]:
                         chunk.append(dict(meta[j], images=[img]))
                     _official_collate(stock, chunk, masking, mask_id)
 
-        t_ours, t_off = best_of(our_loader, 2), best_of(official_loader, 2)
+        decoded = [row["images"][0] for row in rows]
+
+        def augment_alone():
+            for j, img in enumerate(decoded):
+                augment(img.resize((224, 224), Image.BILINEAR), 1, aug, np.random.default_rng(j))
+
+        t_ours, t_off = best_of_pair(our_loader, official_loader, 2)
+        t_aug = best_of(augment_alone, 2)
         rows_out.append(
             Row(
                 "loader: shards -> augmented, masked, collated batch",
@@ -138,7 +145,9 @@ def run(frames: int = 256, batch: int = 8) -> list[Row]:
                 len(rows) / t_off,
                 "samples/s",
                 5.0,
-                "official: per-frame video seek + decode from a LeRobot dataset, double stock processing",
+                "official: per-frame video seek + decode from a LeRobot dataset, double stock processing; "
+                f"both sides augment alike ({t_aug / len(rows) * 1e3:.1f} ms a sample), so even a loader "
+                f"whose reading and collation cost nothing reaches {t_off / t_aug:.1f}x",
             )
         )
         rate = len(rows) / t_ours
