@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 EXTRAS ?= train,sim,ray,rl,dev
 
-.PHONY: install test bench lint demo schemas clean interop
+.PHONY: install test bench lint demo schemas clean interop teacher-demo
 
 install: $(STAMP)
 
@@ -55,6 +55,29 @@ demo: install
 		--out build/demo/stats.json
 	$(BIN)/vla0-data export $(SAMPLE) --pipeline pipelines/so100_ros2.toml \
 		--out build/demo/lerobot --robot-type so100_follower --overwrite
+
+# The two seeds joined (docs/teacher.md): reach demonstrations on the embedded arm as ROS 2 bags ->
+# shards -> a tiny VLA-0 trained on CPU -> measured alone -> the jump-start teacher beside the
+# scripted one and PPO alone. The budgets are the knobs; the defaults are the documented run.
+TEACHER := build/teacher
+TEACHER_DEMOS ?= 200
+TEACHER_TRAIN_STEPS ?= 300
+TEACHER_EVAL_EPISODES ?= 100
+TEACHER_PPO_STEPS ?= 60000
+TEACHER_SEEDS ?= 3
+
+teacher-demo: install
+	rm -rf $(TEACHER)
+	$(BIN)/python -m vla0_data.jumpstart.demos $(TEACHER)/demos --episodes $(TEACHER_DEMOS)
+	$(BIN)/vla0-data inspect $(TEACHER)/demos/episode_000
+	$(BIN)/vla0-data convert $(TEACHER)/demos/episode_* --pipeline pipelines/reach_demos.toml --out $(TEACHER)/shards
+	$(BIN)/python -m vla0_data.models.tiny $(TEACHER)/tiny
+	$(BIN)/vla0-data train $(TEACHER)/shards --out $(TEACHER)/run --config examples/train/teacher-cpu.toml \
+		--model $(TEACHER)/tiny --max-steps $(TEACHER_TRAIN_STEPS)
+	$(BIN)/python -m vla0_data.jumpstart.chain $(TEACHER)/run --episodes $(TEACHER_EVAL_EPISODES) \
+		--report $(TEACHER)/policy_alone.json
+	$(BIN)/vla0-data jumpstart --teacher $(TEACHER)/run --steps $(TEACHER_PPO_STEPS) --seeds $(TEACHER_SEEDS) \
+		--report $(TEACHER)/report.json --plot $(TEACHER)/teacher.png
 
 # After editing a schema that another embeds (pipeline, stats): refresh the embedded copies.
 schemas: install

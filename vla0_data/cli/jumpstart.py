@@ -15,7 +15,12 @@ from vla0_data.cli._shared import out, writing
 
 def jumpstart(
     teacher: Annotated[
-        str, typer.Option("--teacher", help="'scripted' (IK with noise and lag) or a trained policy folder.")
+        str,
+        typer.Option(
+            "--teacher",
+            help="'scripted' (IK with noise and lag) or a trained policy folder "
+            "(then run beside PPO alone and the scripted teacher).",
+        ),
     ] = "scripted",
     env: Annotated[str, typer.Option("--env", help="Environment: reach.")] = "reach",
     steps: Annotated[int, typer.Option("--steps", help="Environment steps per run.")] = 60_000,
@@ -40,13 +45,22 @@ def jumpstart(
     from vla0_data.jumpstart.guidance import ScheduleConfig
     from vla0_data.jumpstart.teachers import teacher_factory
 
-    factory, needs_image = teacher_factory(teacher)
+    factory, image_size = teacher_factory(teacher)
     cfg = JumpstartConfig(
-        env=env, steps=steps, seeds=tuple(range(seeds)), target_success=target, image=needs_image
+        env=env,
+        steps=steps,
+        seeds=tuple(range(seeds)),
+        target_success=target,
+        image=image_size > 0,
+        image_size=image_size or JumpstartConfig.image_size,
     )
     cfg = replace(cfg, schedule=replace(ScheduleConfig(), cap=cap))
     writing(report)
-    rep = compare(cfg, factory, teacher, progress=lambda m: Console(stderr=True).print(m, markup=False))
+    progress = lambda m: Console(stderr=True).print(m, markup=False)  # noqa: E731
+    if image_size:  # a trained policy: beside PPO alone and the scripted teacher, same seeds
+        _three_arms(cfg, factory, teacher, report, plot, progress)
+        return
+    rep = compare(cfg, factory, teacher, progress=progress)
     t = Table(title=f"{env}: {steps} steps x {seeds} seeds, target success {target}")
     for col in ("", "reached target", "median steps to target", "final success", "max query share"):
         t.add_column(col, justify="right")
@@ -66,4 +80,41 @@ def jumpstart(
         out.print(f"wrote {report}")
     if plot is not None:
         plot_curves(rep, plot)
+        out.print(f"wrote {plot}")
+
+
+def _three_arms(cfg, factory, teacher: str, report: Path | None, plot: Path | None, progress) -> None:
+    from vla0_data.io.jsonfile import write_json_atomic
+    from vla0_data.io.schemas import validate
+    from vla0_data.jumpstart.chain import ARMS, plot_arms, three_arms
+    from vla0_data.jumpstart.teachers import ScriptedReachTeacher
+
+    rep = three_arms(cfg, lambda seed: ScriptedReachTeacher(seed=seed), factory, progress) | {
+        "teacher": teacher
+    }
+    validate(rep, "teacher_jumpstart", "three-arm jump-start report")
+    t = Table(title=f"{cfg.env}: {cfg.steps} steps x {len(cfg.seeds)} seeds, teacher {teacher}")
+    for col in ("", "reached 60/80 %", "median steps to 60 %", "to 80 %", "final success", "queries",
+                "failed", "teacher time share"):  # fmt: skip
+        t.add_column(col, justify="right")
+    for arm in ARMS:
+        r = rep["arms"][arm]
+        t.add_row(
+            arm,
+            f"{r['reached_target']}/{r['reached_80']}/{r['runs']}",
+            f"{r['steps_to_target_median']:.0f}",
+            f"{r['steps_to_80_median']:.0f}",
+            f"{r['final_success_mean']:.2f}",
+            str(r["teacher_queries"]),
+            str(r["teacher_failures"]),
+            f"{r['teacher_wall_share_mean']:.2f}",
+        )
+    out.print(t)
+    ratio = rep["steps_ratio_over_alone"]
+    out.print(f"steps to target / alone: scripted {ratio['scripted']:.2f}, policy {ratio['policy']:.2f}")
+    if report is not None:
+        write_json_atomic(report, rep)
+        out.print(f"wrote {report}")
+    if plot is not None:
+        plot_arms(rep, plot)
         out.print(f"wrote {plot}")

@@ -5,7 +5,7 @@ from one to the other) and commands
 joint increments in [-1, 1] (times ``action_scale`` radians per step) for the five arm joints and
 the gripper. Reward is 1 on the step the end-effector comes within ``success_radius`` of the target,
 which ends the episode; 0 otherwise. ``teacher_observation()`` adds a camera image and the
-instruction, rendered only when a teacher asks.
+instruction, rendered only when a teacher asks; the target is drawn in it as a green ball.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ from vla0_data.sim.scripted import ARM_JOINTS
 
 JOINTS = (*ARM_JOINTS, "gripper")
 INSTRUCTION = "move the gripper to the target"
+TARGET_MARKER_RADIUS = 0.02  # m, the green ball drawn where the target is
 
 
 class ReachEnv(gym.Env):
@@ -110,7 +111,24 @@ class ReachEnv(gym.Env):
         if self._renderer is None:
             self._renderer = self._mj.Renderer(self.arm.model, self.image_size, self.image_size)
         self._renderer.update_scene(self.data, camera="front")
+        self._draw_target(self._renderer.scene)
         return self._renderer.render()
+
+    def _draw_target(self, scene) -> None:
+        """The target as a green ball in the rendered scene (not in the physics model): what a
+        teacher that sees only the camera needs to find it."""
+        mj = self._mj
+        if scene.ngeom >= scene.maxgeom:
+            return
+        mj.mjv_initGeom(
+            scene.geoms[scene.ngeom],
+            mj.mjtGeom.mjGEOM_SPHERE,
+            np.array([TARGET_MARKER_RADIUS, 0.0, 0.0]),
+            self.target.astype(np.float64),
+            np.eye(3).ravel(),
+            np.array([0.1, 0.85, 0.1, 1.0], dtype=np.float32),
+        )
+        scene.ngeom += 1
 
     def teacher_observation(self, image: bool = True) -> dict[str, Any]:
         """What a teacher sees: the camera image and instruction (for a VLA), and the privileged

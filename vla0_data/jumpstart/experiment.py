@@ -9,6 +9,7 @@ from __future__ import annotations
 import os
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -32,6 +33,7 @@ class JumpstartConfig:
     target_success: float = 0.6
     success_window: int = 50  # episodes in the moving success rate
     image: bool = False  # render the camera for the teacher (a VLA needs it; the script does not)
+    image_size: int = 64  # the camera's side in pixels (a trained policy's: its shards')
     schedule: ScheduleConfig = field(default_factory=ScheduleConfig)
 
     def __post_init__(self) -> None:
@@ -48,7 +50,7 @@ def make_env(cfg: JumpstartConfig, seed: int) -> Any:
 
     from vla0_data.jumpstart.env import ReachEnv
 
-    venv = DummyVecEnv([ReachEnv for _ in range(cfg.n_envs)])
+    venv = DummyVecEnv([partial(ReachEnv, image_size=cfg.image_size) for _ in range(cfg.n_envs)])
     venv.seed(seed)
     return venv
 
@@ -72,10 +74,13 @@ def steps_to(t: np.ndarray, rate: np.ndarray, target: float, min_episodes: int) 
 
 def run_one(cfg: JumpstartConfig, seed: int, teacher: Teacher | None) -> dict[str, Any]:
     """One PPO run; ``teacher=None`` is PPO alone."""
+    import time
+
     import torch
 
     from vla0_data.jumpstart.ppo import GuidedPPO, TeacherCallback
 
+    start = time.perf_counter()
     torch.manual_seed(seed)
     sched_cfg = cfg.schedule if teacher is not None else replace(cfg.schedule, cap=0.0, coef=0.0)
     schedule = GuidanceSchedule(sched_cfg)
@@ -97,6 +102,7 @@ def run_one(cfg: JumpstartConfig, seed: int, teacher: Teacher | None) -> dict[st
     cb = TeacherCallback(adapter, schedule, image=cfg.image)
     model.learn(total_timesteps=cfg.steps, callback=cb)
     env.close()
+    wall = time.perf_counter() - start
     t, rate = success_curve(cb.successes, cfg.success_window)
     return {
         "seed": seed,
@@ -105,8 +111,13 @@ def run_one(cfg: JumpstartConfig, seed: int, teacher: Teacher | None) -> dict[st
         "episodes": len(cb.successes),
         "final_success": float(rate[-1]) if len(rate) else 0.0,
         "steps_to_target": steps_to(t, rate, cfg.target_success, min(cfg.success_window, 20)),
+        "steps_to_80": steps_to(t, rate, 0.8, min(cfg.success_window, 20)),
         "teacher_queries": cb.total_queries,
         "query_share": cb.total_queries / cb.total_steps if cb.total_steps else 0.0,
+        "teacher_failures": dict(sorted(cb.failures.items())),
+        "wall_seconds": wall,
+        "teacher_seconds": cb.teacher_seconds,
+        "teacher_wall_share": cb.teacher_seconds / wall if wall > 0 else 0.0,
         "curve": {"timesteps": t.tolist(), "success": rate.tolist()},
         "schedule_log": schedule.log,
         "directional": [{"update": u, "coef": c, "loss": v} for u, c, v in model.aux_history],
@@ -126,21 +137,8 @@ def compare(
                 progress(f"seed {seed}: {'PPO + guidance' if guided else 'PPO alone'}")
             runs.append(run_one(cfg, seed, teacher_factory(seed) if guided else None))
 
-    def summary(guided: bool) -> dict[str, Any]:
-        rs = [r for r in runs if r["guided"] == guided]
-        reached = [r["steps_to_target"] for r in rs if r["steps_to_target"] is not None]
-        # A run that never reaches the target counts as the whole budget (a lower bound on its need).
-        censored = [r["steps_to_target"] if r["steps_to_target"] is not None else cfg.steps for r in rs]
-        return {
-            "runs": len(rs),
-            "reached_target": len(reached),
-            "steps_to_target_median": float(np.median(censored)),
-            "steps_to_target_mean": float(np.mean(censored)),
-            "final_success_mean": float(np.mean([r["final_success"] for r in rs])),
-            "query_share_max": max(r["query_share"] for r in rs),
-        }
-
-    alone, guided = summary(False), summary(True)
+    alone = summarize([r for r in runs if not r["guided"]], cfg.steps)
+    guided = summarize([r for r in runs if r["guided"]], cfg.steps)
     report = {
         "version": 1,
         "teacher": teacher_name,
@@ -154,6 +152,28 @@ def compare(
 
     validate(report, "jumpstart", "jumpstart report")
     return report
+
+
+def summarize(runs: list[dict[str, Any]], budget: int) -> dict[str, Any]:
+    """One arm's runs: how many reached the target, the median and mean steps to it (a run that
+    never reaches it counts as the whole budget: a lower bound on its need), the same for 80 %,
+    final success, and how much the teacher was asked, failed and cost."""
+    reached = [r["steps_to_target"] for r in runs if r["steps_to_target"] is not None]
+    censored = [r["steps_to_target"] if r["steps_to_target"] is not None else budget for r in runs]
+    censored80 = [r["steps_to_80"] if r["steps_to_80"] is not None else budget for r in runs]
+    return {
+        "runs": len(runs),
+        "reached_target": len(reached),
+        "steps_to_target_median": float(np.median(censored)),
+        "steps_to_target_mean": float(np.mean(censored)),
+        "reached_80": sum(r["steps_to_80"] is not None for r in runs),
+        "steps_to_80_median": float(np.median(censored80)),
+        "final_success_mean": float(np.mean([r["final_success"] for r in runs])),
+        "query_share_max": max(r["query_share"] for r in runs),
+        "teacher_queries": sum(r["teacher_queries"] for r in runs),
+        "teacher_failures": sum(sum(r["teacher_failures"].values()) for r in runs),
+        "teacher_wall_share_mean": float(np.mean([r["teacher_wall_share"] for r in runs])),
+    }
 
 
 def _config_dict(cfg: JumpstartConfig) -> dict[str, Any]:

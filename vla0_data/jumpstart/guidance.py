@@ -43,7 +43,15 @@ class TeacherAdapter:
     step: int = -1
 
     def delta(self, observation: Mapping[str, Any], state: np.ndarray) -> np.ndarray:
-        chunk = np.asarray(self.teacher(observation), dtype=np.float64)
+        return self.delta_of(self.teacher(observation), state)
+
+    def chunks(self, observations: list[Mapping[str, Any]]) -> list[Any]:
+        """The teacher's answers to several observations: one call where it has ``batch``."""
+        batch = getattr(self.teacher, "batch", None)
+        return list(batch(observations)) if batch else [self.teacher(o) for o in observations]
+
+    def delta_of(self, chunk: Any, state: np.ndarray) -> np.ndarray:
+        chunk = np.asarray(chunk, dtype=np.float64)
         if chunk.ndim != 2 or chunk.shape[1] != len(state):
             raise Vla0Error(f"the teacher returned shape {chunk.shape}; expected (H, {len(state)})")
         return (chunk[self.step] - state) / self.action_scale

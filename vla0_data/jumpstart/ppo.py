@@ -13,6 +13,7 @@ Three extensions of SB3's PPO, each small:
 
 from __future__ import annotations
 
+import time
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -66,6 +67,8 @@ class TeacherCallback(BaseCallback):
         self.image = image
         self.total_queries = 0
         self.total_steps = 0
+        self.failures: dict[str, int] = {}  # teacher answers skipped, by cause
+        self.teacher_seconds = 0.0  # wall-clock spent rendering for and asking the teacher
         self.episode_returns: list[float] = []
         self.successes: list[tuple[int, bool]] = []  # (timesteps at episode end, success)
 
@@ -84,15 +87,30 @@ class TeacherCallback(BaseCallback):
         buf = self.model.rollout_buffer
         if pos >= buf.buffer_size:
             return
+        ask = []
         for i in range(self.training_env.num_envs):
-            if self.window_left[i] > 0 or self.queries >= self.budget:
+            if self.window_left[i] > 0 or self.queries + len(ask) >= self.budget:
                 continue
-            obs = self.training_env.env_method("teacher_observation", self.image, indices=[i])[0] | {"env": i}
-            delta = self.adapter.delta(obs, np.asarray(obs["joints"]))
-            steps = discretize(delta, self.schedule.config.window)
-            self.pending[i] = steps
-            self.window_left[i] = len(steps)
-            self.queries += 1
+            ask.append(i)
+        if ask:
+            t0 = time.perf_counter()
+            obs = [
+                o | {"env": i}
+                for i, o in zip(
+                    ask,
+                    self.training_env.env_method("teacher_observation", self.image, indices=ask),
+                    strict=True,
+                )
+            ]
+            deltas = self._ask(obs)
+            self.teacher_seconds += time.perf_counter() - t0
+            self.queries += len(ask)
+            for i, delta in zip(ask, deltas, strict=True):
+                if delta is None:  # counted; this query opens no window
+                    continue
+                steps = discretize(delta, self.schedule.config.window)
+                self.pending[i] = steps
+                self.window_left[i] = len(steps)
         for i, steps in list(self.pending.items()):
             k = len(steps) - self.window_left[i]
             buf.teacher_target[pos, i] = steps[k]
@@ -100,6 +118,30 @@ class TeacherCallback(BaseCallback):
             self.window_left[i] -= 1
             if self.window_left[i] == 0:
                 del self.pending[i]
+
+    def _ask(self, observations: list[dict[str, Any]]) -> list[np.ndarray | None]:
+        """The teacher's deltas (one batched call where it can), None for an answer that raised
+        or was NaN/inf: counted by cause, and costing that query, never the run."""
+        try:
+            chunks: list[Any] = self.adapter.chunks(observations)
+        except Exception as e:  # the whole call failed: every query in it
+            chunks = [e] * len(observations)
+        out: list[np.ndarray | None] = []
+        for obs, chunk in zip(observations, chunks, strict=True):
+            cause = f"raised {type(chunk).__name__}" if isinstance(chunk, Exception) else ""
+            if not cause:
+                try:
+                    delta = self.adapter.delta_of(chunk, np.asarray(obs["joints"]))
+                except Exception as e:
+                    cause = f"raised {type(e).__name__}"
+                else:
+                    if np.isfinite(delta).all():
+                        out.append(delta)
+                        continue
+                    cause = "not finite"
+            self.failures[cause] = self.failures.get(cause, 0) + 1
+            out.append(None)
+        return out
 
     def _on_step(self) -> bool:
         dones = self.locals["dones"]

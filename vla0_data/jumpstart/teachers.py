@@ -19,11 +19,12 @@ from vla0_data.sim.robot import Arm, load_arm
 from vla0_data.sim.scripted import ARM_JOINTS
 
 
-def teacher_factory(name: str) -> tuple[Callable[[int], Any], bool]:
-    """``(seed -> teacher, whether it needs camera images)`` for ``scripted`` or a folder
-    written by ``vla0-data train`` (one policy shared by every seed)."""
+def teacher_factory(name: str) -> tuple[Callable[[int], Any], int]:
+    """``(seed -> teacher, the camera side it needs in pixels, 0 for none)`` for ``scripted`` or
+    a folder written by ``vla0-data train`` (one policy shared by every seed), whose action space
+    must be the reach environment's."""
     if name == "scripted":
-        return (lambda seed: ScriptedReachTeacher(seed=seed)), False
+        return (lambda seed: ScriptedReachTeacher(seed=seed)), 0
     from pathlib import Path
 
     from vla0_data.errors import Vla0Error
@@ -31,8 +32,38 @@ def teacher_factory(name: str) -> tuple[Callable[[int], Any], bool]:
 
     if not (Path(name) / RUN_MANIFEST).exists():
         raise Vla0Error(f"{name}: not 'scripted' and not a folder written by vla0-data train")
+    check_action_space(name)
     teacher = PolicyTeacher(name)
-    return (lambda seed: teacher), True
+    return (lambda seed: teacher), teacher.policy.tile[0]
+
+
+def check_action_space(run: str | os.PathLike[str]) -> None:
+    """Refuse a run folder whose actions are not the reach environment's: absolute targets, in
+    radians, for its joints in its order."""
+    from pathlib import Path
+
+    from vla0_data.errors import Vla0Error
+    from vla0_data.jumpstart.env import JOINTS
+    from vla0_data.shards.manifest import RUN_MANIFEST, read_manifest_file
+
+    manifest = read_manifest_file(Path(run) / RUN_MANIFEST)
+    names = tuple(manifest.action.names)
+    robot = manifest.spec(str(Path(run) / RUN_MANIFEST)).robot
+    units = tuple(robot.units) if len(robot.units) != 1 else robot.units * len(names)
+    want = f"{len(JOINTS)} absolute joint targets in rad {list(JOINTS)}"
+    problem = ""
+    if len(names) != len(JOINTS):
+        problem = f"{len(names)} dimensions {list(names)}"
+    elif names != JOINTS:
+        problem = f"joints {list(names)}"
+    elif robot.action != "absolute":
+        problem = f"{robot.action} actions"
+    elif any(u != "rad" for u in units):
+        problem = f"units {list(units)}"
+    if problem:
+        raise Vla0Error(
+            f"{run}: the policy's action space ({problem}) does not match the reach environment's ({want})"
+        )
 
 
 class ScriptedReachTeacher:
@@ -81,5 +112,11 @@ class PolicyTeacher:
         self.camera = self.policy.cameras[0] if self.policy.cameras else "front"
 
     def __call__(self, obs: Mapping[str, Any]) -> np.ndarray:
-        p = self.policy.predict({self.camera: obs["image"]}, str(obs["instruction"]))
-        return p.actions
+        return self.batch([obs])[0]
+
+    def batch(self, observations: list[Mapping[str, Any]]) -> list[np.ndarray]:
+        """One model call for several environments' observations."""
+        preds = self.policy.predict_batch(
+            [{self.camera: o["image"]} for o in observations], [str(o["instruction"]) for o in observations]
+        )
+        return [p.actions for p in preds]
