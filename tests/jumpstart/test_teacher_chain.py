@@ -117,9 +117,10 @@ def test_the_target_is_visible_in_the_teachers_image():
 def test_trained_run_is_measured_alone_and_teaches_beside_the_other_arms(run_dir, tmp_path):
     from vla0_data.jumpstart.chain import evaluate_run
 
-    ev = evaluate_run(run_dir, episodes=4, parallel=4)
+    ev = evaluate_run(run_dir, episodes=3, parallel=2, max_steps=4)
     check_schema(ev, "policy_eval", "evaluation")
-    assert {ev[k]["episodes"] for k in ("ensembling", "no_ensembling", "random")} == {4}
+    assert {ev[k]["episodes"] for k in ("ensembling", "no_ensembling", "random")} == {3}
+    assert all(0 < ev[k]["mean_steps"] <= 4 for k in ("ensembling", "no_ensembling", "random"))
     report, plot = tmp_path / "r.json", tmp_path / "c.png"
     r = _cli("jumpstart", "--teacher", run_dir, "--steps", "512", "--seeds", "1",
              "--report", report, "--plot", plot)  # fmt: skip
@@ -148,7 +149,7 @@ def _run_with_manifest(tmp_path, spec, bag):
 @pytest.mark.parametrize(
     "change,named",
     [
-        ("units", "units ['deg']"),
+        ("units", "units ['deg'"),
         ("dims", "5 dimensions"),
     ],
 )

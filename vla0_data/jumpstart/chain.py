@@ -169,7 +169,9 @@ def plot_arms(report: dict[str, Any], path: str | os.PathLike[str]) -> None:
     plt.close(fig)
 
 
-def evaluate_run(run: str | os.PathLike[str], episodes: int = 100, parallel: int = 20) -> dict[str, Any]:
+def evaluate_run(
+    run: str | os.PathLike[str], episodes: int = 100, parallel: int = 20, max_steps: int = 60
+) -> dict[str, Any]:
     """A trained run folder alone in the reach environment, with and without temporal
     ensembling, beside a random policy on the same episodes (``schemas/policy_eval.schema.json``)."""
     import time
@@ -180,7 +182,7 @@ def evaluate_run(run: str | os.PathLike[str], episodes: int = 100, parallel: int
     check_action_space(run)
     size = read_manifest_file(os.path.join(run, RUN_MANIFEST)).tile[0]
     t0 = time.perf_counter()
-    kw = dict(episodes=episodes, parallel=parallel, image_size=size)
+    kw = dict(episodes=episodes, parallel=parallel, image_size=size, max_steps=max_steps)
     doc = {
         "version": 1,
         "run": str(run),

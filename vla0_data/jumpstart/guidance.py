@@ -45,11 +45,6 @@ class TeacherAdapter:
     def delta(self, observation: Mapping[str, Any], state: np.ndarray) -> np.ndarray:
         return self.delta_of(self.teacher(observation), state)
 
-    def chunks(self, observations: list[Mapping[str, Any]]) -> list[Any]:
-        """The teacher's answers to several observations: one call where it has ``batch``."""
-        batch = getattr(self.teacher, "batch", None)
-        return list(batch(observations)) if batch else [self.teacher(o) for o in observations]
-
     def delta_of(self, chunk: Any, state: np.ndarray) -> np.ndarray:
         chunk = np.asarray(chunk, dtype=np.float64)
         if chunk.ndim != 2 or chunk.shape[1] != len(state):

@@ -122,10 +122,20 @@ class TeacherCallback(BaseCallback):
     def _ask(self, observations: list[dict[str, Any]]) -> list[np.ndarray | None]:
         """The teacher's deltas (one batched call where it can), None for an answer that raised
         or was NaN/inf: counted by cause, and costing that query, never the run."""
-        try:
-            chunks: list[Any] = self.adapter.chunks(observations)
-        except Exception as e:  # the whole call failed: every query in it
-            chunks = [e] * len(observations)
+        teacher = self.adapter.teacher
+        batch = getattr(teacher, "batch", None)
+        chunks: list[Any] = []
+        if batch is not None:  # one model call for every environment asking now
+            try:
+                chunks = list(batch(observations))
+            except Exception as e:  # the whole call failed: every query in it
+                chunks = [e] * len(observations)
+        else:
+            for obs in observations:
+                try:
+                    chunks.append(teacher(obs))
+                except Exception as e:
+                    chunks.append(e)
         out: list[np.ndarray | None] = []
         for obs, chunk in zip(observations, chunks, strict=True):
             cause = f"raised {type(chunk).__name__}" if isinstance(chunk, Exception) else ""
