@@ -93,6 +93,8 @@ def convert(
     opt.print_dropped(m.counts.dropped)
     if result.resumed_parts:
         out.print(f"resumed: {result.resumed_parts} part(s) were already written")
+    if result.remade_parts:
+        out.print(f"re-made: {result.remade_parts} part(s) a previous run wrote were damaged (checksum)")
     for stream, n in m.counts.repeated.items():
         warnings.warn(
             f"{n} frame(s) repeat the previous {stream} message: --fps {m.fps:g} is "

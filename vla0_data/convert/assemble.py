@@ -21,7 +21,7 @@ from vla0_data.core.codec import ActionCodec
 from vla0_data.core.prompt import completion_messages
 from vla0_data.core.stats import ActionStats
 from vla0_data.io.arrow import array, to_numpy
-from vla0_data.io.durable import replace_durably, temp_path
+from vla0_data.io.durable import written
 from vla0_data.shards.manifest import ShardEntry, sha256_of
 
 # Shard counts that divide evenly among typical process x dataloader-worker counts.
@@ -103,10 +103,9 @@ def write_shard(job: ShardJob) -> ShardEntry:
     codec = ActionCodec(ActionStats.from_dict(job.stats), job.horizon, job.bins)
     out = Path(job.out_dir) / job.path
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = temp_path(out)
     rows = 0
     pending: list[pa.Table] = []
-    with pq.ParquetWriter(tmp, job.schema, compression="snappy") as w:
+    with written(out) as tmp, pq.ParquetWriter(tmp, job.schema, compression="snappy") as w:
         for piece in _pieces(job, codec):
             pending.append(piece)
             rows += piece.num_rows
@@ -118,7 +117,6 @@ def write_shard(job: ShardJob) -> ShardEntry:
                 pending = [group] if group.num_rows else []
         if pending:
             _write_group(w, pa.concat_tables(pending))
-    replace_durably(tmp, out)
     return ShardEntry(job.path, rows, out.stat().st_size, sha256_of(out))
 
 

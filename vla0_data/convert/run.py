@@ -35,7 +35,7 @@ from vla0_data.convert.tasks import (
 from vla0_data.core.prompt import system_prompt
 from vla0_data.core.stats import ActionStats
 from vla0_data.errors import Vla0Error
-from vla0_data.io.durable import replace_durably, temp_path
+from vla0_data.io.durable import is_temp_name, remove_temps, replace_durably, temp_path
 from vla0_data.io.jsonfile import read_json
 from vla0_data.io.lock import LOCK, FolderLock
 from vla0_data.shards.manifest import (
@@ -52,6 +52,7 @@ from vla0_data.shards.manifest import (
     Split,
     canonical_sha256,
     read_manifest,
+    sha256_of,
     source_fingerprint,
     source_names,
 )
@@ -67,6 +68,7 @@ class ConvertResult:
     manifest: Manifest
     resumed_parts: int
     up_to_date: bool
+    remade_parts: int = 0  # parts a previous run had written that were damaged, so written again
 
 
 def split_episodes(n: int, val_fraction: float, seed: int) -> tuple[list[int], list[int]]:
@@ -183,7 +185,7 @@ def _convert(plan: _Plan, progress: Progress | None, pool: Any) -> ConvertResult
     manifest = _manifest(plan, scan, parts, _Outcome(decoding, stats, stats_source, ids, splits))
     manifest.write(plan.out / MANIFEST)
     shutil.rmtree(plan.work, ignore_errors=True)
-    return ConvertResult(plan.out, manifest, scan.resumed, False)
+    return ConvertResult(plan.out, manifest, scan.resumed, False, scan.remade)
 
 
 @dataclass(frozen=True)
@@ -192,6 +194,7 @@ class _Scan:
 
     episodes: list[tuple[int, int, EpisodeInfo, Episode]]  # (source, episode in source, info, episode)
     resumed: int  # parts a previous run had written
+    remade: int  # parts a previous run had written that failed their checksum, written again
 
     @property
     def infos(self) -> list[EpisodeInfo]:
@@ -201,7 +204,7 @@ class _Scan:
 def _scan_and_write(plan: _Plan, progress: Progress | None, pool: Any) -> _Scan:
     """Scan each source; write its episodes' parts as soon as it is scanned."""
     spec, work, srcs = plan.spec, plan.work, plan.sources
-    count = {"scanned": 0, "parts": 0, "resumed": 0, "written": 0}
+    count = {"scanned": 0, "parts": 0, "resumed": 0, "written": 0, "remade": 0}
 
     def parts_of(k: int, scanned: list[tuple[EpisodeInfo, Episode]]) -> list[WriteTask]:
         tasks = [
@@ -209,7 +212,9 @@ def _scan_and_write(plan: _Plan, progress: Progress | None, pool: Any) -> _Scan:
             for i, (_, ep) in enumerate(scanned)
             for r, (a, b) in enumerate(ep.frame_ranges(FRAMES_PER_PART))
         ]
-        todo = [t for t in tasks if not _part_done(t.part_path)]  # a resumed run keeps its parts
+        done = [_part_state(t.part_path) for t in tasks]  # a resumed run keeps its sound parts
+        todo = [t for t, d in zip(tasks, done, strict=True) if d != "sound"]
+        count["remade"] += done.count("damaged")
         count["parts"] += len(tasks)
         count["resumed"] += len(tasks) - len(todo)
         return todo
@@ -239,7 +244,7 @@ def _scan_and_write(plan: _Plan, progress: Progress | None, pool: Any) -> _Scan:
     episodes = [(k, i, info, ep) for k, per in enumerate(per_source) for i, (info, ep) in enumerate(per)]
     if not episodes:
         raise Vla0Error(f"no episodes in {', '.join(srcs)}")
-    scan = _Scan(episodes, count["resumed"])
+    scan = _Scan(episodes, count["resumed"], count["remade"])
     _check_consistent(scan.infos)
     return scan
 
@@ -405,8 +410,17 @@ def _part_path(work: Path, source: int, episode: int, part: int) -> Path:
     return work / f"ep-{source:05d}-{episode:06d}-{part:05d}.parquet"
 
 
-def _part_done(part_path: str) -> bool:
-    return Path(part_path).exists() and part_meta_path(part_path).exists()
+def _part_state(part_path: str) -> str:
+    """``sound``: written whole by a previous run, its checksum matching; ``missing``: not
+    written; ``damaged``: written, but changed since (a flipped bit, a cut) or its metadata unreadable."""
+    part, meta = Path(part_path), part_meta_path(part_path)
+    if not meta.exists():
+        return "missing"
+    try:
+        digest = read_json(meta).get("sha256")
+    except (Vla0Error, AttributeError):
+        return "damaged"
+    return "sound" if part.is_file() and digest == sha256_of(part) else "damaged"
 
 
 def _clipped(actions: np.ndarray, stats: ActionStats) -> np.ndarray:
@@ -429,31 +443,39 @@ def _check_consistent(infos: list[EpisodeInfo]) -> None:
 
 
 def _prepare_dir(out: Path, fingerprint: str, overwrite: bool) -> bool | None:
-    """None: the folder already holds this exact conversion. Otherwise True when resuming."""
+    """None: the folder already holds this exact conversion. Otherwise True when resuming.
+
+    Everything is decided before anything is deleted: ``overwrite`` discards only a folder that
+    holds nothing but a conversion's files, and only once this run is sure to go ahead."""
     work = out / WORK
     marker = work / "fingerprint"
+    if (out / MANIFEST).exists() and not overwrite:
+        existing = read_json(out / MANIFEST).get("fingerprint")  # checked in full when returned
+        if existing == fingerprint:
+            shutil.rmtree(work, ignore_errors=True)  # a run killed after its manifest, while it cleaned up
+            return None
+        raise Vla0Error(
+            f"{out} already holds a conversion with a different config or different sources; "
+            "choose another --out or pass --overwrite"
+        )
+    if not overwrite and marker.exists() and marker.read_text().strip() != fingerprint:
+        raise Vla0Error(
+            f"{out} holds an unfinished conversion with a different config; pass --overwrite to discard it"
+        )
+    ours = (WORK, "data", LOCK, MANIFEST)
+    foreign = sorted(p.name for p in out.iterdir() if p.name not in ours and not is_temp_name(p.name))
+    if foreign:
+        raise Vla0Error(
+            f"{out} is not empty and holds no vla0-data conversion ({foreign[0]} is not one of its "
+            "files); choose an empty or new folder"
+        )
     if overwrite:
         for p in (out / MANIFEST, out / "data", work):
             if p.is_dir():
                 shutil.rmtree(p)
             elif p.exists():
                 p.unlink()
-    if (out / MANIFEST).exists():
-        existing = read_json(out / MANIFEST).get("fingerprint")  # checked in full when returned
-        if existing == fingerprint:
-            return None
-        raise Vla0Error(
-            f"{out} already holds a conversion with a different config or different sources; "
-            "choose another --out or pass --overwrite"
-        )
-    if marker.exists() and marker.read_text().strip() != fingerprint:
-        raise Vla0Error(
-            f"{out} holds an unfinished conversion with a different config; pass --overwrite to discard it"
-        )
-    if out.exists() and any(p for p in out.iterdir() if p.name not in (WORK, "data", LOCK)):
-        raise Vla0Error(
-            f"{out} is not empty and holds no vla0-data conversion; choose an empty or new folder"
-        )
+    remove_temps(out)  # what a killed run was writing (the manifest's, a part's, a shard's)
     resuming = marker.exists()
     work.mkdir(parents=True, exist_ok=True)
     if not resuming:

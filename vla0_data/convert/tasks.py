@@ -15,8 +15,9 @@ from vla0_data.config.pipeline import OutputSpec, PipelineSpec
 from vla0_data.convert.chunks import episode_chunks
 from vla0_data.core.prompt import prompt_messages, system_prompt
 from vla0_data.core.stats import ActionStats
-from vla0_data.io.durable import replace_durably, temp_path
+from vla0_data.io.durable import written
 from vla0_data.io.jsonfile import write_json_atomic
+from vla0_data.shards.manifest import sha256_of
 from vla0_data.shards.tiling import compose, encode
 from vla0_data.sources import Episode, naming, open_recording
 from vla0_data.sources.model import Drops
@@ -117,9 +118,10 @@ class WriteTask:
 class PartResult:
     rows: int
     drops: dict[str, dict[str, int]]
+    sha256: str  # of the part file: a resumed run re-makes a part that no longer matches
 
     def to_dict(self) -> dict[str, Any]:
-        return {"rows": self.rows, "drops": self.drops}
+        return {"rows": self.rows, "drops": self.drops, "sha256": self.sha256}
 
 
 def part_meta_path(part_path: str | os.PathLike[str]) -> Path:
@@ -148,8 +150,7 @@ def write_episode(task: WriteTask) -> PartResult:
     schema = part_schema(out.horizon, actions.shape[1])
     cams = list(ep.camera_names)
     size = (out.image_width, out.image_height)
-    tmp = temp_path(task.part_path)
-    tmp.parent.mkdir(parents=True, exist_ok=True)
+    Path(task.part_path).parent.mkdir(parents=True, exist_ok=True)
     rows = 0
     batch: list[tuple[int, Any, list[dict[str, Any]], int]] = []  # frame, state, images, stamp
 
@@ -176,7 +177,7 @@ def write_episode(task: WriteTask) -> PartResult:
     # be fooled by a reused id.
     held: list[np.ndarray] = []
     encoded = b""
-    with pq.ParquetWriter(tmp, schema) as writer, naming(ep.source):
+    with written(task.part_path) as tmp, pq.ParquetWriter(tmp, schema) as writer, naming(ep.source):
         for frame in ep.frames(task.start, task.stop):
             i = frame.index
             if not usable[i]:
@@ -197,10 +198,9 @@ def write_episode(task: WriteTask) -> PartResult:
         if batch:
             flush()
             rows += len(batch)
-    replace_durably(tmp, task.part_path)
     drops = (ep.drops if task.start == 0 else Drops(ep.drops.counts - before)).to_dict()
     if not_usable:
         drops.setdefault("chunk", {})["end_of_run"] = not_usable
-    result = PartResult(rows, drops)
+    result = PartResult(rows, drops, sha256_of(task.part_path))
     write_json_atomic(part_meta_path(task.part_path), result.to_dict())
     return result

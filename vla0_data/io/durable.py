@@ -9,7 +9,12 @@ empty blocks. So the file is flushed before the rename and its folder after it.
 from __future__ import annotations
 
 import os
+import re
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
+
+_TEMP_NAME = re.compile(r"^\..+\.\d+\.tmp$")
 
 
 def durable() -> bool:
@@ -20,6 +25,26 @@ def temp_path(path: str | os.PathLike[str]) -> Path:
     """A temporary name beside ``path``, unique to this process (two writers never share one)."""
     p = Path(path)
     return p.with_name(f".{p.name}.{os.getpid()}.tmp")
+
+
+def is_temp_name(name: str) -> bool:
+    """Whether ``name`` is one :func:`temp_path` gives (``.NAME.PID.tmp``): a file a writer had not
+    finished, which a killed run leaves behind and the next one (holding the folder's lock) removes."""
+    return _TEMP_NAME.match(name) is not None
+
+
+def remove_temps(folder: str | os.PathLike[str]) -> int:
+    """Remove every temporary file (:func:`is_temp_name`) under ``folder``; how many there were.
+    Only for a folder this process holds the lock of: no live writer owns them."""
+    root = Path(folder)
+    if not root.is_dir():
+        return 0
+    gone = 0
+    for p in root.rglob(".*.tmp"):
+        if p.is_file() and is_temp_name(p.name):
+            p.unlink(missing_ok=True)
+            gone += 1
+    return gone
 
 
 def fsync_dir(folder: str | os.PathLike[str]) -> None:
@@ -41,3 +66,17 @@ def replace_durably(tmp: str | os.PathLike[str], dst: str | os.PathLike[str]) ->
     os.replace(tmp, dst)
     if durable():
         fsync_dir(Path(dst).parent)
+
+
+@contextmanager
+def written(path: str | os.PathLike[str]) -> Iterator[Path]:
+    """``with written(path) as tmp:`` write ``tmp``; when the block ends it is renamed durably to
+    ``path``, and when it fails (a full disk, ``ulimit -f``, an interrupt) it is removed: no
+    half-written file is left under either name."""
+    tmp = temp_path(path)
+    try:
+        yield tmp
+        replace_durably(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise

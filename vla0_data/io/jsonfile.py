@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 from vla0_data.errors import Vla0Error
-from vla0_data.io.durable import replace_durably
+from vla0_data.io.durable import written
 from vla0_data.io.schemas import validate
 
 
@@ -17,16 +16,9 @@ def write_json_atomic(path: str | os.PathLike[str], doc: Any) -> Path:
     """Write via a temporary file and a durable rename, so a reader never sees half a file."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(doc, f, indent=2, sort_keys=False, allow_nan=False)
-            f.write("\n")
-        os.chmod(tmp, 0o644)  # mkstemp creates 0600; the file is meant to be shared
-        replace_durably(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with written(path) as tmp, open(tmp, "w") as f:  # .NAME.PID.tmp, a name folder checks know
+        json.dump(doc, f, indent=2, sort_keys=False, allow_nan=False)
+        f.write("\n")
     return path
 
 
