@@ -276,7 +276,7 @@ def test_the_ray_engine_writes_the_same_dataset(faulty, tmp_path):
 def test_a_run_that_died_is_named_and_can_be_replaced(faulty, tmp_path):
     out = tmp_path / "ds"
     (out / ".work").mkdir(parents=True)
-    with pytest.raises(Vla0Error, match="unfinished export; pass --overwrite"):
+    with pytest.raises(Vla0Error, match=r"unfinished export .*; pass --overwrite"):
         export(faulty, SPEC, out)
     r = export(faulty, SPEC, out, ExportOptions(video="libx264"), overwrite=True)
     assert r.frames > 0 and not (out / ".work").exists()

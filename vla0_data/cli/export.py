@@ -61,3 +61,5 @@ def export(
     for key, n in r.resized.items():
         out.print(f"{key}: {n} episode(s) recorded at another size, resized to the first episode's")
     opt.print_dropped(r.dropped)
+    if r.resumed:
+        out.print(f"resumed: {r.resumed} episode(s) were already encoded")

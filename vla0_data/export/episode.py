@@ -5,6 +5,7 @@ dataset is decided later, in order."""
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import io
 from collections import Counter
@@ -19,8 +20,9 @@ import pyarrow.parquet as pq
 from vla0_data.core import feature_stats as fs
 from vla0_data.export.video import VideoEncoder, VideoSettings
 from vla0_data.io.arrow import table
-from vla0_data.io.durable import replace_durably, temp_path
+from vla0_data.io.durable import replace_durably, temp_path, written
 from vla0_data.io.jsonfile import write_json_atomic
+from vla0_data.shards.manifest import sha256_of
 from vla0_data.sources import Episode, naming
 from vla0_data.sources.model import Drops
 
@@ -74,7 +76,7 @@ def export_episode(task: EpisodeTask) -> dict[str, Any]:
     rows: list[int] = []
     ticks: list[int] = []
     before = Counter(ep.drops.counts)
-    tmps = [temp_path(task.video_path(c)).with_suffix(".mp4") for c in range(len(cams))]
+    tmps = [temp_path(task.video_path(c)) for c in range(len(cams))]
     sizes: list[Size] = []
     encoders: list[VideoEncoder] = []
     try:
@@ -95,11 +97,17 @@ def export_episode(task: EpisodeTask) -> dict[str, Any]:
                         encoders[c].add(frame.tick - ticks[0], image)
                     else:
                         cells[c].append({"bytes": png(image), "path": None})
-    finally:
         for e in encoders:
             e.close()
-    for c in range(len(encoders)):  # none when the episode yielded no frame
-        replace_durably(tmps[c], task.video_path(c))
+        for c in range(len(encoders)):  # none when the episode yielded no frame
+            replace_durably(tmps[c], task.video_path(c))
+    except BaseException:  # a full disk, a refused write: no half video left behind
+        for e in encoders:
+            with contextlib.suppress(Exception):  # closed already, or failing as the write did
+                e.close()
+        for t in tmps:
+            t.unlink(missing_ok=True)
+        raise
     idx = np.array(rows, dtype=np.int64)
     columns: dict[str, Any] = {"tick": np.array(ticks, dtype=np.int64), "action": actions[idx]}
     if states is not None:
@@ -109,14 +117,15 @@ def export_episode(task: EpisodeTask) -> dict[str, Any]:
     schema = part_schema(
         actions.shape[1], None if states is None else states.shape[1], 0 if task.video else len(cams)
     )
-    tmp = temp_path(task.part)
-    pq.write_table(table(columns, schema), tmp)
-    replace_durably(tmp, task.part)
+    with written(task.part) as tmp:
+        pq.write_table(table(columns, schema), tmp)
+    outputs = [task.part] + [task.video_path(c) for c in range(len(encoders))]
     doc = {
         "rows": len(rows),
         "sizes": [list(z) for z in sizes],
         "read_drops": Drops(ep.drops.counts - before).to_dict(),  # what reading the images dropped
         "pixel_histograms": [None if h is None else h.tolist() for h in hists],  # of sampled frames
+        "sha256": {p.name: sha256_of(p) for p in outputs},  # what a resumed export checks
     }
     write_json_atomic(task.meta, doc)
     trim_heap()

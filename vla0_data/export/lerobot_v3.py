@@ -23,6 +23,7 @@ import pyarrow.parquet as pq
 from vla0_data.core import feature_stats as fs
 from vla0_data.export.video import VideoAppender, VideoSettings
 from vla0_data.io.arrow import table
+from vla0_data.io.durable import replace_durably, temp_path, written
 from vla0_data.sources.lerobot.layout import INFO, V3_DATA, V3_EPISODES, V3_TASKS, V3_VIDEO
 
 CODEBASE_VERSION = "v3.0"
@@ -123,6 +124,7 @@ class DatasetWriter:
         lay = self.layout
         self._data = _Rolling(lay.chunks_size, lay.data_files_size_in_mb * 1e6)
         self._writer: pq.ParquetWriter | None = None
+        self._writing: Path | None = None  # the data file the writer fills (under a temporary name)
         self._videos = {
             k: _Rolling(lay.chunks_size, lay.video_files_size_in_mb * 1e6) for k, _, _ in lay.cameras
         }
@@ -165,12 +167,12 @@ class DatasetWriter:
         if not lay.video:
             columns |= {key: cells for (key, _, _), cells in zip(lay.cameras, images, strict=True)}
         if self._data.place(nbytes) and self._writer is not None:
-            self._writer.close()
-            self._writer = None
+            self._finish_data_file()
         if self._writer is None:
             path = self.root / V3_DATA.format(chunk_index=self._data.chunk, file_index=self._data.file)
             path.parent.mkdir(parents=True, exist_ok=True)
-            self._writer = pq.ParquetWriter(path, lay.data_schema(), compression="snappy")
+            self._writer = pq.ParquetWriter(temp_path(path), lay.data_schema(), compression="snappy")
+            self._writing = path
         self._writer.write_table(table(columns, lay.data_schema()), row_group_size=max(n, 1))
         row: dict[str, Any] = {
             "episode_index": ep,
@@ -212,21 +214,40 @@ class DatasetWriter:
         self._episodes.append(row)
         self._frames += n
 
+    def _finish_data_file(self) -> None:
+        assert self._writer is not None and self._writing is not None
+        self._writer.close()
+        replace_durably(temp_path(self._writing), self._writing)
+        self._writer = self._writing = None
+
+    def abort(self) -> None:
+        """Stop after a failure: the files being filled are removed, not left half-written."""
+        if self._writer is not None and self._writing is not None:
+            try:
+                self._writer.close()
+            finally:
+                temp_path(self._writing).unlink(missing_ok=True)
+                self._writer = self._writing = None
+        while self._appenders:
+            self._appenders.popitem()[1].discard()
+
     def close(self) -> dict[str, Any]:
-        """Finish every file and write the metadata; returns ``info.json``'s document."""
+        """Finish every file and write the metadata; returns ``info.json``'s document. Every
+        file is written under a temporary name and takes its own once whole."""
         if self._writer is not None:
-            self._writer.close()
-        for a in self._appenders.values():
-            a.close()
+            self._finish_data_file()
+        while self._appenders:
+            self._appenders.popitem()[1].close()
         if not self._episodes:
             raise ValueError("no episode to write")
         meta = self.root / V3_EPISODES / "chunk-000" / "file-000.parquet"
         meta.parent.mkdir(parents=True, exist_ok=True)
-        pq.write_table(_rows_table(self._episodes), meta)
+        with written(meta) as tmp:
+            pq.write_table(_rows_table(self._episodes), tmp)
         _write_tasks(self.root / V3_TASKS, list(self._tasks))
         stats = {k: fs.vector_stats(np.concatenate(v)) for k, v in self._vectors.items()}
         stats |= {k: fs.histogram_stats(h, self._frames) for k, h in self._histograms.items()}
-        (self.root / STATS).write_text(json.dumps({k: fs.to_lists(v) for k, v in stats.items()}, indent=4))
+        _write_text(self.root / STATS, json.dumps({k: fs.to_lists(v) for k, v in stats.items()}, indent=4))
         lay = self.layout
         info = {
             "codebase_version": CODEBASE_VERSION,
@@ -243,8 +264,14 @@ class DatasetWriter:
             "video_path": V3_VIDEO if lay.video and lay.cameras else None,
             "features": lay.features(),
         }
-        (self.root / INFO).write_text(json.dumps(info, indent=4))
+        _write_text(self.root / INFO, json.dumps(info, indent=4))
         return info
+
+
+def _write_text(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with written(path) as tmp:
+        tmp.write_text(text)
 
 
 def _rows_table(rows: list[dict[str, Any]]) -> pa.Table:
@@ -303,4 +330,5 @@ def _write_tasks(path: Path, tasks: list[str]) -> None:
     }
     tasks_table = tasks_table.replace_schema_metadata({b"pandas": json.dumps(pandas_meta).encode()})
     path.parent.mkdir(parents=True, exist_ok=True)
-    pq.write_table(tasks_table, path)
+    with written(path) as tmp:
+        pq.write_table(tasks_table, tmp)

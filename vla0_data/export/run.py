@@ -29,10 +29,11 @@ from vla0_data.export.episode import EpisodeTask, export_episode, png, trim_heap
 from vla0_data.export.lerobot_v3 import DatasetWriter, Layout
 from vla0_data.export.video import VideoSettings, available_encoder, transcode
 from vla0_data.io.arrow import array, to_numpy
+from vla0_data.io.durable import remove_temps, written
 from vla0_data.io.jsonfile import read_json, write_json_atomic
 from vla0_data.io.lock import LOCK, FolderLock
 from vla0_data.io.schemas import validate
-from vla0_data.shards.manifest import source_fingerprint, source_names
+from vla0_data.shards.manifest import canonical_sha256, sha256_of, source_fingerprint, source_names
 from vla0_data.sources import Episode
 from vla0_data.sources.lerobot.layout import INFO
 from vla0_data.sources.model import Drops
@@ -63,6 +64,7 @@ class ExportResult:
     resized: dict[str, int]  # camera -> episodes recorded at another size, resized to the first's
     codec: str | None  # None: images as PNG
     workers: int
+    resumed: int = 0  # episodes an interrupted run had encoded, kept
 
 
 def export(
@@ -99,38 +101,71 @@ def export(
     srcs = tuple(str(s) for s in sources)
     check_sources_exist(srcs)
     pool = make_pool(engine, workers)
+    fingerprint = _fingerprint(srcs, spec, options, video)
     with FolderLock(out, "export"):
-        _prepare(out, overwrite)
+        _prepare(out, overwrite, fingerprint)
         work = out / WORK
-        work.mkdir(parents=True)
         scanned = _scan_and_encode(srcs, spec, options, video, work, engine, workers, pool, progress)
         trim_heap()
         result = _assemble(out, srcs, spec, options, video, scanned, workers, progress)
         shutil.rmtree(work, ignore_errors=True)
-    return result
+    return replace(result, resumed=scanned.resumed)
 
 
-def _prepare(out: Path, overwrite: bool) -> None:
-    if not out.exists():
-        return
+def _fingerprint(
+    srcs: tuple[str, ...], spec: PipelineSpec, options: ExportOptions, video: VideoSettings | None
+) -> str:
+    """What an unfinished export must match to be resumed: config, options, encoder, sources."""
+    return canonical_sha256(
+        {
+            "config": spec.to_dict(),
+            "options": _options_doc(options),
+            "encoder": video.encoder if video else "image",
+            "sources": [[n, source_fingerprint(s)] for n, s in zip(source_names(srcs), srcs, strict=True)],
+            "tool": __version__,
+        }
+    )
+
+
+def _prepare(out: Path, overwrite: bool, fingerprint: str) -> None:
+    """Make ``out`` ready: new, resumed (an unfinished export of the same inputs and options:
+    its encoded episodes are kept, what assembly had written is made again), or with
+    ``overwrite`` emptied of a dataset this command wrote. Nothing is deleted before the run
+    knows it goes ahead."""
+    work, marker = out / WORK, out / WORK / "fingerprint"
     entries = [p for p in out.iterdir() if p.name != LOCK]
-    if not entries:
-        return
-    done, unfinished = (out / REPORT).exists(), (out / WORK).exists()
-    if overwrite and (done or unfinished):
+    done, unfinished = (out / REPORT).exists(), work.is_dir()
+    same = not done and marker.is_file() and marker.read_text().strip() == fingerprint
+    if entries and not same:
+        if not overwrite or not (done or unfinished):
+            raise Vla0Error(_refusal(out, done, unfinished))
         for p in entries:
             shutil.rmtree(p) if p.is_dir() else p.unlink()
+    if same:  # resume: the assembly is done again from the episodes' files
+        for name in ("data", "meta", "videos"):
+            shutil.rmtree(out / name, ignore_errors=True)
+        remove_temps(out)
         return
+    work.mkdir(parents=True)
+    with written(marker) as tmp:
+        tmp.write_text(fingerprint)
+
+
+def _refusal(out: Path, done: bool, unfinished: bool) -> str:
     if unfinished and not done:
-        raise Vla0Error(f"{out} holds an unfinished export; pass --overwrite to discard it")
+        return (
+            f"{out} holds an unfinished export of other sources or options (or of another "
+            "version); pass --overwrite to discard it"
+        )
     if done or (out / INFO).exists():
-        raise Vla0Error(f"{out} already holds a dataset; choose another --out or pass --overwrite")
-    raise Vla0Error(f"{out} is not empty; choose an empty or new folder")
+        return f"{out} already holds a dataset; choose another --out or pass --overwrite"
+    return f"{out} is not empty; choose an empty or new folder"
 
 
 @dataclass(frozen=True)
 class _Scanned:
     episodes: list[tuple[EpisodeInfo, EpisodeTask]]  # in source order
+    resumed: int  # episodes a previous run had encoded, their files checked
 
 
 def _scan_and_encode(
@@ -145,7 +180,7 @@ def _scan_and_encode(
     progress: Progress | None,
 ) -> _Scanned:
     native = options.image_size is None
-    count = {"scanned": 0, "episodes": 0, "written": 0}
+    count = {"scanned": 0, "episodes": 0, "written": 0, "resumed": 0}
     tasks: dict[int, list[EpisodeTask]] = {}
 
     def tasks_of(k: int, scanned: list[tuple[EpisodeInfo, Episode]]) -> list[EpisodeTask]:
@@ -153,8 +188,11 @@ def _scan_and_encode(
             EpisodeTask(ep, str(work), f"ep-{k:05d}-{i:06d}", options.image_size, video)
             for i, (_, ep) in enumerate(scanned)
         ]
+        todo = [t for t in tasks[k] if not _encoded(t)]  # a resumed run keeps what is whole
         count["episodes"] += len(tasks[k])
-        return tasks[k]
+        count["resumed"] += len(tasks[k]) - len(todo)
+        count["written"] += len(tasks[k]) - len(todo)
+        return todo
 
     def scanned_one(_: int) -> None:
         count["scanned"] += 1
@@ -180,7 +218,20 @@ def _scan_and_encode(
     episodes = [(info, tasks[k][i]) for k, per in enumerate(per_source) for i, (info, _) in enumerate(per)]
     if not episodes:
         raise Vla0Error(f"no episodes in {', '.join(srcs)}")
-    return _Scanned(episodes)
+    return _Scanned(episodes, count["resumed"])
+
+
+def _encoded(task: EpisodeTask) -> bool:
+    """Whether a previous run wrote this episode's files whole: its meta, and every file the
+    meta lists with the sha256 it lists."""
+    try:
+        digests = read_json(task.meta).get("sha256") if task.meta.is_file() else None
+    except (Vla0Error, AttributeError):
+        return False
+    if not isinstance(digests, dict) or task.part.name not in digests:
+        return False
+    folder = Path(task.work)
+    return all((folder / n).is_file() and sha256_of(folder / n) == d for n, d in digests.items())
 
 
 def _assemble(
@@ -219,6 +270,50 @@ def _assemble(
         video_files_size_in_mb=options.video_files_size_in_mb,
     )
     writer = DatasetWriter(out, layout)
+    try:
+        resized = _add_episodes(writer, kept, cams, sizes, spec, video, progress)
+        info_doc = writer.close()
+    except BaseException:
+        writer.abort()
+        raise
+    report = {
+        "tool": f"vla0-data {__version__}",
+        "config": spec.to_dict(),
+        "options": _options_doc(options),
+        "sources": [
+            {"name": n, "fingerprint": source_fingerprint(s)}
+            for n, s in zip(source_names(srcs), srcs, strict=True)
+        ],
+        "episodes": info_doc["total_episodes"],
+        "frames": info_doc["total_frames"],
+        "dropped": drops.to_dict(),
+        "dropped_episodes": len(scanned.episodes) - len(kept),
+        "resized": resized,
+    }
+    validate(report, "export_report", "export report")
+    write_json_atomic(out / REPORT, report)
+    return ExportResult(
+        out,
+        info_doc["total_episodes"],
+        info_doc["total_frames"],
+        drops.to_dict(),
+        resized,
+        video.codec if video else None,
+        workers,
+    )
+
+
+def _add_episodes(
+    writer: DatasetWriter,
+    kept: list[tuple[EpisodeInfo, EpisodeTask, dict[str, Any]]],
+    cams: tuple[str, ...],
+    sizes: list[tuple[int, ...]],
+    spec: PipelineSpec,
+    video: VideoSettings | None,
+    progress: Progress | None,
+) -> dict[str, int]:
+    """Every kept episode's rows and videos into ``writer``, in order; how many were resized, by camera."""
+    layout = writer.layout
     resized: dict[str, int] = {}
     for n, (info, task, doc) in enumerate(kept):
         table = pq.ParquetFile(task.part).read()  # read_table imports pyarrow.dataset: 0.5 s
@@ -247,32 +342,11 @@ def _assemble(
         )
         if progress:
             progress("assemble", n + 1, len(kept))
-    info_doc = writer.close()
-    report = {
-        "tool": f"vla0-data {__version__}",
-        "config": spec.to_dict(),
-        "options": {k: list(v) if isinstance(v, tuple) else v for k, v in options.__dict__.items()},
-        "sources": [
-            {"name": n, "fingerprint": source_fingerprint(s)}
-            for n, s in zip(source_names(srcs), srcs, strict=True)
-        ],
-        "episodes": info_doc["total_episodes"],
-        "frames": info_doc["total_frames"],
-        "dropped": drops.to_dict(),
-        "dropped_episodes": len(scanned.episodes) - len(kept),
-        "resized": resized,
-    }
-    validate(report, "export_report", "export report")
-    write_json_atomic(out / REPORT, report)
-    return ExportResult(
-        out,
-        info_doc["total_episodes"],
-        info_doc["total_frames"],
-        drops.to_dict(),
-        resized,
-        video.codec if video else None,
-        workers,
-    )
+    return resized
+
+
+def _options_doc(options: ExportOptions) -> dict[str, Any]:
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in options.__dict__.items()}
 
 
 def _robot_type(srcs: tuple[str, ...], given: str) -> str:

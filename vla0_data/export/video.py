@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from vla0_data.errors import Vla0Error
+from vla0_data.io.durable import replace_durably, temp_path, written
 
 # Encoder name -> how LeRobot's info.json names the codec (the stream's canonical name).
 CODEC_NAMES = {"libsvtav1": "av1", "libx264": "h264", "mpeg4": "mpeg4"}
@@ -104,7 +105,7 @@ class VideoEncoder:
         os.environ.setdefault("SVT_LOG", "1")  # SVT-AV1's banner and notes off, its errors on
         self.size = size
         self._rate = Fraction(fps).limit_denominator(1001)
-        self._out = av.open(str(path), "w")
+        self._out = av.open(str(path), "w", format="mp4")  # any name, a temporary one too
         self._stream = self._out.add_stream(settings.encoder, rate=self._rate, options=settings.options())
         self._stream.width, self._stream.height = size
         self._stream.pix_fmt = settings.pix_fmt
@@ -125,14 +126,16 @@ class VideoEncoder:
 
 
 class VideoAppender:
-    """One dataset video file being filled with episodes' mp4s, back to back, without decoding."""
+    """One dataset video file being filled with episodes' mp4s, back to back, without decoding;
+    filled under a temporary name, it takes its own when :meth:`close` has finished it."""
 
     def __init__(self, path: Path) -> None:
         import av
 
         path.parent.mkdir(parents=True, exist_ok=True)
         self.path = path
-        self._out = av.open(str(path), "w", options={"movflags": "faststart"})
+        self._tmp = temp_path(path)
+        self._out = av.open(str(self._tmp), "w", format="mp4", options={"movflags": "faststart"})
         self._stream: Any = None
 
     def append(self, episode_mp4: Path, offset_s: float) -> None:
@@ -151,7 +154,19 @@ class VideoAppender:
                 self._out.mux(packet)
 
     def close(self) -> None:
-        self._out.close()
+        try:
+            self._out.close()
+            replace_durably(self._tmp, self.path)
+        except BaseException:
+            self._tmp.unlink(missing_ok=True)
+            raise
+
+    def discard(self) -> None:
+        """Stop without a file: what an export that failed leaves of it (nothing)."""
+        try:
+            self._out.close()
+        finally:
+            self._tmp.unlink(missing_ok=True)
 
 
 def _packets(demuxed: Iterator[Any]) -> Iterator[Any]:
@@ -166,14 +181,15 @@ def transcode(path: Path, size: tuple[int, int], fps: float, settings: VideoSett
     from PIL import Image
 
     dst = path.with_name(path.stem + f".{size[0]}x{size[1]}.mp4")
-    enc = VideoEncoder(dst, fps, size, settings)
-    try:
-        with av.open(str(path)) as src:
-            stream = src.streams.video[0]
-            for frame in src.decode(stream):
-                tick = round(float(frame.pts * stream.time_base) * fps)
-                image = frame.to_image().resize(size, Image.BILINEAR)
-                enc.add(tick, np.asarray(image))
-    finally:
-        enc.close()
+    with written(dst) as tmp:
+        enc = VideoEncoder(tmp, fps, size, settings)
+        try:
+            with av.open(str(path)) as src:
+                stream = src.streams.video[0]
+                for frame in src.decode(stream):
+                    tick = round(float(frame.pts * stream.time_base) * fps)
+                    image = frame.to_image().resize(size, Image.BILINEAR)
+                    enc.add(tick, np.asarray(image))
+        finally:
+            enc.close()
     return dst
