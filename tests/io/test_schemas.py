@@ -43,6 +43,9 @@ def test_a_manifest_validates_with_stock_jsonschema_offline(no_network, tmp_path
     manifest = json.loads((out / "manifest.json").read_text())
     schema = json.loads((ROOT / "schemas/manifest.schema.json").read_text())
     jsonschema.validate(manifest, schema)  # nothing but the one file
+    unbound = {k: v for k, v in manifest.items() if k != "manifest_sha256"}
+    with pytest.raises(jsonschema.ValidationError, match="'manifest_sha256' is a required property"):
+        jsonschema.validate(unbound, schema)
     # the embedded pipeline and stats schemas are really applied
     for field, bad, message in (
         ("config", {"fps": -1.0}, "minimum"),

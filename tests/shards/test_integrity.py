@@ -29,8 +29,10 @@ from vla0_data.shards.manifest import (
     Decoding,
     ImageLayout,
     canonical_sha256,
+    manifest_digest,
     read_manifest,
     read_manifest_file,
+    sha256_of,
     source_names,
 )
 from vla0_data.testing.recordings import SynthConfig, write_ros1_bag, write_ros2_bag
@@ -71,6 +73,7 @@ def _rehash(doc: dict, binding_too: bool = True) -> None:
     doc["stats_sha256"] = canonical_sha256(doc["stats"])
     if binding_too:
         doc["binding_sha256"] = _decoding(doc).binding_sha256
+        doc["manifest_sha256"] = manifest_digest(doc)
 
 
 def _double_max(doc: dict) -> None:
@@ -99,6 +102,13 @@ EDITS = {
     "names": (lambda d: d["action"]["names"].reverse(), "the stats' names disagree"),
     "shard rows": (lambda d: d["splits"]["train"]["shards"][0].update(rows=1), "rows"),
     "counts": (lambda d: d["counts"]["frames"].update(train=1), "'counts.frames'"),
+    "episodes": (lambda d: d["splits"]["train"]["episodes"].reverse(), "do not match 'manifest_sha256'"),
+    "fps": (lambda d: d["config"].update(fps=30.0), "do not match 'manifest_sha256'"),
+    "shard sha256": (
+        lambda d: d["splits"]["train"]["shards"][0].update(sha256="0" * 64),
+        "do not match 'manifest_sha256'",
+    ),
+    "fingerprint": (lambda d: d["sources"][0].update(fingerprint="0" * 64), "do not match 'manifest_sha256'"),
 }
 
 
@@ -112,6 +122,69 @@ def test_an_edited_manifest_is_refused_everywhere(shards, tmp_path, edit):
             reader(bad)
     r = procs.run([*CLI, "validate", bad], capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 2 and message.split("'")[0] in r.stderr, r.stderr
+
+
+def _rewrite_action_text(folder: Path) -> None:
+    """A shard's first action text changed (another valid string), its sha256, size and the
+    manifest's hashes recomputed: every hash agrees; only the rows can tell."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    doc = json.loads((folder / "manifest.json").read_text())
+    entry = doc["splits"]["train"]["shards"][0]
+    path = folder / entry["path"]
+    t = pq.read_table(path)
+    texts = t.column("action_text").to_pylist()
+    texts[0] = texts[0].replace("0", "1", 1) if "0" in texts[0] else texts[0].replace("1", "2", 1)
+    t = t.set_column(t.schema.get_field_index("action_text"), "action_text", pa.array(texts))
+    pq.write_table(t, path)
+    entry.update(sha256=sha256_of(path), bytes=path.stat().st_size)
+    _rehash(doc)
+    (folder / "manifest.json").write_text(json.dumps(doc))
+
+
+def _swap_shards(folder: Path) -> None:
+    """Two shards' files swapped and their entries with them: each listed path holds the file
+    its sha256, size and rows describe, in the other's place."""
+    doc = json.loads((folder / "manifest.json").read_text())
+    a, b = doc["splits"]["train"]["shards"][:2]
+    pa_, pb = folder / a["path"], folder / b["path"]
+    data_a, data_b = pa_.read_bytes(), pb.read_bytes()
+    pa_.write_bytes(data_b)
+    pb.write_bytes(data_a)
+    for k in ("rows", "bytes", "sha256"):
+        a[k], b[k] = b[k], a[k]
+    _rehash(doc)
+    (folder / "manifest.json").write_text(json.dumps(doc))
+
+
+FORGERIES = {
+    "action text rewritten, hashes updated": (_rewrite_action_text, "action_text is not its actions encoded"),
+    "two shards swapped with their entries": (_swap_shards, "out of order: the shards were swapped"),
+}
+
+
+@pytest.mark.parametrize("forge", list(FORGERIES), ids=list(FORGERIES))
+def test_a_forgery_every_hash_agrees_with_is_refused_by_its_rows(shards, tmp_path, forge):
+    change, message = FORGERIES[forge]
+    bad = _copy(shards, tmp_path / "bad")
+    change(bad)
+    read_manifest(bad)  # every hash and footer agrees
+    with pytest.raises(Vla0Error, match=message):
+        load_shards(bad)
+    for args in (["validate", bad], ["inspect", "--verify", bad]):
+        r = procs.run([*CLI, *args], capture_output=True, text=True, cwd=ROOT)
+        assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr, (args, r.stderr)
+    fast = procs.run([*CLI, "inspect", bad], capture_output=True, text=True, cwd=ROOT)
+    assert fast.returncode == 0, fast.stderr
+    assert "checked: the manifest and the shards' footers" in " ".join(fast.stdout.split())
+
+
+def test_inspect_verify_passes_an_intact_folder_and_says_what_it_checked(shards):
+    r = procs.run([*CLI, "inspect", "--verify", "--json", shards], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    checked = json.loads(r.stdout)["checked"]
+    assert checked.startswith("the manifest, every shard's sha256 and size, and every row")
 
 
 def test_intact_manifest_and_its_run_copy_verify(shards, tmp_path):

@@ -26,6 +26,14 @@ def inspect(
         Path | None,
         typer.Option("--suggest-pipeline", help="Write a pipeline spec (TOML) to edit and pass to convert."),
     ] = None,
+    verify: Annotated[
+        bool,
+        typer.Option(
+            "--verify",
+            help="A shards folder: also hash every shard and check every row against the manifest "
+            "(reads every shard; without it only the manifest and the shards' footers are checked).",
+        ),
+    ] = False,
 ) -> None:
     """List streams (type, count, rate, span), episodes, cameras and joint topics of a recording;
     or summarise a folder written by convert (splits, H/D/B, stats, sources)."""
@@ -40,12 +48,14 @@ def inspect(
                 f"{source}: a shards folder has no streams to suggest a pipeline from; the pipeline "
                 "it was converted with is the manifest's 'config'"
             )
-        summary = inspect_shards(source)
+        summary = inspect_shards(source, verify)
         if as_json:
             typer.echo(json.dumps(summary, indent=2))
         else:
             _print_shards(summary)
         return
+    if verify:
+        raise Vla0Error(f"{source}: --verify checks a shards folder written by convert; this is a recording")
     info = inspect_recording(source)
     if suggest_pipeline is not None:
         suggestion = suggest_spec(source)
@@ -102,3 +112,4 @@ def _print_shards(s: dict[str, Any]) -> None:
     dropped = sum(n for reasons in s["dropped"].values() for n in reasons.values())
     if dropped:
         out.print(f"dropped: {dropped} tick(s) (vla0-data inspect --json lists them by stream and reason)")
+    out.print(f"checked: {s['checked']}", highlight=False)

@@ -5,13 +5,25 @@ from __future__ import annotations
 import os
 from typing import Any
 
+CHECKED = {
+    False: "the manifest and the shards' footers (binding, row counts); inspect --verify hashes "
+    "every shard and checks its rows",
+    True: "the manifest, every shard's sha256 and size, and every row (action text re-encoded, "
+    "episodes and order)",
+}
 
-def inspect_shards(path: str | os.PathLike[str]) -> dict[str, Any]:
+
+def inspect_shards(path: str | os.PathLike[str], verify: bool = False) -> dict[str, Any]:
     """A conversion's output folder in brief: splits, H/D/B, the stats, image layout, counts and
-    sources, from its manifest (read and checked against the shards' footers)."""
+    sources, from its manifest (read and checked against the shards' footers; with ``verify``
+    against every shard's bytes and rows too: slower, it reads every shard)."""
+    from vla0_data.shards.load import shard_paths
     from vla0_data.shards.manifest import read_manifest
 
     m = read_manifest(path)
+    if verify:
+        for split in m.splits:
+            shard_paths(path, split, verify=True)
     a, st = m.action, m.stats
     return {
         "path": str(path),
@@ -43,4 +55,5 @@ def inspect_shards(path: str | os.PathLike[str]) -> dict[str, Any]:
         "clipped": m.counts.to_dict()["clipped"],
         "sources": [{k: getattr(s, k) for k in ("name", "format", "episodes", "path")} for s in m.sources],
         "binding_sha256": m.binding_sha256,
+        "checked": CHECKED[verify],
     }

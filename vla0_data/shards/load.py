@@ -33,11 +33,14 @@ def _stats_equal(a: ActionStats, b: ActionStats) -> bool:
 
 def shard_paths(path: str | os.PathLike[str], split: str = "train", verify: bool = True) -> list[str]:
     """The split's shard files. The manifest is checked against itself and the shards' footers
-    (binding, rows) on reading; ``verify`` also hashes every shard against its sha256."""
+    (binding, rows) on reading; ``verify`` also hashes every shard against its sha256 and checks
+    its rows (``shards.verify``: action text, episodes, order)."""
     return _split_files(Path(path), read_manifest(path), split, verify)
 
 
 def _split_files(root: Path, m: Manifest, split: str, verify: bool) -> list[str]:
+    from vla0_data.shards.verify import verify_rows
+
     out = []
     for sh in m.split(split, root).shards:
         p = root / sh.path
@@ -46,6 +49,8 @@ def _split_files(root: Path, m: Manifest, split: str, verify: bool) -> list[str]
         if verify and sha256_of(p) != sh.sha256:
             raise Vla0Error(f"{p}: sha256 does not match the manifest (the shard was changed or is corrupt)")
         out.append(str(p))
+    if verify:
+        verify_rows(root, m, [split])
     return out
 
 

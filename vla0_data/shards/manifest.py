@@ -4,8 +4,11 @@
 
 It is bound to its shards. Everything a decoder depends on (stats, H, D, B, dimension names,
 system prompt, image layout) is hashed into ``binding_sha256``, which every shard also carries
-in its parquet metadata, and every hash is recomputed when the manifest is read: an edited
-manifest, or shards from another conversion beside it, is refused instead of decoding wrong.
+in its parquet metadata; the whole document (every field but those in ``UNBOUND``: the shard
+list with each shard's sha256 and size, the splits' episodes, the config, the sources and their
+fingerprints) is hashed into ``manifest_sha256``. Every hash is recomputed when the manifest is
+read: an edited manifest, or shards from another conversion beside it, is refused instead of
+decoding wrong. What re-hashing could forge, the rows themselves show (``shards.verify``).
 """
 
 from __future__ import annotations
@@ -33,6 +36,8 @@ FORMAT = "vla0-data/manifest"
 VERSION = 2
 STATS_KEY = b"vla0_data.stats_sha256"
 BINDING_KEY = b"vla0_data.binding_sha256"
+DIGEST = "manifest_sha256"
+UNBOUND = (DIGEST, "usage")  # the fields manifest_sha256 does not cover: itself, and advice to readers
 
 USAGE = (
     "Read with vla0_data.load_shards(DIR, split=...) (masking on the fly, shards verified) or "
@@ -47,6 +52,11 @@ USAGE = (
 
 def canonical_sha256(doc: Any) -> str:
     return hashlib.sha256(json.dumps(doc, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+
+
+def manifest_digest(doc: Mapping[str, Any]) -> str:
+    """``manifest_sha256``: the canonical sha256 of the document less its ``UNBOUND`` fields."""
+    return canonical_sha256({k: v for k, v in doc.items() if k not in UNBOUND})
 
 
 def sha256_of(path: str | os.PathLike[str]) -> str:
@@ -320,7 +330,7 @@ class Manifest:
     def to_dict(self) -> dict[str, Any]:
         from vla0_data import __version__
 
-        return {
+        doc = {
             "format": FORMAT,
             "version": VERSION,
             "tool_version": self.tool_version or __version__,
@@ -337,6 +347,7 @@ class Manifest:
             "sources": [s.to_dict() for s in self.sources],
             "usage": USAGE,
         }
+        return {**doc, DIGEST: manifest_digest(doc)}
 
     @classmethod
     def from_dict(cls, m: Mapping[str, Any], where: str) -> Manifest:
@@ -446,3 +457,6 @@ def _verify(m: Mapping[str, Any], where: str) -> None:
             raise bad(f"split {split!r}: its shards hold {rows} rows, 'counts.frames' says so otherwise")
         if len(info["episodes"]) != m["counts"]["episodes"].get(split):
             raise bad(f"split {split!r}: {len(info['episodes'])} episodes, 'counts.episodes' says otherwise")
+    if manifest_digest(m) != m[DIGEST]:
+        bound = ", ".join(sorted(k for k in m if k not in UNBOUND))
+        raise bad(f"its fields do not match '{DIGEST}' (which covers {bound})")
