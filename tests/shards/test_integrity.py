@@ -7,6 +7,7 @@ import json
 import os
 import shutil
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -263,19 +264,45 @@ def test_a_second_writer_is_refused_naming_the_pid_and_a_dead_ones_lock_is_taken
     out = tmp_path / "out"
     holder = _holder(out)
     try:
-        with pytest.raises(Vla0Error, match=rf"{out}: another conversion .*\(pid {holder.pid}\)"):
+        with pytest.raises(Vla0Error, match=rf"{out}: a conversion \(pid {holder.pid}, "):
             convert([str(b) for b in bags], SPEC, out)
         os.kill(holder.pid, signal.SIGKILL)
         holder.wait()
     finally:
         procs.kill_group(holder.pid)
-    assert (out / ".lock").read_text().strip() == str(holder.pid)  # what a killed run leaves
+    assert json.loads((out / ".lock").read_text())["pid"] == holder.pid  # what a killed run leaves
     res = convert([str(b) for b in bags], SPEC, out)
     assert not res.up_to_date and not (out / ".lock").exists()
     assert sorted(p.name for p in out.iterdir()) == ["data", "manifest.json"]
     (out / ".lock").write_text("999999999\n")  # a stale pid, no flock held
     with FolderLock(out) as lock:
         assert lock.stale_pid == 999999999
+
+
+def test_the_refusal_names_the_holder_not_the_refused_command(bags, tmp_path):
+    import jsonschema
+
+    from vla0_data.export import export
+
+    out = tmp_path / "out"
+    holder = _holder(out)  # holds the lock as a conversion would
+    try:
+        lock = json.loads((out / ".lock").read_text())
+        jsonschema.validate(lock, json.loads((ROOT / "schemas/lock.schema.json").read_text()))
+        with pytest.raises(Vla0Error) as refused:
+            export([str(b) for b in bags], SPEC, out)
+    finally:
+        procs.kill_group(holder.pid)
+    message = str(refused.value)
+    started = time.strptime(lock["started"], "%Y-%m-%d %H:%M:%S UTC")
+    assert abs(time.mktime(started) - time.mktime(time.gmtime())) < 300
+    want = (
+        f"{out}: a conversion (pid {holder.pid}, host {socket.gethostname()}, started {lock['started']}: "
+        f"{lock['command']}) is writing into this folder; wait for it to finish or choose another --out "
+        "for this export"
+    )
+    assert message == want
+    assert "another export" not in message
 
 
 def test_two_conversions_at_once_into_one_folder(bags, tmp_path):
@@ -304,7 +331,7 @@ def test_two_conversions_at_once_into_one_folder(bags, tmp_path):
         assert any(rc == 0 for rc, _ in results), results
         for rc, err in results:
             if rc == 2:
-                assert "another conversion is writing into this folder (pid " in err, err
+                assert "vla0-data convert" in err and "is writing into this folder" in err, err
                 assert "internal error" not in err
         assert not [p for p in out.rglob("*") if p.name.endswith(".tmp") or p.name == ".lock"]
         assert len(list(load_shards(out, masking=None))) == read_manifest(out).counts.frames["train"]
