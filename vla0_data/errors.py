@@ -23,6 +23,13 @@ class SchemaError(Vla0Error):
     """A file the toolkit reads does not match its JSON Schema."""
 
 
+class Terminated(BaseException):
+    """SIGTERM, raised in the main thread so that a run stops the way Ctrl-C stops it: its pools
+    shut down, its temporary files removed; the command line exits 143. Not an ``Exception``
+    (nothing that handles errors takes it for one), nor a ``KeyboardInterrupt`` (which the
+    command-line parser turns into exit 130)."""
+
+
 class Vla0Warning(UserWarning):
     """Input that was read, but not as it stands (repaired, guessed or partly unused): the
     command line prints it as one line; Python code can filter it like any warning."""

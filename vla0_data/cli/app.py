@@ -30,7 +30,7 @@ from vla0_data.cli import (
 )
 from vla0_data.cli._shared import WRITING, out
 from vla0_data.cli.entry import show_warnings_as_ours
-from vla0_data.errors import Vla0Error
+from vla0_data.errors import Terminated, Vla0Error
 
 app = typer.Typer(
     name="vla0-data",
@@ -86,6 +86,8 @@ def main() -> None:
         _fail(str(e))
     except OSError as e:  # read-only output, disk full, a file-size limit: the OS said no
         _fail(_os_error(e))
+    except Terminated:
+        _fail("terminated (SIGTERM)", code=143)
     except (typer.Abort, KeyboardInterrupt):
         _fail("aborted", code=130)
     except typer.Exit as e:

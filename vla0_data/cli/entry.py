@@ -13,10 +13,11 @@ from __future__ import annotations
 import atexit
 import contextlib
 import os
+import signal
 import sys
 import warnings
 
-from vla0_data.errors import Vla0Warning
+from vla0_data.errors import Terminated, Vla0Warning
 
 
 def show_warnings_as_ours() -> None:
@@ -61,6 +62,7 @@ def pool_size(argv: list[str]) -> int:
 def main() -> None:
     """``vla0-data``: the fork server if the command will pool, then the command line."""
     fast_exit = _exit_after_handlers()
+    signal.signal(signal.SIGTERM, _terminate)
     if pool_size(sys.argv[1:]):
         from vla0_data.convert.engine import start_fork_server
 
@@ -79,8 +81,19 @@ def main() -> None:
     except KeyboardInterrupt:
         code = 130
         raise
+    except Terminated:
+        code = 143
+        raise
     finally:
         fast_exit.code = code
+
+
+def _terminate(signum: int, frame: object) -> None:
+    """SIGTERM handled as SIGINT is: the default action would end the process at once, its
+    pools' semaphores left to the resource tracker (which warns of them) and its workers'
+    files half-written."""
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # a second SIGTERM ends it at once
+    raise Terminated
 
 
 class _ExitCode:

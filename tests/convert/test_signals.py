@@ -1,0 +1,45 @@
+"""SIGTERM stops a run as Ctrl-C does: pools shut down (no semaphore left to the resource
+tracker, which would warn of it), no process left, one line saying why, exit 143."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+
+from tests import procs
+from tests.conftest import ROOT
+from vla0_data.config.pipeline import PipelineSpec
+from vla0_data.testing.recordings import SynthConfig, write_ros2_bag
+
+SPEC = PipelineSpec.load(ROOT / "pipelines/so100_ros2.toml").with_overrides(fps=15.0)
+
+
+def test_sigterm_shuts_the_pool_down_as_sigint_does(tmp_path):
+    bag = write_ros2_bag(tmp_path / "long", SynthConfig(duration_s=20.0, image_size=(320, 240)))
+    spec_path = tmp_path / "spec.toml"
+    SPEC.save(spec_path)
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "vla0_data", "convert", bag, bag, "-p", spec_path, "--out", out]
+    cmd += ["--workers", "2"]
+    proc = subprocess.Popen(
+        list(map(str, cmd)), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True
+    )
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline and not list((out / ".work").glob("ep-*")):
+            time.sleep(0.05)
+        assert list((out / ".work").glob("ep-*")), "the run never started writing"
+        time.sleep(0.3)  # inside the write phase, the pool busy
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)  # to end-of-file: the resource tracker's stderr too
+        deadline = time.time() + 30
+        while time.time() < deadline and procs.session_members(proc.pid):
+            time.sleep(0.1)
+        assert procs.session_members(proc.pid) == [], "a process of the run outlived it"
+    finally:
+        procs.kill_group(proc.pid)
+    assert "leaked semaphore" not in err and "resource_tracker" not in err, err
+    assert proc.returncode == 143, (proc.returncode, err)
+    assert err.strip().splitlines()[-1] == "vla0-data: error: terminated (SIGTERM)", err
