@@ -249,6 +249,39 @@ def test_predictions_that_do_not_decode_fail_the_command(sample_shards, tmp_path
     assert r.returncode == 1 and "no predictions for the validated episode(s) [0]" in r.stderr
 
 
+def test_predictions_must_name_existing_frames_once(sample_shards, tmp_path):
+    """Exact strings pass; the same strings with frames relabelled to frames that do not exist,
+    or with one frame predicted twice, are counted and fail the verdict."""
+    inp = from_shards(sample_shards, episodes=[0])
+    codec = ActionCodec(inp.stats, inp.horizon, inp.bins)
+    ep = inp.episodes[0]
+    exact = codec.encode_batch(chunk_actions(ep.actions, inp.horizon)[0])
+    records = [{"episode": 0, "frame": int(f), "text": t} for f, t in zip(ep.frames, exact, strict=True)]
+
+    def run(name: str, recs: list[dict]) -> tuple[subprocess.CompletedProcess, dict]:
+        path, report = tmp_path / f"{name}.jsonl", tmp_path / f"{name}.json"
+        path.write_text("\n".join(json.dumps(r) for r in recs) + "\n")
+        r = cli("validate", sample_shards, "--episodes", "0", "--predictions", path, "--report", report)
+        return r, json.loads(report.read_text())
+
+    r, rep = run("exact", records)
+    assert r.returncode == 0, r.stderr
+    assert rep["prediction_frames"] == {"unknown": 0, "duplicated": 0, "missing": 0, "pass": True}
+    relabelled = [dict(x, frame=x["frame"] + 100_000) if k < 3 else x for k, x in enumerate(records)]
+    r, rep = run("relabelled", [*relabelled, dict(records[10], text=exact[11])])
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert rep["prediction_frames"] == {"unknown": 3, "duplicated": 1, "missing": 3, "pass": False}
+    assert not rep["passed"]
+    assert f"episode 0 has no frame {int(ep.frames[0]) + 100_000}" in r.stderr
+    assert "3 name a frame the validated episodes do not have and 1 repeat a frame" in r.stderr
+    r, rep = run("unknown_episode", [*records, {"episode": 999, "frame": 0, "text": exact[0]}])
+    assert r.returncode == 0, r.stderr  # --episodes 0: other episodes' records are not looked at
+    whole = tmp_path / "whole.jsonl"
+    whole.write_text(json.dumps({"episode": 999, "frame": 0, "text": exact[0]}) + "\n")
+    r = cli("validate", sample_shards, "--predictions", whole)
+    assert r.returncode == 1 and "episode 999 is not validated" in r.stderr, r.stderr
+
+
 # -- the pieces --------------------------------------------------------------------------------------
 
 

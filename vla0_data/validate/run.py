@@ -602,14 +602,17 @@ def run_validation(req: ValidateRequest, bar: Bar) -> dict[str, Any]:
 
         inp = replace(inp, stats=load_stats(req.stats_file))
     frames = sum(len(e.actions) for e in inp.episodes)
-    preds = None
+    preds, matched = None, None
     if req.predictions is not None:
-        preds = read_predictions(req.predictions, [e.episode for e in inp.episodes])
+        from vla0_data.validate.predictions_check import match_frames
+
+        matched = match_frames(req.predictions, inp.episodes, chosen=req.episodes is not None)
+        preds = matched.texts
     elif req.policy is not None:
         with bar("predict", frames, "rows") as advance:
             preds = policy_predictions(req.policy, req.sources[0], inp, progress=advance)
     with bar("replay", frames, "frames") as advance:
-        return validate(
+        report = validate(
             inp,
             req.bins_sweep,
             req.max_ee_error_mm,
@@ -619,3 +622,4 @@ def run_validation(req: ValidateRequest, bar: Bar) -> dict[str, Any]:
             max_predicted_ee_error_mm=req.max_predicted_ee_error_mm,
             max_undecoded_share=req.max_undecoded_share,
         )
+    return matched.apply(report) if matched is not None else report
