@@ -33,6 +33,7 @@ class Record:
     episode: int
     frame: int | None  # None: a plain-text line, the next frame of the episode in order
     text: str
+    line: int = 0  # in the file, from 1
 
 
 @dataclass(frozen=True)
@@ -79,7 +80,7 @@ def read_records(path: str | os.PathLike[str]) -> list[Record]:
     except OSError as e:
         raise Vla0Error(f"{p}: cannot read predictions: {e.strerror}") from None
     if not (lines and lines[0].lstrip().startswith("{")):
-        return [Record(-1, None, line) for line in lines]
+        return [Record(-1, None, text, n) for n, text in enumerate(lines, 1)]
     records = []
     for n, line in enumerate(lines, 1):
         if not line.strip():
@@ -89,7 +90,7 @@ def read_records(path: str | os.PathLike[str]) -> list[Record]:
         except ValueError as e:
             raise Vla0Error(f"{p}:{n}: not a JSON prediction record {{episode, frame, text}}: {e}") from None
         check_schema(d, "predictions", f"{p}:{n}")
-        records.append(Record(d["episode"], d["frame"], d["text"]))
+        records.append(Record(d["episode"], d["frame"], d["text"], n))
     return records
 
 
@@ -105,7 +106,7 @@ def match_frames(
     if records and records[0].frame is None:
         first = episodes[0]
         records = [
-            Record(first.episode, int(first.frames[k]) if k < len(first.frames) else -1 - k, r.text)
+            Record(first.episode, int(first.frames[k]) if k < len(first.frames) else -1 - k, r.text, r.line)
             for k, r in enumerate(records)
         ]
     frames = {int(e.episode): {int(f): k for k, f in enumerate(e.frames)} for e in episodes}

@@ -489,36 +489,22 @@ def _row(bins: int, parts: list, names: tuple[str, ...], override: float | None)
 def read_predictions(path: str | os.PathLike[str], episodes: Sequence[int]) -> dict[int, list[str]]:
     """Predicted action strings: JSON lines ``{"episode", "frame", "text", ...}``
     (``schemas/predictions.schema.json``, as ``vla0-data predict --out`` writes them), or plain
-    text with one string per line for a single episode (the first one validated)."""
-    import json
+    text with one string per line for a single episode (the first one validated). A frame
+    predicted twice is refused (``validate`` itself counts it: ``predictions_check``)."""
+    from vla0_data.validate.predictions_check import read_records
 
-    from vla0_data.io.schemas import validate as check_schema
-
-    p = Path(path)
-    try:
-        lines = p.read_text().splitlines()
-    except OSError as e:
-        raise Vla0Error(f"{p}: cannot read predictions: {e.strerror}") from None
-    if lines and lines[0].lstrip().startswith("{"):
-        rows: dict[int, dict[int, str]] = {}
-        for n, line in enumerate(lines, 1):
-            if not line.strip():
-                continue
-            try:
-                d = json.loads(line)
-            except ValueError as e:
-                raise Vla0Error(
-                    f"{p}:{n}: not a JSON prediction record {{episode, frame, text}}: {e}"
-                ) from None
-            check_schema(d, "predictions", f"{p}:{n}")
-            frames = rows.setdefault(d["episode"], {})
-            if d["frame"] in frames:
-                raise Vla0Error(f"{p}:{n}: a second prediction for episode {d['episode']} frame {d['frame']}")
-            frames[d["frame"]] = d["text"]
-        return {e: [v for _, v in sorted(r.items())] for e, r in rows.items()}
-    if not episodes:
-        raise Vla0Error(f"{p}: plain-text predictions need an episode to belong to")
-    return {int(episodes[0]): lines}
+    records = read_records(path)
+    if records and records[0].frame is None:
+        if not episodes:
+            raise Vla0Error(f"{path}: plain-text predictions need an episode to belong to")
+        return {int(episodes[0]): [r.text for r in records]}
+    rows: dict[int, dict[int, str]] = {}
+    for r in records:
+        frames = rows.setdefault(r.episode, {})
+        if r.frame in frames:
+            raise Vla0Error(f"{path}:{r.line}: a second prediction for episode {r.episode} frame {r.frame}")
+        frames[r.frame] = r.text  # type: ignore[index]
+    return {e: [v for _, v in sorted(r.items())] for e, r in rows.items()}
 
 
 def policy_predictions(
