@@ -131,3 +131,36 @@ def test_an_unfinished_export_of_other_options_is_not_resumed(bags, tmp_path):
     with pytest.raises(Vla0Error, match="unfinished export of other sources or options"):
         export(bags, SPEC, out, ExportOptions(video="libx264", crf=20), workers=1)
     assert json.loads(sorted((out / ".work").glob("ep-*.json"))[0].read_text())["rows"] > 0  # kept
+
+
+# A file-size limit (``ulimit -f``: every write past it fails, as on a full disk) set when the
+# assembly starts, just above the largest episode video or part: the dataset's video, which joins
+# them, cannot be written.
+_FULL_AT_ASSEMBLY = """
+import resource, sys
+from pathlib import Path
+from vla0_data.export.lerobot_v3 import DatasetWriter
+real = DatasetWriter.__post_init__
+def full(self):
+    work = Path(sys.argv[2]) / ".work"
+    biggest = max(p.stat().st_size for p in work.iterdir() if p.suffix in (".mp4", ".parquet"))
+    resource.setrlimit(resource.RLIMIT_FSIZE, (biggest + 1, resource.RLIM_INFINITY))
+    real(self)
+DatasetWriter.__post_init__ = full
+from vla0_data.config.pipeline import PipelineSpec
+from vla0_data.export import ExportOptions, export
+export(sys.argv[3:], PipelineSpec.load(sys.argv[1]), sys.argv[2], ExportOptions(video="libx264"), workers=1)
+"""
+
+
+def test_a_full_disk_during_assembly_leaves_no_file_half_written(bags, reference, tmp_path):
+    spec_path = tmp_path / "spec.toml"
+    SPEC.save(spec_path)
+    out = tmp_path / "ds"
+    cmd = [sys.executable, "-c", _FULL_AT_ASSEMBLY, spec_path, out, *bags]
+    r = procs.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert r.returncode != 0 and "File too large" in r.stderr, r.stderr[-2000:]
+    outside_work = [p for p in out.rglob("*") if p.is_file() and ".work" not in p.parts]
+    assert not [p for p in outside_work if p.suffix in (".mp4", ".parquet", ".tmp")], outside_work
+    assert export(bags, SPEC, out, OPTIONS, workers=1).resumed == 3
+    assert _files(out) == _files(reference)
