@@ -43,7 +43,7 @@ finite = st.floats(-1e4, 1e4, allow_nan=False, allow_infinity=False)
 def codec_and_chunk(draw):
     d = draw(st.integers(1, 8))
     h = draw(st.integers(1, 10))
-    bins = draw(st.sampled_from([1, 7, 250, 1000, 4000]))
+    bins = draw(st.sampled_from([2, 7, 250, 1000, 4000]))
     lo = np.array(draw(st.lists(finite, min_size=d, max_size=d)))
     span = np.array(draw(st.lists(st.floats(1e-3, 1e3), min_size=d, max_size=d)))
     u = draw(hnp.arrays(np.float64, (h, d), elements=st.floats(0, 1)))
@@ -207,6 +207,18 @@ def test_decode_takes_ascii_digits_only(text):
     assert [r.status for r in batch] == [DecodeStatus.INVALID, DecodeStatus.OK]
     _, statuses = codec.decode_array([text] * 3)
     assert statuses == [DecodeStatus.INVALID] * 3
+
+
+@pytest.mark.parametrize("token", ["0" * 4300 + "5", "9" * 5000, "-" + "1" * 4301, "0" * 33])
+def test_a_token_past_the_length_cap_makes_the_sample_invalid(token):
+    codec = ActionCodec(make_stats([0.0, 0.0, 0.0], [1.0, 1.0, 1.0]), horizon=2)
+    text = f"5 1 2 {token} 4 5"
+    assert codec.decode(text).status is DecodeStatus.INVALID
+    assert [r.status for r in codec.decode_batch([text, "5 1 2 3 4 5"])] == [
+        DecodeStatus.INVALID,
+        DecodeStatus.OK,
+    ]
+    assert codec.decode_array([text])[1] == [DecodeStatus.INVALID]
 
 
 def test_codec_rejects_bad_settings():

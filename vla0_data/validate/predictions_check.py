@@ -11,7 +11,6 @@ are not looked at.
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -72,23 +71,18 @@ class PredictionFrames:
 
 def read_records(path: str | os.PathLike[str]) -> list[Record]:
     """JSON lines (``schemas/predictions.schema.json``), or plain text: one string per line."""
+    from vla0_data.io.jsonfile import parse_json, read_text
     from vla0_data.io.schemas import validate as check_schema
 
     p = Path(path)
-    try:
-        lines = p.read_text().splitlines()
-    except OSError as e:
-        raise Vla0Error(f"{p}: cannot read predictions: {e.strerror}") from None
+    lines = read_text(p, "predictions file").splitlines()
     if not (lines and lines[0].lstrip().startswith("{")):
         return [Record(-1, None, text, n) for n, text in enumerate(lines, 1)]
     records = []
     for n, line in enumerate(lines, 1):
         if not line.strip():
             continue
-        try:
-            d = json.loads(line)
-        except ValueError as e:
-            raise Vla0Error(f"{p}:{n}: not a JSON prediction record {{episode, frame, text}}: {e}") from None
+        d = parse_json(line, f"{p}:{n}")
         check_schema(d, "predictions", f"{p}:{n}")
         records.append(Record(d["episode"], d["frame"], d["text"], n))
     return records

@@ -21,6 +21,10 @@ Engine = Literal["local", "ray"]
 PRELOAD = [
     "__main__",
     "vla0_data.cli.entry",  # our warnings as one line in the workers too, however this was started
+    "vla0_data.runner.scan",
+    "vla0_data.sources.messages",  # the readers of the built-in message formats (sources loads none)
+    "vla0_data.sources.rosbags_backend",
+    "vla0_data.sources.mcap_backend",
     "vla0_data.convert.tasks",
     "vla0_data.convert.assemble",
     "rosbags.highlevel",
@@ -348,7 +352,7 @@ def _ray(workers: int):
 
 
 def _watch_local_ray() -> None:
-    """Start :mod:`vla0_data.convert._reaper` for the local cluster this process just started,
+    """Start :mod:`vla0_data.runner._reaper` for the local cluster this process just started,
     so that nothing of it outlives this process (see there). Skipped where Ray does not say
     where its session lies, or without pidfds."""
     import subprocess
@@ -363,7 +367,7 @@ def _watch_local_ray() -> None:
     if not hasattr(os, "pidfd_open") or not os.path.isdir("/proc"):
         return
     subprocess.Popen(
-        [sys.executable, "-m", "vla0_data.convert._reaper", str(os.getpid()), session],
+        [sys.executable, "-m", "vla0_data.runner._reaper", str(os.getpid()), session],
         stdin=subprocess.DEVNULL,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
