@@ -43,7 +43,11 @@ def _same_output(out: Path, reference: Path) -> None:
     assert sorted(p.name for p in (out / "data").iterdir()) == names
     for name in names:
         assert (out / "data" / name).read_bytes() == (reference / "data" / name).read_bytes(), name
-    assert sorted(p.name for p in out.iterdir()) == ["data", "manifest.json"]
+    top = sorted(p.name for p in reference.iterdir())
+    assert sorted(p.name for p in out.iterdir()) == top  # nothing else: no .work, no .tmp, no lock
+    for name in top:
+        if name != "data":
+            assert (out / name).read_bytes() == (reference / name).read_bytes(), name
 
 
 # A conversion that stops for a minute just before its manifest's temporary file is renamed: the

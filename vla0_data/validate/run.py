@@ -11,7 +11,12 @@ from typing import Any
 
 from vla0_data.config.pipeline import PipelineSpec
 from vla0_data.errors import Vla0Error
-from vla0_data.validate.inputs import from_recordings, from_shards, policy_predictions
+from vla0_data.validate.inputs import (  # read_predictions: imported from here by its callers
+    from_recordings,
+    from_shards,
+    policy_predictions,
+    read_predictions,  # noqa: F401
+)
 from vla0_data.validate.report import validate
 
 Bar = Callable[[str, int, str], AbstractContextManager[Callable[[int], None]]]  # (what, total, unit)
