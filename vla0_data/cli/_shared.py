@@ -36,6 +36,41 @@ WorkersOpt = Annotated[
     ),
 ]
 
+StorageEndpointOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--storage-endpoint",
+        help=(
+            "S3-compatible endpoint for s3:// URIs, e.g. http://127.0.0.1:9000 (default: the pipeline "
+            "spec's [storage], else VLA0_S3_ENDPOINT, else AWS_ENDPOINT_URL)."
+        ),
+        show_default=False,
+    ),
+]
+
+
+def storage_of(endpoint: str | None, pipeline: str | Path | None) -> tuple[str | None, str | None]:
+    """(endpoint, region) for URIs: the option, else the pipeline spec's ``[storage]`` section."""
+    region = None
+    if pipeline is not None:
+        from vla0_data.config.pipeline import PipelineSpec
+
+        st = PipelineSpec.load(pipeline).storage
+        endpoint, region = endpoint or st.endpoint or None, st.region or None
+    return endpoint, region
+
+
+def locations(
+    sources: list[str], endpoint: str | None = None, pipeline: str | Path | None = None
+) -> tuple[list[str], Callable[[str], str]]:
+    """The sources with their URI globs expanded, and how to qualify any other URI the command
+    is given (its ``--out``), both with the endpoint and region applied."""
+    from vla0_data.storage.uri import expand_sources, with_endpoint
+
+    ep, region = storage_of(endpoint, pipeline)
+    return expand_sources(sources, ep, region), lambda loc: with_endpoint(str(loc), ep, region)
+
+
 # The folder or file a command is writing, for OS errors that name no path (a failed write()).
 WRITING: list[Path] = []
 

@@ -12,13 +12,19 @@ from rich.table import Table
 from vla0_data.cli import _shared as opt
 from vla0_data.cli._shared import out, writing
 from vla0_data.errors import Vla0Warning
+from vla0_data.storage.uri import display, is_uri
 
 
 def convert(
     sources: Annotated[
-        list[Path], typer.Argument(help="Recordings: ROS bags, .mcap files, LeRobot datasets.")
+        list[str],
+        typer.Argument(
+            help="Recordings: ROS bags, .mcap files, LeRobot datasets; paths or URIs (s3://bucket/runs/*.mcap)."
+        ),
     ],
-    out_dir: Annotated[Path, typer.Option("--out", "-o", help="Output folder for shards and manifest.json.")],
+    out_dir: Annotated[
+        str, typer.Option("--out", "-o", help="Output folder or URI (s3://...) for shards and manifest.json.")
+    ],
     pipeline: opt.PipelineOpt = None,
     horizon: Annotated[int | None, typer.Option("--horizon", "-H", help="Action chunk length H.")] = None,
     bins: Annotated[int | None, typer.Option("--bins", "-B", help="Quantisation levels B.")] = None,
@@ -45,6 +51,7 @@ def convert(
     overwrite: Annotated[
         bool, typer.Option("--overwrite", help="Replace a conversion with another config.")
     ] = False,
+    storage_endpoint: opt.StorageEndpointOpt = None,
 ) -> None:
     """Convert recordings into chunked (image, prompt, action text) SFT shards and a manifest."""
     from vla0_data.config.resolve import parse_image_size, resolve_spec
@@ -53,6 +60,8 @@ def convert(
     from vla0_data.io.stats_file import load_stats
 
     workers = resolve_workers(workers)
+    sources, qualify = opt.locations(sources, storage_endpoint, pipeline)
+    out_dir = qualify(out_dir)
     w, h = parse_image_size(image_size)
     spec = resolve_spec(
         sources,
@@ -69,15 +78,15 @@ def convert(
         image_height=h,
         image_format=image_format,
         shard_size_mb=shard_size_mb,
-    )
+    ).without_storage()
     given = load_stats(stats_path) if stats_path else None
     with opt.phases() as progress:
-        writing(out_dir)
+        writing(None if is_uri(out_dir) else Path(out_dir))
         result = convert_recordings(sources, spec, out_dir, workers, engine, given, overwrite, progress)  # type: ignore[arg-type]
     m = result.manifest
     if result.up_to_date:
-        out.print(f"{out_dir} is up to date (same sources and config)")
-    t = Table(title=f"{out_dir}: {m.action.horizon}x{m.action.dims} actions, B={m.action.bins}")
+        out.print(f"{display(out_dir)} is up to date (same sources and config)")
+    t = Table(title=f"{display(out_dir)}: {m.action.horizon}x{m.action.dims} actions, B={m.action.bins}")
     for col in ("split", "episodes", "frames", "shards", "clipped values"):
         t.add_column(col, justify="left" if col == "split" else "right")
     for split, info in m.splits.items():

@@ -13,9 +13,12 @@ from vla0_data.cli._shared import out, writing
 
 def export(
     sources: Annotated[
-        list[Path], typer.Argument(help="Recordings: ROS bags, .mcap files, LeRobot datasets.")
+        list[str],
+        typer.Argument(help="Recordings: ROS bags, .mcap files, LeRobot datasets; paths or URIs."),
     ],
-    out_dir: Annotated[Path, typer.Option("--out", "-o", help="Folder for the LeRobot v3.0 dataset.")],
+    out_dir: Annotated[
+        str, typer.Option("--out", "-o", help="Folder or URI (s3://...) for the LeRobot v3.0 dataset.")
+    ],
     pipeline: opt.PipelineOpt = None,
     camera: opt.CameraOpt = None,
     state: opt.StateOpt = None,
@@ -40,20 +43,24 @@ def export(
     overwrite: Annotated[
         bool, typer.Option("--overwrite", help="Replace a dataset this command wrote.")
     ] = False,
+    storage_endpoint: opt.StorageEndpointOpt = None,
 ) -> None:
     """Export recordings as a LeRobot v3.0 dataset (parquet, mp4, meta) that lerobot loads."""
     from vla0_data.config.resolve import parse_image_size, resolve_spec
     from vla0_data.export import ExportOptions
     from vla0_data.export import export as export_recordings
+    from vla0_data.storage.uri import display, is_uri
 
+    sources, qualify = opt.locations(sources, storage_endpoint, pipeline)
+    out_dir = qualify(out_dir)
     size = parse_image_size(image_size) if image_size else None
-    spec = resolve_spec(sources, pipeline, camera or (), state, action, fps, task)
+    spec = resolve_spec(sources, pipeline, camera or (), state, action, fps, task).without_storage()
     options = ExportOptions(video=video, crf=crf, image_size=size, robot_type=robot_type)  # type: ignore[arg-type]
     with opt.phases() as progress:
-        writing(out_dir)
+        writing(None if is_uri(out_dir) else Path(out_dir))
         r = export_recordings(sources, spec, out_dir, options, workers, engine, overwrite, progress)  # type: ignore[arg-type]
     out.print(
-        f"wrote {out_dir}: LeRobot v3.0, {r.episodes} episode(s), {r.frames} frames, "
+        f"wrote {display(out_dir)}: LeRobot v3.0, {r.episodes} episode(s), {r.frames} frames, "
         + (f"video {r.codec}" if r.codec else "images as PNG")
         + f"; {r.workers} worker process(es)",
         soft_wrap=True,

@@ -10,15 +10,19 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from vla0_data.cli import _shared as opt
 from vla0_data.cli._shared import out
 from vla0_data.errors import Vla0Error
 
 
 def inspect(
     source: Annotated[
-        Path,
+        str,
         typer.Argument(
-            help="A ROS bag (.bag, bag folder, .db3), an .mcap file, a LeRobot dataset, or a shards folder."
+            help=(
+                "A ROS bag (.bag, bag folder, .db3), an .mcap file, a LeRobot dataset, or a shards folder; "
+                "a path or a URI (s3://...)."
+            )
         ),
     ],
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object instead of tables.")] = False,
@@ -26,6 +30,7 @@ def inspect(
         Path | None,
         typer.Option("--suggest-pipeline", help="Write a pipeline spec (TOML) to edit and pass to convert."),
     ] = None,
+    storage_endpoint: opt.StorageEndpointOpt = None,
 ) -> None:
     """List streams (type, count, rate, span), episodes, cameras and joint topics of a recording;
     or summarise a folder written by convert (splits, H/D/B, stats, sources)."""
@@ -34,6 +39,10 @@ def inspect(
     from vla0_data.sources.inspect import inspect_recording
     from vla0_data.sources.suggest import suggest_spec
 
+    found, _ = opt.locations([source], storage_endpoint)
+    if len(found) != 1:
+        raise Vla0Error(f"{source}: matches {len(found)} objects; inspect takes one")
+    source = found[0]
     if is_shards_folder(source):
         if suggest_pipeline is not None:
             raise Vla0Error(

@@ -7,20 +7,23 @@ from typing import Annotated
 
 import typer
 
+from vla0_data.cli import _shared as opt
 from vla0_data.cli._shared import out, writing
 
 
 def preview(
-    shards: Annotated[Path, typer.Argument(help="A folder written by vla0-data convert.")],
+    shards: Annotated[str, typer.Argument(help="A folder or URI (s3://...) written by vla0-data convert.")],
     out_path: Annotated[Path, typer.Option("--out", "-o", help="The PNG to write.")],
     n: Annotated[int, typer.Option("--n", help="How many rows, spread over the split.")] = 16,
     masked: Annotated[
         bool, typer.Option("--masked", help="Also show the input text after masked action augmentation.")
     ] = False,
     split: Annotated[str, typer.Option("--split", help="train or val.")] = "train",
+    storage_endpoint: opt.StorageEndpointOpt = None,
 ) -> None:
     """Draw shard rows as the model sees them: image, task, action text (and its masked input)."""
     from vla0_data.shards.preview import preview_grid
 
+    shards = opt.locations([shards], storage_endpoint)[0][0]
     writing(out_path)
     out.print(f"wrote {preview_grid(shards, out_path, n, masked, split)}")

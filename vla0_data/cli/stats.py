@@ -15,12 +15,15 @@ from vla0_data.errors import Vla0Error
 
 def stats(
     sources: Annotated[
-        list[Path] | None,
+        list[str] | None,
         typer.Argument(
-            help="Recordings (bags, .mcap, LeRobot datasets), or action arrays (.npy (N, D), .parquet)."
+            help="Recordings (bags, .mcap, LeRobot datasets; paths or URIs), or action arrays "
+            "(.npy (N, D), .parquet)."
         ),
     ] = None,
-    out_path: Annotated[Path | None, typer.Option("--out", "-o", help="Write the stats JSON here.")] = None,
+    out_path: Annotated[
+        str | None, typer.Option("--out", "-o", help="Write the stats JSON here (a path or a URI).")
+    ] = None,
     pipeline: opt.PipelineOpt = None,
     camera: opt.CameraOpt = None,
     state: opt.StateOpt = None,
@@ -43,12 +46,16 @@ def stats(
     merge: Annotated[
         list[Path] | None, typer.Option("--merge", help="Merge these stats JSON files instead (repeatable).")
     ] = None,
+    storage_endpoint: opt.StorageEndpointOpt = None,
 ) -> None:
     """Per-dimension count/min/max/mean/std of actions: exact, and mergeable across files."""
     from vla0_data.config.resolve import resolve_spec
     from vla0_data.convert.measure import merge_stats_files, stats_of_sources
+    from vla0_data.storage.uri import display, is_uri
 
-    writing(out_path)
+    sources, qualify = opt.locations(sources or [], storage_endpoint, pipeline)
+    out_path = qualify(out_path) if out_path is not None else None
+    writing(None if out_path is None or is_uri(out_path) else Path(out_path))
     if merge:
         if sources:
             raise Vla0Error("give either SOURCES or --merge files, not both")
@@ -57,7 +64,7 @@ def stats(
     else:
         if not sources:
             raise Vla0Error("no SOURCES given (see vla0-data stats --help)")
-        origin = [str(p) for p in sources]
+        origin = [display(p) for p in sources]
         rec = stats_of_sources(
             sources,
             lambda: resolve_spec(
@@ -77,9 +84,11 @@ def stats(
     out.print(stats_table(result, f"{result.count} action vectors, {result.dims} dimensions"))
     if out_path is not None:
         from vla0_data.io.stats_file import save_stats
+        from vla0_data.storage.commit import written_to
 
-        save_stats(result, out_path, origin)
-        out.print(f"wrote {out_path}")
+        with written_to(out_path) as local:
+            save_stats(result, local, origin)
+        out.print(f"wrote {display(out_path)}")
 
 
 def stats_table(stats, title: str) -> Table:

@@ -12,7 +12,7 @@ from vla0_data.cli._shared import out, writing
 
 
 def train(
-    shards: Annotated[Path, typer.Argument(help="A folder written by vla0-data convert.")],
+    shards: Annotated[str, typer.Argument(help="A folder or URI (s3://...) written by vla0-data convert.")],
     output: Annotated[Path, typer.Option("--output", "-o", help="Where checkpoints and the final model go.")],
     config: Annotated[
         Path | None, typer.Option("--config", help="Train config (TOML, schemas/train.schema.json).")

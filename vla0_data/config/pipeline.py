@@ -121,6 +121,17 @@ class RobotSpec:
 
 
 @dataclass(frozen=True)
+class StorageSpec:
+    """How URIs (``s3://bucket/key``) are reached: an S3-compatible endpoint and a region (empty:
+    from the environment, see :mod:`vla0_data.storage.s3`). Credentials never go here: they come
+    from the AWS variables and profiles. Not part of a conversion: the commands take it out of
+    the spec (:meth:`PipelineSpec.without_storage`) before it is fingerprinted or stored."""
+
+    endpoint: str = ""
+    region: str = ""
+
+
+@dataclass(frozen=True)
 class PipelineSpec:
     name: str = "pipeline"
     format: Format = "auto"
@@ -135,6 +146,7 @@ class PipelineSpec:
     strict: bool = True  # LeRobot: refuse an episode with problems (False: skip it, counted)
     output: OutputSpec = OutputSpec()
     robot: RobotSpec = RobotSpec()
+    storage: StorageSpec = StorageSpec()
     version: int = SPEC_VERSION
 
     def with_overrides(self, **changes: Any) -> PipelineSpec:
@@ -146,8 +158,14 @@ class PipelineSpec:
 
     # -- dict / TOML -------------------------------------------------------------------------------
 
+    def without_storage(self) -> PipelineSpec:
+        return replace(self, storage=StorageSpec())
+
     def to_dict(self) -> dict[str, Any]:
-        return _prune(asdict(self))
+        doc = _prune(asdict(self))
+        if self.storage == StorageSpec():
+            del doc["storage"]  # a spec without the section reads and hashes as before it existed
+        return doc
 
     @classmethod
     def from_dict(cls, doc: dict[str, Any], where: str = "pipeline spec") -> PipelineSpec:
@@ -196,6 +214,7 @@ _NESTED = {
     (PipelineSpec, "episodes"): EpisodeSpec,
     (PipelineSpec, "output"): OutputSpec,
     (PipelineSpec, "robot"): RobotSpec,
+    (PipelineSpec, "storage"): StorageSpec,
     (ActionSpec, "vector"): VectorSpec,
     (VectorSpec, "align"): AlignSpec,
     (CameraSpec, "align"): AlignSpec,

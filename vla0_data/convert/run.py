@@ -57,13 +57,14 @@ from vla0_data.shards.manifest import (
 )
 from vla0_data.sources import Episode, detect_format
 from vla0_data.sources.model import Drops
+from vla0_data.storage.uri import display, is_uri
 
 Progress = Callable[[str, int, int], None]  # (phase, done, total)
 
 
 @dataclass(frozen=True)
 class ConvertResult:
-    out_dir: Path
+    out_dir: Path | str  # a str for a URI
     manifest: Manifest
     resumed_parts: int
     up_to_date: bool
@@ -92,9 +93,17 @@ def check_run(spec: PipelineSpec, workers: int) -> None:
 
 def check_sources_exist(sources: Sequence[str | os.PathLike[str]]) -> None:
     """Refuse a missing source at once: before a pool starts, whose workers a refused run would
-    otherwise wait for before it exits."""
+    otherwise wait for before it exits. A URI is looked up in its storage (a missing bucket,
+    wrong credentials or an unreachable endpoint are refused here, in one line)."""
+    from vla0_data.storage.uri import display, is_uri
+
     for s in sources:
-        if not os.path.exists(s):
+        if is_uri(s):
+            from vla0_data.storage.rpath import RemotePath
+
+            if not RemotePath(str(s)).exists():
+                raise Vla0Error(f"{display(s)}: no such object or prefix")
+        elif not os.path.exists(s):
             raise Vla0Error(f"{s}: No such file or directory")
 
 
@@ -148,10 +157,28 @@ def convert(
             "[[cameras]] in the pipeline spec (vla0-data inspect lists the streams)"
         )
     srcs = tuple(str(s) for s in sources)
-    out = Path(out_dir)
     check_sources_exist(srcs)
+    if is_uri(str(out_dir)):
+        from vla0_data.convert.remote import convert_to_store
+
+        return convert_to_store(srcs, spec, str(out_dir), workers, engine, stats, overwrite, progress)
+    out = Path(out_dir)
     fmts = tuple(_resolve_format(spec, srcs))
     pool = make_pool(engine, workers)  # new workers start while the sources are fingerprinted
+    names, fingerprints, fingerprint = fingerprints_of(srcs, spec, stats)
+    plan = _Plan(srcs, names, fmts, fingerprints, fingerprint, spec, out, workers, engine, stats)
+    with FolderLock(out):
+        resumed = _prepare_dir(out, fingerprint, overwrite)
+        if resumed is None:
+            return ConvertResult(out, read_manifest(out), 0, True)
+        return _convert(plan, progress, pool)
+
+
+def fingerprints_of(
+    srcs: Sequence[str], spec: PipelineSpec, stats: ActionStats | None
+) -> tuple[tuple[str, ...], tuple[str, ...], str]:
+    """(source names, source fingerprints, the conversion's fingerprint): what makes two runs the
+    same conversion. Neither where the sources lie nor where the output goes enters it."""
     names = tuple(source_names(srcs))
     fingerprints = tuple(source_fingerprint(s) for s in srcs)
     fingerprint = canonical_sha256(
@@ -162,12 +189,7 @@ def convert(
             "tool": __version__,
         }
     )
-    plan = _Plan(srcs, names, fmts, fingerprints, fingerprint, spec, out, workers, engine, stats)
-    with FolderLock(out):
-        resumed = _prepare_dir(out, fingerprint, overwrite)
-        if resumed is None:
-            return ConvertResult(out, read_manifest(out), 0, True)
-        return _convert(plan, progress, pool)
+    return names, fingerprints, fingerprint
 
 
 def _convert(plan: _Plan, progress: Progress | None, pool: Any) -> ConvertResult:
@@ -372,12 +394,17 @@ def _manifest(plan: _Plan, scan: _Scan, parts: _Parts, done: _Outcome) -> Manife
         ),
         splits=done.splits,
         sources=tuple(
-            SourceEntry(n, os.path.abspath(s), f, fp, sum(1 for e in infos if e.source == s))
+            SourceEntry(n, _where(s), f, fp, sum(1 for e in infos if e.source == s))
             for s, n, f, fp in zip(plan.sources, plan.names, plan.formats, plan.fingerprints, strict=True)
         ),
         stats_source=done.stats_source,
         tool_version=__version__,
     )
+
+
+def _where(source: str) -> str:
+    """A source's location for the manifest: an absolute path, or a URI without its options."""
+    return display(source) if is_uri(source) else os.path.abspath(source)
 
 
 def _decoding(spec: PipelineSpec, stats: ActionStats, first: EpisodeInfo) -> Decoding:

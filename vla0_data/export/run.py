@@ -36,6 +36,7 @@ from vla0_data.shards.manifest import source_fingerprint, source_names
 from vla0_data.sources import Episode
 from vla0_data.sources.lerobot.layout import INFO
 from vla0_data.sources.model import Drops
+from vla0_data.storage.uri import is_uri
 
 Progress = Callable[[str, int, int], None]  # (phase, done, total)
 REPORT = "meta/vla0_export.json"  # what was read and dropped (schemas/export_report.schema.json)
@@ -95,9 +96,11 @@ def export(
     if options.image_size is not None:
         w, h = options.image_size
         spec = spec.with_overrides(image_width=w, image_height=h)
-    out = Path(out_dir)
     srcs = tuple(str(s) for s in sources)
     check_sources_exist(srcs)
+    if is_uri(str(out_dir)):
+        return _export_to_store(srcs, spec, str(out_dir), options, workers, engine, overwrite, progress)
+    out = Path(out_dir)
     pool = make_pool(engine, workers)
     with FolderLock(out, "export"):
         _prepare(out, overwrite)
@@ -107,6 +110,37 @@ def export(
         trim_heap()
         result = _assemble(out, srcs, spec, options, video, scanned, workers, progress)
         shutil.rmtree(work, ignore_errors=True)
+    return result
+
+
+def _export_to_store(
+    srcs: tuple[str, ...],
+    spec: PipelineSpec,
+    location: str,
+    options: ExportOptions,
+    workers: int,
+    engine: Engine,
+    overwrite: bool,
+    progress: Progress | None,
+) -> ExportResult:
+    """``--out s3://...``: the prefix locked, the dataset built in a staging folder by the local
+    export, then published with its report (``meta/vla0_export.json``) last: a prefix holding the
+    report holds a whole dataset (see :mod:`vla0_data.storage.commit`)."""
+    from vla0_data.storage import commit
+    from vla0_data.storage.uri import child, display
+
+    with commit.staged(location, "export") as (folder, lock):
+        there = commit.remote_files(location)
+        if REPORT in there or INFO in there:
+            if not overwrite:
+                raise Vla0Error(
+                    f"{display(location)} already holds a dataset; choose another --out or pass --overwrite"
+                )
+            commit.delete_object(child(location, REPORT))  # uncommitted first
+        elif there and not overwrite:
+            raise Vla0Error(f"{display(location)} is not empty; choose an empty or new prefix")
+        result = export(srcs, spec, folder, options, workers, engine, True, progress)
+        commit.publish(folder, location, REPORT, lock, keep=lambda rel: False)
     return result
 
 

@@ -31,7 +31,10 @@ def write_json_atomic(path: str | os.PathLike[str], doc: Any) -> Path:
 
 
 def read_json(path: str | os.PathLike[str], schema: str | None = None) -> Any:
-    path = Path(path)
+    """A JSON file (or, for a URI, object), schema-checked when ``schema`` is given."""
+    from vla0_data.storage.rpath import path_of
+
+    path = path_of(path)
     try:
         text = path.read_text()
     except FileNotFoundError:

@@ -5,6 +5,8 @@ from __future__ import annotations
 import os
 from typing import Any
 
+from vla0_data.storage.uri import display
+
 
 def inspect_shards(path: str | os.PathLike[str]) -> dict[str, Any]:
     """A conversion's output folder in brief: splits, H/D/B, the stats, image layout, counts and
@@ -14,7 +16,7 @@ def inspect_shards(path: str | os.PathLike[str]) -> dict[str, Any]:
     m = read_manifest(path)
     a, st = m.action, m.stats
     return {
-        "path": str(path),
+        "path": display(str(path)),
         "format": "shards",
         "tool_version": m.tool_version,
         "horizon": a.horizon,

@@ -8,7 +8,7 @@ same row masks the same way whatever the worker layout. The clean ``action_text`
 from __future__ import annotations
 
 import os
-from pathlib import Path
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -18,6 +18,8 @@ from vla0_data.core.masking import MaskingConfig, mask_positions, masking_rng
 from vla0_data.core.stats import ActionStats
 from vla0_data.errors import Vla0Error
 from vla0_data.shards.manifest import Manifest, read_manifest, sha256_of
+from vla0_data.storage.rpath import RemotePath, arrow_source, path_of
+from vla0_data.storage.uri import is_uri
 
 DEFAULT_MASKING = MaskingConfig()
 
@@ -33,11 +35,12 @@ def _stats_equal(a: ActionStats, b: ActionStats) -> bool:
 
 def shard_paths(path: str | os.PathLike[str], split: str = "train", verify: bool = True) -> list[str]:
     """The split's shard files. The manifest is checked against itself and the shards' footers
-    (binding, rows) on reading; ``verify`` also hashes every shard against its sha256."""
-    return _split_files(Path(path), read_manifest(path), split, verify)
+    (binding, rows) on reading; ``verify`` also hashes every shard against its sha256. For a
+    URI (``s3://bucket/shards``) the shards are URIs too."""
+    return _split_files(path_of(path), read_manifest(path), split, verify)
 
 
-def _split_files(root: Path, m: Manifest, split: str, verify: bool) -> list[str]:
+def _split_files(root: Any, m: Manifest, split: str, verify: bool) -> list[str]:
     out = []
     for sh in m.split(split, root).shards:
         p = root / sh.path
@@ -45,7 +48,7 @@ def _split_files(root: Path, m: Manifest, split: str, verify: bool) -> list[str]
             raise Vla0Error(f"{p}: shard listed in the manifest is missing")
         if verify and sha256_of(p) != sh.sha256:
             raise Vla0Error(f"{p}: sha256 does not match the manifest (the shard was changed or is corrupt)")
-        out.append(str(p))
+        out.append(p.uri if isinstance(p, RemotePath) else str(p))
     return out
 
 
@@ -74,8 +77,11 @@ def load_shards(
     m = read_manifest(path)
     if stats is not None and not _stats_equal(stats, m.action_stats()):
         raise Vla0Error(f"{path}: the shards were encoded with other stats than the ones given")
-    files = _split_files(Path(path), m, split, verify)
-    ds = datasets.load_dataset("parquet", data_files=files, split="train", streaming=streaming)
+    files = _split_files(path_of(path), m, split, verify)
+    if is_uri(str(path)):
+        ds = _remote_dataset(files, streaming)
+    else:
+        ds = datasets.load_dataset("parquet", data_files=files, split="train", streaming=streaming)
     if masking is None:
         return ds
 
@@ -96,3 +102,27 @@ def load_shards(
 
     ds.set_transform(transform)
     return ds
+
+
+def _shard_rows(files: list[str]) -> Iterator[dict[str, Any]]:
+    """The rows of these shards in order, read in row groups with ranged reads."""
+    import pyarrow.parquet as pq
+
+    for f in files:
+        src, fs = arrow_source(RemotePath(f))
+        with pq.ParquetFile(src, filesystem=fs) as pf:
+            for batch in pf.iter_batches(batch_size=256):
+                yield from batch.to_pylist()
+
+
+def _remote_dataset(files: list[str], streaming: bool) -> Any:
+    """The shards in object storage as ``load_dataset("parquet", ...)`` gives local ones: the
+    same features (from the shards' own metadata) and rows, one generator shard per file (so a
+    streaming dataset splits across ranks and DataLoader workers by file, as it does locally)."""
+    import datasets
+    import pyarrow.parquet as pq
+
+    src, fs = arrow_source(RemotePath(files[0]))
+    features = datasets.Features.from_arrow_schema(pq.read_schema(src, filesystem=fs))
+    cls = datasets.IterableDataset if streaming else datasets.Dataset
+    return cls.from_generator(_shard_rows, features=features, gen_kwargs={"files": files})

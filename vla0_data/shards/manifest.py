@@ -51,8 +51,10 @@ def canonical_sha256(doc: Any) -> str:
 
 def sha256_of(path: str | os.PathLike[str]) -> str:
     """A whole file's sha256, read in blocks."""
+    from vla0_data.storage.rpath import path_of
+
     h = hashlib.sha256()
-    with open(path, "rb") as f:
+    with path_of(path).open("rb") as f:
         for block in iter(lambda: f.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()
@@ -61,14 +63,16 @@ def sha256_of(path: str | os.PathLike[str]) -> str:
 def source_fingerprint(path: str | os.PathLike[str]) -> str:
     """sha256 over every file's relative path, size and first and last MiB: cheap on big bags,
     and it changes when a recording is replaced, extended or cut. Where the recording lies does
-    not enter it."""
-    root = Path(path)
+    not enter it: a recording in object storage has the fingerprint of its local copy."""
+    from vla0_data.storage.rpath import path_of
+
+    root = path_of(path)
     files = sorted(p for p in root.rglob("*") if p.is_file()) if root.is_dir() else [root]
     h = hashlib.sha256()
     for f in files:
         size = f.stat().st_size
         h.update(f"{f.relative_to(root) if root.is_dir() else f.name}\0{size}\0".encode())
-        with open(f, "rb") as fh:
+        with f.open("rb") as fh:
             h.update(fh.read(1 << 20))
             if size > 2 << 20:
                 fh.seek(-(1 << 20), os.SEEK_END)
@@ -79,8 +83,14 @@ def source_fingerprint(path: str | os.PathLike[str]) -> str:
 def source_names(paths: Sequence[str | os.PathLike[str]]) -> list[str]:
     """How the shards name each source: its file or folder name, with as many parent folders as
     it takes to tell the sources apart (``day1/bag``, ``day2/bag``). So the same recordings give
-    the same shards from wherever they are converted, as long as they keep their names."""
-    parts = [Path(os.path.abspath(p)).parts for p in paths]
+    the same shards from wherever they are converted (a local folder or a bucket), as long as
+    they keep their names."""
+    from vla0_data.storage.uri import display, is_uri
+
+    parts = [
+        tuple(display(p).split("://", 1)[1].split("/")) if is_uri(p) else Path(os.path.abspath(p)).parts
+        for p in paths
+    ]
     longest = max((len(p) for p in parts), default=1)
     names: list[str] = []
     for k in range(1, longest + 1):
@@ -92,7 +102,9 @@ def source_names(paths: Sequence[str | os.PathLike[str]]) -> list[str]:
 
 def is_shards_folder(path: str | os.PathLike[str]) -> bool:
     """A conversion's output folder, finished or not (whose reader then says which)."""
-    p = Path(path)
+    from vla0_data.storage.rpath import path_of
+
+    p = path_of(path)
     return (p / MANIFEST).is_file() or (p / WORK).is_dir()
 
 
@@ -364,8 +376,10 @@ class Manifest:
     def read(cls, out_dir: str | os.PathLike[str], check_shards: bool = True) -> Manifest:
         """The manifest of a finished conversion, checked against itself and (``check_shards``)
         the footers of its shards: row counts and binding. Shard contents are hashed by
-        ``shard_paths``."""
-        root = Path(out_dir)
+        ``shard_paths``. ``out_dir`` may be a URI (``s3://bucket/shards``)."""
+        from vla0_data.storage.rpath import path_of
+
+        root = path_of(out_dir)
         path = root / MANIFEST
         if not path.exists():
             if (root / WORK).is_dir():
@@ -391,8 +405,10 @@ class Manifest:
         validate(doc, "manifest", str(path))
         return write_json_atomic(path, doc)
 
-    def _check_shards(self, root: Path) -> None:
+    def _check_shards(self, root: Any) -> None:
         import pyarrow.parquet as pq
+
+        from vla0_data.storage.rpath import arrow_source
 
         for info in self.splits.values():
             for sh in info.shards:
@@ -400,7 +416,8 @@ class Manifest:
                 if not p.is_file():
                     raise Vla0Error(f"{p}: shard listed in the manifest is missing")
                 try:
-                    meta = pq.read_metadata(p)
+                    src, fs = arrow_source(p)
+                    meta = pq.read_metadata(src, filesystem=fs)
                 except (OSError, ValueError) as e:
                     raise Vla0Error(f"{p}: not a readable parquet shard: {e}") from None
                 kv = meta.metadata or {}

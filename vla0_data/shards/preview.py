@@ -14,6 +14,7 @@ import numpy as np
 
 from vla0_data.errors import Vla0Error
 from vla0_data.shards.manifest import read_manifest
+from vla0_data.storage.rpath import arrow_source
 
 # Characters per text line under a tile, and the line height of PIL's default font, in pixels.
 _LINE_PX = 12
@@ -30,7 +31,8 @@ def pick_rows(shards: str | os.PathLike[str], n: int, split: str = "train") -> l
     cols = ["images", "task", "action_text", "episode", "frame"]
     rows, start = [], 0
     for path in shard_paths(shards, split):
-        f = pq.ParquetFile(path)
+        src, fs = arrow_source(path)
+        f = pq.ParquetFile(src, filesystem=fs)
         count = f.metadata.num_rows
         local = [i - start for i in want if start <= i < start + count]
         if local:

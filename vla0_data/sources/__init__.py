@@ -13,7 +13,6 @@ from __future__ import annotations
 import os
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from vla0_data.errors import Vla0Error
@@ -22,6 +21,7 @@ from vla0_data.sources.mcap_backend import McapBackend
 from vla0_data.sources.messages import MessageRecording
 from vla0_data.sources.model import Drops, Episode, Frame, Recording, StreamInfo
 from vla0_data.sources.rosbags_backend import RosbagsBackend
+from vla0_data.storage.rpath import path_of
 
 if TYPE_CHECKING:
     from vla0_data.sources.lerobot import LeRobotRecording
@@ -50,8 +50,9 @@ def naming(path: str | os.PathLike[str]) -> Iterator[None]:
 
 
 def detect_format(path: str | os.PathLike[str]) -> str:
-    """``lerobot``, ``rosbag`` or ``mcap`` (non-ROS MCAP), from the path and file header."""
-    p = Path(path)
+    """``lerobot``, ``rosbag`` or ``mcap`` (non-ROS MCAP), from the path and file header; a URI
+    (``s3://...``) is looked at in its storage."""
+    p = path_of(path)
     if not p.exists():
         raise Vla0Error(f"{p}: no such file or folder")
     if p.is_dir():
@@ -72,7 +73,7 @@ def detect_format(path: str | os.PathLike[str]) -> str:
     if suffix in (".bag", ".db3"):
         return "rosbag"
     if suffix == ".mcap":
-        with McapBackend(p) as b:
+        with McapBackend(path) as b:
             return "rosbag" if b.profile == "ros2" else "mcap"
     raise Vla0Error(
         f"{p}: unknown recording type {suffix or '(no suffix)'}; expected .bag, .db3, .mcap or a folder"

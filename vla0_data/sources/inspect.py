@@ -6,6 +6,7 @@ import os
 from typing import Any
 
 from vla0_data.sources import LeRobotRecording, naming, open_recording
+from vla0_data.storage.uri import display
 
 
 def inspect_recording(path: str | os.PathLike[str]) -> dict[str, Any]:
@@ -19,7 +20,7 @@ def _inspect(path: str | os.PathLike[str]) -> dict[str, Any]:
     try:
         streams = rec.streams()
         out: dict[str, Any] = {
-            "path": str(path),
+            "path": display(str(path)),
             "format": rec.format,
             "streams": [s.to_dict() for s in streams],
             "episodes": len(rec.meta) if isinstance(rec, LeRobotRecording) else 1,

@@ -11,6 +11,7 @@ from typing import Any
 from vla0_data.errors import Vla0Error
 from vla0_data.sources.backend import Backend, RecordingError, TopicInfo
 from vla0_data.sources.backend import short_error as _short
+from vla0_data.storage.rpath import path_of
 
 
 def _mcap_decoder_factories() -> list[Any]:
@@ -51,7 +52,7 @@ class McapBackend(Backend):
 
         self.path = str(path)
         try:
-            self._file = open(path, "rb")  # noqa: SIM115 (closed in close())
+            self._file = path_of(path).open("rb")  # closed in close(); a URI's reads are ranged GETs
             self._reader = make_reader(self._file)
             self._header = self._reader.get_header()
         except Exception as e:
@@ -103,7 +104,7 @@ class McapBackend(Backend):
                     topics=topics, log_time_order=True, **_time_range(start_ns, stop_ns)
                 )
                 return
-            with open(self.path, "rb") as f:
+            with path_of(self.path).open("rb") as f:
                 for schema, channel, message in NonSeekingReader(f).iter_messages(topics=topics):
                     if (start_ns is None or message.log_time >= start_ns) and (
                         stop_ns is None or message.log_time < stop_ns

@@ -11,7 +11,6 @@ episode stays usable after another one replaces it.
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -21,6 +20,10 @@ _LAST: dict[tuple[str, str, tuple[str, ...]], tuple[_Identity, Any]] = {}
 
 
 def _identity(path: str) -> _Identity | None:
+    from vla0_data.storage.uri import is_uri
+
+    if is_uri(path):
+        return _remote_identity(path)
     p = Path(path)
     try:
         entries = [p, *sorted(p.iterdir())] if p.is_dir() else [p]
@@ -29,7 +32,20 @@ def _identity(path: str) -> _Identity | None:
         return None
 
 
-def _stamp(st: os.stat_result) -> tuple[int, int, int]:
+def _remote_identity(uri: str) -> _Identity | None:
+    """An object's (a prefix's objects') size and modification time: what a rewrite changes."""
+    from vla0_data.errors import Vla0Error
+    from vla0_data.storage.rpath import RemotePath
+
+    try:
+        p = RemotePath(uri)
+        entries = [p, *p.rglob("*")] if p.is_dir() else [p]
+        return tuple((str(e), *_stamp(e.stat())) for e in entries if not e.is_dir())
+    except (OSError, Vla0Error):
+        return None
+
+
+def _stamp(st: Any) -> tuple[int, int, int]:
     return st.st_size, st.st_mtime_ns, st.st_ino
 
 

@@ -12,6 +12,7 @@ from typing import Any
 from vla0_data.errors import Vla0Error, Vla0Warning
 from vla0_data.sources.backend import Backend, RecordingError, TopicInfo
 from vla0_data.sources.backend import short_error as _short
+from vla0_data.storage.rpath import path_of
 
 
 def _ros2_name(msgtype: str) -> str:
@@ -52,7 +53,7 @@ def _fast_decoders() -> dict[str, tuple[Callable[[Any], Any], Callable[[Any], An
 _FAST = _fast_decoders()
 
 
-def _bag_files(path: Path) -> list[Path]:
+def _bag_files(path: Any) -> list[Any]:
     """What to hand rosbags: the path itself, or for a ROS 2 bag folder without metadata.yaml
     (rosbag2 writes it last, so a killed recording lacks it) its storage files, read directly."""
     if not path.is_dir() or (path / "metadata.yaml").exists():
@@ -119,7 +120,7 @@ class RosbagsBackend(Backend):
 
         self.path = str(path)
         defaults = _DefaultTypes(msg_files)
-        paths = _bag_files(Path(path))
+        paths = _bag_files(path_of(path))  # a URI: rosbags reads it through its RPath protocol
         try:
             self._reader = AnyReader(paths, default_typestore=defaults)
             self._reader.open()

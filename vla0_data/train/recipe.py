@@ -106,10 +106,11 @@ def train(shards: str | os.PathLike[str], output: str | os.PathLike[str], cfg: T
     from vla0_data.models.families import family_of
     from vla0_data.models.qwen import load_tokenizer, save_processor
     from vla0_data.shards import load_shards
+    from vla0_data.storage.rpath import path_of
     from vla0_data.train.arguments import shard_training_arguments
     from vla0_data.train.collator import Vla0Collator, epoch_callback
 
-    shards, output = Path(shards), Path(output)
+    shards, output = path_of(shards), Path(output)
     manifest = read_manifest(shards)
     rows = manifest.counts.frames.get("train", 0)
     if not rows:

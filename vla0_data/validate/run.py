@@ -68,15 +68,17 @@ def from_shards(path: str | os.PathLike[str], episodes: Sequence[int] | None = N
 
     from vla0_data.shards.load import shard_paths
     from vla0_data.shards.manifest import MANIFEST, read_manifest
+    from vla0_data.storage.rpath import arrow_source, path_of
 
-    root = Path(path)
+    root = path_of(path)
     m = read_manifest(root)
     spec = m.spec(str(root / MANIFEST))
     cols: dict[int, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
     h, d = m.action.horizon, m.action.dims
     for split in m.splits:
         for f in shard_paths(root, split):
-            t = pq.read_table(f, columns=["episode", "frame", "actions", "state"])
+            src, fs = arrow_source(f)
+            t = pq.read_table(src, filesystem=fs, columns=["episode", "frame", "actions", "state"])
             ep = t["episode"].to_numpy()
             fr = t["frame"].to_numpy()
             flat = t["actions"].combine_chunks().flatten().flatten().to_numpy()

@@ -18,6 +18,7 @@ from vla0_data.errors import Vla0Error, Vla0Warning
 from vla0_data.sources.images import ImageDecodeError, Size, decode_compressed
 from vla0_data.sources.lerobot.meta import EpisodeMeta, flat_names
 from vla0_data.sources.model import Drops, Episode, Frame
+from vla0_data.storage.rpath import arrow_source, binary_source
 
 if TYPE_CHECKING:
     from vla0_data.sources.lerobot.recording import LeRobotRecording
@@ -55,13 +56,16 @@ class LeRobotEpisode(Episode):
         cols |= {k for k in (self._state_key, self._action_key) if k}
         cols |= {c.topic for c in self.spec.cameras if self.rec.features[c.topic].get("dtype") == "image"}
         path = self.meta.data_file
+        src, fs = arrow_source(path)
         try:
-            schema = pq.read_schema(path)
+            schema = pq.read_schema(src, filesystem=fs)
             have = [c for c in cols if c in schema.names]
             if self.meta.from_index is not None:
-                t = pq.read_table(path, columns=have, filters=[("episode_index", "=", self.meta.index)])
+                t = pq.read_table(
+                    src, filesystem=fs, columns=have, filters=[("episode_index", "=", self.meta.index)]
+                )
             else:
-                t = pq.read_table(path, columns=have)
+                t = pq.read_table(src, filesystem=fs, columns=have)
         except (pa.ArrowException, OSError) as e:
             raise Vla0Error(f"{path}: cannot read episode {self.meta.index}: {e}") from None
         if "frame_index" in t.column_names:
@@ -283,7 +287,7 @@ def _video_frame_count(path: Path) -> int | None:
     import av
 
     try:
-        with av.open(str(path)) as c:
+        with av.open(binary_source(path)) as c:
             return int(c.streams.video[0].frames) or None
     except Exception:  # unreadable: the frames themselves will say so, one by one
         return None
@@ -310,7 +314,7 @@ def _video_frames(path: Path, times_s: np.ndarray, fps: float) -> Iterator[np.nd
 
     tol = 0.5 / fps + 1e-6
     try:
-        container = av.open(str(path))
+        container = av.open(binary_source(path))
     except Exception as e:
         raise Vla0Error(f"{path}: cannot open video: {e}") from None
     with container:

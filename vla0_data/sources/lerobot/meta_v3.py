@@ -11,6 +11,7 @@ import pyarrow.parquet as pq
 from vla0_data.errors import Vla0Error
 from vla0_data.sources.lerobot import layout
 from vla0_data.sources.lerobot.meta import EpisodeMeta
+from vla0_data.storage.rpath import arrow_source
 
 
 def load_tasks(root: Path, problems: list[str]) -> dict[int, str]:
@@ -19,7 +20,8 @@ def load_tasks(root: Path, problems: list[str]) -> dict[int, str]:
         problems.append(f"{layout.V3_TASKS} is missing")
         return {}
     out = {}
-    for row in pq.read_table(p).to_pylist():
+    src, fs = arrow_source(p)
+    for row in pq.read_table(src, filesystem=fs).to_pylist():
         # pandas-written files keep the task text as the index column
         text = row.get("task") or row.get("__index_level_0__")
         out[int(row["task_index"])] = str(text)
@@ -32,8 +34,9 @@ def load_episodes(root: Path, paths: layout.Templates, video_keys: list[str]) ->
         raise Vla0Error(f"{root}: no episode metadata under {layout.V3_EPISODES}/")
     out: list[EpisodeMeta] = []
     for f in files:
-        cols = [c for c in pq.read_schema(f).names if not c.startswith("stats/")]
-        for k, row in enumerate(pq.read_table(f, columns=cols).to_pylist()):
+        src, fs = arrow_source(f)
+        cols = [c for c in pq.read_schema(src, filesystem=fs).names if not c.startswith("stats/")]
+        for k, row in enumerate(pq.read_table(src, filesystem=fs, columns=cols).to_pylist()):
             out.append(_episode(row, f"{f} row {k}", paths, video_keys))
     return out
 

@@ -25,6 +25,7 @@ from vla0_data.sources.lerobot import layout, meta_v2, meta_v3
 from vla0_data.sources.lerobot.episode import LeRobotEpisode
 from vla0_data.sources.lerobot.meta import EpisodeMeta
 from vla0_data.sources.model import Drops, StreamInfo
+from vla0_data.storage.rpath import arrow_source, path_of
 
 _NUMPY_OF = {"float32": "float", "float64": "double", "int64": "int64", "int32": "int32", "bool": "bool"}
 _LEROBOT_DTYPES = {*_NUMPY_OF, "video", "image", "string", "float16", "int8", "int16", "uint8"}
@@ -34,7 +35,7 @@ class LeRobotRecording:
     format = "lerobot"
 
     def __init__(self, root: str | os.PathLike[str]) -> None:
-        self.root = Path(root)
+        self.root = path_of(root)  # a Path, or for a URI a RemotePath (ranged reads)
         self.path = str(root)
         info_path = self.root / layout.INFO
         try:
@@ -126,7 +127,8 @@ class LeRobotRecording:
                 continue
             if ep.data_file not in schemas:
                 try:
-                    pf = pq.ParquetFile(ep.data_file)
+                    src, fs = arrow_source(ep.data_file)
+                    pf = pq.ParquetFile(src, filesystem=fs)
                 except (pa.ArrowException, OSError) as e:
                     ep.problems.append(
                         f"episode {ep.index}: data file {ep.data_file.relative_to(self.root)} "

@@ -1,0 +1,164 @@
+"""Writing an output to object storage, where there is no atomic rename.
+
+An output (a conversion's shards, an export's dataset) is built in a local staging folder by
+the same code that writes local outputs, then published: every file is PUT under its final
+name (one PUT is atomic per object: an object is either absent or whole), the manifest last.
+The manifest is the commit point: readers refuse a prefix without one, so no reader sees a
+half-written output. Before the manifest goes up, objects under the prefix that the new output
+does not hold (shards of an interrupted run with another config) are deleted, and the lock is
+checked to still be this run's.
+
+Resuming: the staging folder is kept when a run fails or is killed (``VLA0_STAGING_DIR``, by
+default ``~/.cache/vla0-data/staging``, one folder per output URI), so the rerun resumes the
+local build from its finished parts; objects already published are kept when their size and
+sha256 match the local file, so the rerun uploads only what is missing or different. The
+staging folder is removed once the manifest is published.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from vla0_data.storage import uri as _uri
+from vla0_data.storage.errors import storage_errors
+from vla0_data.storage.lock import LOCK, PrefixLock
+
+BLOCK = 8 << 20
+
+
+def staging_dir(location: str) -> Path:
+    """The local folder an output for ``location`` is built in (the same for every rerun)."""
+    base = os.environ.get("VLA0_STAGING_DIR") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "vla0-data", "staging"
+    )
+    key = hashlib.sha256(_uri.display(location).encode()).hexdigest()[:16]
+    return Path(base) / f"{_uri.name(location)}-{key}"
+
+
+@dataclass
+class Published:
+    uploaded: int = 0
+    kept: int = 0  # already there with the same size and sha256 (a resumed run)
+    deleted: int = 0  # stale objects of another output under the prefix
+
+
+def _sha256_local(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(BLOCK), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _sha256_remote(fs: Any, key: str) -> str:
+    h = hashlib.sha256()
+    with fs.open_input_stream(key) as f:
+        while block := f.read(BLOCK):
+            h.update(block)
+    return h.hexdigest()
+
+
+def put_file(local: Path, location: str) -> None:
+    """One file as one object (whole or absent)."""
+    from pyarrow.fs import LocalFileSystem, copy_files
+
+    from vla0_data.storage.registry import filesystem
+
+    fs, key = filesystem(location)
+    with storage_errors(location):
+        copy_files(str(local), key, source_filesystem=LocalFileSystem(), destination_filesystem=fs)
+
+
+def remote_files(location: str) -> dict[str, Any]:
+    """Relative name -> FileInfo of every object under the prefix."""
+    from pyarrow.fs import FileSelector, FileType
+
+    from vla0_data.storage.registry import filesystem
+
+    fs, base = filesystem(location)
+    with storage_errors(location):
+        infos = fs.get_file_info(FileSelector(base, recursive=True, allow_not_found=True))
+    return {i.path[len(base) :].lstrip("/"): i for i in infos if i.type == FileType.File}
+
+
+def publish(
+    staging: Path, location: str, commit_name: str, lock: PrefixLock | None, keep: Callable[[str], bool]
+) -> Published:
+    """Upload ``staging`` to ``location``: every file but ``commit_name``, verified or PUT, then
+    the stale objects deleted (those for which ``keep`` is false), then ``commit_name`` last."""
+    from vla0_data.storage.registry import filesystem
+
+    fs, _ = filesystem(location)
+    done = Published()
+    there = remote_files(location)
+    local = sorted(p for p in staging.rglob("*") if p.is_file() and not p.name.startswith("."))
+    names = {p.relative_to(staging).as_posix(): p for p in local}
+    for rel, p in names.items():
+        if rel == commit_name:
+            continue
+        info = there.get(rel)
+        target = _uri.child(location, rel)
+        with storage_errors(target):
+            if (
+                info is not None
+                and info.size == p.stat().st_size
+                and _sha256_remote(fs, info.path) == _sha256_local(p)
+            ):
+                done.kept += 1
+                continue
+        put_file(p, target)
+        done.uploaded += 1
+    for rel, info in there.items():
+        if rel not in names and rel != LOCK and not keep(rel):
+            with storage_errors(_uri.child(location, rel)):
+                fs.delete_file(info.path)
+            done.deleted += 1
+    if lock is not None:
+        lock.check()
+    put_file(names[commit_name], _uri.child(location, commit_name))
+    done.uploaded += 1
+    return done
+
+
+@contextmanager
+def staged(location: str, what: str) -> Iterator[tuple[Path, PrefixLock]]:
+    """Hold the prefix's lock and a staging folder for building an output for ``location``; the
+    folder is removed on success and kept (for the rerun to resume) on failure."""
+    folder = staging_dir(location)
+    with PrefixLock(location, what) as lock:
+        folder.mkdir(parents=True, exist_ok=True)
+        yield folder, lock
+    shutil.rmtree(folder, ignore_errors=True)
+
+
+def delete_object(location: str) -> None:
+    from pyarrow.fs import FileType
+
+    from vla0_data.storage.registry import filesystem
+
+    fs, key = filesystem(location)
+    with storage_errors(location):
+        if fs.get_file_info(key).type == FileType.File:
+            fs.delete_file(key)
+
+
+@contextmanager
+def written_to(location: str | os.PathLike[str]) -> Iterator[Path]:
+    """A local path to write one file for ``location``: the path itself, or for a URI a temporary
+    file that becomes the object (whole) when the block ends without error."""
+    import tempfile
+
+    if not _uri.is_uri(str(location)):
+        yield Path(location)
+        return
+    with tempfile.TemporaryDirectory(prefix="vla0-put-") as d:
+        local = Path(d) / _uri.name(str(location))
+        yield local
+        put_file(local, str(location))

@@ -1,0 +1,216 @@
+"""A read-only, ``pathlib``-like view of an object or prefix in object storage.
+
+Readers written against paths take it where they would take a ``Path``: rosbags' readers
+(whose ``RPath`` protocol it implements: ROS 1 bags, ROS 2 MCAP storage, and ROS 2 sqlite3
+storage through its apsw VFS), the MCAP reader, the LeRobot reader's metadata, parquet and
+video access. ``open()`` gives a buffered, seekable file whose reads are ranged GETs: nothing
+is downloaded whole.
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import io
+import posixpath
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import PurePosixPath
+from typing import Any
+
+from vla0_data.storage import uri as _uri
+from vla0_data.storage.errors import storage_errors
+
+READ_BUFFER = 1 << 20  # one ranged GET fetches this much at least: small reads cost no request each
+
+
+@dataclass(frozen=True)
+class Stat:
+    st_size: int
+    st_mtime_ns: int
+    st_ino: int = 0
+
+
+class RemotePath:
+    def __init__(self, location: str) -> None:
+        self.uri = location
+        self._scheme, self._key, self._opts = _uri.split(location)
+        self._listed: Any = None  # the FileInfo of the listing that found it: no HEAD request
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {**self.__dict__, "_listed": None}
+
+    # --- names -------------------------------------------------------------------------------
+    def __str__(self) -> str:
+        return _uri.display(self.uri)
+
+    def __repr__(self) -> str:
+        return f"RemotePath({str(self)!r})"
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, RemotePath) and other.uri == self.uri
+
+    def __hash__(self) -> int:
+        return hash(self.uri)
+
+    def __lt__(self, other: RemotePath) -> bool:
+        return self._key < other._key
+
+    def _at(self, key: str) -> RemotePath:
+        return RemotePath(_uri.join(self._scheme, key, self._opts))
+
+    def __truediv__(self, name: Any) -> RemotePath:
+        return self.joinpath(name)
+
+    def joinpath(self, *names: Any) -> RemotePath:
+        key = "/".join([self._key, *(str(n).strip("/") for n in names if str(n))])
+        return self._at(key)
+
+    @property
+    def name(self) -> str:
+        return self._key.rsplit("/", 1)[-1]
+
+    @property
+    def suffix(self) -> str:
+        return PurePosixPath(self.name).suffix
+
+    @property
+    def stem(self) -> str:
+        return PurePosixPath(self.name).stem
+
+    @property
+    def parts(self) -> tuple[str, ...]:
+        return (f"{self._scheme}://", *self._key.split("/"))
+
+    @property
+    def parent(self) -> RemotePath:
+        return self._at(self._key.rsplit("/", 1)[0]) if "/" in self._key else self
+
+    @property
+    def parents(self) -> list[RemotePath]:
+        out, p = [], self
+        while p.parent != p:
+            p = p.parent
+            out.append(p)
+        return out
+
+    def with_suffix(self, suffix: str) -> RemotePath:
+        return self.parent / f"{self.stem}{suffix}"
+
+    def resolve(self) -> RemotePath:
+        return self._at(posixpath.normpath(self._key))
+
+    def relative_to(self, other: RemotePath) -> PurePosixPath:
+        if not self._key.startswith(other._key + "/") and self._key != other._key:
+            raise ValueError(f"{self} is not under {other}")
+        return PurePosixPath(self._key[len(other._key) :].lstrip("/") or ".")
+
+    # --- the store ---------------------------------------------------------------------------
+    def arrow(self) -> tuple[Any, str]:
+        """(pyarrow filesystem, path in it), for pyarrow's readers."""
+        from vla0_data.storage.registry import filesystem
+
+        return filesystem(self.uri)
+
+    def _info(self) -> Any:
+        if self._listed is not None:
+            return self._listed
+        fs, path = self.arrow()
+        with storage_errors(self.uri):
+            return fs.get_file_info(path)
+
+    def exists(self) -> bool:
+        from pyarrow.fs import FileType
+
+        return self._info().type != FileType.NotFound
+
+    def is_dir(self) -> bool:
+        from pyarrow.fs import FileType
+
+        return self._info().type == FileType.Directory
+
+    def is_file(self) -> bool:
+        from pyarrow.fs import FileType
+
+        return self._info().type == FileType.File
+
+    def stat(self, *, follow_symlinks: bool = True) -> Stat:
+        from pyarrow.fs import FileType
+
+        info = self._info()
+        if info.type == FileType.NotFound:
+            raise FileNotFoundError(f"{self}: no such object")
+        return Stat(int(info.size or 0), int(info.mtime_ns or 0))
+
+    def open(self, mode: str = "rb", *args: Any, **kwargs: Any) -> io.BufferedReader:
+        if mode not in ("r", "rb"):
+            raise PermissionError(f"{self}: opened read-only")
+        fs, path = self.arrow()
+        with storage_errors(self.uri):
+            raw = fs.open_input_file(path)
+        buffered = io.BufferedReader(raw, READ_BUFFER)
+        return io.TextIOWrapper(buffered) if mode == "r" else buffered  # type: ignore[return-value]
+
+    def read_bytes(self) -> bytes:
+        with self.open() as f:
+            return f.read()
+
+    def read_text(self, encoding: str | None = None) -> str:
+        return self.read_bytes().decode(encoding or "utf-8")
+
+    def _list(self, recursive: bool) -> list[Any]:
+        from pyarrow.fs import FileSelector
+
+        fs, path = self.arrow()
+        with storage_errors(self.uri):
+            return fs.get_file_info(FileSelector(path, recursive=recursive, allow_not_found=True))
+
+    def _found(self, info: Any) -> RemotePath:
+        p = self._at(info.path)
+        p._listed = info
+        return p
+
+    def iterdir(self) -> Iterator[RemotePath]:
+        return iter(sorted(self._found(i) for i in self._list(False)))
+
+    def glob(self, pattern: str) -> Iterator[RemotePath]:
+        """Matches of a relative pattern, one path part per pattern part."""
+        depth = pattern.count("/") + 1
+        hits = []
+        for info in self._list(depth > 1):
+            rel = info.path[len(self._key) :].lstrip("/")
+            if rel.count("/") == depth - 1 and all(
+                fnmatch.fnmatchcase(a, b) for a, b in zip(rel.split("/"), pattern.split("/"), strict=True)
+            ):
+                hits.append(self._found(info))
+        return iter(sorted(hits))
+
+    def rglob(self, pattern: str) -> Iterator[RemotePath]:
+        return iter(
+            sorted(self._found(i) for i in self._list(True) if fnmatch.fnmatchcase(i.base_name, pattern))
+        )
+
+
+def path_of(location: Any) -> Any:
+    """A ``Path`` for a local location, a :class:`RemotePath` for a URI (one already is as it is)."""
+    from pathlib import Path
+
+    if isinstance(location, RemotePath):
+        return location
+    return RemotePath(location) if _uri.is_uri(location) else Path(location)
+
+
+def arrow_source(path: Any) -> tuple[Any, Any]:
+    """(source, filesystem) for pyarrow's readers: a local path with no filesystem (as before),
+    a remote one (a :class:`RemotePath` or a URI string) as its path in its filesystem."""
+    if isinstance(path, str) and _uri.is_uri(path):
+        path = RemotePath(path)
+    if isinstance(path, RemotePath):
+        fs, key = path.arrow()
+        return key, fs
+    return path, None
+
+
+def binary_source(path: Any) -> Any:
+    """What PyAV and other file-taking readers open: a local path as a string, a remote one as a
+    buffered seekable file."""
+    return path.open("rb") if isinstance(path, RemotePath) else str(path)
