@@ -6,7 +6,8 @@ refused in one line naming the holder. A live holder renews its lease every thir
 ``If-Match`` on the ETag it wrote, so a run that lost its lock (its lease ran out while it was
 stopped, and another run took over) finds out at its next renewal or, at the latest, before it
 writes the manifest, and stops without committing. A lease that ran out (its holder was killed)
-is taken over with ``If-Match`` on the expired object's ETag, so two runs cannot both take it.
+is taken over with ``If-Match`` on the expired object's ETag, so two runs cannot both take it;
+a holder that ran on this machine and is dead is taken over at once.
 
 Conditional writes go through boto3 (the ``s3`` extra). A store that does not support them, or
 a scheme other than ``s3://``, gets the best effort: the lock is written, read back after a
@@ -121,6 +122,22 @@ class _BestEffort:
         self.fs.delete_file(self.path)
 
 
+def _live(doc: dict[str, Any]) -> bool:
+    """The lease has not run out, and its holder, if it ran on this machine, is still alive (a
+    run killed here is taken over at once, as a local folder's lock is)."""
+    if float(doc.get("expires_unix", 0)) <= time.time():
+        return False
+    if doc.get("host") != socket.gethostname():
+        return True
+    try:
+        os.kill(int(doc.get("pid", 0)), 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, ValueError, OverflowError):
+        return True
+    return True
+
+
 class PrefixLock:
     """``with PrefixLock("s3://bucket/out"):`` for the duration of a run that writes there."""
 
@@ -167,11 +184,7 @@ class PrefixLock:
     def _acquire(self) -> None:
         for _ in range(3):
             held = self._io.read()
-            if (
-                held is not None
-                and held[0].get("expires_unix", 0) > time.time()
-                and held[0].get("token") != self.token
-            ):
+            if held is not None and _live(held[0]) and held[0].get("token") != self.token:
                 self._refuse(held[0])
             try:
                 self._etag = self._write(held[1] if held else None)

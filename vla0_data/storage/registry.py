@@ -1,14 +1,16 @@
 """Scheme -> filesystem, in the spirit of rosbags' ``STORAGE_PLUGINS``: a new storage is one
-module with a ``make(authority, options)`` function and one entry in :data:`STORAGES`.
+module with a ``make(bucket, options)`` function and one entry in :data:`STORAGES`.
 
 Schemes without an entry go to ``pyarrow.fs.FileSystem.from_uri`` (``gs://``, ``hdfs://``)
 and then to ``fsspec`` (wrapped as a pyarrow filesystem), so any filesystem either resolves
-is accepted. Filesystems are kept per (scheme, bucket, options) for the life of the process.
+is accepted. Filesystems are kept per (scheme, bucket, options, the AWS environment) for the
+life of the process.
 """
 
 from __future__ import annotations
 
 import importlib
+import os
 from typing import Any
 
 from vla0_data.errors import Vla0Error
@@ -19,14 +21,26 @@ STORAGES: dict[str, str] = {
     "s3": "vla0_data.storage.s3",
 }
 
-_CACHE: dict[tuple[str, str, tuple[tuple[str, str], ...]], Any] = {}
+# what, besides the URI, decides which server and which identity a filesystem talks to
+ENVIRONMENT = (
+    "VLA0_S3_ENDPOINT",
+    "AWS_ENDPOINT_URL_S3",
+    "AWS_ENDPOINT_URL",
+    "AWS_REGION",
+    "AWS_DEFAULT_REGION",
+    "AWS_PROFILE",
+    "AWS_ACCESS_KEY_ID",
+    "AWS_SECRET_ACCESS_KEY",
+    "AWS_SESSION_TOKEN",
+)
+_CACHE: dict[tuple[Any, ...], Any] = {}
 
 
 def filesystem(location: str) -> tuple[Any, str]:
     """(``pyarrow.fs.FileSystem``, the path within it) for a URI."""
     scheme, path, opts = _uri.split(location)
     bucket = path.split("/", 1)[0]
-    key = (scheme, bucket, tuple(sorted(opts.items())))
+    key = (scheme, bucket, tuple(sorted(opts.items())), tuple(os.environ.get(v) for v in ENVIRONMENT))
     fs = _CACHE.get(key)
     if fs is None:
         fs = _CACHE[key] = _make(scheme, bucket, opts, location)

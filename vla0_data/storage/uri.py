@@ -15,7 +15,7 @@ from collections.abc import Sequence
 from urllib.parse import parse_qsl, urlencode
 
 _URI = re.compile(r"^([a-zA-Z][a-zA-Z0-9+.-]*)://")
-_GLOB = re.compile(r"[*?\[]")
+_GLOB = re.compile(r"[*\[]")  # "?" starts a URI's options, so it is no wildcard here
 
 
 def is_uri(location: str | os.PathLike[str]) -> bool:

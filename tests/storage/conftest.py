@@ -1,0 +1,82 @@
+"""A real S3 server on loopback for the storage tests: moto's server mode in a thread of the
+test process, on 127.0.0.1 with a free port, torn down after the session. The code under test
+talks HTTP to it through pyarrow.fs (and boto3 for the lock), exactly as to a real bucket."""
+
+from __future__ import annotations
+
+import logging
+import os
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+
+CREDENTIALS = {
+    "AWS_ACCESS_KEY_ID": "vla0-test",
+    "AWS_SECRET_ACCESS_KEY": "vla0-test-secret",
+    "AWS_REGION": "us-east-1",
+    "AWS_DEFAULT_REGION": "us-east-1",
+}
+
+
+@dataclass(frozen=True)
+class S3:
+    endpoint: str  # http://127.0.0.1:PORT
+    fs: object  # a pyarrow S3FileSystem on it, for the tests' own uploads and checks
+
+    def bucket(self, name: str) -> str:
+        from pyarrow.fs import FileType
+
+        if self.fs.get_file_info(name).type == FileType.NotFound:
+            self.fs.create_dir(name)
+        return f"s3://{name}"
+
+    def upload(self, local: Path, uri: str) -> str:
+        from pyarrow.fs import LocalFileSystem, copy_files
+
+        copy_files(str(local), uri.removeprefix("s3://"), LocalFileSystem(), self.fs)
+        return uri
+
+    def download(self, uri: str, local: Path) -> Path:
+        from pyarrow.fs import LocalFileSystem, copy_files
+
+        copy_files(uri.removeprefix("s3://"), str(local), self.fs, LocalFileSystem())
+        return local
+
+    def keys(self, uri: str) -> list[str]:
+        from pyarrow.fs import FileSelector, FileType
+
+        base = uri.removeprefix("s3://")
+        infos = self.fs.get_file_info(FileSelector(base, recursive=True, allow_not_found=True))
+        return sorted(i.path[len(base) + 1 :] for i in infos if i.type == FileType.File)
+
+    def env(self, **extra: str) -> dict[str, str]:
+        """The environment for a command-line run against this server."""
+        return {**os.environ, "VLA0_S3_ENDPOINT": self.endpoint, **extra}
+
+
+@pytest.fixture(scope="session")
+def s3(tmp_path_factory) -> Iterator[S3]:
+    from moto.server import ThreadedMotoServer
+    from pyarrow.fs import S3FileSystem
+
+    logging.getLogger("werkzeug").setLevel(logging.ERROR)
+    saved = {k: os.environ.get(k) for k in (*CREDENTIALS, "VLA0_S3_ENDPOINT", "VLA0_STAGING_DIR")}
+    os.environ.update(CREDENTIALS)
+    os.environ["VLA0_STAGING_DIR"] = str(tmp_path_factory.mktemp("staging"))
+    server = ThreadedMotoServer(ip_address="127.0.0.1", port=0, verbose=False)
+    server.start()
+    try:
+        host, port = server.get_host_and_port()
+        endpoint = f"http://{host}:{port}"
+        os.environ["VLA0_S3_ENDPOINT"] = endpoint
+        fs = S3FileSystem(endpoint_override=f"{host}:{port}", scheme="http", allow_bucket_creation=True)
+        yield S3(endpoint, fs)
+    finally:
+        server.stop()
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
