@@ -71,7 +71,10 @@ def test_a_glob_over_a_prefix_expands_to_the_sorted_objects(s3, uploaded, tmp_pa
         s3.upload(uploaded["mcap"][0], f"{bucket}/runs/{name}")
     assert expand_sources([f"{bucket}/runs/*.mcap"]) == [f"{bucket}/runs/a.mcap", f"{bucket}/runs/b.mcap"]
     assert expand_sources([f"{bucket}/runs/*/*.mcap"]) == [f"{bucket}/runs/sub/d.mcap"]
-    assert expand_sources([f"{bucket}/runs/[bc].bag", "local/x.bag"]) == [f"{bucket}/runs/c.bag", "local/x.bag"]
+    assert expand_sources([f"{bucket}/runs/[bc].bag", "local/x.bag"]) == [
+        f"{bucket}/runs/c.bag",
+        "local/x.bag",
+    ]
     from vla0_data.errors import Vla0Error
 
     with pytest.raises(Vla0Error, match=r"s3://globs/runs/\*\.db3: no object matches"):
