@@ -21,7 +21,7 @@ from vla0_data.sources.mcap_backend import McapBackend
 from vla0_data.sources.messages import MessageRecording
 from vla0_data.sources.model import Drops, Episode, Frame, Recording, StreamInfo
 from vla0_data.sources.rosbags_backend import RosbagsBackend
-from vla0_data.storage.rpath import path_of
+from vla0_data.storage.rpath import RemotePath, path_of
 
 if TYPE_CHECKING:
     from vla0_data.sources.lerobot import LeRobotRecording
@@ -54,6 +54,10 @@ def detect_format(path: str | os.PathLike[str]) -> str:
     (``s3://...``) is looked at in its storage."""
     p = path_of(path)
     if not p.exists():
+        if isinstance(p, RemotePath):
+            from vla0_data.storage.errors import not_found
+
+            raise not_found(p.uri)
         raise Vla0Error(f"{p}: no such file or folder")
     if p.is_dir():
         from vla0_data.shards.manifest import MANIFEST, WORK  # names only: no import cycle at load

@@ -12,7 +12,14 @@ from vla0_data.storage.uri import display
 _CAUSES = (
     (("nosuchbucket", "bucket does not exist", "bucket not found"), "no such bucket"),
     (
-        ("invalidaccesskeyid", "signaturedoesnotmatch", "access denied", "accessdenied", "forbidden"),
+        (
+            "invalidaccesskeyid",
+            "signaturedoesnotmatch",
+            "access denied",
+            "access_denied",
+            "accessdenied",
+            "forbidden",
+        ),
         "access denied: check the credentials (AWS_ACCESS_KEY_ID, AWS_PROFILE) and the bucket's policy",
     ),
     (
@@ -46,3 +53,17 @@ def storage_errors(location: str) -> Iterator[None]:
         raise
     except (OSError, ValueError) as e:
         raise refused(location, e) from None
+
+
+def not_found(location: str) -> Vla0Error:
+    """What is missing: the bucket, or the object (prefix) in it."""
+    from pyarrow.fs import FileType
+
+    from vla0_data.storage.registry import filesystem
+
+    fs, path = filesystem(location)
+    bucket = path.split("/", 1)[0]
+    with storage_errors(location):
+        gone = fs.get_file_info(bucket).type == FileType.NotFound
+    what = f"no such bucket {bucket!r}" if gone else "no such object or prefix"
+    return Vla0Error(f"{display(location)}: {what}")
