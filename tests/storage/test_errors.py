@@ -110,6 +110,8 @@ def test_an_output_prefix_of_something_else_is_refused_and_left_as_it_was(s3, re
     prefix = f"{s3.bucket('errors')}/occupied"
     s3.upload(other, f"{prefix}/notes.txt")
     line = _one_line(_cli("convert", local, "-p", spec_path, "--out", prefix, env=s3.env()))
-    assert line.startswith("vla0-data: error: s3://errors/occupied is not empty and holds no vla0-data conversion"), line
+    assert line.startswith(
+        "vla0-data: error: s3://errors/occupied is not empty and holds no vla0-data conversion"
+    ), line
     assert s3.keys(prefix) == ["notes.txt"]
     assert Path(s3.download(f"{prefix}/notes.txt", tmp_path / "back.txt")).read_text() == "not a conversion"

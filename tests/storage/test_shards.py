@@ -1,0 +1,121 @@
+"""Shards in S3: streamed into training with the manifest's integrity checks, and every command
+that reads shards (inspect, preview, validate, train) gives what it gives on the local copy."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests import procs
+from tests.storage.recordings import ROS_SPEC, write
+from vla0_data.convert.run import convert
+from vla0_data.errors import Vla0Error
+from vla0_data.shards import load_shards
+from vla0_data.shards.load import shard_paths
+from vla0_data.testing.recordings import SynthConfig, write_ros1_bag
+
+
+@pytest.fixture(scope="module")
+def shards(s3, tmp_path_factory):
+    """(local shards folder, its copy's URI)."""
+    root = tmp_path_factory.mktemp("shards")
+    bags = [
+        str(write("ros2-mcap", root)),
+        str(write_ros1_bag(root / "b.bag", SynthConfig(duration_s=1.0, image_size=(96, 72), seed=3))),
+    ]
+    local = Path(convert(bags, ROS_SPEC.with_overrides(val_fraction=0.5), root / "out", workers=1).out_dir)
+    return local, s3.upload(local, f"{s3.bucket('shards')}/out")
+
+
+def _cli(s3, *args):
+    return procs.run(
+        [sys.executable, "-m", "vla0_data", *args], env=s3.env(), capture_output=True, text=True, timeout=600
+    )
+
+
+@pytest.mark.parametrize("streaming", [True, False])
+def test_load_shards_over_s3_gives_the_rows_of_the_local_copy(shards, streaming):
+    local, uri = shards
+    for split in ("train", "val"):
+        here = list(load_shards(local, split, streaming=streaming, seed=3))
+        there = list(load_shards(uri, split, streaming=streaming, seed=3))
+        assert len(there) == len(here) > 0
+        assert there == here
+    if streaming:
+        assert load_shards(uri, masking=None).num_shards == len(shard_paths(local))
+
+
+def test_the_manifest_checks_hold_over_s3(s3, shards, tmp_path):
+    local, _ = shards
+    bad = f"{s3.bucket('shards')}/tampered"
+    s3.upload(local, bad)
+    first = sorted((local / "data").glob("train-*.parquet"))[0]
+    damaged = tmp_path / first.name
+    data = bytearray(first.read_bytes())
+    data[len(data) // 2] ^= 0xFF  # same size, footer intact: only the sha256 tells
+    damaged.write_bytes(bytes(data))
+    s3.upload(damaged, f"{bad}/data/{first.name}")
+    with pytest.raises(Vla0Error, match=rf"s3://shards/tampered/data/{first.name}: sha256 does not match"):
+        load_shards(bad)
+    m = json.loads((local / "manifest.json").read_text())
+    m["stats"]["max"][0] += 1.0
+    edited = tmp_path / "manifest.json"
+    edited.write_text(json.dumps(m))
+    s3.upload(edited, f"{bad}/manifest.json")
+    with pytest.raises(Vla0Error, match=r"s3://shards/tampered/manifest.json: 'stats' do not match"):
+        load_shards(bad)
+    s3.fs.delete_file("shards/tampered/manifest.json")
+    with pytest.raises(Vla0Error, match=r"s3://shards/tampered: conversion not finished|no manifest.json"):
+        load_shards(bad)
+
+
+def test_inspect_preview_and_validate_read_shards_in_s3(s3, shards, tmp_path):
+    local, uri = shards
+    here, there = (_cli(s3, "inspect", p, "--json") for p in (local, uri))
+    assert here.returncode == there.returncode == 0, there.stderr
+    a, b = json.loads(here.stdout), json.loads(there.stdout)
+    assert b.pop("path") == uri and a.pop("path") == str(local)
+    assert a == b
+    for name, src in (("here", local), ("there", uri)):
+        r = _cli(s3, "preview", src, "--out", tmp_path / f"{name}.png", "--n", "4")
+        assert r.returncode == 0, r.stderr
+    assert (tmp_path / "here.png").read_bytes() == (tmp_path / "there.png").read_bytes()
+    # the two-episode fixture's val split lies outside the train stats: validate fails the same way
+    codes = [
+        _cli(s3, "validate", src, "--report", tmp_path / f"{n}.json")
+        for n, src in (("here", local), ("there", uri))
+    ]
+    assert codes[0].returncode == codes[1].returncode == 1 and codes[0].stderr == codes[1].stderr
+    ra, rb = (json.loads((tmp_path / f"{n}.json").read_text()) for n in ("here", "there"))
+    ra.pop("source", None), rb.pop("source", None)
+    assert ra == rb
+
+
+def test_train_streams_shards_from_s3(s3, shards, tmp_path):
+    from vla0_data.models.families import FAMILIES
+    from vla0_data.models.qwen import load_tokenizer
+
+    _, uri = shards
+    family = next(iter(FAMILIES.values()))
+    model = tmp_path / "tiny"
+    family.tiny_model().save_pretrained(model)
+    load_tokenizer(family=family).save_pretrained(model)
+    r = _cli(
+        s3,
+        "train",
+        uri,
+        "--output",
+        tmp_path / "run",
+        "--model",
+        model,
+        "--max-steps",
+        "2",
+        "--batch-size",
+        "2",
+    )
+    assert r.returncode == 0, r.stderr[-3000:]
+    kept = json.loads((tmp_path / "run" / "vla0_manifest.json").read_text())
+    assert kept == json.loads((shards[0] / "manifest.json").read_text())
