@@ -183,3 +183,52 @@ def test_an_expired_lease_is_taken_over(s3):
             assert new.stale is not None and new.stale["token"] == old.token
     finally:
         old._stop.set()
+
+
+def test_export_and_stats_to_s3_write_the_local_bytes(s3, bags, tmp_path):
+    spec_path = tmp_path / "spec.toml"
+    ROS_SPEC.save(spec_path)
+    prefix = s3.bucket("outputs")
+    runs = {}
+    for name, out in (("local", tmp_path / "ds"), ("s3", f"{prefix}/ds")):
+        r = procs.run(
+            [
+                sys.executable,
+                "-m",
+                "vla0_data",
+                "export",
+                *bags,
+                "-p",
+                spec_path,
+                "--out",
+                out,
+                "--video",
+                "image",
+            ],
+            env=s3.env(),
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+        assert r.returncode == 0, r.stderr
+        runs[name] = r
+    assert _tree(s3.download(f"{prefix}/ds", tmp_path / "ds-back")) == _tree(tmp_path / "ds")
+    again = procs.run(
+        [sys.executable, "-m", "vla0_data", "export", *bags, "-p", spec_path, "--out", f"{prefix}/ds"],
+        env=s3.env(),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert again.returncode == 2 and "s3://outputs/ds already holds a dataset" in again.stderr
+    for out in (tmp_path / "stats.json", f"{prefix}/stats.json"):
+        r = procs.run(
+            [sys.executable, "-m", "vla0_data", "stats", *bags, "-p", spec_path, "--out", out],
+            env=s3.env(),
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+        assert r.returncode == 0, r.stderr
+    back = s3.download(f"{prefix}/stats.json", tmp_path / "stats-back.json")
+    assert back.read_bytes() == (tmp_path / "stats.json").read_bytes()

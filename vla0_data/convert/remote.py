@@ -74,7 +74,7 @@ def _prepare(location: str, fingerprint: str, overwrite: bool) -> bool:
             f"{out} is not empty and holds no vla0-data conversion ({foreign[0]}); choose an empty prefix"
         )
     if marker != fingerprint:
-        _put_text(child(location, MARKER), fingerprint)
+        commit.put_bytes(fingerprint.encode(), child(location, MARKER))
     return False
 
 
@@ -84,13 +84,3 @@ def _text(location: str, there: dict[str, Any]) -> str | None:
     from vla0_data.storage.rpath import RemotePath
 
     return RemotePath(child(location, MARKER)).read_text().strip()
-
-
-def _put_text(location: str, text: str) -> None:
-    import tempfile
-    from pathlib import Path
-
-    with tempfile.TemporaryDirectory() as d:
-        p = Path(d) / "f"
-        p.write_text(text)
-        commit.put_file(p, location)

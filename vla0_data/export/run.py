@@ -125,22 +125,27 @@ def _export_to_store(
 ) -> ExportResult:
     """``--out s3://...``: the prefix locked, the dataset built in a staging folder by the local
     export, then published with its report (``meta/vla0_export.json``) last: a prefix holding the
-    report holds a whole dataset (see :mod:`vla0_data.storage.commit`)."""
+    report holds a whole dataset (see :mod:`vla0_data.storage.commit`). ``PREFIX/.work/export``
+    marks an unfinished export: its rerun keeps the objects it had published."""
     from vla0_data.storage import commit
+    from vla0_data.storage.lock import LOCK as PREFIX_LOCK
     from vla0_data.storage.uri import child, display
 
+    marker = f"{WORK}/export"
     with commit.staged(location, "export") as (folder, lock):
-        there = commit.remote_files(location)
-        if REPORT in there or INFO in there:
+        there = {k: v for k, v in commit.remote_files(location).items() if k != PREFIX_LOCK}
+        if REPORT in there:
             if not overwrite:
                 raise Vla0Error(
                     f"{display(location)} already holds a dataset; choose another --out or pass --overwrite"
                 )
             commit.delete_object(child(location, REPORT))  # uncommitted first
-        elif there and not overwrite:
+        elif there and marker not in there and not overwrite:
             raise Vla0Error(f"{display(location)} is not empty; choose an empty or new prefix")
+        commit.put_bytes(b"", child(location, marker))
         result = export(srcs, spec, folder, options, workers, engine, True, progress)
-        commit.publish(folder, location, REPORT, lock, keep=lambda rel: False)
+        commit.publish(folder, location, REPORT, lock, keep=lambda rel: rel == marker)
+        commit.delete_object(child(location, marker))
     return result
 
 

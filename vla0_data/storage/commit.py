@@ -76,6 +76,15 @@ def put_file(local: Path, location: str) -> None:
         copy_files(str(local), key, source_filesystem=LocalFileSystem(), destination_filesystem=fs)
 
 
+def put_bytes(data: bytes, location: str) -> None:
+    """A small object, written whole."""
+    from vla0_data.storage.registry import filesystem
+
+    fs, key = filesystem(location)
+    with storage_errors(location), fs.open_output_stream(key) as f:
+        f.write(data)
+
+
 def remote_files(location: str) -> dict[str, Any]:
     """Relative name -> FileInfo of every object under the prefix."""
     from pyarrow.fs import FileSelector, FileType
