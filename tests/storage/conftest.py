@@ -4,7 +4,6 @@ talks HTTP to it through pyarrow.fs (and boto3 for the lock), exactly as to a re
 
 from __future__ import annotations
 
-import logging
 import os
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -58,23 +57,21 @@ class S3:
 
 @pytest.fixture(scope="session")
 def s3(tmp_path_factory) -> Iterator[S3]:
-    from moto.server import ThreadedMotoServer
     from pyarrow.fs import S3FileSystem
 
-    logging.getLogger("werkzeug").setLevel(logging.ERROR)
+    from vla0_data.storage.local_server import serve
+
     saved = {k: os.environ.get(k) for k in (*CREDENTIALS, "VLA0_S3_ENDPOINT", "VLA0_STAGING_DIR")}
     os.environ.update(CREDENTIALS)
     os.environ["VLA0_STAGING_DIR"] = str(tmp_path_factory.mktemp("staging"))
-    server = ThreadedMotoServer(ip_address="127.0.0.1", port=0, verbose=False)
-    server.start()
     try:
-        host, port = server.get_host_and_port()
-        endpoint = f"http://{host}:{port}"
-        os.environ["VLA0_S3_ENDPOINT"] = endpoint
-        fs = S3FileSystem(endpoint_override=f"{host}:{port}", scheme="http", allow_bucket_creation=True)
-        yield S3(endpoint, fs)
+        with serve() as endpoint:
+            os.environ["VLA0_S3_ENDPOINT"] = endpoint
+            host = endpoint.removeprefix("http://")
+            yield S3(
+                endpoint, S3FileSystem(endpoint_override=host, scheme="http", allow_bucket_creation=True)
+            )
     finally:
-        server.stop()
         for k, v in saved.items():
             if v is None:
                 os.environ.pop(k, None)
