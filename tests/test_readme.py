@@ -99,6 +99,8 @@ def test_readme_shell_block_runs_as_written(workdir, k):
         assert json.loads((made / "meta/info.json").read_text())["total_frames"] == 585
         for rel in ("data/chunk-000/file-000.parquet", "meta/tasks.parquet", "meta/stats.json"):
             assert (made / rel).read_bytes() == (committed / rel).read_bytes(), rel
+    elif "vla0_data.storage.local_server" in code:  # docs/storage.md: the sample from S3 into S3
+        assert "s3://demo/shards" in r.stdout and "episode_0 0 " in r.stdout, r.stdout[-3000:]
     else:
         raise AssertionError(f"README shell block {k} has no check here:\n{code}")
 

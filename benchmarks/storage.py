@@ -1,0 +1,132 @@
+"""Object storage against local disk, on a local S3 server (moto, loopback): conversion reading
+from and writing to it, shard streaming from it, and peak memory of a long recording read from
+it. Loopback HTTP costs little, so what these measure is the storage layer's own overhead:
+ranged reads of the recording, the upload and its verification, the streaming generator."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from benchmarks.convert import _spec
+from benchmarks.timing import PRINT_PEAK_MB, Row
+from vla0_data.testing.recordings import SynthConfig, write_ros2_bag
+
+SIZE = (320, 240)
+ENV = {"AWS_ACCESS_KEY_ID": "bench", "AWS_SECRET_ACCESS_KEY": "bench", "AWS_REGION": "us-east-1"}
+
+
+def _upload(fs, local: Path, key: str) -> str:
+    from pyarrow.fs import LocalFileSystem, copy_files
+
+    copy_files(str(local), key, LocalFileSystem(), fs)
+    return f"s3://{key}"
+
+
+def _convert(sources: list[str], out: str, workers: int = 1) -> int:
+    from vla0_data.convert.run import convert
+
+    m = convert(
+        sources, _spec().with_overrides(shard_size_mb=4.0), out, workers=workers, overwrite=True
+    ).manifest
+    return sum(m.counts.frames.values())
+
+
+def _stream(shards: str) -> int:
+    from vla0_data.shards import load_shards
+
+    return sum(1 for _ in load_shards(shards, masking=None))
+
+
+def _peak_mb(source: str, out: Path) -> float:
+    code = (
+        "import sys; from pathlib import Path; from benchmarks.convert import _spec; "
+        "from vla0_data.convert.run import convert; "
+        "convert([sys.argv[1]], _spec().with_overrides(shard_size_mb=4.0), Path(sys.argv[2])); "
+        + PRINT_PEAK_MB
+    )
+    res = subprocess.run(
+        [sys.executable, "-c", code, source, str(out)],
+        capture_output=True,
+        text=True,
+        check=True,
+        env=os.environ,
+    )
+    return float(res.stdout.strip().splitlines()[-1])
+
+
+def run(seconds: float = 20.0, long_s: float = 300.0, rounds: int = 3) -> list[Row]:
+    from pyarrow.fs import S3FileSystem
+
+    from vla0_data.storage.local_server import serve
+
+    saved = {k: os.environ.get(k) for k in (*ENV, "VLA0_S3_ENDPOINT", "VLA0_STAGING_DIR", "VLA0_FSYNC")}
+    with tempfile.TemporaryDirectory() as tmp_s, serve(buckets=["bench"]) as endpoint:
+        tmp = Path(tmp_s)
+        os.environ.update(ENV, VLA0_S3_ENDPOINT=endpoint, VLA0_STAGING_DIR=str(tmp / "staging"))
+        try:
+            fs = S3FileSystem(endpoint_override=endpoint.removeprefix("http://"), scheme="http")
+            bags = [
+                write_ros2_bag(tmp / f"ep{i}", SynthConfig(duration_s=seconds, image_size=SIZE, seed=i))
+                for i in range(2)
+            ]
+            uris = [_upload(fs, b, f"bench/rec/{b.name}") for b in bags]
+            local = [str(b) for b in bags]
+            _convert(local, str(tmp / "warm"))
+            t_local = t_s3 = float("inf")
+            n = 0
+            for _ in range(rounds):  # alternately, so that both meet the same load
+                t0 = time.perf_counter()
+                n = _convert(local, str(tmp / "local"))
+                t_local = min(t_local, time.perf_counter() - t0)
+                t0 = time.perf_counter()
+                _convert(uris, "s3://bench/out")
+                t_s3 = min(t_s3, time.perf_counter() - t0)
+            s_local = s_s3 = float("inf")
+            for _ in range(rounds):
+                t0 = time.perf_counter()
+                rows = _stream(str(tmp / "local"))
+                s_local = min(s_local, time.perf_counter() - t0)
+                t0 = time.perf_counter()
+                _stream("s3://bench/out")
+                s_s3 = min(s_s3, time.perf_counter() - t0)
+            long = write_ros2_bag(tmp / "long", SynthConfig(duration_s=long_s, image_size=SIZE))
+            long_uri = _upload(fs, long, "bench/rec/long")
+            m_local, m_s3 = _peak_mb(str(long), tmp / "ml"), _peak_mb(long_uri, tmp / "ms")
+        finally:
+            for k, v in saved.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
+    note = f"2 x {seconds:.0f} s ROS 2 bags, {SIZE[0]}x{SIZE[1]} JPEG 30 Hz, 1 worker, moto S3 on loopback"
+    return [
+        Row(
+            "convert, S3 in and out vs local disk",
+            n / t_s3,
+            n / t_local,
+            "frames/s",
+            0.8,
+            f"{note}; S3: {t_s3:.2f} s (staging build + upload + verification), local: {t_local:.2f} s",
+        ),
+        Row(
+            "shard streaming, S3 vs local",
+            rows / s_s3,
+            rows / s_local,
+            "rows/s",
+            0.8,
+            f"load_shards(masking=None) over every train row ({rows}), sha256 verification included",
+        ),
+        Row(
+            "convert peak memory, 5 min recording, local / S3 read",
+            m_local,
+            m_s3,
+            "MB (higher ratio = less extra)",
+            1 / 1.2,
+            f"{long_s:.0f} s ROS 2 bag; local read: {m_local:.0f} MB, from S3: {m_s3:.0f} MB",
+        ),
+    ]
