@@ -39,7 +39,7 @@ def _remote_identity(uri: str) -> _Identity | None:
 
     try:
         p = RemotePath(uri)
-        entries = [p, *p.rglob("*")] if p.is_dir() else [p]
+        entries = p.rglob("*") if p.is_dir() else [p]  # one request: a HEAD, or one listing
         return tuple((str(e), *_stamp(e.stat())) for e in entries if not e.is_dir())
     except (OSError, Vla0Error):
         return None

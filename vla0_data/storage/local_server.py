@@ -58,7 +58,8 @@ def main(argv: list[str] | None = None) -> int:
     with serve(args.port, args.bucket) as endpoint:
         print(f"VLA0_S3_ENDPOINT={endpoint}", flush=True)
         with suppress(KeyboardInterrupt):
-            stop.wait()
+            while not stop.wait(0.5):  # a timed wait: the signal handler runs between waits
+                pass
     return 0
 
 

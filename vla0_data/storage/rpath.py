@@ -34,7 +34,9 @@ class RemotePath:
     def __init__(self, location: str) -> None:
         self.uri = location
         self._scheme, self._key, self._opts = _uri.split(location)
-        self._listed: Any = None  # the FileInfo of the listing that found it: no HEAD request
+        # its FileInfo, from the listing that found it or the first look: one object, one HEAD
+        # request per RemotePath (readers ask exists/is_dir/stat/open of the same path in turn)
+        self._listed: Any = None
 
     def __getstate__(self) -> dict[str, Any]:
         return {**self.__dict__, "_listed": None}
@@ -112,11 +114,11 @@ class RemotePath:
         return filesystem(self.uri)
 
     def _info(self) -> Any:
-        if self._listed is not None:
-            return self._listed
-        fs, path = self.arrow()
-        with storage_errors(self.uri):
-            return fs.get_file_info(path)
+        if self._listed is None:
+            fs, path = self.arrow()
+            with storage_errors(self.uri):
+                self._listed = fs.get_file_info(path)
+        return self._listed
 
     def exists(self) -> bool:
         from pyarrow.fs import FileType
@@ -144,9 +146,14 @@ class RemotePath:
     def open(self, mode: str = "rb", *args: Any, **kwargs: Any) -> io.BufferedReader:
         if mode not in ("r", "rb"):
             raise PermissionError(f"{self}: opened read-only")
-        fs, path = self.arrow()
+        from pyarrow.fs import FileType
+
+        fs, _ = self.arrow()
+        info = self._info()
+        if info.type == FileType.NotFound:
+            raise FileNotFoundError(f"{self}: no such object")
         with storage_errors(self.uri):
-            raw = fs.open_input_file(path)
+            raw = fs.open_input_file(info)  # its size known: no HEAD request
         buffered = io.BufferedReader(raw, READ_BUFFER)
         return io.TextIOWrapper(buffered) if mode == "r" else buffered  # type: ignore[return-value]
 
