@@ -232,3 +232,24 @@ def test_export_and_stats_to_s3_write_the_local_bytes(s3, bags, tmp_path):
         assert r.returncode == 0, r.stderr
     back = s3.download(f"{prefix}/stats.json", tmp_path / "stats-back.json")
     assert back.read_bytes() == (tmp_path / "stats.json").read_bytes()
+
+
+def test_stats_of_recordings_in_s3_are_those_of_their_local_copies(s3, bags, tmp_path):
+    import json
+
+    spec_path = tmp_path / "spec.toml"
+    ROS_SPEC.save(spec_path)
+    uris = [s3.upload(Path(b), f"{s3.bucket('outputs')}/stats-src/{Path(b).name}") for b in bags]
+    docs = []
+    for srcs, out in ((bags, tmp_path / "here.json"), (uris, tmp_path / "there.json")):
+        r = procs.run(
+            [sys.executable, "-m", "vla0_data", "stats", *srcs, "-p", spec_path, "--out", out],
+            env=s3.env(),
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+        assert r.returncode == 0, r.stderr
+        docs.append(json.loads(out.read_text()))
+    assert docs[1].pop("source") == uris and docs[0].pop("source") == bags
+    assert docs[0] == docs[1]

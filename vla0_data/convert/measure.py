@@ -82,11 +82,10 @@ def stats_of_sources(
 ) -> RecordingStats:
     """Stats over action arrays (every source a ``.npy``/``.parquet`` file) or over recordings,
     read with the spec ``spec()`` resolves to (asked only for recordings)."""
-    from pathlib import Path
-
     from vla0_data.sources.model import Drops
+    from vla0_data.storage.rpath import path_of
 
-    paths = [Path(p) for p in sources]
+    paths = [path_of(p) for p in sources]  # a URI as a RemotePath
     if not paths:
         raise StatsError("no sources given")
     for p in paths:
@@ -97,7 +96,7 @@ def stats_of_sources(
             )
     if all(p.is_file() and p.suffix.lower() in ARRAY_SUFFIXES for p in paths):
         return RecordingStats(stats_of_files(paths, column, names, quantiles), 0, Drops())
-    return stats_of_recordings(paths, spec(), workers)
+    return stats_of_recordings([str(s) for s in sources], spec(), workers)
 
 
 @dataclass(frozen=True)
