@@ -6,10 +6,13 @@ ranged reads of the recording, the upload and its verification, the streaming ge
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager, suppress
 from pathlib import Path
 
 from benchmarks.convert import _spec
@@ -30,9 +33,7 @@ def _upload(fs, local: Path, key: str) -> str:
 def _convert(sources: list[str], out: str, workers: int = 1) -> int:
     from vla0_data.convert.run import convert
 
-    m = convert(
-        sources, _spec().with_overrides(shard_size_mb=4.0), out, workers=workers, overwrite=True
-    ).manifest
+    m = convert(sources, _spec().with_overrides(shard_size_mb=4.0), out, workers=workers).manifest
     return sum(m.counts.frames.values())
 
 
@@ -59,13 +60,30 @@ def _peak_mb(source: str, out: Path) -> float:
     return float(res.stdout.strip().splitlines()[-1])
 
 
+@contextmanager
+def _server() -> Iterator[str]:
+    """The local S3 server as a process of its own (in this one, its request handling would
+    share the conversion's interpreter lock and be counted against it); yields its endpoint."""
+    cmd = [sys.executable, "-m", "vla0_data.storage.local_server", "--port", "0", "--bucket", "bench"]
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, text=True, start_new_session=True, env={**os.environ, **ENV}
+    )
+    try:
+        line = proc.stdout.readline().strip() if proc.stdout else ""
+        if not line.startswith("VLA0_S3_ENDPOINT="):
+            raise RuntimeError(f"the local S3 server did not start: {line!r}")
+        yield line.split("=", 1)[1]
+    finally:
+        with suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+
+
 def run(seconds: float = 20.0, long_s: float = 300.0, rounds: int = 3) -> list[Row]:
     from pyarrow.fs import S3FileSystem
 
-    from vla0_data.storage.local_server import serve
-
-    saved = {k: os.environ.get(k) for k in (*ENV, "VLA0_S3_ENDPOINT", "VLA0_STAGING_DIR", "VLA0_FSYNC")}
-    with tempfile.TemporaryDirectory() as tmp_s, serve(buckets=["bench"]) as endpoint:
+    saved = {k: os.environ.get(k) for k in (*ENV, "VLA0_S3_ENDPOINT", "VLA0_STAGING_DIR")}
+    with tempfile.TemporaryDirectory() as tmp_s, _server() as endpoint:
         tmp = Path(tmp_s)
         os.environ.update(ENV, VLA0_S3_ENDPOINT=endpoint, VLA0_STAGING_DIR=str(tmp / "staging"))
         try:
@@ -79,20 +97,20 @@ def run(seconds: float = 20.0, long_s: float = 300.0, rounds: int = 3) -> list[R
             _convert(local, str(tmp / "warm"))
             t_local = t_s3 = float("inf")
             n = 0
-            for _ in range(rounds):  # alternately, so that both meet the same load
+            for k in range(rounds):  # alternately, so that both meet the same load; new outputs
                 t0 = time.perf_counter()
-                n = _convert(local, str(tmp / "local"))
+                n = _convert(local, str(tmp / f"local{k}"))
                 t_local = min(t_local, time.perf_counter() - t0)
                 t0 = time.perf_counter()
-                _convert(uris, "s3://bench/out")
+                _convert(uris, f"s3://bench/out{k}")
                 t_s3 = min(t_s3, time.perf_counter() - t0)
             s_local = s_s3 = float("inf")
             for _ in range(rounds):
                 t0 = time.perf_counter()
-                rows = _stream(str(tmp / "local"))
+                rows = _stream(str(tmp / "local0"))
                 s_local = min(s_local, time.perf_counter() - t0)
                 t0 = time.perf_counter()
-                _stream("s3://bench/out")
+                _stream("s3://bench/out0")
                 s_s3 = min(s_s3, time.perf_counter() - t0)
             long = write_ros2_bag(tmp / "long", SynthConfig(duration_s=long_s, image_size=SIZE))
             long_uri = _upload(fs, long, "bench/rec/long")
