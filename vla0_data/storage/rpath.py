@@ -146,14 +146,9 @@ class RemotePath:
     def open(self, mode: str = "rb", *args: Any, **kwargs: Any) -> io.BufferedReader:
         if mode not in ("r", "rb"):
             raise PermissionError(f"{self}: opened read-only")
-        from pyarrow.fs import FileType
-
-        fs, _ = self.arrow()
-        info = self._info()
-        if info.type == FileType.NotFound:
-            raise FileNotFoundError(f"{self}: no such object")
+        fs, path = self.arrow()
         with storage_errors(self.uri):
-            raw = fs.open_input_file(info)  # its size known: no HEAD request
+            raw = fs.open_input_file(path)
         buffered = io.BufferedReader(raw, READ_BUFFER)
         return io.TextIOWrapper(buffered) if mode == "r" else buffered  # type: ignore[return-value]
 
