@@ -15,8 +15,9 @@ from collections.abc import Iterator
 from contextlib import contextmanager, suppress
 from pathlib import Path
 
-from benchmarks.convert import _spec
-from benchmarks.timing import PRINT_PEAK_MB, Row
+from benchmarks.convert import _peak_convert_mb, _spec
+from benchmarks.timing import Row
+from vla0_data.storage.local_server import environment
 from vla0_data.testing.recordings import SynthConfig, write_ros2_bag
 
 SIZE = (320, 240)
@@ -43,23 +44,6 @@ def _stream(shards: str) -> int:
     return sum(1 for _ in load_shards(shards, masking=None))
 
 
-def _peak_mb(source: str, out: Path) -> float:
-    code = (
-        "import sys; from pathlib import Path; from benchmarks.convert import _spec; "
-        "from vla0_data.convert.run import convert; "
-        "convert([sys.argv[1]], _spec().with_overrides(shard_size_mb=4.0), Path(sys.argv[2])); "
-        + PRINT_PEAK_MB
-    )
-    res = subprocess.run(
-        [sys.executable, "-c", code, source, str(out)],
-        capture_output=True,
-        text=True,
-        check=True,
-        env=os.environ,
-    )
-    return float(res.stdout.strip().splitlines()[-1])
-
-
 @contextmanager
 def _server() -> Iterator[str]:
     """The local S3 server as a process of its own (in this one, its request handling would
@@ -82,11 +66,9 @@ def _server() -> Iterator[str]:
 def run(seconds: float = 20.0, long_s: float = 300.0, rounds: int = 3) -> list[Row]:
     from pyarrow.fs import S3FileSystem
 
-    saved = {k: os.environ.get(k) for k in (*ENV, "VLA0_S3_ENDPOINT", "VLA0_STAGING_DIR")}
     with tempfile.TemporaryDirectory() as tmp_s, _server() as endpoint:
         tmp = Path(tmp_s)
-        os.environ.update(ENV, VLA0_S3_ENDPOINT=endpoint, VLA0_STAGING_DIR=str(tmp / "staging"))
-        try:
+        with environment(**ENV, VLA0_S3_ENDPOINT=endpoint, VLA0_STAGING_DIR=str(tmp / "staging")):
             fs = S3FileSystem(endpoint_override=endpoint.removeprefix("http://"), scheme="http")
             bags = [
                 write_ros2_bag(tmp / f"ep{i}", SynthConfig(duration_s=seconds, image_size=SIZE, seed=i))
@@ -114,13 +96,7 @@ def run(seconds: float = 20.0, long_s: float = 300.0, rounds: int = 3) -> list[R
                 s_s3 = min(s_s3, time.perf_counter() - t0)
             long = write_ros2_bag(tmp / "long", SynthConfig(duration_s=long_s, image_size=SIZE))
             long_uri = _upload(fs, long, "bench/rec/long")
-            m_local, m_s3 = _peak_mb(str(long), tmp / "ml"), _peak_mb(long_uri, tmp / "ms")
-        finally:
-            for k, v in saved.items():
-                if v is None:
-                    os.environ.pop(k, None)
-                else:
-                    os.environ[k] = v
+            m_local, m_s3 = _peak_convert_mb(long, tmp / "ml"), _peak_convert_mb(long_uri, tmp / "ms")
     note = f"2 x {seconds:.0f} s ROS 2 bags, {SIZE[0]}x{SIZE[1]} JPEG 30 Hz, 1 worker, moto S3 on loopback"
     return [
         Row(

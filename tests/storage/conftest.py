@@ -5,11 +5,15 @@ talks HTTP to it through pyarrow.fs (and boto3 for the lock), exactly as to a re
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+
+from tests import procs
 
 CREDENTIALS = {
     "AWS_ACCESS_KEY_ID": "vla0-test",
@@ -54,26 +58,27 @@ class S3:
         """The environment for a command-line run against this server."""
         return {**os.environ, "VLA0_S3_ENDPOINT": self.endpoint, **extra}
 
+    def cli(self, *args: object, **extra: str) -> subprocess.CompletedProcess:
+        """``vla0-data ARGS`` against this server, under procs' process-group cleanup."""
+        return procs.run(
+            [sys.executable, "-m", "vla0_data", *args],
+            env=self.env(**extra),
+            capture_output=True,
+            text=True,
+            timeout=600,
+        )
+
 
 @pytest.fixture(scope="session")
 def s3(tmp_path_factory) -> Iterator[S3]:
     from pyarrow.fs import S3FileSystem
 
-    from vla0_data.storage.local_server import serve
+    from vla0_data.storage.local_server import environment, serve
 
-    saved = {k: os.environ.get(k) for k in (*CREDENTIALS, "VLA0_S3_ENDPOINT", "VLA0_STAGING_DIR")}
-    os.environ.update(CREDENTIALS)
-    os.environ["VLA0_STAGING_DIR"] = str(tmp_path_factory.mktemp("staging"))
-    try:
-        with serve() as endpoint:
-            os.environ["VLA0_S3_ENDPOINT"] = endpoint
-            host = endpoint.removeprefix("http://")
-            yield S3(
-                endpoint, S3FileSystem(endpoint_override=host, scheme="http", allow_bucket_creation=True)
-            )
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+    with (
+        environment(**CREDENTIALS, VLA0_STAGING_DIR=str(tmp_path_factory.mktemp("staging"))),
+        serve() as endpoint,
+        environment(VLA0_S3_ENDPOINT=endpoint),
+    ):
+        host = endpoint.removeprefix("http://")
+        yield S3(endpoint, S3FileSystem(endpoint_override=host, scheme="http", allow_bucket_creation=True))

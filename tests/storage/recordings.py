@@ -5,7 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from tests.conftest import ROOT
-from vla0_data.config.pipeline import ActionSpec, AlignSpec, CameraSpec, PipelineSpec, VectorSpec
+from tests.sources import test_sources as sources
+from vla0_data.config.pipeline import PipelineSpec
 from vla0_data.testing.recordings import (
     SynthConfig,
     write_foxglove_mcap,
@@ -14,20 +15,10 @@ from vla0_data.testing.recordings import (
 )
 
 CFG = SynthConfig(duration_s=1.5, image_size=(96, 72))
-ROS_SPEC = PipelineSpec(
-    fps=10.0,
-    cameras=(CameraSpec("front", "/camera/front/image/compressed", AlignSpec("hold", max_age_ms=70)),),
-    state=VectorSpec("/follower/joint_states", joints=CFG.joints, align=AlignSpec("hold", max_age_ms=20)),
-    action=ActionSpec(
-        "topic", VectorSpec("/leader/joint_states", joints=CFG.joints, align=AlignSpec("hold", max_age_ms=20))
-    ),
-).with_overrides(image_width=64, image_height=48, shard_size_mb=0.02)
-FOX_SPEC = PipelineSpec(
-    fps=10.0,
-    cameras=(CameraSpec("front", "/camera/front", AlignSpec("hold", max_age_ms=70)),),
-    state=VectorSpec("/joints", kind="fields", paths=("positions",), align=AlignSpec("hold", max_age_ms=20)),
-    action=ActionSpec("next_state"),
-).with_overrides(image_width=64, image_height=48, shard_size_mb=0.02)
+# the source tests' specs, with small images and shards (several shards from a short recording)
+SMALL = {"image_width": 64, "image_height": 48, "shard_size_mb": 0.02}
+ROS_SPEC = sources.ROS_SPEC.with_overrides(**SMALL)
+FOX_SPEC = sources.FOX_SPEC.with_overrides(**SMALL)
 LEROBOT = ROOT / "examples/data/sim/lerobot"  # LeRobot v3.0 with AV1/H.264 video, as export writes it
 
 

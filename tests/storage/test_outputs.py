@@ -113,13 +113,7 @@ def test_a_second_writer_into_a_locked_prefix_is_refused_in_one_line(s3, bags, t
     spec_path = tmp_path / "spec.toml"
     ROS_SPEC.save(spec_path)
     with PrefixLock(out, "conversion"):
-        r = procs.run(
-            [sys.executable, "-m", "vla0_data", "convert", *bags, "-p", spec_path, "--out", out],
-            env=s3.env(),
-            capture_output=True,
-            text=True,
-            timeout=300,
-        )
+        r = s3.cli("convert", *bags, "-p", spec_path, "--out", out)
     assert r.returncode == 2, r.stderr
     lines = r.stderr.strip().splitlines()
     assert (
@@ -191,44 +185,14 @@ def test_export_and_stats_to_s3_write_the_local_bytes(s3, bags, tmp_path):
     prefix = s3.bucket("outputs")
     runs = {}
     for name, out in (("local", tmp_path / "ds"), ("s3", f"{prefix}/ds")):
-        r = procs.run(
-            [
-                sys.executable,
-                "-m",
-                "vla0_data",
-                "export",
-                *bags,
-                "-p",
-                spec_path,
-                "--out",
-                out,
-                "--video",
-                "image",
-            ],
-            env=s3.env(),
-            capture_output=True,
-            text=True,
-            timeout=300,
-        )
+        r = s3.cli("export", *bags, "-p", spec_path, "--out", out, "--video", "image")
         assert r.returncode == 0, r.stderr
         runs[name] = r
     assert _tree(s3.download(f"{prefix}/ds", tmp_path / "ds-back")) == _tree(tmp_path / "ds")
-    again = procs.run(
-        [sys.executable, "-m", "vla0_data", "export", *bags, "-p", spec_path, "--out", f"{prefix}/ds"],
-        env=s3.env(),
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    again = s3.cli("export", *bags, "-p", spec_path, "--out", f"{prefix}/ds")
     assert again.returncode == 2 and "s3://outputs/ds already holds a dataset" in again.stderr
     for out in (tmp_path / "stats.json", f"{prefix}/stats.json"):
-        r = procs.run(
-            [sys.executable, "-m", "vla0_data", "stats", *bags, "-p", spec_path, "--out", out],
-            env=s3.env(),
-            capture_output=True,
-            text=True,
-            timeout=300,
-        )
+        r = s3.cli("stats", *bags, "-p", spec_path, "--out", out)
         assert r.returncode == 0, r.stderr
     back = s3.download(f"{prefix}/stats.json", tmp_path / "stats-back.json")
     assert back.read_bytes() == (tmp_path / "stats.json").read_bytes()
@@ -242,13 +206,7 @@ def test_stats_of_recordings_in_s3_are_those_of_their_local_copies(s3, bags, tmp
     uris = [s3.upload(Path(b), f"{s3.bucket('outputs')}/stats-src/{Path(b).name}") for b in bags]
     docs = []
     for srcs, out in ((bags, tmp_path / "here.json"), (uris, tmp_path / "there.json")):
-        r = procs.run(
-            [sys.executable, "-m", "vla0_data", "stats", *srcs, "-p", spec_path, "--out", out],
-            env=s3.env(),
-            capture_output=True,
-            text=True,
-            timeout=300,
-        )
+        r = s3.cli("stats", *srcs, "-p", spec_path, "--out", out)
         assert r.returncode == 0, r.stderr
         docs.append(json.loads(out.read_text()))
     assert docs[1].pop("source") == uris and docs[0].pop("source") == bags

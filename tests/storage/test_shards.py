@@ -4,12 +4,10 @@ that reads shards (inspect, preview, validate, train) gives what it gives on the
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import pytest
 
-from tests import procs
 from tests.storage.recordings import ROS_SPEC, write
 from vla0_data.convert.run import convert
 from vla0_data.errors import Vla0Error
@@ -28,12 +26,6 @@ def shards(s3, tmp_path_factory):
     ]
     local = Path(convert(bags, ROS_SPEC.with_overrides(val_fraction=0.5), root / "out", workers=1).out_dir)
     return local, s3.upload(local, f"{s3.bucket('shards')}/out")
-
-
-def _cli(s3, *args):
-    return procs.run(
-        [sys.executable, "-m", "vla0_data", *args], env=s3.env(), capture_output=True, text=True, timeout=600
-    )
 
 
 @pytest.mark.parametrize("streaming", [True, False])
@@ -74,18 +66,18 @@ def test_the_manifest_checks_hold_over_s3(s3, shards, tmp_path):
 
 def test_inspect_preview_and_validate_read_shards_in_s3(s3, shards, tmp_path):
     local, uri = shards
-    here, there = (_cli(s3, "inspect", p, "--json") for p in (local, uri))
+    here, there = (s3.cli("inspect", p, "--json") for p in (local, uri))
     assert here.returncode == there.returncode == 0, there.stderr
     a, b = json.loads(here.stdout), json.loads(there.stdout)
     assert b.pop("path") == uri and a.pop("path") == str(local)
     assert a == b
     for name, src in (("here", local), ("there", uri)):
-        r = _cli(s3, "preview", src, "--out", tmp_path / f"{name}.png", "--n", "4")
+        r = s3.cli("preview", src, "--out", tmp_path / f"{name}.png", "--n", "4")
         assert r.returncode == 0, r.stderr
     assert (tmp_path / "here.png").read_bytes() == (tmp_path / "there.png").read_bytes()
     # the two-episode fixture's val split lies outside the train stats: validate fails the same way
     codes = [
-        _cli(s3, "validate", src, "--report", tmp_path / f"{n}.json")
+        s3.cli("validate", src, "--report", tmp_path / f"{n}.json")
         for n, src in (("here", local), ("there", uri))
     ]
     assert codes[0].returncode == codes[1].returncode == 1 and codes[0].stderr == codes[1].stderr
@@ -103,8 +95,7 @@ def test_train_streams_shards_from_s3(s3, shards, tmp_path):
     model = tmp_path / "tiny"
     family.tiny_model().save_pretrained(model)
     load_tokenizer(family=family).save_pretrained(model)
-    r = _cli(
-        s3,
+    r = s3.cli(
         "train",
         uri,
         "--output",

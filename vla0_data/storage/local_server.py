@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import signal
 import sys
 import threading
@@ -46,6 +47,21 @@ def serve(port: int = 0, buckets: Sequence[str] = (), host: str = "127.0.0.1") -
         yield endpoint
     finally:
         server.stop()
+
+
+@contextmanager
+def environment(**values: str) -> Iterator[None]:
+    """These environment variables set for the block, the previous values back after it."""
+    saved = {k: os.environ.get(k) for k in values}
+    os.environ.update(values)
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 def main(argv: list[str] | None = None) -> int:
