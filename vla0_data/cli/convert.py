@@ -18,12 +18,13 @@ from vla0_data.storage.uri import display, is_uri
 def convert(
     sources: Annotated[
         list[str],
-        typer.Argument(
-            help="Recordings: ROS bags, .mcap files, LeRobot datasets; paths or URIs (s3://bucket/runs/*.mcap)."
-        ),
+        typer.Argument(help=f"Recordings: {opt.RECORDINGS}; paths or URIs (s3://bucket/runs/*.mcap)."),
     ],
     out_dir: Annotated[
-        str, typer.Option("--out", "-o", help="Output folder or URI (s3://...) for shards and manifest.json.")
+        str,
+        typer.Option(
+            "--out", "--output", "-o", help="Output folder or URI (s3://...) for shards and manifest.json."
+        ),
     ],
     pipeline: opt.PipelineOpt = None,
     horizon: Annotated[int | None, typer.Option("--horizon", "-H", help="Action chunk length H.")] = None,
@@ -51,13 +52,16 @@ def convert(
     overwrite: Annotated[
         bool, typer.Option("--overwrite", help="Replace a conversion with another config.")
     ] = False,
+    skip_bad_episodes: opt.SkipBadOpt = False,
+    as_json: opt.JsonOpt = False,
     storage_endpoint: opt.StorageEndpointOpt = None,
 ) -> None:
     """Convert recordings into chunked (image, prompt, action text) SFT shards and a manifest."""
-    from vla0_data.config.resolve import parse_image_size, resolve_spec
-    from vla0_data.convert.engine import resolve_workers
+    from vla0_data.config.pipeline import Overrides
     from vla0_data.convert.run import convert as convert_recordings
     from vla0_data.io.stats_file import load_stats
+    from vla0_data.runner.engine import resolve_workers
+    from vla0_data.sources.resolve import parse_image_size, resolve_spec
 
     workers = resolve_workers(workers)
     sources, qualify = opt.locations(sources, storage_endpoint, pipeline)
@@ -71,19 +75,47 @@ def convert(
         action,
         fps,
         task,
-        horizon=horizon,
-        bins=bins,
-        val_fraction=val_fraction,
-        image_width=w,
-        image_height=h,
-        image_format=image_format,
-        shard_size_mb=shard_size_mb,
+        Overrides(
+            horizon=horizon,
+            bins=bins,
+            val_fraction=val_fraction,
+            image_width=w,
+            image_height=h,
+            image_format=image_format,  # type: ignore[arg-type]  (the schema checks it)
+            shard_size_mb=shard_size_mb,
+            strict=False if skip_bad_episodes else None,
+        ),
     ).without_storage()
     given = load_stats(stats_path) if stats_path else None
     with opt.phases() as progress:
         writing(None if is_uri(out_dir) else Path(out_dir))
         result = convert_recordings(sources, spec, out_dir, workers, engine, given, overwrite, progress)  # type: ignore[arg-type]
     m = result.manifest
+    if as_json:
+        opt.print_json(
+            {
+                "out": display(out_dir),
+                "up_to_date": result.up_to_date,
+                "resumed_parts": result.resumed_parts,
+                "workers": workers,
+                "engine": engine,
+                "horizon": m.action.horizon,
+                "dims": m.action.dims,
+                "bins": m.action.bins,
+                "splits": {
+                    split: {
+                        "episodes": m.counts.episodes[split],
+                        "frames": m.counts.frames[split],
+                        "shards": len(info.shards),
+                        "clipped": sum(m.counts.clipped[split]),
+                    }
+                    for split, info in m.splits.items()
+                },
+                "dropped": m.counts.dropped,
+                "repeated": m.counts.repeated,
+            }
+        )
+        return
     if result.up_to_date:
         out.print(f"{display(out_dir)} is up to date (same sources and config)")
     t = Table(title=f"{display(out_dir)}: {m.action.horizon}x{m.action.dims} actions, B={m.action.bins}")

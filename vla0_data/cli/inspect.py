@@ -11,19 +11,14 @@ from rich.console import Console
 from rich.table import Table
 
 from vla0_data.cli import _shared as opt
-from vla0_data.cli._shared import out
+from vla0_data.cli._shared import RECORDINGS, out
 from vla0_data.errors import Vla0Error
 
 
 def inspect(
     source: Annotated[
         str,
-        typer.Argument(
-            help=(
-                "A ROS bag (.bag, bag folder, .db3), an .mcap file, a LeRobot dataset, or a shards folder; "
-                "a path or a URI (s3://...)."
-            )
-        ),
+        typer.Argument(help=f"A recording ({RECORDINGS}), or a shards folder; a path or a URI (s3://...)."),
     ],
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object instead of tables.")] = False,
     suggest_pipeline: Annotated[
@@ -60,7 +55,9 @@ def inspect(
         suggestion = suggest_spec(source)
         suggestion.save(suggest_pipeline)
         for note in suggestion.notes:
-            Console(stderr=True).print(f"{suggest_pipeline}: {note}", markup=False, highlight=False)
+            Console(stderr=True).print(
+                f"{suggest_pipeline}: {note}", markup=False, highlight=False, soft_wrap=True
+            )
     if as_json:
         typer.echo(json.dumps(info, indent=2))
         return
@@ -77,10 +74,14 @@ def _print_recording(info: dict[str, Any]) -> None:
         span = (s["end_ns"] - s["start_ns"]) / 1e9
         t.add_row(s["name"], s["type"], str(s["count"]), f"{s['rate_hz']:.1f}", f"{span:.1f}", s["role"])
     out.print(t)
-    for p in info.get("problems", [])[:20]:
-        out.print(f"[yellow]problem[/yellow]: {p}", highlight=False)
-    if len(info.get("problems", [])) > 20:
-        out.print(f"... and {len(info['problems']) - 20} more problem(s) (see --json)")
+    from vla0_data.sources.inspect import problem_classes
+
+    problems = info.get("problems", [])
+    for example, n in problem_classes(problems):
+        like = f" (and {n - 1} more like it)" if n > 1 else ""
+        out.print(f"[yellow]problem[/yellow]: {example}{like}", highlight=False)
+    if any(n > 1 for _, n in problem_classes(problems)):
+        out.print(f"{len(problems)} problem(s) in all: --json lists every one")
 
 
 def _print_shards(s: dict[str, Any]) -> None:

@@ -11,12 +11,13 @@ from pathlib import Path
 import numpy as np
 
 from vla0_data.config.pipeline import ActionSpec, AlignSpec, CameraSpec, PipelineSpec, VectorSpec
-from vla0_data.config.resolve import camera_name
 from vla0_data.errors import Vla0Error
-from vla0_data.sources import LeRobotRecording, Recording, naming, open_recording
-from vla0_data.sources.model import StreamInfo
+from vla0_data.sources import naming, open_recording
+from vla0_data.sources.extract import numeric_leaves
+from vla0_data.sources.model import Recording, StreamInfo
+from vla0_data.sources.resolve import camera_name
 
-_COMMAND = re.compile(r"(command|cmd|leader|action|target|goal)", re.IGNORECASE)
+COMMAND = re.compile(r"(command|cmd|leader|action|target|goal)", re.IGNORECASE)
 _STATE = re.compile(r"(joint|state|pose|position|odom|follower)", re.IGNORECASE)
 
 
@@ -46,9 +47,8 @@ def suggest_spec(path: str | os.PathLike[str]) -> Suggestion:
 def _suggest(path: str | os.PathLike[str]) -> Suggestion:
     rec = open_recording(path)
     try:
-        if isinstance(rec, LeRobotRecording):
-            return _suggest_lerobot(rec)
-        return _suggest_from_streams(rec, rec.streams())
+        own = rec.suggest()
+        return own if own is not None else _suggest_from_streams(rec, rec.streams())
     finally:
         rec.close()
 
@@ -70,41 +70,179 @@ def _usable(s: StreamInfo) -> bool:
 
 
 def _suggest_from_streams(rec: Recording, streams: list[StreamInfo]) -> Suggestion:
-    cams = [s for s in streams if s.role == "camera" and s.count]
+    cams, twins = distinct_cameras([s for s in streams if s.role == "camera" and s.count])
     vectors = [s for s in streams if s.role in ("joints", "numeric") and _usable(s)]
     if not vectors:
         listing = ", ".join(f"{s.name} ({s.type})" for s in streams) or "none"
         raise Vla0Error(f"{rec.path}: no joint or numeric topic to use as state; topics: {listing}")
-    commands = [s for s in vectors if _COMMAND.search(s.name)]
+    commands = [s for s in vectors if COMMAND.search(s.name)]
     states = [s for s in vectors if s not in commands] or vectors
     state = max(states, key=lambda s: (s.role == "joints", bool(_STATE.search(s.name)), s.count))
     others = [s for s in commands if s is not state]
     command = max(others, key=lambda s: (s.role == "joints", s.count)) if others else None
     periods = _periods_ms(rec, [c.name for c in cams] + [state.name] + ([command.name] if command else []))
-    # No faster than the slowest stream a frame needs, so that no tick repeats a message.
-    rates = [c.rate_hz for c in cams] + [state.rate_hz] + ([command.rate_hz] if command else [])
-    fps = float(max(1, min(1000, math.floor(min(rates) + 1e-6))))
+    # The rate of the slowest stream a frame needs, so that ticks rarely repeat a message.
+    slowest = min([*cams, state, *([command] if command else [])], key=lambda s: s.rate_hz)
+    fps, why = control_rate(slowest.rate_hz)
     taken: set[str] = set()
     names = {c.name: camera_name(c.name, taken) for c in cams}
-    notes = []
+    notes = [f"fps = {fps:g}: {slowest.name} (the slowest stream a frame needs) {why}"]
+    notes += [
+        f"{left} left out: the same camera as {kept} (same frame count, rate and span), and {kept} "
+        "decodes every frame on its own"
+        for left, kept in twins
+    ]
     if not cams:
         notes.append("no camera topic found: add a [[cameras]] entry; VLA-0 rows need an image")
-    if command is None:
+    align = _hold(periods.get(state.name))
+    state_vec = VectorSpec(state.name, align=align)
+    action = (
+        ActionSpec("topic", VectorSpec(command.name, align=_hold(periods.get(command.name))))
+        if command
+        else ActionSpec("next_state")
+    )
+    table = _table_fields(rec, state) if command is None and state.role == "numeric" else None
+    if table is not None:
+        state_paths, action_paths, left = table
+        state_vec = VectorSpec(state.name, kind="fields", paths=state_paths, align=align)
+        action = ActionSpec("topic", VectorSpec(state.name, kind="fields", paths=action_paths, align=align))
+        notes.append(
+            f"{state.name} carries state and action side by side: state = {', '.join(state_paths)}; "
+            f"action = {', '.join(action_paths)}"
+            + (f"; left out as counters or times: {', '.join(left)}" if left else "")
+        )
+    elif command is None:
         notes.append(
             f"no command topic found (named like action, command, leader or target): the action is the "
             f"next state of {state.name}; set [action] source = 'topic' and [action.vector] to use one"
         )
+    task, task_note = _task_from_streams(rec, streams)
+    notes.append(task_note)
     spec = PipelineSpec(
         name=os.path.basename(os.path.normpath(rec.path)) or "recording",
         format=rec.format,  # type: ignore[arg-type]
         fps=fps,
+        task=task,
         cameras=tuple(CameraSpec(names[c.name], c.name, _hold(periods.get(c.name))) for c in cams),
-        state=VectorSpec(state.name, align=_hold(periods.get(state.name))),
-        action=ActionSpec("topic", VectorSpec(command.name, align=_hold(periods.get(command.name))))
-        if command
-        else ActionSpec("next_state"),
+        state=state_vec,
+        action=action,
     )
     return Suggestion(spec, tuple(notes))
+
+
+# Bookkeeping a table message carries beside the vectors: never a state or action dimension.
+_COUNTER = re.compile(
+    r"(^|[._])(episode|frame|index|idx|task|timestamp|time|stamp|step|seq|count)s?([._]|$)", re.I
+)
+
+
+def _table_fields(
+    rec: Recording, stream: StreamInfo
+) -> tuple[tuple[str, ...], tuple[str, ...], list[str]] | None:
+    """A message that holds the state, the action and bookkeeping columns side by side (one
+    message per frame, as some MCAP writers log a dataset's rows): its numeric fields split by
+    name into (state paths, action paths, left out), or None when it is not such a message."""
+    first = next(iter(rec.backend.iter_raw([stream.name])), None)
+    if first is None:
+        return None
+    paths = numeric_leaves(rec.backend.decode(first[0], first[2]))
+    left = [p for p in paths if _COUNTER.search(p)]
+    actions = tuple(p for p in paths if p not in left and COMMAND.search(p))
+    states = tuple(p for p in paths if p not in left and p not in actions)
+    return (states, actions, left) if states and actions else None
+
+
+def _is_video(s: StreamInfo) -> bool:
+    return s.type.replace("/msg/", "/").split("/")[-1].split(".")[-1] == "CompressedVideo"
+
+
+def _same_frames(a: StreamInfo, b: StreamInfo) -> bool:
+    """Two camera streams that carry the same frames: as many messages (within 1 %, at least 1),
+    over the same span (within a frame period)."""
+    period = 1e9 / max(a.rate_hz, b.rate_hz, 1e-9)
+    return (
+        abs(a.count - b.count) <= max(1, 0.01 * max(a.count, b.count))
+        and abs(a.start_ns - b.start_ns) <= period
+        and abs(a.end_ns - b.end_ns) <= period
+    )
+
+
+def distinct_cameras(cams: list[StreamInfo]) -> tuple[list[StreamInfo], list[tuple[str, str]]]:
+    """The camera streams less those that repeat another's frames as a compressed video stream
+    (a camera published both as images and as video is one camera): the images are kept, since
+    each decodes on its own where video needs every frame before it. Also (left out, kept)."""
+    stills = [c for c in cams if not _is_video(c)]
+    kept, twins = [], []
+    for c in cams:
+        twin = next((s for s in stills if s is not c and _same_frames(c, s)), None) if _is_video(c) else None
+        if twin is None:
+            kept.append(c)
+        else:
+            twins.append((c.name, twin.name))
+    return kept, twins
+
+
+_TASK_TOPIC = re.compile(r"(task|instruction|prompt|language|goal_text)", re.IGNORECASE)
+
+
+def _task_from_streams(rec: Recording, streams: list[StreamInfo]) -> tuple[str, str]:
+    """The instruction a recording carries (the first message of a string topic named like a
+    task), and a note saying where it came from or what the user must write."""
+    for s in streams:
+        if s.count and s.type.split("/")[-1] == "String" and _TASK_TOPIC.search(s.name):
+            for topic, _, raw in rec.backend.iter_raw([s.name]):
+                text = str(getattr(rec.backend.decode(topic, raw), "data", "")).strip()
+                if text:
+                    return text, f"task: the first message of {s.name}; check that it holds for every episode"
+                break
+    return "", (
+        "task: the recording names no instruction (no string topic named like task or instruction); "
+        'write it in task = "..." (convert refuses an empty one unless given --task "")'
+    )
+
+
+# Rates recorders and cameras are set to; a measured rate this close to one was recorded at it.
+USUAL_HZ = (
+    1,
+    2,
+    5,
+    10,
+    12,
+    15,
+    20,
+    24,
+    25,
+    30,
+    40,
+    50,
+    60,
+    90,
+    100,
+    120,
+    125,
+    150,
+    200,
+    240,
+    250,
+    300,
+    400,
+    500,
+    1000,
+)
+_NEAR = 0.03
+
+
+def control_rate(measured_hz: float) -> tuple[float, str]:
+    """The rate a stream measured at ``measured_hz`` was recorded at, and why: the nearest usual
+    rate within 3 % (49.996 Hz is 50, 19.8 is 20, 29.97 is 30), else the measured rate itself to
+    0.01 Hz, within 0.01 .. 1000 Hz."""
+    if not math.isfinite(measured_hz) or measured_hz <= 0:
+        return 1.0, "has no measurable rate; 1 Hz, set fps to the rate it was recorded at"
+    nearest = min(USUAL_HZ, key=lambda r: abs(r - measured_hz))
+    if abs(nearest - measured_hz) <= _NEAR * nearest:
+        return float(nearest), f"runs at {measured_hz:.6g} Hz, within {_NEAR:.0%} of the usual {nearest} Hz"
+    exact = min(1000.0, max(0.01, round(measured_hz, 2)))
+    return exact, f"runs at {measured_hz:.6g} Hz, no usual rate within {_NEAR:.0%}: its measured rate"
 
 
 def _hold(p99_ms: float | None) -> AlignSpec:
@@ -118,34 +256,9 @@ def _hold(p99_ms: float | None) -> AlignSpec:
 
 def _periods_ms(rec: Recording, topics: list[str]) -> dict[str, float]:
     """99th-percentile interval between consecutive messages of each topic (log time; no decode)."""
-    times: dict[str, list[int]] = {t: [] for t in topics}
-    for topic, t, _ in rec.backend.iter_raw(topics):
-        times[topic].append(t)
     out = {}
-    for topic, ts in times.items():
+    for topic, ts in rec.message_times(topics).items():
         if len(ts) > 2:
-            gaps = np.diff(np.sort(np.asarray(ts, dtype=np.int64)))
+            gaps = np.diff(np.sort(ts))
             out[topic] = float(np.percentile(gaps, 99)) / 1e6
     return out
-
-
-def _suggest_lerobot(rec: LeRobotRecording) -> Suggestion:
-    """The dataset's own defaults; when no feature is named like an action, a spec whose action
-    the user fills in, with a note saying so."""
-    try:
-        return Suggestion(rec.default_spec())
-    except Vla0Error:
-        pass
-    candidates = [k for k, f in rec.features.items() if f.get("dtype") not in ("video", "image")]
-    named = [k for k in candidates if _COMMAND.search(k)]
-    action = named[0] if named else None
-    spec = rec.default_spec(action=action or PLACEHOLDER, check=False)
-    notes = (
-        (f"the action feature was guessed from its name: {action!r}; check it",)
-        if action
-        else (
-            f"no feature is named like an action: replace {PLACEHOLDER!r} in [action.vector] with the "
-            f"feature holding the actions (features: {', '.join(candidates)})",
-        )
-    )
-    return Suggestion(spec, notes)

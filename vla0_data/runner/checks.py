@@ -1,0 +1,38 @@
+"""The checks every job makes before any work: settings that make sense, sources that exist."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+
+from vla0_data.config.pipeline import PipelineSpec
+from vla0_data.errors import Vla0Error
+from vla0_data.io.paths import check_recording_path
+from vla0_data.sources import registry
+
+
+def check_run(spec: PipelineSpec, workers: int) -> None:
+    """Refuse absurd settings before any work: the schema's bounds, finite numbers, workers."""
+    from vla0_data.io.schemas import validate
+
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise Vla0Error(f"workers must be a whole number of at least 1, got {workers!r}")
+    validate(spec.to_dict(), "pipeline", "the pipeline spec (with the command-line options)")
+    registry.check_name(spec.format)
+
+
+def check_sources_exist(sources: Sequence[str | os.PathLike[str]]) -> None:
+    """Refuse a missing source at once: before a pool starts, whose workers a refused run would
+    otherwise wait for before it exits. A URI is looked up in its storage (a missing bucket,
+    wrong credentials or an unreachable endpoint are refused here, in one line)."""
+    from vla0_data.storage.uri import is_uri
+
+    for s in sources:
+        if is_uri(s):
+            from vla0_data.storage.errors import not_found
+            from vla0_data.storage.rpath import RemotePath
+
+            if not RemotePath(str(s)).exists():
+                raise not_found(str(s))
+        else:
+            check_recording_path(s)
