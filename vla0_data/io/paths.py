@@ -20,7 +20,12 @@ _KINDS = {
 
 def check_readable(path: str | os.PathLike[str], what: str = "file", folder_ok: bool = False) -> bool:
     """True where ``path`` is a regular file (or, with ``folder_ok``, a folder), False where
-    nothing is there (the caller says what it missed); anything else raises."""
+    nothing is there (the caller says what it missed); anything else raises. An object in
+    storage (a :class:`~vla0_data.storage.rpath.RemotePath`) is there or not."""
+    from vla0_data.storage.rpath import RemotePath
+
+    if isinstance(path, RemotePath):
+        return path.is_file() or (folder_ok and path.is_dir())
     try:
         st = os.stat(path)
     except ValueError:  # the one thing os.stat raises ValueError for

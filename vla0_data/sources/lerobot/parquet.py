@@ -29,9 +29,9 @@ def guarded(path: Path, what: str, read: Callable[[], T]) -> T:
 def _present(path: Any, what: str) -> tuple[Any, Any]:
     """(source, filesystem) for pyarrow: a local path checked first, a remote one (a
     :class:`~vla0_data.storage.rpath.RemotePath`) as its path in its filesystem."""
-    from vla0_data.storage.rpath import RemotePath, arrow_source
+    from vla0_data.storage.rpath import arrow_source
 
-    if not (path.exists() if isinstance(path, RemotePath) else check_readable(path, what)):
+    if not check_readable(path, what):
         raise Vla0Error(f"{path}: no such {what}")
     return arrow_source(path)
 
