@@ -46,6 +46,16 @@ def check_recording_path(path: str | os.PathLike[str]) -> None:
     """A recording's path, and for a folder the files in it that a bag reader opens
     (``metadata.yaml``, ``.db3``, ``.mcap``): present, and each a regular file. A LeRobot
     dataset's files are checked as they are opened."""
+    from vla0_data.storage.uri import is_uri
+
+    if is_uri(str(path)):  # an object or prefix in storage: there, or one line saying what is not
+        from vla0_data.storage.errors import not_found
+        from vla0_data.storage.rpath import RemotePath
+
+        p = path if isinstance(path, RemotePath) else RemotePath(str(path))
+        if not p.exists():
+            raise not_found(p.uri)
+        return
     if not check_readable(path, "recording", folder_ok=True):
         raise Vla0Error(f"{path}: no such file or folder")
     if os.path.isdir(path):

@@ -25,14 +25,5 @@ def check_sources_exist(sources: Sequence[str | os.PathLike[str]]) -> None:
     """Refuse a missing source at once: before a pool starts, whose workers a refused run would
     otherwise wait for before it exits. A URI is looked up in its storage (a missing bucket,
     wrong credentials or an unreachable endpoint are refused here, in one line)."""
-    from vla0_data.storage.uri import is_uri
-
     for s in sources:
-        if is_uri(s):
-            from vla0_data.storage.errors import not_found
-            from vla0_data.storage.rpath import RemotePath
-
-            if not RemotePath(str(s)).exists():
-                raise not_found(str(s))
-        else:
-            check_recording_path(s)
+        check_recording_path(s)

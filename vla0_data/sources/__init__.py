@@ -22,7 +22,7 @@ from vla0_data.errors import Vla0Error
 from vla0_data.io.folders import MANIFEST, WORK
 from vla0_data.io.paths import check_recording_path
 from vla0_data.sources import registry
-from vla0_data.storage.rpath import RemotePath, path_of
+from vla0_data.storage.rpath import path_of
 
 if TYPE_CHECKING:
     from vla0_data.sources.backend import RecordingError
@@ -68,13 +68,7 @@ def detect_format(path: str | os.PathLike[str]) -> str:
     MCAP), ...), from the path and file header; a shards folder is refused by name. A URI
     (``s3://...``) is looked at in its storage."""
     p = path_of(path)
-    if isinstance(p, RemotePath):
-        if not p.exists():
-            from vla0_data.storage.errors import not_found
-
-            raise not_found(p.uri)
-    else:
-        check_recording_path(p)  # present, and no FIFO, NUL byte or symlink loop
+    check_recording_path(p)  # present, and no FIFO, NUL byte or symlink loop (a URI: in its storage)
     if p.is_dir():
         if (p / MANIFEST).exists():
             raise Vla0Error(f"{p}: a vla0-data shards folder ({MANIFEST}), not a recording")

@@ -42,6 +42,7 @@ class EpisodePlan:
 
 class MessageEpisode(Episode):
     absolute_clock = True  # log or header time
+
     def __init__(
         self, recording: MessageRecording, plan: EpisodePlan, drops: Drops, decode_size: Size | None
     ) -> None:
