@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any
 
 from vla0_data.errors import Vla0Error
 from vla0_data.io.jsonfile import read_json
+from vla0_data.shards.card import CARD
 from vla0_data.shards.manifest import MANIFEST, WORK, read_manifest
 from vla0_data.storage import commit
 from vla0_data.storage.uri import child, display
@@ -68,7 +69,7 @@ def _prepare(location: str, fingerprint: str, overwrite: bool) -> bool:
         raise Vla0Error(
             f"{out} holds an unfinished conversion with a different config; pass --overwrite to discard it"
         )
-    foreign = [r for r in there if r != MANIFEST and not r.startswith(("data/", f"{WORK}/", "."))]
+    foreign = [r for r in there if r not in (MANIFEST, CARD) and not r.startswith(("data/", f"{WORK}/", "."))]
     if foreign:
         raise Vla0Error(
             f"{out} is not empty and holds no vla0-data conversion ({foreign[0]}); choose an empty prefix"
