@@ -18,6 +18,7 @@ import import_graph
 LAYERS: list[set[str]] = [
     {"errors", "_version"},
     {"core"},  # pure: no I/O
+    {"storage"},  # where bytes live: local paths and object stores (URIs), the commit protocol
     {"io"},  # files, schemas, arrow
     {"config", "sim", "models"},  # the spec dataclasses; the simulated arm; model families
     {"sources"},  # recordings: the format registry and its readers
