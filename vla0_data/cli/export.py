@@ -12,9 +12,12 @@ from vla0_data.cli._shared import out, writing
 
 
 def export(
-    sources: Annotated[list[Path], typer.Argument(help=f"Recordings: {opt.RECORDINGS}.")],
+    sources: Annotated[list[str], typer.Argument(help=f"Recordings: {opt.RECORDINGS}; paths or URIs.")],
     out_dir: Annotated[
-        Path, typer.Option("--out", "--output", "-o", help="Folder for the LeRobot v3.0 dataset.")
+        str,
+        typer.Option(
+            "--out", "--output", "-o", help="Folder or URI (s3://...) for the LeRobot v3.0 dataset."
+        ),
     ],
     pipeline: opt.PipelineOpt = None,
     camera: opt.CameraOpt = None,
@@ -42,13 +45,17 @@ def export(
     ] = False,
     skip_bad_episodes: opt.SkipBadOpt = False,
     as_json: opt.JsonOpt = False,
+    storage_endpoint: opt.StorageEndpointOpt = None,
 ) -> None:
     """Export recordings as a LeRobot v3.0 dataset (parquet, mp4, meta) that lerobot loads."""
     from vla0_data.config.pipeline import Overrides
     from vla0_data.export import ExportOptions
     from vla0_data.export import export as export_recordings
     from vla0_data.sources.resolve import parse_image_size, resolve_spec
+    from vla0_data.storage.uri import display, is_uri
 
+    sources, qualify = opt.locations(sources, storage_endpoint, pipeline)
+    out_dir = qualify(out_dir)
     size = parse_image_size(image_size) if image_size else None
     spec = resolve_spec(
         sources,
@@ -59,10 +66,10 @@ def export(
         fps,
         task,
         Overrides(strict=False if skip_bad_episodes else None),
-    )
+    ).without_storage()
     options = ExportOptions(video=video, crf=crf, image_size=size, robot_type=robot_type)  # type: ignore[arg-type]
     with opt.phases() as progress:
-        writing(out_dir)
+        writing(None if is_uri(out_dir) else Path(out_dir))
         r = export_recordings(sources, spec, out_dir, options, workers, engine, overwrite, progress)  # type: ignore[arg-type]
     if as_json:
         from dataclasses import asdict
@@ -70,7 +77,7 @@ def export(
         opt.print_json(asdict(r))
         return
     out.print(
-        f"wrote {out_dir}: LeRobot v3.0, {r.episodes} episode(s), {r.frames} frames, "
+        f"wrote {display(out_dir)}: LeRobot v3.0, {r.episodes} episode(s), {r.frames} frames, "
         + (f"video {r.codec}" if r.codec else "images as PNG")
         + f"; {r.workers} worker process(es)",
         soft_wrap=True,

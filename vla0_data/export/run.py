@@ -40,6 +40,7 @@ from vla0_data.shards.manifest import canonical_sha256, sha256_of, source_finger
 from vla0_data.sources import Episode
 from vla0_data.sources.lerobot.layout import INFO
 from vla0_data.sources.model import Drops
+from vla0_data.storage.uri import is_uri
 
 WORK = ".work"
 # The targets export writes, by name: a new one is a module implementing export.target's Protocol.
@@ -99,9 +100,13 @@ def export(
         if video is not None:
             check_video_size((w, h), video.encoder, "--image-size")
         spec = spec.with_overrides(image_width=w, image_height=h)
-    out = Path(out_dir)
     srcs = tuple(str(s) for s in sources)
     check_sources_exist(srcs)
+    if is_uri(str(out_dir)):
+        return _export_to_store(
+            srcs, spec, str(out_dir), options, workers, engine, overwrite, progress, target
+        )
+    out = Path(out_dir)
     pool = make_pool(engine, workers)
     fingerprint = _fingerprint(srcs, spec, options, video)
     with FolderLock(out, "export"):
@@ -112,6 +117,44 @@ def export(
         result = _assemble(out, srcs, spec, options, video, scanned, workers, progress, into)
         shutil.rmtree(work, ignore_errors=True)
     return replace(result, resumed=scanned.resumed)
+
+
+def _export_to_store(
+    srcs: tuple[str, ...],
+    spec: PipelineSpec,
+    location: str,
+    options: ExportOptions,
+    workers: int,
+    engine: Engine,
+    overwrite: bool,
+    progress: Progress | None,
+    target: str | ExportTarget,
+) -> ExportResult:
+    """``--out s3://...``: the prefix locked, the dataset built in a staging folder by the local
+    export, then published with its report (``meta/vla0_export.json``) last: a prefix holding the
+    report holds a whole dataset (see :mod:`vla0_data.storage.commit`). ``PREFIX/.work/export``
+    marks an unfinished export: its rerun keeps the objects it had published."""
+    from vla0_data.export.lerobot_v3 import REPORT
+    from vla0_data.storage import commit
+    from vla0_data.storage.lock import LOCK as PREFIX_LOCK
+    from vla0_data.storage.uri import child, display
+
+    marker = f"{WORK}/export"
+    with commit.staged(location, "export") as (folder, lock):
+        there = {k: v for k, v in commit.remote_files(location).items() if k != PREFIX_LOCK}
+        if REPORT in there:
+            if not overwrite:
+                raise Vla0Error(
+                    f"{display(location)} already holds a dataset; choose another --out or pass --overwrite"
+                )
+            commit.delete_object(child(location, REPORT))  # uncommitted first
+        elif there and marker not in there and not overwrite:
+            raise Vla0Error(f"{display(location)} is not empty; choose an empty or new prefix")
+        commit.put_bytes(b"", child(location, marker))
+        result = export(srcs, spec, folder, options, workers, engine, True, progress, target)
+        commit.publish(folder, location, REPORT, lock, keep=lambda rel: rel == marker)
+        commit.delete_object(child(location, marker))
+    return result
 
 
 def _target(target: str | ExportTarget) -> ExportTarget:

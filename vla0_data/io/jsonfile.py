@@ -38,9 +38,13 @@ def write_json_atomic(path: str | os.PathLike[str], doc: Any) -> Path:
 
 def read_text(path: str | os.PathLike[str], what: str = "file") -> str:
     """The text of a regular UTF-8 file, without a leading BOM; a missing, unreadable or
-    non-UTF-8 file is one :class:`Vla0Error` naming it."""
-    path = Path(path)
-    check_readable(path, what)
+    non-UTF-8 file is one :class:`Vla0Error` naming it. A URI (``s3://...``) is read from its
+    storage."""
+    from vla0_data.storage.rpath import path_of
+
+    path = path_of(path)
+    if isinstance(path, Path):
+        check_readable(path, what)
     try:
         data = path.read_bytes()
     except FileNotFoundError:

@@ -20,7 +20,12 @@ _KINDS = {
 
 def check_readable(path: str | os.PathLike[str], what: str = "file", folder_ok: bool = False) -> bool:
     """True where ``path`` is a regular file (or, with ``folder_ok``, a folder), False where
-    nothing is there (the caller says what it missed); anything else raises."""
+    nothing is there (the caller says what it missed); anything else raises. An object in
+    storage (a :class:`~vla0_data.storage.rpath.RemotePath`) is there or not."""
+    from vla0_data.storage.rpath import RemotePath
+
+    if isinstance(path, RemotePath):
+        return path.is_file() or (folder_ok and path.is_dir())
     try:
         st = os.stat(path)
     except ValueError:  # the one thing os.stat raises ValueError for
@@ -41,6 +46,16 @@ def check_recording_path(path: str | os.PathLike[str]) -> None:
     """A recording's path, and for a folder the files in it that a bag reader opens
     (``metadata.yaml``, ``.db3``, ``.mcap``): present, and each a regular file. A LeRobot
     dataset's files are checked as they are opened."""
+    from vla0_data.storage.uri import is_uri
+
+    if is_uri(str(path)):  # an object or prefix in storage: there, or one line saying what is not
+        from vla0_data.storage.errors import not_found
+        from vla0_data.storage.rpath import RemotePath
+
+        p = path if isinstance(path, RemotePath) else RemotePath(str(path))
+        if not p.exists():
+            raise not_found(p.uri)
+        return
     if not check_readable(path, "recording", folder_ok=True):
         raise Vla0Error(f"{path}: no such file or folder")
     if os.path.isdir(path):

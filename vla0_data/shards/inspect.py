@@ -5,6 +5,8 @@ from __future__ import annotations
 import os
 from typing import Any
 
+from vla0_data.storage.uri import display
+
 CHECKED = {
     False: "the manifest and the shards' footers (binding, row counts); inspect --verify hashes "
     "every shard and checks its rows",
@@ -26,7 +28,7 @@ def inspect_shards(path: str | os.PathLike[str], verify: bool = False) -> dict[s
             shard_paths(path, split, verify=True)
     a, st = m.action, m.stats
     return {
-        "path": str(path),
+        "path": display(str(path)),
         "format": "shards",
         "tool_version": m.tool_version,
         "horizon": a.horizon,

@@ -10,8 +10,7 @@ moved between splits or rewritten with their hashes updated.
 
 from __future__ import annotations
 
-import os
-from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -21,13 +20,14 @@ from vla0_data.shards.manifest import MANIFEST, Manifest
 COLUMNS = ["episode", "frame", "actions", "action_text"]
 
 
-def verify_rows(root: str | os.PathLike[str], m: Manifest, splits: list[str] | None = None) -> int:
-    """Check every row of ``splits`` (all by default) as the module says; the rows checked."""
+def verify_rows(root: Any, m: Manifest, splits: list[str] | None = None) -> int:
+    """Check every row of ``splits`` (all by default) as the module says; the rows checked.
+    ``root``: the conversion's folder, a local path or a remote one (``storage.rpath``)."""
     import pyarrow.parquet as pq
 
     from vla0_data.io.arrow import to_numpy
+    from vla0_data.storage.rpath import arrow_source
 
-    root = Path(root)
     codec = m.codec()
     h, d = m.action.horizon, m.action.dims
     checked = 0
@@ -37,7 +37,8 @@ def verify_rows(root: str | os.PathLike[str], m: Manifest, splits: list[str] | N
         last = -1
         for sh in split.shards:
             p = root / sh.path
-            f = pq.ParquetFile(p)
+            src, fs = arrow_source(p)
+            f = pq.ParquetFile(src, filesystem=fs)
             row = 0
             for g in range(f.num_row_groups):
                 t = f.read_row_group(g, columns=COLUMNS)
@@ -75,5 +76,5 @@ def verify_rows(root: str | os.PathLike[str], m: Manifest, splits: list[str] | N
     return checked
 
 
-def _refused(shard: Path, root: Path, why: str) -> Vla0Error:
+def _refused(shard: Any, root: Any, why: str) -> Vla0Error:
     return Vla0Error(f"{shard}: {why}; the shard does not belong to {root / MANIFEST} as it stands")

@@ -7,6 +7,7 @@ import re
 from typing import Any
 
 from vla0_data.sources import naming, open_recording
+from vla0_data.storage.uri import display
 
 
 def inspect_recording(path: str | os.PathLike[str]) -> dict[str, Any]:
@@ -21,7 +22,7 @@ def _inspect(path: str | os.PathLike[str]) -> dict[str, Any]:
         streams = rec.streams()
         facts = rec.describe()
         return {
-            "path": str(path),
+            "path": display(str(path)),
             "format": rec.format,
             "streams": [s.to_dict() for s in streams],
             "episodes": facts.pop("episodes", 1),

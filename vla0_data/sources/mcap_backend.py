@@ -10,6 +10,7 @@ from typing import Any
 from vla0_data.errors import Vla0Error
 from vla0_data.sources.backend import Backend, RecordingError, TopicInfo
 from vla0_data.sources.backend import short_error as _short
+from vla0_data.storage.rpath import RemotePath, path_of
 
 
 def _mcap_decoder_factories() -> list[Any]:
@@ -51,9 +52,9 @@ class McapBackend(Backend):
     def __init__(self, path: str | os.PathLike[str]) -> None:
         from mcap.reader import make_reader
 
-        self.path = str(path)
+        self.path = path.uri if isinstance(path, RemotePath) else str(path)  # a URI keeps its options
         try:
-            self._file = open(path, "rb")  # noqa: SIM115 (closed in close())
+            self._file = path_of(path).open("rb")  # closed in close(); a URI's reads are ranged GETs
             self._reader = make_reader(self._file, validate_crcs=True)
             self._header = self._reader.get_header()
         except Exception as e:
@@ -106,7 +107,7 @@ class McapBackend(Backend):
                     topics=topics, log_time_order=True, **_time_range(start_ns, stop_ns)
                 )
                 return
-            with open(self.path, "rb") as f:
+            with path_of(self.path).open("rb") as f:
                 for schema, channel, message in NonSeekingReader(f, validate_crcs=True).iter_messages(
                     topics=topics
                 ):

@@ -18,6 +18,7 @@ from vla0_data.sources.images import ImageDecodeError, Size, decode_compressed
 from vla0_data.sources.lerobot.meta import EpisodeMeta, flat_names
 from vla0_data.sources.lerobot.parquet import read_schema, read_table
 from vla0_data.sources.model import Drops, Episode, Frame
+from vla0_data.storage.rpath import binary_source
 
 if TYPE_CHECKING:
     from vla0_data.sources.lerobot.recording import LeRobotRecording
@@ -288,7 +289,7 @@ def _video_frame_count(path: Path) -> int | None:
     import av
 
     try:
-        with av.open(str(path)) as c:
+        with av.open(binary_source(path)) as c:
             return int(c.streams.video[0].frames) or None
     except Exception:  # unreadable: the frames themselves will say so, one by one
         return None
@@ -315,7 +316,7 @@ def _video_frames(path: Path, times_s: np.ndarray, fps: float) -> Iterator[np.nd
 
     tol = 0.5 / fps + 1e-6
     try:
-        container = av.open(str(path))
+        container = av.open(binary_source(path))
     except Exception as e:
         raise Vla0Error(f"{path}: cannot open video: {e}") from None
     with container:

@@ -26,16 +26,26 @@ def guarded(path: Path, what: str, read: Callable[[], T]) -> T:
         raise Vla0Error(f"{path}: damaged {what} (not readable as Parquet: {short_error(e)})") from None
 
 
-def parquet_file(path: Path, what: str) -> pq.ParquetFile:
+def _present(path: Any, what: str) -> tuple[Any, Any]:
+    """(source, filesystem) for pyarrow: a local path checked first, a remote one (a
+    :class:`~vla0_data.storage.rpath.RemotePath`) as its path in its filesystem."""
+    from vla0_data.storage.rpath import arrow_source
+
     if not check_readable(path, what):
         raise Vla0Error(f"{path}: no such {what}")
-    return guarded(path, what, lambda: pq.ParquetFile(path, page_checksum_verification=True))
+    return arrow_source(path)
+
+
+def parquet_file(path: Path, what: str) -> pq.ParquetFile:
+    src, fs = _present(path, what)
+    return guarded(path, what, lambda: pq.ParquetFile(src, filesystem=fs, page_checksum_verification=True))
 
 
 def read_table(path: Path, what: str, **kw: Any) -> pa.Table:
-    if not check_readable(path, what):
-        raise Vla0Error(f"{path}: no such {what}")
-    return guarded(path, what, lambda: pq.read_table(path, page_checksum_verification=True, **kw))
+    src, fs = _present(path, what)
+    return guarded(
+        path, what, lambda: pq.read_table(src, filesystem=fs, page_checksum_verification=True, **kw)
+    )
 
 
 def read_schema(path: Path, what: str) -> pa.Schema:

@@ -28,6 +28,7 @@ from vla0_data.sources.lerobot.episode import LeRobotEpisode
 from vla0_data.sources.lerobot.meta import EpisodeMeta
 from vla0_data.sources.lerobot.parquet import guarded, parquet_file
 from vla0_data.sources.model import Drops, StreamInfo
+from vla0_data.storage.rpath import path_of
 
 if TYPE_CHECKING:
     from vla0_data.sources.suggest import Suggestion
@@ -40,7 +41,7 @@ class LeRobotRecording:
     format = "lerobot"
 
     def __init__(self, root: str | os.PathLike[str]) -> None:
-        self.root = Path(root)
+        self.root = path_of(root)  # a Path, or for a URI a RemotePath (ranged reads)
         self.path = str(root)
         info_path = self.root / layout.INFO
         if not check_readable(info_path, "LeRobot info.json"):
