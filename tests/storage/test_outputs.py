@@ -58,6 +58,7 @@ def test_convert_to_s3_writes_the_bytes_of_a_local_conversion_and_reruns_up_to_d
     back = _tree(s3.download(out, tmp_path / "h4"))
     assert set(back) == {
         "manifest.json",
+        "README.md",
         *(f"data/{s.path.split('/')[-1]}" for s in other.manifest.splits["train"].shards),
     }
 
