@@ -36,6 +36,24 @@ WorkersOpt = Annotated[
     ),
 ]
 
+EngineOpt = Annotated[
+    str,
+    typer.Option(
+        "--engine", help="local (process pool) or ray (a local Ray, or the cluster of --ray-address)."
+    ),
+]
+RayAddressOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--ray-address",
+        help=(
+            "With --engine ray: join this running Ray cluster (host:port, auto, ray://host:port; "
+            "default: RAY_ADDRESS, else start a local Ray)."
+        ),
+        show_default=False,
+    ),
+]
+
 # The folder or file a command is writing, for OS errors that name no path (a failed write()).
 WRITING: list[Path] = []
 

@@ -23,7 +23,8 @@ def convert(
     horizon: Annotated[int | None, typer.Option("--horizon", "-H", help="Action chunk length H.")] = None,
     bins: Annotated[int | None, typer.Option("--bins", "-B", help="Quantisation levels B.")] = None,
     workers: opt.WorkersOpt = None,
-    engine: Annotated[str, typer.Option("--engine", help="local (process pool) or ray.")] = "local",
+    engine: opt.EngineOpt = "local",
+    ray_address: opt.RayAddressOpt = None,
     val_fraction: Annotated[
         float | None, typer.Option("--val-fraction", help="Share of episodes for validation.")
     ] = None,
@@ -73,7 +74,17 @@ def convert(
     given = load_stats(stats_path) if stats_path else None
     with opt.phases() as progress:
         writing(out_dir)
-        result = convert_recordings(sources, spec, out_dir, workers, engine, given, overwrite, progress)  # type: ignore[arg-type]
+        result = convert_recordings(
+            sources,
+            spec,
+            out_dir,
+            workers,
+            engine,  # type: ignore[arg-type]
+            given,
+            overwrite,
+            progress,
+            ray_address,
+        )
     m = result.manifest
     if result.up_to_date:
         out.print(f"{out_dir} is up to date (same sources and config)")
@@ -89,7 +100,13 @@ def convert(
             str(sum(m.counts.clipped[split])),
         )
     out.print(t)
-    out.print(f"{workers} worker process(es)" + (" (engine ray)" if engine == "ray" else ""))
+    if engine != "ray":
+        out.print(f"{workers} worker process(es)")
+    else:
+        from vla0_data.convert.engine import ray_address as joined
+
+        where = joined(ray_address)
+        out.print(f"engine ray ({f'the cluster at {where}' if where else f'a local Ray of {workers} CPU(s)'})")
     opt.print_dropped(m.counts.dropped)
     if result.resumed_parts:
         out.print(f"resumed: {result.resumed_parts} part(s) were already written")

@@ -23,7 +23,8 @@ def export(
     fps: opt.FpsOpt = None,
     task: Annotated[str | None, typer.Option("--task", help="The instruction for every episode.")] = None,
     workers: opt.WorkersOpt = None,
-    engine: Annotated[str, typer.Option("--engine", help="local (process pool) or ray.")] = "local",
+    engine: opt.EngineOpt = "local",
+    ray_address: opt.RayAddressOpt = None,
     video: Annotated[
         str,
         typer.Option(
@@ -51,7 +52,17 @@ def export(
     options = ExportOptions(video=video, crf=crf, image_size=size, robot_type=robot_type)  # type: ignore[arg-type]
     with opt.phases() as progress:
         writing(out_dir)
-        r = export_recordings(sources, spec, out_dir, options, workers, engine, overwrite, progress)  # type: ignore[arg-type]
+        r = export_recordings(
+            sources,
+            spec,
+            out_dir,
+            options,
+            workers,
+            engine,  # type: ignore[arg-type]
+            overwrite,
+            progress,
+            ray_address,
+        )
     out.print(
         f"wrote {out_dir}: LeRobot v3.0, {r.episodes} episode(s), {r.frames} frames, "
         + (f"video {r.codec}" if r.codec else "images as PNG")

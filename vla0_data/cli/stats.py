@@ -31,6 +31,8 @@ def stats(
         typer.Option("--val-fraction", help="Leave this share of episodes out, as convert does."),
     ] = None,
     workers: opt.WorkersOpt = None,
+    engine: opt.EngineOpt = "local",
+    ray_address: opt.RayAddressOpt = None,
     column: Annotated[
         str, typer.Option(help="Parquet column that holds the action vectors (array files).")
     ] = "action",
@@ -67,6 +69,8 @@ def stats(
             names(dim_names) or None,
             quantiles,
             workers,
+            engine,  # type: ignore[arg-type]
+            ray_address,
         )
         result = rec.stats
         if rec.dropped.total:

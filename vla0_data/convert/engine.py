@@ -6,9 +6,10 @@ from __future__ import annotations
 import contextlib
 import multiprocessing
 import os
+import socket
 import threading
 import weakref
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from typing import Any, Literal
 
@@ -301,7 +302,8 @@ def _no_then(task: Any) -> None:
 
 def _chained_ray(first, tasks, follow, then, workers, on_first, on_then):
     ray = _ray(workers)
-    first_r, then_r = ray.remote(first), ray.remote(then) if then else None
+    first_r = ray.remote(first).options(**TASK_OPTIONS)
+    then_r = ray.remote(then).options(**TASK_OPTIONS) if then else None
     index = {first_r.remote(t): i for i, t in enumerate(tasks)}
     results: list[Any] = [None] * len(tasks)
     pending = list(index)
@@ -326,23 +328,94 @@ def _chained_ray(first, tasks, follow, then, workers, on_first, on_then):
     return results
 
 
-def _ray(workers: int):
-    """The ``ray`` module, initialised: on RAY_ADDRESS's cluster when set, else locally."""
+# Every task is retried when its worker or node dies (Ray's system failures), never after an
+# exception of its own (a bad input fails the run, at once). A retry is safe because every task
+# writes whole files under temporary names and renames them, and writes the same bytes each time.
+TASK_OPTIONS: dict[str, Any] = {"max_retries": 3, "retry_exceptions": False, "num_cpus": 1}
+
+
+def location(path: str | os.PathLike[str]) -> str:
+    """What a task on any node can open: a URI (``scheme://...``) as it is, a local path made
+    absolute (a Ray worker's working folder is not the driver's)."""
+    text = os.fspath(path)
+    return text if "://" in text else os.path.abspath(text)
+
+
+def ray_address(address: str | None) -> str | None:
+    """The cluster to join: ``address``, else ``RAY_ADDRESS``; None: start a Ray of our own."""
+    return address or os.environ.get("RAY_ADDRESS") or None
+
+
+@contextlib.contextmanager
+def ray_engine(engine: Engine, workers: int, address: str | None = None) -> Iterator[None]:
+    """Ray ready for one run of ``engine`` "ray" (nothing for "local").
+
+    With an address (``host:port``, ``auto``, ``ray://host:port``, or ``RAY_ADDRESS``), this
+    process joins that cluster as a driver for the run and leaves it after: ``ray.shutdown`` on
+    a joined cluster ends this driver's job (and with it anything the run left there) and stops
+    no process of the cluster. Without one, it starts a Ray of its own with ``workers`` CPUs,
+    kept for later runs of this process and ended, with every process of it, when this process
+    ends however it ends (:mod:`vla0_data.convert._reaper`). A Ray this process had already
+    initialised (a notebook's ``ray.init``) is used as it is and left as it is."""
+    if engine != "ray":
+        if address is not None:
+            raise Vla0Error(f"--ray-address {address} needs --engine ray (the engine is {engine!r})")
+        yield
+        return
+    ray = _import_ray()
+    target = ray_address(address)
+    if ray.is_initialized() or target is None:
+        _ray(workers)
+        yield
+        return
+    _join(ray, target)
+    try:
+        yield
+    finally:
+        ray.shutdown()
+
+
+def _import_ray():
     try:
         import ray
     except ImportError:
         raise Vla0Error("engine 'ray' needs Ray: pip install 'vla0-data[ray]'") from None
+    return ray
+
+
+def _join(ray: Any, address: str) -> None:
+    """Connect to the running cluster at ``address`` as a driver; refused in one line. Where
+    nothing answers at a ``host:port``, at once: Ray itself retries for minutes."""
+    host, _, port = address.removeprefix("ray://").rpartition(":")
+    if host and port.isdigit():
+        try:
+            socket.create_connection((host.strip("[]"), int(port)), timeout=10).close()
+        except OSError as e:
+            why = e.strerror or type(e).__name__
+            raise Vla0Error(f"ray address {address}: cannot join the cluster ({why})") from None
+    try:
+        ray.init(address=address, log_to_driver=False)
+    except (ConnectionError, RuntimeError, ValueError, TimeoutError) as e:
+        why = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise Vla0Error(f"ray address {address}: cannot join the cluster ({why})") from None
+
+
+def _ray(workers: int):
+    """The ``ray`` module, initialised: on RAY_ADDRESS's cluster when set, else a local Ray of
+    ``workers`` CPUs started here and watched by the reaper (a joined cluster is never watched:
+    the reaper kills every process of the Ray session it is given)."""
+    ray = _import_ray()
     if not ray.is_initialized():
-        address = os.environ.get("RAY_ADDRESS")
-        kwargs: dict[str, Any] = {
-            "ignore_reinit_error": True,
-            "log_to_driver": False,
-            "include_dashboard": False,
-        }
+        address = ray_address(None)
         if address:
-            ray.init(address=address, **kwargs)
+            _join(ray, address)
         else:
-            ray.init(num_cpus=max(workers, 1), **kwargs)
+            ray.init(
+                num_cpus=max(workers, 1),
+                ignore_reinit_error=True,
+                log_to_driver=False,
+                include_dashboard=False,
+            )
             _watch_local_ray()
     return ray
 

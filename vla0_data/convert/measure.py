@@ -14,6 +14,7 @@ from vla0_data.io.stats_file import load_stats
 
 if TYPE_CHECKING:
     from vla0_data.config.pipeline import PipelineSpec
+    from vla0_data.convert.engine import Engine
     from vla0_data.sources.model import Drops
 
 
@@ -79,6 +80,8 @@ def stats_of_sources(
     names: Sequence[str] | None = None,
     quantiles: bool = False,
     workers: int | None = 1,
+    engine: Engine = "local",
+    ray_address: str | None = None,
 ) -> RecordingStats:
     """Stats over action arrays (every source a ``.npy``/``.parquet`` file) or over recordings,
     read with the spec ``spec()`` resolves to (asked only for recordings)."""
@@ -97,7 +100,7 @@ def stats_of_sources(
             )
     if all(p.is_file() and p.suffix.lower() in ARRAY_SUFFIXES for p in paths):
         return RecordingStats(stats_of_files(paths, column, names, quantiles), 0, Drops())
-    return stats_of_recordings(paths, spec(), workers)
+    return stats_of_recordings(paths, spec(), workers, engine, ray_address)
 
 
 @dataclass(frozen=True)
@@ -113,16 +116,17 @@ def stats_of_recordings(
     sources: Sequence[str | os.PathLike[str]],
     spec: PipelineSpec,
     workers: int | None = 1,
-    engine: str = "local",
+    engine: Engine = "local",
+    ray_address: str | None = None,
 ) -> RecordingStats:
     """Action stats over the training episodes of recordings, exactly as ``convert`` computes
     them: per-episode stats (computed in parallel, one task per source) merged in order;
-    ``workers=None`` uses every usable CPU.
+    ``workers=None`` uses every usable CPU; ``engine`` and ``ray_address`` as for ``convert``.
 
     No image is decoded, so a LeRobot dataset is read without its cameras: its videos need not
     be there (whether a frame survives does not depend on them there, unlike a bag's camera
     topics, whose message times decide which ticks are kept)."""
-    from vla0_data.convert.engine import resolve_workers, run_tasks
+    from vla0_data.convert.engine import location, ray_engine, resolve_workers, run_tasks
     from vla0_data.convert.run import check_run, split_episodes
     from vla0_data.convert.tasks import scan_task
     from vla0_data.sources import detect_format
@@ -134,8 +138,10 @@ def stats_of_recordings(
     tasks: list[Any] = []
     for s in sources:
         fmt = detect_format(s) if spec.format == "auto" else spec.format
-        tasks.append((str(s), no_cameras if fmt == "lerobot" else spec))
-    per_source = run_tasks(scan_task, tasks, engine, workers)  # type: ignore[arg-type]
+        where = location(s) if engine == "ray" else str(s)
+        tasks.append((where, no_cameras if fmt == "lerobot" else spec))
+    with ray_engine(engine, workers, ray_address):
+        per_source = run_tasks(scan_task, tasks, engine, workers)  # type: ignore[arg-type]
     infos = [info for per in per_source for info, _ in per]
     train, _ = split_episodes(len(infos), spec.output.val_fraction, spec.output.split_seed)
     parts = [ActionStats.from_dict(infos[i].stats) for i in train if infos[i].stats]

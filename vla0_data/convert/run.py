@@ -23,7 +23,15 @@ import numpy as np
 
 from vla0_data import __version__
 from vla0_data.config.pipeline import PipelineSpec
-from vla0_data.convert.engine import Engine, make_pool, resolve_workers, run_chained, run_tasks
+from vla0_data.convert.engine import (
+    Engine,
+    location,
+    make_pool,
+    ray_engine,
+    resolve_workers,
+    run_chained,
+    run_tasks,
+)
 from vla0_data.convert.tasks import (
     FRAMES_PER_PART,
     EpisodeInfo,
@@ -122,6 +130,11 @@ class _Plan:
     def work(self) -> Path:
         return self.out / WORK
 
+    @property
+    def locations(self) -> tuple[str, ...]:
+        """The sources as the tasks open them: on Ray, where any node can."""
+        return tuple(location(s) for s in self.sources) if self.engine == "ray" else self.sources
+
 
 def convert(
     sources: Sequence[str | os.PathLike[str]],
@@ -132,11 +145,15 @@ def convert(
     stats: ActionStats | None = None,
     overwrite: bool = False,
     progress: Progress | None = None,
+    ray_address: str | None = None,
 ) -> ConvertResult:
     """Convert ``sources`` into shards and a manifest in ``out_dir``, which this run locks.
 
     ``workers=None`` uses every CPU this process may use (the command line's default); the
-    shards are byte-identical whatever the count."""
+    shards are byte-identical whatever the count and engine. With engine "ray", ``ray_address``
+    (or ``RAY_ADDRESS``) names a running cluster to join (see :func:`ray_engine`); its workers
+    open the sources and write the parts and shards themselves, so both must lie where every
+    node can reach them."""
     if not sources:
         raise Vla0Error("no sources given")
     workers = resolve_workers(workers)
@@ -148,7 +165,7 @@ def convert(
             "[[cameras]] in the pipeline spec (vla0-data inspect lists the streams)"
         )
     srcs = tuple(str(s) for s in sources)
-    out = Path(out_dir)
+    out = Path(location(out_dir)) if engine == "ray" else Path(out_dir)
     check_sources_exist(srcs)
     fmts = tuple(_resolve_format(spec, srcs))
     pool = make_pool(engine, workers)  # new workers start while the sources are fingerprinted
@@ -163,7 +180,7 @@ def convert(
         }
     )
     plan = _Plan(srcs, names, fmts, fingerprints, fingerprint, spec, out, workers, engine, stats)
-    with FolderLock(out):
+    with ray_engine(engine, workers, ray_address), FolderLock(out):
         resumed = _prepare_dir(out, fingerprint, overwrite)
         if resumed is None:
             return ConvertResult(out, read_manifest(out), 0, True)
@@ -226,7 +243,7 @@ def _scan_and_write(plan: _Plan, progress: Progress | None, pool: Any) -> _Scan:
 
     per_source = run_chained(
         scan_task,
-        [(s, spec) for s in srcs],
+        [(s, spec) for s in plan.locations],
         parts_of,
         write_episode,
         plan.engine,
@@ -372,8 +389,10 @@ def _manifest(plan: _Plan, scan: _Scan, parts: _Parts, done: _Outcome) -> Manife
         ),
         splits=done.splits,
         sources=tuple(
-            SourceEntry(n, os.path.abspath(s), f, fp, sum(1 for e in infos if e.source == s))
-            for s, n, f, fp in zip(plan.sources, plan.names, plan.formats, plan.fingerprints, strict=True)
+            SourceEntry(n, os.path.abspath(s), f, fp, sum(1 for e in scan.episodes if e[0] == k))
+            for k, (s, n, f, fp) in enumerate(
+                zip(plan.sources, plan.names, plan.formats, plan.fingerprints, strict=True)
+            )
         ),
         stats_source=done.stats_source,
         tool_version=__version__,

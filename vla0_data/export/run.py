@@ -21,7 +21,15 @@ import pyarrow.parquet as pq
 
 from vla0_data import __version__
 from vla0_data.config.pipeline import PipelineSpec
-from vla0_data.convert.engine import Engine, make_pool, resolve_workers, run_chained, usable_cpus
+from vla0_data.convert.engine import (
+    Engine,
+    location,
+    make_pool,
+    ray_engine,
+    resolve_workers,
+    run_chained,
+    usable_cpus,
+)
 from vla0_data.convert.run import check_run, check_sources_exist
 from vla0_data.convert.tasks import EpisodeInfo, scan_task
 from vla0_data.errors import Vla0Error
@@ -74,9 +82,11 @@ def export(
     engine: Engine = "local",
     overwrite: bool = False,
     progress: Progress | None = None,
+    ray_address: str | None = None,
 ) -> ExportResult:
     """Export ``sources`` as one LeRobot v3.0 dataset in ``out_dir`` (a new or empty folder, or
-    with ``overwrite`` one this command wrote)."""
+    with ``overwrite`` one this command wrote). With engine "ray", ``ray_address`` (or
+    ``RAY_ADDRESS``) names a running cluster to join, as for ``convert``."""
     if not sources:
         raise Vla0Error("no sources given")
     workers = resolve_workers(workers)
@@ -95,11 +105,11 @@ def export(
     if options.image_size is not None:
         w, h = options.image_size
         spec = spec.with_overrides(image_width=w, image_height=h)
-    out = Path(out_dir)
+    out = Path(location(out_dir)) if engine == "ray" else Path(out_dir)
     srcs = tuple(str(s) for s in sources)
     check_sources_exist(srcs)
     pool = make_pool(engine, workers)
-    with FolderLock(out, "export"):
+    with ray_engine(engine, workers, ray_address), FolderLock(out, "export"):
         _prepare(out, overwrite)
         work = out / WORK
         work.mkdir(parents=True)
@@ -168,7 +178,7 @@ def _scan_and_encode(
 
     per_source = run_chained(
         scan_task,
-        [(s, spec, native) for s in srcs],
+        [(location(s) if engine == "ray" else s, spec, native) for s in srcs],
         tasks_of,
         export_episode,
         engine,

@@ -9,6 +9,7 @@ empty blocks. So the file is flushed before the rename and its folder after it.
 from __future__ import annotations
 
 import os
+import socket
 from pathlib import Path
 
 
@@ -17,9 +18,13 @@ def durable() -> bool:
 
 
 def temp_path(path: str | os.PathLike[str]) -> Path:
-    """A temporary name beside ``path``, unique to this process (two writers never share one)."""
+    """A temporary name beside ``path``, unique to this process on this machine (two writers
+    never share one, not even two Ray workers of one pid on two nodes of a shared folder)."""
     p = Path(path)
-    return p.with_name(f".{p.name}.{os.getpid()}.tmp")
+    return p.with_name(f".{p.name}.{_HOST}.{os.getpid()}.tmp")
+
+
+_HOST = socket.gethostname().replace(os.sep, "_")
 
 
 def fsync_dir(folder: str | os.PathLike[str]) -> None:

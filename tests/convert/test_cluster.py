@@ -1,0 +1,236 @@
+"""``--engine ray --ray-address``: convert, stats and export join a running multi-node Ray cluster
+(a head and two worker nodes on this machine), write the same bytes as the local engine, survive
+the loss of a worker node mid-run, and leave the cluster as they found it: running, with nothing
+of theirs on it."""
+
+from __future__ import annotations
+
+import os
+import pickle
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from tests import procs
+from tests.conftest import ROOT
+from vla0_data.config.pipeline import PipelineSpec
+from vla0_data.convert.run import convert
+from vla0_data.convert.tasks import scan_task
+from vla0_data.testing.recordings import SynthConfig, write_ros1_bag, write_ros2_bag
+
+pytest.importorskip("ray")  # the ray extra, which make test installs
+
+SPEC = PipelineSpec.load(ROOT / "pipelines/so100_ros2.toml").with_overrides(fps=15.0, val_fraction=0.25)
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    from vla0_data.testing.ray_cluster import local_cluster
+
+    with local_cluster(worker_nodes=2, cpus_per_node=1, object_store_mb=80) as c:
+        yield c
+    assert not c.pids(), "a process of the cluster outlived its teardown"
+
+
+@pytest.fixture(scope="module")
+def sources(tmp_path_factory):
+    """Three recordings of 20 s at 15 fps: 9 parts of 128 frames, enough work left after the
+    first part for a node to be lost mid-run."""
+    root = tmp_path_factory.mktemp("rec")
+    out = []
+    for i in range(3):
+        cfg = SynthConfig(duration_s=20.0, image_size=(96, 72), seed=i)
+        out.append(
+            write_ros2_bag(root / f"ep{i}", cfg) if i != 1 else write_ros1_bag(root / f"ep{i}.bag", cfg)
+        )
+    spec = root / "spec.toml"
+    SPEC.save(spec)
+    return [str(p) for p in out], spec
+
+
+@pytest.fixture(scope="module")
+def local(sources, tmp_path_factory):
+    return convert(sources[0], SPEC, tmp_path_factory.mktemp("local") / "out", workers=1).out_dir
+
+
+def _files(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def _cli(*args: str, env: dict[str, str], timeout: float = 300) -> subprocess.CompletedProcess:
+    return procs.run(
+        [sys.executable, "-m", "vla0_data", *args], capture_output=True, text=True, env=env, timeout=timeout
+    )
+
+
+def _convert_cmd(sources, out: Path, *extra: str) -> list[str]:
+    srcs, spec = sources
+    return ["convert", *srcs, "-p", str(spec), "--out", str(out), "--engine", "ray", *extra]
+
+
+def _nothing_left(cluster, timeout: float = 60) -> None:
+    """Every job of the cluster ended, no actor or placement group, every CPU free again."""
+    state = cluster.state()
+    deadline = time.monotonic() + timeout
+    while True:
+        jobs = state.job_table()
+        free = state.available_resources().get("CPU", 0)
+        if all(j["IsDead"] for j in jobs) and free == state.cluster_resources().get("CPU"):
+            break
+        assert time.monotonic() < deadline, (jobs, state.available_resources())
+        time.sleep(0.2)
+    assert jobs, "no driver ever joined the cluster"
+    assert state.actor_table(None) == {}
+    assert state.placement_group_table() == {}
+
+
+def _start(cmd: list[str], env: dict[str, str]) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "vla0_data", *cmd],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        start_new_session=True,
+    )
+
+
+def _wait_for_a_part(out: Path, proc: subprocess.Popen, timeout: float = 180) -> None:
+    deadline = time.monotonic() + timeout
+    while not list((out / ".work").glob("ep-*.json")):
+        assert proc.poll() is None, proc.stderr.read() if proc.stderr else proc.returncode
+        assert time.monotonic() < deadline, "no part written"
+        time.sleep(0.02)
+
+
+def test_tasks_carry_locations_and_plans_never_frames(sources):
+    """What a scan returns to the driver and a write task takes back to a worker is the episode's
+    plan (its actions and where its messages lie), a small fraction of the recording's bytes."""
+    src = sources[0][0]
+    size = sum(p.stat().st_size for p in Path(src).rglob("*") if p.is_file())
+    ((_, episode),) = scan_task((src, SPEC))
+    assert episode.recording is None  # no open file travels
+    assert len(pickle.dumps(episode)) < size / 10
+
+
+def test_a_joined_run_writes_the_local_bytes_and_leaves_the_cluster_running(
+    cluster, sources, local, tmp_path
+):
+    out = tmp_path / "joined"
+    res = _cli(*_convert_cmd(sources, out, "--ray-address", cluster.address), env=cluster.env)
+    assert res.returncode == 0, res.stderr
+    assert f"engine ray (the cluster at {cluster.address})" in res.stdout
+    assert _files(out) == _files(local)
+    assert cluster.cluster.remaining_processes_alive()  # no node process was ended by the run
+    _nothing_left(cluster)
+
+
+def test_stats_and_export_join_by_ray_address_environment(cluster, sources, tmp_path):
+    srcs, spec = sources
+    env = {**cluster.env, "RAY_ADDRESS": cluster.address}
+    runs = {}
+    for engine in ("local", "ray"):
+        e = env if engine == "ray" else cluster.env
+        stats = _cli(
+            "stats",
+            *srcs,
+            "-p",
+            str(spec),
+            "--engine",
+            engine,
+            "--out",
+            str(tmp_path / f"{engine}.json"),
+            env=e,
+        )
+        assert stats.returncode == 0, stats.stderr
+        export = _cli(
+            "export",
+            srcs[0],
+            "-p",
+            str(spec),
+            "--out",
+            str(tmp_path / engine),
+            "--video",
+            "image",
+            "--engine",
+            engine,
+            "-w",
+            "1",
+            env=e,
+        )
+        assert export.returncode == 0, export.stderr
+        runs[engine] = ((tmp_path / f"{engine}.json").read_bytes(), _files(tmp_path / engine))
+    assert runs["ray"] == runs["local"]
+    assert cluster.cluster.remaining_processes_alive()
+    _nothing_left(cluster)
+
+
+def test_a_driver_killed_mid_run_leaves_the_cluster_running_and_the_rerun_resumes(
+    cluster, sources, local, tmp_path
+):
+    """The reaper that ends a local Ray with its driver is never started for a joined cluster:
+    it would kill every process of the cluster's session, which on this machine is all of it."""
+    out = tmp_path / "killed"
+    proc = _start(_convert_cmd(sources, out, "--ray-address", cluster.address), cluster.env)
+    try:
+        _wait_for_a_part(out, proc)
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=60)
+    finally:
+        procs.kill_group(proc.pid)
+    assert not (out / "manifest.json").exists()
+    time.sleep(1)  # what a reaper would have killed by now
+    assert cluster.cluster.remaining_processes_alive()
+    _nothing_left(cluster)  # the dead driver's job is ended by the cluster, its tasks with it
+    res = _cli(*_convert_cmd(sources, out, "--ray-address", cluster.address), env=cluster.env)
+    assert res.returncode == 0, res.stderr
+    assert "resumed:" in res.stdout
+    assert _files(out) == _files(local)
+
+
+def test_refusals_are_one_line(cluster, sources, tmp_path):
+    # a port with nothing behind it: refused at once, not after Ray's minutes of retries
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    for extra, message in (
+        (["--ray-address", f"127.0.0.1:{port}"], f"ray address 127.0.0.1:{port}: cannot join the cluster"),
+        (["--engine", "local", "--ray-address", cluster.address], "needs --engine ray"),
+    ):
+        start = time.monotonic()
+        res = _cli(*_convert_cmd(sources, tmp_path / "o", *extra), env=cluster.env, timeout=120)
+        assert res.returncode == 2, res.stderr
+        lines = res.stderr.strip().splitlines()
+        assert len(lines) == 1 and message in lines[0], res.stderr
+        assert time.monotonic() - start < 60
+    assert not (tmp_path / "o" / "manifest.json").exists()
+
+
+def test_a_worker_node_lost_mid_run_is_retried_and_the_bytes_are_the_same(cluster, sources, local, tmp_path):
+    """Runs last: it takes a worker node away from the module's cluster."""
+    assert len(cluster.workers) == 2
+    out = tmp_path / "lost"
+    proc = _start(_convert_cmd(sources, out, "--ray-address", cluster.address), cluster.env)
+    try:
+        _wait_for_a_part(out, proc)
+        assert not (out / "manifest.json").exists()
+        lost = cluster.workers.pop()
+        cluster.cluster.remove_node(lost, allow_graceful=False)
+        _, err = proc.communicate(timeout=300)
+    finally:
+        procs.kill_group(proc.pid)
+    assert proc.returncode == 0, err
+    assert _files(out) == _files(local)
+    # the kill landed on work: some task of the run ran again (workers report task events to
+    # the cluster once a second)
+    deadline = time.monotonic() + 30
+    while max(e.attempt_number for e in cluster.state()._get_all_task_events()) < 1:
+        assert time.monotonic() < deadline, "no task was retried: the node was lost between tasks"
+        time.sleep(0.5)
+    _nothing_left(cluster)
