@@ -5,6 +5,7 @@ of theirs on it."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import pickle
 import signal
@@ -131,6 +132,15 @@ def test_a_joined_run_writes_the_local_bytes_and_leaves_the_cluster_running(
     _nothing_left(cluster)
 
 
+def test_a_ray_client_address_writes_the_local_bytes(cluster, sources, local, tmp_path):
+    out = tmp_path / "client"
+    res = _cli(*_convert_cmd(sources, out, "--ray-address", cluster.client_address), env=cluster.env)
+    assert res.returncode == 0, res.stderr
+    assert _files(out) == _files(local)
+    assert cluster.cluster.remaining_processes_alive()
+    _nothing_left(cluster)
+
+
 def test_stats_and_export_join_by_ray_address_environment(cluster, sources, tmp_path):
     srcs, spec = sources
     env = {**cluster.env, "RAY_ADDRESS": cluster.address}
@@ -192,6 +202,47 @@ def test_a_driver_killed_mid_run_leaves_the_cluster_running_and_the_rerun_resume
     assert res.returncode == 0, res.stderr
     assert "resumed:" in res.stdout
     assert _files(out) == _files(local)
+
+
+def _reaper_of(driver: int, timeout: float = 120) -> tuple[int, str]:
+    """(pid, Ray session folder) of the reaper a driver started for its local Ray."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        for entry in filter(str.isdigit, os.listdir("/proc")):
+            try:
+                argv = Path(f"/proc/{entry}/cmdline").read_bytes().split(b"\0")
+            except OSError:
+                continue
+            if b"vla0_data.convert._reaper" in argv and str(driver).encode() in argv:
+                return int(entry), argv[argv.index(str(driver).encode()) + 1].decode()
+        time.sleep(0.05)
+    raise AssertionError("the driver started no reaper for its local Ray")
+
+
+def test_a_local_ray_the_driver_started_ends_with_it(sources, tmp_path):
+    """The other side of the distinction: without an address the driver starts its own Ray, and
+    when it is killed, the reaper it started ends every process of that Ray."""
+    from vla0_data.convert._reaper import holders
+
+    out = tmp_path / "own"
+    env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
+    proc = _start(_convert_cmd(sources, out, "-w", "2"), env)
+    session = None
+    try:
+        reaper, session = _reaper_of(proc.pid)
+        _wait_for_a_part(out, proc)
+        assert holders(session), "the local Ray runs"
+        os.kill(proc.pid, signal.SIGKILL)  # the driver alone: its Ray is the reaper's to end
+        proc.wait(timeout=60)
+        deadline = time.monotonic() + 60
+        while holders(session) or Path(f"/proc/{reaper}").exists():
+            assert time.monotonic() < deadline, f"left behind: {holders(session)}"
+            time.sleep(0.2)
+    finally:
+        procs.kill_group(proc.pid)
+        for pid in holders(session) if session else ():
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGKILL)
 
 
 def test_refusals_are_one_line(cluster, sources, tmp_path):

@@ -14,6 +14,7 @@ from __future__ import annotations
 import contextlib
 import os
 import signal
+import socket
 import subprocess
 import sys
 from collections.abc import Iterator
@@ -39,6 +40,11 @@ class LocalCluster:
         return self.cluster.address
 
     @property
+    def client_address(self) -> str:
+        """What a Ray Client driver joins: ``ray://127.0.0.1:PORT`` of the head's client server."""
+        return f"ray://127.0.0.1:{self.cluster.head_node._ray_params.ray_client_server_port}"
+
+    @property
     def env(self) -> dict[str, str]:
         """The environment for a driver process that joins the cluster."""
         return {**os.environ, **LOOPBACK}
@@ -59,8 +65,9 @@ class LocalCluster:
 def local_cluster(
     worker_nodes: int = 2, cpus_per_node: int = 1, object_store_mb: int = 80
 ) -> Iterator[LocalCluster]:
-    """A head with no CPU of its own (so tasks run on the worker nodes only) and
-    ``worker_nodes`` nodes of ``cpus_per_node`` CPUs each, torn down when the block ends."""
+    """A head with no CPU of its own (so tasks run on the worker nodes only) and a Ray Client
+    server, and ``worker_nodes`` nodes of ``cpus_per_node`` CPUs each, torn down when the block
+    ends."""
     before = {k: os.environ.get(k) for k in LOOPBACK}
     os.environ.update(LOOPBACK)
     from ray._private import ray_constants
@@ -71,7 +78,12 @@ def local_cluster(
     node = {"node_ip_address": "127.0.0.1", "object_store_memory": object_store_mb * MB}
     cluster = Cluster(
         initialize_head=True,
-        head_node_args={**node, "num_cpus": 0, "include_dashboard": False},
+        head_node_args={
+            **node,
+            "num_cpus": 0,
+            "include_dashboard": False,
+            "ray_client_server_port": _free_port(),
+        },
         enable_token_auth=False,
     )
     session = cluster.head_node.get_session_dir_path()
@@ -99,3 +111,9 @@ def local_cluster(
             ray_constants.ENABLE_RAY_CLUSTER = enabled
             for k, v in before.items():
                 os.environ.pop(k) if v is None else os.environ.__setitem__(k, v)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
