@@ -22,6 +22,7 @@ from tests.conftest import ROOT
 from vla0_data.config.pipeline import PipelineSpec
 from vla0_data.convert.run import convert
 from vla0_data.convert.tasks import scan_task
+from vla0_data.io.durable import temp_path
 from vla0_data.testing.recordings import SynthConfig, write_ros1_bag, write_ros2_bag
 
 pytest.importorskip("ray")  # the ray extra, which make test installs
@@ -285,3 +286,22 @@ def test_a_worker_node_lost_mid_run_is_retried_and_the_bytes_are_the_same(cluste
         assert time.monotonic() < deadline, "no task was retried: the node was lost between tasks"
         time.sleep(0.5)
     _nothing_left(cluster)
+
+
+def test_what_a_lost_shard_attempt_left_is_removed(sources, local, tmp_path, monkeypatch):
+    """A shard task whose node is lost mid-write leaves its temporary file beside the shards;
+    its retry writes the shard whole, and the run removes the leftover."""
+    import vla0_data.convert.run as run
+
+    real = run.run_tasks
+
+    def losing_one(fn, jobs, *args, **kwargs):
+        job = jobs[0]
+        stale = temp_path(Path(job.out_dir) / job.path).with_name(f".{Path(job.path).name}.lost-node.7.tmp")
+        stale.parent.mkdir(parents=True, exist_ok=True)
+        stale.write_bytes(b"half a shard")
+        return real(fn, jobs, *args, **kwargs)
+
+    monkeypatch.setattr(run, "run_tasks", losing_one)
+    out = convert(sources[0], SPEC, tmp_path / "out", workers=1).out_dir
+    assert _files(out) == _files(local)

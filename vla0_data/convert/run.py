@@ -43,7 +43,7 @@ from vla0_data.convert.tasks import (
 from vla0_data.core.prompt import system_prompt
 from vla0_data.core.stats import ActionStats
 from vla0_data.errors import Vla0Error
-from vla0_data.io.durable import replace_durably, temp_path
+from vla0_data.io.durable import remove_temps, replace_durably, temp_path
 from vla0_data.io.jsonfile import read_json
 from vla0_data.io.lock import LOCK, FolderLock
 from vla0_data.shards.manifest import (
@@ -197,6 +197,7 @@ def _convert(plan: _Plan, progress: Progress | None, pool: Any) -> ConvertResult
     parts = _Parts.read(plan, scan)
     decoding = _decoding(spec, stats, scan.infos[0])
     splits = _assemble(plan, parts, decoding, ids, progress, pool)
+    remove_temps(plan.out / "data")
     manifest = _manifest(plan, scan, parts, _Outcome(decoding, stats, stats_source, ids, splits))
     manifest.write(plan.out / MANIFEST)
     shutil.rmtree(plan.work, ignore_errors=True)

@@ -27,6 +27,13 @@ def temp_path(path: str | os.PathLike[str]) -> Path:
 _HOST = socket.gethostname().replace(os.sep, "_")
 
 
+def remove_temps(folder: str | os.PathLike[str]) -> None:
+    """Remove what writers that died left under :func:`temp_path` names in ``folder`` (a Ray
+    task whose node was lost mid-write; its retry wrote the file whole under another)."""
+    for p in Path(folder).glob(".*.tmp"):
+        p.unlink(missing_ok=True)
+
+
 def fsync_dir(folder: str | os.PathLike[str]) -> None:
     fd = os.open(folder, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
     try:
