@@ -205,24 +205,26 @@ def test_a_driver_killed_mid_run_leaves_the_cluster_running_and_the_rerun_resume
     assert _files(out) == _files(local)
 
 
-def _reaper_of(driver: int, timeout: float = 120) -> tuple[int, str]:
+def _reaper_of(driver: subprocess.Popen, timeout: float = 120) -> tuple[int, str]:
     """(pid, Ray session folder) of the reaper a driver started for its local Ray."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
+        assert driver.poll() is None, driver.stderr.read() if driver.stderr else driver.returncode
         for entry in filter(str.isdigit, os.listdir("/proc")):
             try:
                 argv = Path(f"/proc/{entry}/cmdline").read_bytes().split(b"\0")
             except OSError:
                 continue
-            if b"vla0_data.convert._reaper" in argv and str(driver).encode() in argv:
-                return int(entry), argv[argv.index(str(driver).encode()) + 1].decode()
+            if b"vla0_data.convert._reaper" in argv and str(driver.pid).encode() in argv:
+                return int(entry), argv[argv.index(str(driver.pid).encode()) + 1].decode()
         time.sleep(0.05)
     raise AssertionError("the driver started no reaper for its local Ray")
 
 
-def test_a_local_ray_the_driver_started_ends_with_it(sources, tmp_path):
-    """The other side of the distinction: without an address the driver starts its own Ray, and
-    when it is killed, the reaper it started ends every process of that Ray."""
+def test_a_local_ray_the_driver_started_ends_with_it(cluster, sources, tmp_path):
+    """The other side of the distinction: without an address the driver starts its own Ray (not
+    joining the cluster this machine runs, the module's), and when it is killed, the reaper it
+    started ends every process of that Ray."""
     from vla0_data.convert._reaper import holders
 
     out = tmp_path / "own"
@@ -230,7 +232,8 @@ def test_a_local_ray_the_driver_started_ends_with_it(sources, tmp_path):
     proc = _start(_convert_cmd(sources, out, "-w", "2"), env)
     session = None
     try:
-        reaper, session = _reaper_of(proc.pid)
+        reaper, session = _reaper_of(proc)
+        assert session != cluster.session
         _wait_for_a_part(out, proc)
         assert holders(session), "the local Ray runs"
         os.kill(proc.pid, signal.SIGKILL)  # the driver alone: its Ray is the reaper's to end

@@ -411,6 +411,7 @@ def _ray(workers: int):
             _join(ray, address)
         else:
             ray.init(
+                address="local",  # a Ray of its own even where one was started here (ray start)
                 num_cpus=max(workers, 1),
                 ignore_reinit_error=True,
                 log_to_driver=False,
