@@ -121,6 +121,17 @@ def test_tasks_carry_locations_and_plans_never_frames(sources):
     assert len(pickle.dumps(episode)) < size / 10
 
 
+def test_a_ray_client_address_writes_the_local_bytes(cluster, sources, local, tmp_path):
+    """Runs first, on the fresh cluster: with Ray 2.61 a Ray Client driver that comes after
+    another job fails to start its server on the head (its server process exits at once)."""
+    out = tmp_path / "client"
+    res = _cli(*_convert_cmd(sources, out, "--ray-address", cluster.client_address), env=cluster.env)
+    assert res.returncode == 0, res.stderr
+    assert _files(out) == _files(local)
+    assert cluster.cluster.remaining_processes_alive()
+    _nothing_left(cluster)
+
+
 def test_a_joined_run_writes_the_local_bytes_and_leaves_the_cluster_running(
     cluster, sources, local, tmp_path
 ):
@@ -130,15 +141,6 @@ def test_a_joined_run_writes_the_local_bytes_and_leaves_the_cluster_running(
     assert f"engine ray (the cluster at {cluster.address})" in res.stdout
     assert _files(out) == _files(local)
     assert cluster.cluster.remaining_processes_alive()  # no node process was ended by the run
-    _nothing_left(cluster)
-
-
-def test_a_ray_client_address_writes_the_local_bytes(cluster, sources, local, tmp_path):
-    out = tmp_path / "client"
-    res = _cli(*_convert_cmd(sources, out, "--ray-address", cluster.client_address), env=cluster.env)
-    assert res.returncode == 0, res.stderr
-    assert _files(out) == _files(local)
-    assert cluster.cluster.remaining_processes_alive()
     _nothing_left(cluster)
 
 
