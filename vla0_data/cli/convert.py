@@ -106,7 +106,11 @@ def convert(
         from vla0_data.convert.engine import ray_address as joined
 
         where = joined(ray_address)
-        out.print(f"engine ray ({f'the cluster at {where}' if where else f'a local Ray of {workers} CPU(s)'})")
+        out.print(
+            "engine ray ("
+            + (f"the cluster at {where}" if where else f"a local Ray of {workers} CPU(s)")
+            + ")"
+        )
     opt.print_dropped(m.counts.dropped)
     if result.resumed_parts:
         out.print(f"resumed: {result.resumed_parts} part(s) were already written")

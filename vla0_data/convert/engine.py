@@ -334,11 +334,12 @@ def _chained_ray(first, tasks, follow, then, workers, on_first, on_then):
 TASK_OPTIONS: dict[str, Any] = {"max_retries": 3, "retry_exceptions": False, "num_cpus": 1}
 
 
-def location(path: str | os.PathLike[str]) -> str:
-    """What a task on any node can open: a URI (``scheme://...``) as it is, a local path made
-    absolute (a Ray worker's working folder is not the driver's)."""
+def location(path: str | os.PathLike[str], engine: Engine) -> str:
+    """``path`` as a task of ``engine`` opens it: for Ray, where a task on any node can (a URI,
+    ``scheme://...``, as it is; a local path made absolute, since a Ray worker's working folder
+    is not the driver's); for the local pool, as given."""
     text = os.fspath(path)
-    return text if "://" in text else os.path.abspath(text)
+    return text if engine != "ray" or "://" in text else os.path.abspath(text)
 
 
 def ray_address(address: str | None) -> str | None:

@@ -138,8 +138,7 @@ def stats_of_recordings(
     tasks: list[Any] = []
     for s in sources:
         fmt = detect_format(s) if spec.format == "auto" else spec.format
-        where = location(s) if engine == "ray" else str(s)
-        tasks.append((where, no_cameras if fmt == "lerobot" else spec))
+        tasks.append((location(s, engine), no_cameras if fmt == "lerobot" else spec))
     with ray_engine(engine, workers, ray_address):
         per_source = run_tasks(scan_task, tasks, engine, workers)  # type: ignore[arg-type]
     infos = [info for per in per_source for info, _ in per]

@@ -133,7 +133,7 @@ class _Plan:
     @property
     def locations(self) -> tuple[str, ...]:
         """The sources as the tasks open them: on Ray, where any node can."""
-        return tuple(location(s) for s in self.sources) if self.engine == "ray" else self.sources
+        return tuple(location(s, self.engine) for s in self.sources)
 
 
 def convert(
@@ -165,7 +165,7 @@ def convert(
             "[[cameras]] in the pipeline spec (vla0-data inspect lists the streams)"
         )
     srcs = tuple(str(s) for s in sources)
-    out = Path(location(out_dir)) if engine == "ray" else Path(out_dir)
+    out = Path(location(out_dir, engine))
     check_sources_exist(srcs)
     fmts = tuple(_resolve_format(spec, srcs))
     pool = make_pool(engine, workers)  # new workers start while the sources are fingerprinted

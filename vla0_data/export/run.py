@@ -105,7 +105,7 @@ def export(
     if options.image_size is not None:
         w, h = options.image_size
         spec = spec.with_overrides(image_width=w, image_height=h)
-    out = Path(location(out_dir)) if engine == "ray" else Path(out_dir)
+    out = Path(location(out_dir, engine))
     srcs = tuple(str(s) for s in sources)
     check_sources_exist(srcs)
     pool = make_pool(engine, workers)
@@ -178,7 +178,7 @@ def _scan_and_encode(
 
     per_source = run_chained(
         scan_task,
-        [(location(s) if engine == "ray" else s, spec, native) for s in srcs],
+        [(location(s, engine), spec, native) for s in srcs],
         tasks_of,
         export_episode,
         engine,
