@@ -122,10 +122,19 @@ def test_tasks_carry_locations_and_plans_never_frames(sources):
 
 
 def test_a_ray_client_address_writes_the_local_bytes(cluster, sources, local, tmp_path):
-    """Runs first, on the fresh cluster: with Ray 2.61 a Ray Client driver that comes after
-    another job fails to start its server on the head (its server process exits at once)."""
+    """Ray Client's server on the head (Ray 2.61, grpcio 1.86) fails now and then to start the
+    per-driver server it forks (a gRPC epoll error in that process, in its own log): the command
+    then stops with one line and exit 2, and a rerun, which resumes, is what a user does."""
     out = tmp_path / "client"
-    res = _cli(*_convert_cmd(sources, out, "--ray-address", cluster.client_address), env=cluster.env)
+    for _ in range(3):
+        res = _cli(*_convert_cmd(sources, out, "--ray-address", cluster.client_address), env=cluster.env)
+        if res.returncode == 0:
+            break
+        assert res.returncode == 2, res.stderr
+        assert (
+            "cannot join the cluster (Initialization failure from server"
+            in res.stderr.strip().splitlines()[-1]
+        )
     assert res.returncode == 0, res.stderr
     assert _files(out) == _files(local)
     assert cluster.cluster.remaining_processes_alive()
