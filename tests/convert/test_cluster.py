@@ -21,8 +21,8 @@ from tests import procs
 from tests.conftest import ROOT
 from vla0_data.config.pipeline import PipelineSpec
 from vla0_data.convert.run import convert
-from vla0_data.convert.tasks import scan_task
 from vla0_data.io.durable import temp_path
+from vla0_data.runner.scan import scan_task
 from vla0_data.testing.recordings import SynthConfig, write_ros1_bag, write_ros2_bag
 
 pytest.importorskip("ray")  # the ray extra, which make test installs
@@ -226,7 +226,7 @@ def _reaper_of(driver: subprocess.Popen, timeout: float = 120) -> tuple[int, str
                 argv = Path(f"/proc/{entry}/cmdline").read_bytes().split(b"\0")
             except OSError:
                 continue
-            if b"vla0_data.convert._reaper" in argv and str(driver.pid).encode() in argv:
+            if b"vla0_data.runner._reaper" in argv and str(driver.pid).encode() in argv:
                 return int(entry), argv[argv.index(str(driver.pid).encode()) + 1].decode()
         time.sleep(0.05)
     raise AssertionError("the driver started no reaper for its local Ray")
@@ -236,7 +236,7 @@ def test_a_local_ray_the_driver_started_ends_with_it(cluster, sources, tmp_path)
     """The other side of the distinction: without an address the driver starts its own Ray (not
     joining the cluster this machine runs, the module's), and when it is killed, the reaper it
     started ends every process of that Ray."""
-    from vla0_data.convert._reaper import holders
+    from vla0_data.runner._reaper import holders
 
     out = tmp_path / "own"
     env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}

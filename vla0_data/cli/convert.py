@@ -15,10 +15,10 @@ from vla0_data.errors import Vla0Warning
 
 
 def convert(
-    sources: Annotated[
-        list[Path], typer.Argument(help="Recordings: ROS bags, .mcap files, LeRobot datasets.")
+    sources: Annotated[list[Path], typer.Argument(help=f"Recordings: {opt.RECORDINGS}.")],
+    out_dir: Annotated[
+        Path, typer.Option("--out", "--output", "-o", help="Output folder for shards and manifest.json.")
     ],
-    out_dir: Annotated[Path, typer.Option("--out", "-o", help="Output folder for shards and manifest.json.")],
     pipeline: opt.PipelineOpt = None,
     horizon: Annotated[int | None, typer.Option("--horizon", "-H", help="Action chunk length H.")] = None,
     bins: Annotated[int | None, typer.Option("--bins", "-B", help="Quantisation levels B.")] = None,
@@ -46,12 +46,15 @@ def convert(
     overwrite: Annotated[
         bool, typer.Option("--overwrite", help="Replace a conversion with another config.")
     ] = False,
+    skip_bad_episodes: opt.SkipBadOpt = False,
+    as_json: opt.JsonOpt = False,
 ) -> None:
     """Convert recordings into chunked (image, prompt, action text) SFT shards and a manifest."""
-    from vla0_data.config.resolve import parse_image_size, resolve_spec
-    from vla0_data.convert.engine import resolve_workers
+    from vla0_data.config.pipeline import Overrides
     from vla0_data.convert.run import convert as convert_recordings
     from vla0_data.io.stats_file import load_stats
+    from vla0_data.runner.engine import resolve_workers
+    from vla0_data.sources.resolve import parse_image_size, resolve_spec
 
     workers = resolve_workers(workers)
     w, h = parse_image_size(image_size)
@@ -63,13 +66,16 @@ def convert(
         action,
         fps,
         task,
-        horizon=horizon,
-        bins=bins,
-        val_fraction=val_fraction,
-        image_width=w,
-        image_height=h,
-        image_format=image_format,
-        shard_size_mb=shard_size_mb,
+        Overrides(
+            horizon=horizon,
+            bins=bins,
+            val_fraction=val_fraction,
+            image_width=w,
+            image_height=h,
+            image_format=image_format,  # type: ignore[arg-type]  (the schema checks it)
+            shard_size_mb=shard_size_mb,
+            strict=False if skip_bad_episodes else None,
+        ),
     )
     given = load_stats(stats_path) if stats_path else None
     with opt.phases() as progress:
@@ -86,6 +92,31 @@ def convert(
             ray_address,
         )
     m = result.manifest
+    if as_json:
+        opt.print_json(
+            {
+                "out": str(out_dir),
+                "up_to_date": result.up_to_date,
+                "resumed_parts": result.resumed_parts,
+                "workers": workers,
+                "engine": engine,
+                "horizon": m.action.horizon,
+                "dims": m.action.dims,
+                "bins": m.action.bins,
+                "splits": {
+                    split: {
+                        "episodes": m.counts.episodes[split],
+                        "frames": m.counts.frames[split],
+                        "shards": len(info.shards),
+                        "clipped": sum(m.counts.clipped[split]),
+                    }
+                    for split, info in m.splits.items()
+                },
+                "dropped": m.counts.dropped,
+                "repeated": m.counts.repeated,
+            }
+        )
+        return
     if result.up_to_date:
         out.print(f"{out_dir} is up to date (same sources and config)")
     t = Table(title=f"{out_dir}: {m.action.horizon}x{m.action.dims} actions, B={m.action.bins}")
@@ -103,7 +134,7 @@ def convert(
     if engine != "ray":
         out.print(f"{workers} worker process(es)")
     else:
-        from vla0_data.convert.engine import ray_address as joined
+        from vla0_data.runner.engine import ray_address as joined
 
         where = joined(ray_address)
         out.print(

@@ -9,7 +9,6 @@ describes the file). ``from_dict(to_dict(spec)) == spec`` for every spec.
 from __future__ import annotations
 
 import os
-import tomllib
 from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import Any, Literal
@@ -17,11 +16,13 @@ from typing import Any, Literal
 import tomli_w
 
 from vla0_data.core.align import AlignPolicy
-from vla0_data.errors import Vla0Error
+from vla0_data.io.jsonfile import read_toml
 from vla0_data.io.schemas import validate
 
 SPEC_VERSION = 1
-Format = Literal["auto", "rosbag", "mcap", "lerobot"]
+# "auto" or a registered recording format (vla0_data.sources.registry, above this module: the name
+# is checked against it where a spec is used, by open_recording and the runner's check_run)
+Format = str
 
 
 @dataclass(frozen=True)
@@ -121,6 +122,37 @@ class RobotSpec:
 
 
 @dataclass(frozen=True)
+class Overrides:
+    """Settings given beside a spec (the command-line options) that replace its own; None keeps
+    the spec's. ``fps``, ``task``, ``name``, ``timeline`` and ``strict`` are the spec's fields, the
+    rest its ``output``'s (:class:`OutputSpec`)."""
+
+    name: str | None = None
+    fps: float | None = None
+    task: str | None = None
+    timeline: Literal["log", "header"] | None = None
+    strict: bool | None = None
+    horizon: int | None = None
+    bins: int | None = None
+    end: Literal["repeat", "drop"] | None = None
+    image_width: int | None = None
+    image_height: int | None = None
+    image_format: Literal["jpeg", "png"] | None = None
+    jpeg_quality: int | None = None
+    val_fraction: float | None = None
+    split_seed: int | None = None
+    shard_size_mb: float | None = None
+
+    def apply(self, spec: PipelineSpec) -> PipelineSpec:
+        given = {f.name: getattr(self, f.name) for f in fields(self) if getattr(self, f.name) is not None}
+        top = {k: given.pop(k) for k in _TOP_LEVEL if k in given}
+        return replace(spec, **top, output=replace(spec.output, **given))
+
+
+_TOP_LEVEL = ("name", "fps", "task", "timeline", "strict")
+
+
+@dataclass(frozen=True)
 class PipelineSpec:
     name: str = "pipeline"
     format: Format = "auto"
@@ -138,11 +170,9 @@ class PipelineSpec:
     version: int = SPEC_VERSION
 
     def with_overrides(self, **changes: Any) -> PipelineSpec:
-        """A copy with top-level fields and ``output`` fields (by name) replaced; None keeps."""
-        out_fields = {f.name for f in fields(OutputSpec)}
-        top = {k: v for k, v in changes.items() if v is not None and k not in out_fields}
-        out = {k: v for k, v in changes.items() if v is not None and k in out_fields}
-        return replace(self, **top, output=replace(self.output, **out))
+        """:class:`Overrides` in keyword form: ``spec.with_overrides(horizon=4)`` is
+        ``Overrides(horizon=4).apply(spec)`` (an unknown name is a TypeError there)."""
+        return Overrides(**changes).apply(self)
 
     # -- dict / TOML -------------------------------------------------------------------------------
 
@@ -155,14 +185,14 @@ class PipelineSpec:
         return _build(cls, doc)
 
     @classmethod
-    def load(cls, path: str | os.PathLike[str]) -> PipelineSpec:
+    def load(cls, path: str | os.PathLike[str], base: PipelineSpec | None = None) -> PipelineSpec:
+        """The spec in the TOML file ``path``; with ``base``, what the file says is laid over
+        ``base`` (a table over a table, key by key; any other value, lists included, replaces),
+        so a file that names one setting keeps every other of ``base``."""
         path = Path(path)
-        try:
-            doc = tomllib.loads(path.read_text())
-        except FileNotFoundError:
-            raise Vla0Error(f"{path}: no such pipeline spec") from None
-        except tomllib.TOMLDecodeError as e:
-            raise Vla0Error(f"{path}: not valid TOML: {e}") from None
+        doc = read_toml(path, "pipeline spec")
+        if base is not None:
+            doc = _laid_over(base.to_dict(), doc)
         spec = cls.from_dict(doc, str(path))
         # Relative .msg paths are relative to the spec file.
         msg_files = tuple(
@@ -178,6 +208,13 @@ class PipelineSpec:
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(self.dumps())
         return path
+
+
+def _laid_over(base: dict[str, Any], doc: dict[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for k, v in doc.items():
+        out[k] = _laid_over(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
 
 
 def _prune(d: Any) -> Any:

@@ -14,16 +14,24 @@ from __future__ import annotations
 
 import os
 import shutil
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from vla0_data import __version__
+from vla0_data._version import __version__
 from vla0_data.config.pipeline import PipelineSpec
-from vla0_data.convert.engine import (
+from vla0_data.convert.tasks import FRAMES_PER_PART, WriteTask, part_meta_path, write_episode
+from vla0_data.core.prompt import system_prompt
+from vla0_data.core.stats import ActionStats
+from vla0_data.errors import Vla0Error
+from vla0_data.io.durable import remove_temps, replace_durably, temp_path
+from vla0_data.io.jsonfile import read_json
+from vla0_data.io.lock import LOCK, FolderLock
+from vla0_data.runner.checks import check_run, check_sources_exist
+from vla0_data.runner.engine import (
     Engine,
     location,
     make_pool,
@@ -32,20 +40,9 @@ from vla0_data.convert.engine import (
     run_chained,
     run_tasks,
 )
-from vla0_data.convert.tasks import (
-    FRAMES_PER_PART,
-    EpisodeInfo,
-    WriteTask,
-    part_meta_path,
-    scan_task,
-    write_episode,
-)
-from vla0_data.core.prompt import system_prompt
-from vla0_data.core.stats import ActionStats
-from vla0_data.errors import Vla0Error
-from vla0_data.io.durable import remove_temps, replace_durably, temp_path
-from vla0_data.io.jsonfile import read_json
-from vla0_data.io.lock import LOCK, FolderLock
+from vla0_data.runner.progress import ChainProgress, Progress
+from vla0_data.runner.scan import EpisodeInfo, scan_task, split_episodes
+from vla0_data.shards.card import CARD, shards_card
 from vla0_data.shards.manifest import (
     BINDING_KEY,
     MANIFEST,
@@ -66,8 +63,6 @@ from vla0_data.shards.manifest import (
 from vla0_data.sources import Episode, detect_format
 from vla0_data.sources.model import Drops
 
-Progress = Callable[[str, int, int], None]  # (phase, done, total)
-
 
 @dataclass(frozen=True)
 class ConvertResult:
@@ -75,35 +70,6 @@ class ConvertResult:
     manifest: Manifest
     resumed_parts: int
     up_to_date: bool
-
-
-def split_episodes(n: int, val_fraction: float, seed: int) -> tuple[list[int], list[int]]:
-    """(train, val) episode ids: a seeded permutation picks round(n * fraction) for validation,
-    at least one when the fraction is positive and there are two episodes or more."""
-    if not 0 <= val_fraction < 1:
-        raise Vla0Error(f"val_fraction must lie in [0, 1), got {val_fraction}")
-    n_val = round(n * val_fraction)
-    if val_fraction > 0 and n >= 2:
-        n_val = min(max(n_val, 1), n - 1)
-    val = sorted(np.random.default_rng(seed).permutation(n)[:n_val].tolist())
-    return [i for i in range(n) if i not in set(val)], val
-
-
-def check_run(spec: PipelineSpec, workers: int) -> None:
-    """Refuse absurd settings before any work: the schema's bounds, finite numbers, workers."""
-    from vla0_data.io.schemas import validate
-
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise Vla0Error(f"workers must be a whole number of at least 1, got {workers!r}")
-    validate(spec.to_dict(), "pipeline", "the pipeline spec (with the command-line options)")
-
-
-def check_sources_exist(sources: Sequence[str | os.PathLike[str]]) -> None:
-    """Refuse a missing source at once: before a pool starts, whose workers a refused run would
-    otherwise wait for before it exits."""
-    for s in sources:
-        if not os.path.exists(s):
-            raise Vla0Error(f"{s}: No such file or directory")
 
 
 def _resolve_format(spec: PipelineSpec, sources: Sequence[str]) -> list[str]:
@@ -187,6 +153,12 @@ def convert(
         return _convert(plan, progress, pool)
 
 
+def write_card(path: Path, text: str) -> None:
+    tmp = temp_path(path)
+    tmp.write_text(text)
+    replace_durably(tmp, path)
+
+
 def _convert(plan: _Plan, progress: Progress | None, pool: Any) -> ConvertResult:
     """Scan and write parts (steps 1 and 2), stats, assemble (3), manifest (4)."""
     scan = _scan_and_write(plan, progress, pool)
@@ -199,6 +171,7 @@ def _convert(plan: _Plan, progress: Progress | None, pool: Any) -> ConvertResult
     splits = _assemble(plan, parts, decoding, ids, progress, pool)
     remove_temps(plan.out / "data")
     manifest = _manifest(plan, scan, parts, _Outcome(decoding, stats, stats_source, ids, splits))
+    write_card(plan.out / CARD, shards_card(manifest))  # before the manifest, the commit point
     manifest.write(plan.out / MANIFEST)
     shutil.rmtree(plan.work, ignore_errors=True)
     return ConvertResult(plan.out, manifest, scan.resumed, False)
@@ -219,7 +192,7 @@ class _Scan:
 def _scan_and_write(plan: _Plan, progress: Progress | None, pool: Any) -> _Scan:
     """Scan each source; write its episodes' parts as soon as it is scanned."""
     spec, work, srcs = plan.spec, plan.work, plan.sources
-    count = {"scanned": 0, "parts": 0, "resumed": 0, "written": 0}
+    count = ChainProgress(progress, len(srcs), "write")
 
     def parts_of(k: int, scanned: list[tuple[EpisodeInfo, Episode]]) -> list[WriteTask]:
         tasks = [
@@ -228,19 +201,8 @@ def _scan_and_write(plan: _Plan, progress: Progress | None, pool: Any) -> _Scan:
             for r, (a, b) in enumerate(ep.frame_ranges(FRAMES_PER_PART))
         ]
         todo = [t for t in tasks if not _part_done(t.part_path)]  # a resumed run keeps its parts
-        count["parts"] += len(tasks)
-        count["resumed"] += len(tasks) - len(todo)
+        count.plan(len(tasks), resumed=len(tasks) - len(todo))
         return todo
-
-    def scanned_one(_: int) -> None:
-        count["scanned"] += 1
-        if progress:
-            progress("scan", count["scanned"], len(srcs))
-
-    def wrote_one() -> None:
-        count["written"] += 1
-        if progress:
-            progress("write", count["resumed"] + count["written"], count["parts"])
 
     per_source = run_chained(
         scan_task,
@@ -249,15 +211,15 @@ def _scan_and_write(plan: _Plan, progress: Progress | None, pool: Any) -> _Scan:
         write_episode,
         plan.engine,
         plan.workers,
-        on_first=scanned_one,
-        on_then=wrote_one,
+        on_first=count.scanned_one,
+        on_then=count.did_one,
         pool=pool,
         meanwhile=_import_assembly,
     )
     episodes = [(k, i, info, ep) for k, per in enumerate(per_source) for i, (info, ep) in enumerate(per)]
     if not episodes:
         raise Vla0Error(f"no episodes in {', '.join(srcs)}")
-    scan = _Scan(episodes, count["resumed"])
+    scan = _Scan(episodes, count.resumed)
     _check_consistent(scan.infos)
     return scan
 
@@ -453,7 +415,7 @@ def _prepare_dir(out: Path, fingerprint: str, overwrite: bool) -> bool | None:
     work = out / WORK
     marker = work / "fingerprint"
     if overwrite:
-        for p in (out / MANIFEST, out / "data", work):
+        for p in (out / MANIFEST, out / CARD, out / "data", work):
             if p.is_dir():
                 shutil.rmtree(p)
             elif p.exists():
@@ -470,7 +432,8 @@ def _prepare_dir(out: Path, fingerprint: str, overwrite: bool) -> bool | None:
         raise Vla0Error(
             f"{out} holds an unfinished conversion with a different config; pass --overwrite to discard it"
         )
-    if out.exists() and any(p for p in out.iterdir() if p.name not in (WORK, "data", LOCK)):
+    ours = (WORK, "data", LOCK, CARD) if work.is_dir() else (WORK, "data", LOCK)  # a card only beside work
+    if out.exists() and any(p for p in out.iterdir() if p.name not in ours):
         raise Vla0Error(
             f"{out} is not empty and holds no vla0-data conversion; choose an empty or new folder"
         )

@@ -3,7 +3,6 @@ the ``mcap`` library."""
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Callable
 from typing import Any
@@ -20,7 +19,10 @@ def _mcap_decoder_factories() -> list[Any]:
         def decoder_for(self, message_encoding: str, schema: Any) -> Callable[[bytes], Any] | None:
             if message_encoding != "json":
                 return None
-            return lambda data: json.loads(data)
+            from vla0_data.io.jsonfile import parse_json
+
+            topic = "a JSON message"
+            return lambda data: parse_json(data, topic)
 
     factories: list[Any] = [JsonDecoderFactory()]
     try:
@@ -52,7 +54,7 @@ class McapBackend(Backend):
         self.path = str(path)
         try:
             self._file = open(path, "rb")  # noqa: SIM115 (closed in close())
-            self._reader = make_reader(self._file)
+            self._reader = make_reader(self._file, validate_crcs=True)
             self._header = self._reader.get_header()
         except Exception as e:
             raise RecordingError(f"{path}: cannot open as MCAP: {_short(e)}") from None
@@ -95,6 +97,7 @@ class McapBackend(Backend):
 
     def _iter(self, topics, start_ns, stop_ns):
         from mcap.reader import NonSeekingReader
+        from mcap.stream_reader import CRCValidationError
 
         topics = list(topics) if topics is not None else None
         try:
@@ -104,13 +107,19 @@ class McapBackend(Backend):
                 )
                 return
             with open(self.path, "rb") as f:
-                for schema, channel, message in NonSeekingReader(f).iter_messages(topics=topics):
+                for schema, channel, message in NonSeekingReader(f, validate_crcs=True).iter_messages(
+                    topics=topics
+                ):
                     if (start_ns is None or message.log_time >= start_ns) and (
                         stop_ns is None or message.log_time < stop_ns
                     ):
                         yield schema, channel, message
         except Vla0Error:
             raise
+        except CRCValidationError as e:
+            raise RecordingError(
+                f"{self.path}: damaged MCAP data: {_short(e)} (bytes changed since it was written)"
+            ) from None
         except Exception as e:
             raise RecordingError(
                 f"{self.path}: unreadable MCAP data: {type(e).__name__}: {_short(e)}"

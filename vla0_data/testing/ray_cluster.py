@@ -4,7 +4,7 @@ behind however the caller ends.
 
 The cluster's processes are started by this process. They are ended by ``Cluster.shutdown``,
 then whatever still holds a file of the cluster's session folder is killed; and a watcher
-(:mod:`vla0_data.convert._reaper`) started beside it kills them if this process dies first
+(:mod:`vla0_data.runner._reaper`) started beside it kills them if this process dies first
 (a test killed on timeout). Drivers run in other processes (the command under test) and join it
 with ``address`` and the environment of :attr:`LocalCluster.env`.
 """
@@ -51,7 +51,7 @@ class LocalCluster:
 
     def pids(self) -> list[int]:
         """Every live process of the cluster: those with a file of its session folder open."""
-        from vla0_data.convert._reaper import holders
+        from vla0_data.runner._reaper import holders
 
         return sorted(p for p in holders(self.session) if p != os.getpid())
 
@@ -88,7 +88,7 @@ def local_cluster(
     )
     session = cluster.head_node.get_session_dir_path()
     reaper = subprocess.Popen(
-        [sys.executable, "-m", "vla0_data.convert._reaper", str(os.getpid()), session],
+        [sys.executable, "-m", "vla0_data.runner._reaper", str(os.getpid()), session],
         stdin=subprocess.DEVNULL,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,

@@ -9,10 +9,10 @@ or skipped and counted.
 
 from __future__ import annotations
 
-import json
 import os
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyarrow as pa
@@ -20,11 +20,17 @@ import pyarrow.parquet as pq
 
 from vla0_data.config.pipeline import ActionSpec, CameraSpec, PipelineSpec, VectorSpec
 from vla0_data.errors import Vla0Error
+from vla0_data.io.jsonfile import read_json
+from vla0_data.io.paths import check_readable
 from vla0_data.sources.images import Size
 from vla0_data.sources.lerobot import layout, meta_v2, meta_v3
 from vla0_data.sources.lerobot.episode import LeRobotEpisode
 from vla0_data.sources.lerobot.meta import EpisodeMeta
+from vla0_data.sources.lerobot.parquet import guarded, parquet_file
 from vla0_data.sources.model import Drops, StreamInfo
+
+if TYPE_CHECKING:
+    from vla0_data.sources.suggest import Suggestion
 
 _NUMPY_OF = {"float32": "float", "float64": "double", "int64": "int64", "int32": "int32", "bool": "bool"}
 _LEROBOT_DTYPES = {*_NUMPY_OF, "video", "image", "string", "float16", "int8", "int16", "uint8"}
@@ -37,12 +43,9 @@ class LeRobotRecording:
         self.root = Path(root)
         self.path = str(root)
         info_path = self.root / layout.INFO
-        try:
-            self.info = json.loads(info_path.read_text())
-        except FileNotFoundError:
-            raise Vla0Error(f"{self.root}: not a LeRobot dataset (no {layout.INFO})") from None
-        except json.JSONDecodeError as e:
-            raise Vla0Error(f"{info_path}: not valid JSON: {e.msg} at line {e.lineno}") from None
+        if not check_readable(info_path, "LeRobot info.json"):
+            raise Vla0Error(f"{self.root}: not a LeRobot dataset (no {layout.INFO})")
+        self.info = read_json(info_path, what="LeRobot info.json")
         self.info_path = info_path
         odd = layout.check_info(self.info, str(info_path))
         self.version = str(self.info["codebase_version"])
@@ -119,19 +122,16 @@ class LeRobotRecording:
         rows_total = 0
         checked_files: set[Path] = set()
         for ep in self.meta:
-            if not ep.data_file.exists():
+            if not check_readable(ep.data_file, "data file"):  # a FIFO or a loop: refused
                 ep.problems.append(
                     f"episode {ep.index}: data file {ep.data_file.relative_to(self.root)} is missing"
                 )
                 continue
             if ep.data_file not in schemas:
                 try:
-                    pf = pq.ParquetFile(ep.data_file)
-                except (pa.ArrowException, OSError) as e:
-                    ep.problems.append(
-                        f"episode {ep.index}: data file {ep.data_file.relative_to(self.root)} "
-                        f"is unreadable: {e}"
-                    )
+                    pf = parquet_file(ep.data_file, "data file")
+                except Vla0Error as e:
+                    ep.problems.append(f"episode {ep.index}: {e}")
                     continue
                 schemas[ep.data_file] = pf.schema_arrow
                 if not checked_files:
@@ -148,7 +148,7 @@ class LeRobotRecording:
             for name, feat in self.features.items():
                 if feat.get("dtype") == "video":
                     path = ep.videos.get(name, (None, 0.0))[0]
-                    if path is not None and not path.exists():
+                    if path is not None and not check_readable(path, "video"):
                         ep.problems.append(
                             f"episode {ep.index}: video for {name!r} is missing "
                             f"({path.relative_to(self.root)}){self._video_hint}"
@@ -178,7 +178,10 @@ class LeRobotRecording:
             return
         names = [n for n, f in self.features.items() if f.get("dtype") not in ("video", "image")]
         present = [n for n in names if n in pf.schema_arrow.names]
-        first = pf.read_row_group(0, columns=present).slice(0, 1).to_pylist()[0] if present else {}
+        first = {}
+        if present:
+            head = guarded(path, "data file", lambda: pf.read_row_group(0, columns=present).slice(0, 1))
+            first = head.to_pylist()[0]
         for name in names:
             feat = self.features[name]
             if str(feat.get("dtype")) not in _LEROBOT_DTYPES:
@@ -274,7 +277,7 @@ class LeRobotRecording:
                     raise Vla0Error(
                         f"{self.root}: {relevant[0]}"
                         + (f" (and {len(relevant) - 1} more problem(s))" if len(relevant) > 1 else "")
-                        + "; set strict = false to skip such episodes"
+                        + "; pass --skip-bad-episodes (the spec's strict = false) to skip such episodes"
                     )
                 skipped.add("episode", "skipped_problem")
                 continue
@@ -285,6 +288,17 @@ class LeRobotRecording:
             first = next(p for m in self.meta for p in m.problems)
             raise Vla0Error(f"{self.root}: every episode has problems; the first: {first}")
         return eps
+
+    def describe(self) -> dict[str, Any]:
+        return {"episodes": len(self.meta), "fps": self.fps, "problems": self.problems()}
+
+    def suggest(self) -> Suggestion:
+        from vla0_data.sources.lerobot.suggest import suggest
+
+        return suggest(self)
+
+    def message_times(self, streams: Sequence[str]) -> dict[str, np.ndarray]:
+        return {}  # rows at the dataset's fps, no messages
 
     def close(self) -> None:
         pass
@@ -299,7 +313,8 @@ def _dtype_problem(feat: dict[str, Any], t: pa.DataType) -> str | None:
     elif pa.types.is_list(t) or pa.types.is_large_list(t):
         inner = t.value_type
     if declared == "image":
-        return None if pa.types.is_struct(t) else f"declared image, stored as {t}"
+        readable = pa.types.is_struct(t) or pa.types.is_binary(t) or pa.types.is_large_binary(t)
+        return None if readable else f"declared image, stored as {t}"
     want = _NUMPY_OF.get(str(declared))
     if want and str(inner) != want:
         return f"declared {declared}, stored as {inner}"

@@ -22,6 +22,10 @@ Engine = Literal["local", "ray"]
 PRELOAD = [
     "__main__",
     "vla0_data.cli.entry",  # our warnings as one line in the workers too, however this was started
+    "vla0_data.runner.scan",
+    "vla0_data.sources.messages",  # the readers of the built-in message formats (sources loads none)
+    "vla0_data.sources.rosbags_backend",
+    "vla0_data.sources.mcap_backend",
     "vla0_data.convert.tasks",
     "vla0_data.convert.assemble",
     "rosbags.highlevel",
@@ -356,7 +360,7 @@ def ray_engine(engine: Engine, workers: int, address: str | None = None) -> Iter
     a joined cluster ends this driver's job (and with it anything the run left there) and stops
     no process of the cluster. Without one, it starts a Ray of its own with ``workers`` CPUs,
     kept for later runs of this process and ended, with every process of it, when this process
-    ends however it ends (:mod:`vla0_data.convert._reaper`). A Ray this process had already
+    ends however it ends (:mod:`vla0_data.runner._reaper`). A Ray this process had already
     initialised (a notebook's ``ray.init``) is used as it is and left as it is."""
     if engine != "ray":
         if address is not None:
@@ -423,7 +427,7 @@ def _ray(workers: int):
 
 
 def _watch_local_ray() -> None:
-    """Start :mod:`vla0_data.convert._reaper` for the local cluster this process just started,
+    """Start :mod:`vla0_data.runner._reaper` for the local cluster this process just started,
     so that nothing of it outlives this process (see there). Skipped where Ray does not say
     where its session lies, or without pidfds."""
     import subprocess
@@ -438,7 +442,7 @@ def _watch_local_ray() -> None:
     if not hasattr(os, "pidfd_open") or not os.path.isdir("/proc"):
         return
     subprocess.Popen(
-        [sys.executable, "-m", "vla0_data.convert._reaper", str(os.getpid()), session],
+        [sys.executable, "-m", "vla0_data.runner._reaper", str(os.getpid()), session],
         stdin=subprocess.DEVNULL,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
