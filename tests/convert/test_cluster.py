@@ -240,6 +240,7 @@ def test_a_local_ray_the_driver_started_ends_with_it(cluster, sources, tmp_path)
 
     out = tmp_path / "own"
     env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
+    env["RAY_raylet_start_wait_time_s"] = "300"  # Ray's 60 s is short on a loaded 2-core machine
     proc = _start(_convert_cmd(sources, out, "-w", "2"), env)
     session = None
     try:
