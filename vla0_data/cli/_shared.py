@@ -97,6 +97,23 @@ StorageEndpointOpt = Annotated[
         show_default=False,
     ),
 ]
+EngineOpt = Annotated[
+    str,
+    typer.Option(
+        "--engine", help="local (process pool) or ray (a local Ray, or the cluster of --ray-address)."
+    ),
+]
+RayAddressOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--ray-address",
+        help=(
+            "With --engine ray: join this running Ray cluster (host:port, auto, ray://host:port; "
+            "default: RAY_ADDRESS, else start a local Ray)."
+        ),
+        show_default=False,
+    ),
+]
 
 
 def storage_of(endpoint: str | None, pipeline: str | Path | None) -> tuple[str | None, str | None]:

@@ -26,7 +26,8 @@ def export(
     fps: opt.FpsOpt = None,
     task: Annotated[str | None, typer.Option("--task", help="The instruction for every episode.")] = None,
     workers: opt.WorkersOpt = None,
-    engine: Annotated[str, typer.Option("--engine", help="local (process pool) or ray.")] = "local",
+    engine: opt.EngineOpt = "local",
+    ray_address: opt.RayAddressOpt = None,
     video: Annotated[
         str,
         typer.Option(
@@ -70,7 +71,17 @@ def export(
     options = ExportOptions(video=video, crf=crf, image_size=size, robot_type=robot_type)  # type: ignore[arg-type]
     with opt.phases() as progress:
         writing(None if is_uri(out_dir) else Path(out_dir))
-        r = export_recordings(sources, spec, out_dir, options, workers, engine, overwrite, progress)  # type: ignore[arg-type]
+        r = export_recordings(
+            sources,
+            spec,
+            out_dir,
+            options,
+            workers,
+            engine,  # type: ignore[arg-type]
+            overwrite,
+            progress,
+            ray_address=ray_address,
+        )
     if as_json:
         from dataclasses import asdict
 

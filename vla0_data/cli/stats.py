@@ -34,6 +34,8 @@ def stats(
         typer.Option("--val-fraction", help="Leave this share of episodes out, as convert does."),
     ] = None,
     workers: opt.WorkersOpt = None,
+    engine: opt.EngineOpt = "local",
+    ray_address: opt.RayAddressOpt = None,
     column: Annotated[
         str, typer.Option(help="Parquet column that holds the action vectors (array files).")
     ] = "action",
@@ -87,6 +89,8 @@ def stats(
                 quantiles,
                 workers,
                 progress=progress,
+                engine=engine,  # type: ignore[arg-type]
+                ray_address=ray_address,
             )
         result = rec.stats
         dropped = rec.dropped.to_dict()

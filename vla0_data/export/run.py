@@ -32,7 +32,15 @@ from vla0_data.io.jsonfile import read_json, write_json_atomic
 from vla0_data.io.lock import LOCK, FolderLock
 from vla0_data.io.schemas import validate
 from vla0_data.runner.checks import check_run, check_sources_exist
-from vla0_data.runner.engine import Engine, make_pool, resolve_workers, run_chained, usable_cpus
+from vla0_data.runner.engine import (
+    Engine,
+    location,
+    make_pool,
+    ray_engine,
+    resolve_workers,
+    run_chained,
+    usable_cpus,
+)
 from vla0_data.runner.progress import ChainProgress, Progress
 from vla0_data.runner.scan import EpisodeInfo, scan_task
 from vla0_data.shards.manifest import source_fingerprint, source_names
@@ -79,9 +87,12 @@ def export(
     overwrite: bool = False,
     progress: Progress | None = None,
     target: str | ExportTarget = LEROBOT_V3.name,
+    ray_address: str | None = None,
 ) -> ExportResult:
     """Export ``sources`` as one dataset of ``target`` (a name in ``TARGETS``, or a target) in
-    ``out_dir`` (a new or empty folder, or with ``overwrite`` one this command wrote)."""
+    ``out_dir`` (a new or empty folder, or with ``overwrite`` one this command wrote). With
+    engine "ray", ``ray_address`` (or ``RAY_ADDRESS``) names a running cluster to join, as for
+    ``convert``."""
     if not sources:
         raise Vla0Error("no sources given")
     into = _target(target)
@@ -102,11 +113,11 @@ def export(
     check_sources_exist(srcs)
     if is_uri(str(out_dir)):
         return _export_to_store(
-            srcs, spec, str(out_dir), options, workers, engine, overwrite, progress, target
+            srcs, spec, str(out_dir), options, workers, engine, overwrite, progress, target, ray_address
         )
-    out = Path(out_dir)
+    out = Path(location(out_dir, engine))
     pool = make_pool(engine, workers)
-    with FolderLock(out, "export"):
+    with ray_engine(engine, workers, ray_address), FolderLock(out, "export"):
         _prepare(out, overwrite, into)
         work = out / WORK
         work.mkdir(parents=True)
@@ -127,6 +138,7 @@ def _export_to_store(
     overwrite: bool,
     progress: Progress | None,
     target: str | ExportTarget,
+    ray_address: str | None = None,
 ) -> ExportResult:
     """``--out s3://...``: the prefix locked, the dataset built in a staging folder by the local
     export, then published with its report (``meta/vla0_export.json``) last: a prefix holding the
@@ -149,7 +161,7 @@ def _export_to_store(
         elif there and marker not in there and not overwrite:
             raise Vla0Error(f"{display(location)} is not empty; choose an empty or new prefix")
         commit.put_bytes(b"", child(location, marker))
-        result = export(srcs, spec, folder, options, workers, engine, True, progress, target)
+        result = export(srcs, spec, folder, options, workers, engine, True, progress, target, ray_address)
         commit.publish(folder, location, REPORT, lock, keep=lambda rel: rel == marker)
         commit.delete_object(child(location, marker))
     return result
@@ -211,7 +223,7 @@ def _scan_and_encode(
 
     per_source = run_chained(
         scan_task,
-        [(s, spec, native) for s in srcs],
+        [(location(s, engine), spec, native) for s in srcs],
         tasks_of,
         export_episode,
         engine,
