@@ -23,6 +23,11 @@ class SchemaError(Vla0Error):
     """A file the toolkit reads does not match its JSON Schema."""
 
 
+class CurationError(Vla0Error):
+    """A filter, task map or instruction a conversion was given does not fit its recordings:
+    refused before anything is kept (the run's partial work is removed)."""
+
+
 class Vla0Warning(UserWarning):
     """Input that was read, but not as it stands (repaired, guessed or partly unused): the
     command line prints it as one line; Python code can filter it like any warning."""

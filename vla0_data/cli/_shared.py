@@ -36,6 +36,32 @@ WorkersOpt = Annotated[
     ),
 ]
 
+# The [filter] and task-map flags of convert and export (over the spec's; see docs/curation.md).
+TaskMapOpt = Annotated[
+    Path | None, typer.Option("--task-map", help="CSV or JSON: episode id or source -> instruction.")
+]
+IdleThresholdOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--idle-threshold",
+        help="Drop idle frames: the most every action dimension may move over the window, in its "
+        "units (one number, or one per dimension, comma-separated).",
+    ),
+]
+IdleWindowOpt = Annotated[int | None, typer.Option("--idle-window", help="Frames an idle stretch lasts.")]
+IdleEdgesOpt = Annotated[
+    int | None, typer.Option("--idle-keep-edges", help="Frames kept at each end of an idle span.")
+]
+FrozenOpt = Annotated[
+    str | None, typer.Option("--frozen-camera", help="drop: drop frames whose camera froze; keep.")
+]
+MinFramesOpt = Annotated[
+    int | None, typer.Option("--min-episode-frames", help="Drop episodes left with fewer frames.")
+]
+MaxSecondsOpt = Annotated[
+    float | None, typer.Option("--max-episode-seconds", help="Drop frames past this time in an episode.")
+]
+
 # The folder or file a command is writing, for OS errors that name no path (a failed write()).
 WRITING: list[Path] = []
 

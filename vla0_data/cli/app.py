@@ -17,6 +17,7 @@ from rich.console import Console
 from vla0_data import __version__
 from vla0_data.cli import (
     convert,
+    doctor,
     encode,
     export,
     inspect,
@@ -52,6 +53,7 @@ for _command in (
     jumpstart.jumpstart,
     encode.encode,
     inspect.inspect,
+    doctor.doctor,
     preview.preview,
     prompt.prompt,
 ):

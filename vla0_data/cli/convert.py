@@ -41,13 +41,23 @@ def convert(
     state: opt.StateOpt = None,
     action: opt.ActionOpt = None,
     fps: opt.FpsOpt = None,
-    task: Annotated[str | None, typer.Option("--task", help="The instruction for every episode.")] = None,
+    task: Annotated[
+        str | None,
+        typer.Option("--task", help='The instruction for every episode (--task "": none, on purpose).'),
+    ] = None,
+    task_map: opt.TaskMapOpt = None,
+    idle_threshold: opt.IdleThresholdOpt = None,
+    idle_window: opt.IdleWindowOpt = None,
+    idle_keep_edges: opt.IdleEdgesOpt = None,
+    frozen_camera: opt.FrozenOpt = None,
+    min_episode_frames: opt.MinFramesOpt = None,
+    max_episode_seconds: opt.MaxSecondsOpt = None,
     overwrite: Annotated[
         bool, typer.Option("--overwrite", help="Replace a conversion with another config.")
     ] = False,
 ) -> None:
     """Convert recordings into chunked (image, prompt, action text) SFT shards and a manifest."""
-    from vla0_data.config.resolve import parse_image_size, resolve_spec
+    from vla0_data.config.resolve import parse_image_size, resolve_spec, with_curation
     from vla0_data.convert.engine import resolve_workers
     from vla0_data.convert.run import convert as convert_recordings
     from vla0_data.io.stats_file import load_stats
@@ -70,10 +80,30 @@ def convert(
         image_format=image_format,
         shard_size_mb=shard_size_mb,
     )
+    spec = with_curation(
+        spec,
+        task_map,
+        idle_threshold,
+        idle_window,
+        idle_keep_edges,
+        frozen_camera,
+        min_episode_frames,
+        max_episode_seconds,
+    )
     given = load_stats(stats_path) if stats_path else None
     with opt.phases() as progress:
         writing(out_dir)
-        result = convert_recordings(sources, spec, out_dir, workers, engine, given, overwrite, progress)  # type: ignore[arg-type]
+        result = convert_recordings(
+            sources,  # type: ignore[arg-type]
+            spec,
+            out_dir,
+            workers,
+            engine,  # type: ignore[arg-type]
+            given,
+            overwrite,
+            progress,
+            allow_empty_task=task == "",
+        )
     m = result.manifest
     if result.up_to_date:
         out.print(f"{out_dir} is up to date (same sources and config)")

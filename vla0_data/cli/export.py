@@ -21,7 +21,17 @@ def export(
     state: opt.StateOpt = None,
     action: opt.ActionOpt = None,
     fps: opt.FpsOpt = None,
-    task: Annotated[str | None, typer.Option("--task", help="The instruction for every episode.")] = None,
+    task: Annotated[
+        str | None,
+        typer.Option("--task", help='The instruction for every episode (--task "": none, on purpose).'),
+    ] = None,
+    task_map: opt.TaskMapOpt = None,
+    idle_threshold: opt.IdleThresholdOpt = None,
+    idle_window: opt.IdleWindowOpt = None,
+    idle_keep_edges: opt.IdleEdgesOpt = None,
+    frozen_camera: opt.FrozenOpt = None,
+    min_episode_frames: opt.MinFramesOpt = None,
+    max_episode_seconds: opt.MaxSecondsOpt = None,
     workers: opt.WorkersOpt = None,
     engine: Annotated[str, typer.Option("--engine", help="local (process pool) or ray.")] = "local",
     video: Annotated[
@@ -42,16 +52,36 @@ def export(
     ] = False,
 ) -> None:
     """Export recordings as a LeRobot v3.0 dataset (parquet, mp4, meta) that lerobot loads."""
-    from vla0_data.config.resolve import parse_image_size, resolve_spec
+    from vla0_data.config.resolve import parse_image_size, resolve_spec, with_curation
     from vla0_data.export import ExportOptions
     from vla0_data.export import export as export_recordings
 
     size = parse_image_size(image_size) if image_size else None
     spec = resolve_spec(sources, pipeline, camera or (), state, action, fps, task)
+    spec = with_curation(
+        spec,
+        task_map,
+        idle_threshold,
+        idle_window,
+        idle_keep_edges,
+        frozen_camera,
+        min_episode_frames,
+        max_episode_seconds,
+    )
     options = ExportOptions(video=video, crf=crf, image_size=size, robot_type=robot_type)  # type: ignore[arg-type]
     with opt.phases() as progress:
         writing(out_dir)
-        r = export_recordings(sources, spec, out_dir, options, workers, engine, overwrite, progress)  # type: ignore[arg-type]
+        r = export_recordings(
+            sources,  # type: ignore[arg-type]
+            spec,
+            out_dir,
+            options,
+            workers,
+            engine,  # type: ignore[arg-type]
+            overwrite,
+            progress,
+            allow_empty_task=task == "",
+        )
     out.print(
         f"wrote {out_dir}: LeRobot v3.0, {r.episodes} episode(s), {r.frames} frames, "
         + (f"video {r.codec}" if r.codec else "images as PNG")

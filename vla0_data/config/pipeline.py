@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import os
 import tomllib
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, Literal
 
@@ -100,6 +100,42 @@ class OutputSpec:
 
 
 @dataclass(frozen=True)
+class IdleSpec:
+    """Frames where every action dimension moves at most ``threshold`` over ``window`` frames.
+
+    ``threshold``: one value for all dimensions or one per dimension, in the action's units;
+    None: 1% of each dimension's q01..q99 range over the recording (see ``vla0_data.curate.idle``).
+    ``keep_edges`` frames stay at each end of every idle span (the start and end of a motion)."""
+
+    threshold: float | tuple[float, ...] | None = None
+    window: int = 15
+    keep_edges: int = 0
+
+
+@dataclass(frozen=True)
+class FilterSpec:
+    """Which frames ``convert`` and ``export`` leave out, frame by frame (``[filter]``).
+
+    ``keep`` maps an episode id (``ep3``, or ``SOURCE/ep3`` with several sources) to the
+    ``[start, stop)`` planned-frame ranges kept of it. ``min_episode_frames`` drops an episode
+    left shorter, whole; ``max_episode_seconds`` (0: none) drops frames past that time."""
+
+    idle: IdleSpec | None = None
+    frozen_camera: Literal["drop", "keep"] = "keep"
+    frozen_tolerance: float = 0.0
+    min_episode_frames: int = 0
+    max_episode_seconds: float = 0.0
+    keep: dict[str, tuple[tuple[int, int], ...]] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        ranges = {k: tuple((int(a), int(b)) for a, b in v) for k, v in self.keep.items()}
+        object.__setattr__(self, "keep", ranges)
+
+    def __hash__(self) -> int:
+        return hash((self.idle, self.frozen_camera, self.frozen_tolerance, tuple(sorted(self.keep.items()))))
+
+
+@dataclass(frozen=True)
 class RobotSpec:
     """How the action dimensions drive a simulated arm (``vla0-data validate``).
 
@@ -133,6 +169,8 @@ class PipelineSpec:
     episodes: EpisodeSpec = EpisodeSpec()
     msg_files: tuple[str, ...] = ()  # custom .msg definitions, named <pkg>/msg/<Name>.msg
     strict: bool = True  # LeRobot: refuse an episode with problems (False: skip it, counted)
+    filter: FilterSpec | None = None  # frame-level curation; None: every frame read is kept
+    task_map: str | None = None  # a CSV or JSON file: episode id or source name -> instruction
     output: OutputSpec = OutputSpec()
     robot: RobotSpec = RobotSpec()
     version: int = SPEC_VERSION
@@ -168,7 +206,10 @@ class PipelineSpec:
         msg_files = tuple(
             str((path.parent / p).resolve()) if not os.path.isabs(p) else p for p in spec.msg_files
         )
-        return replace(spec, msg_files=msg_files)
+        task_map = spec.task_map
+        if task_map is not None and not os.path.isabs(task_map):  # relative to the spec file too
+            task_map = str((path.parent / task_map).resolve())
+        return replace(spec, msg_files=msg_files, task_map=task_map)
 
     def dumps(self) -> str:
         return tomli_w.dumps(self.to_dict())
@@ -196,6 +237,8 @@ _NESTED = {
     (PipelineSpec, "episodes"): EpisodeSpec,
     (PipelineSpec, "output"): OutputSpec,
     (PipelineSpec, "robot"): RobotSpec,
+    (PipelineSpec, "filter"): FilterSpec,
+    (FilterSpec, "idle"): IdleSpec,
     (ActionSpec, "vector"): VectorSpec,
     (VectorSpec, "align"): AlignSpec,
     (CameraSpec, "align"): AlignSpec,

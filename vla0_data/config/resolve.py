@@ -69,3 +69,58 @@ def resolve_spec(
 
         spec = LeRobotRecording(sources[0]).default_spec()
     return spec.with_overrides(fps=fps, task=task, **output)
+
+
+def with_curation(
+    spec: PipelineSpec,
+    task_map: str | Path | None = None,
+    idle_threshold: str | None = None,
+    idle_window: int | None = None,
+    idle_keep_edges: int | None = None,
+    frozen_camera: str | None = None,
+    min_episode_frames: int | None = None,
+    max_episode_seconds: float | None = None,
+) -> PipelineSpec:
+    """``spec`` with the command line's filter and task-map flags over its ``[filter]`` and
+    ``task_map`` (None keeps the spec's). ``idle_threshold``: one number or one per dimension,
+    comma-separated; giving any idle flag turns the idle filter on."""
+    from dataclasses import replace
+
+    from vla0_data.config.pipeline import FilterSpec, IdleSpec
+
+    if task_map is not None:
+        spec = replace(spec, task_map=str(task_map))
+    flags = (
+        idle_threshold,
+        idle_window,
+        idle_keep_edges,
+        frozen_camera,
+        min_episode_frames,
+        max_episode_seconds,
+    )
+    if all(v is None for v in flags):
+        return spec
+    f = spec.filter or FilterSpec()
+    if idle_threshold is not None or idle_window is not None or idle_keep_edges is not None:
+        idle = f.idle or IdleSpec()
+        threshold = idle.threshold
+        if idle_threshold is not None:
+            try:
+                values = tuple(float(v) for v in idle_threshold.split(",") if v.strip())
+            except ValueError:
+                raise Vla0Error(f"--idle-threshold: expected numbers, got {idle_threshold!r}") from None
+            threshold = values[0] if len(values) == 1 else values
+        idle = replace(
+            idle,
+            threshold=threshold,
+            window=idle.window if idle_window is None else idle_window,
+            keep_edges=idle.keep_edges if idle_keep_edges is None else idle_keep_edges,
+        )
+        f = replace(f, idle=idle)
+    if frozen_camera is not None:
+        f = replace(f, frozen_camera=frozen_camera)  # type: ignore[arg-type]
+    if min_episode_frames is not None:
+        f = replace(f, min_episode_frames=min_episode_frames)
+    if max_episode_seconds is not None:
+        f = replace(f, max_episode_seconds=max_episode_seconds)
+    return replace(spec, filter=f)

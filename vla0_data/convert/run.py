@@ -34,7 +34,8 @@ from vla0_data.convert.tasks import (
 )
 from vla0_data.core.prompt import system_prompt
 from vla0_data.core.stats import ActionStats
-from vla0_data.errors import Vla0Error
+from vla0_data.curate.apply import Curation
+from vla0_data.errors import CurationError, Vla0Error
 from vla0_data.io.durable import replace_durably, temp_path
 from vla0_data.io.jsonfile import read_json
 from vla0_data.io.lock import LOCK, FolderLock
@@ -117,6 +118,8 @@ class _Plan:
     workers: int
     engine: Engine
     stats: ActionStats | None
+    curation: Curation
+    allow_empty_task: bool
 
     @property
     def work(self) -> Path:
@@ -132,11 +135,13 @@ def convert(
     stats: ActionStats | None = None,
     overwrite: bool = False,
     progress: Progress | None = None,
+    allow_empty_task: bool = False,
 ) -> ConvertResult:
     """Convert ``sources`` into shards and a manifest in ``out_dir``, which this run locks.
 
     ``workers=None`` uses every CPU this process may use (the command line's default); the
-    shards are byte-identical whatever the count."""
+    shards are byte-identical whatever the count. An episode without an instruction is refused
+    unless ``allow_empty_task`` (the command line's ``--task ""``)."""
     if not sources:
         raise Vla0Error("no sources given")
     workers = resolve_workers(workers)
@@ -153,21 +158,47 @@ def convert(
     fmts = tuple(_resolve_format(spec, srcs))
     pool = make_pool(engine, workers)  # new workers start while the sources are fingerprinted
     names = tuple(source_names(srcs))
+    curation = Curation.of(spec.filter, spec.task_map, names, srcs)
     fingerprints = tuple(source_fingerprint(s) for s in srcs)
-    fingerprint = canonical_sha256(
-        {
-            "config": spec.to_dict(),
-            "sources": list(zip(names, fingerprints, strict=True)),
-            "stats": stats.to_dict() if stats else None,
-            "tool": __version__,
-        }
+    doc: dict[str, Any] = {
+        "config": spec.to_dict(),
+        "sources": list(zip(names, fingerprints, strict=True)),
+        "stats": stats.to_dict() if stats else None,
+        "tool": __version__,
+    }
+    if curation.task_map is not None:  # what the map says, not only where it lies
+        doc["task_map"] = [list(e) for e in curation.task_map.entries]
+    fingerprint = canonical_sha256(doc)
+    plan = _Plan(
+        srcs,
+        names,
+        fmts,
+        fingerprints,
+        fingerprint,
+        spec,
+        out,
+        workers,
+        engine,
+        stats,
+        curation,
+        allow_empty_task,
     )
-    plan = _Plan(srcs, names, fmts, fingerprints, fingerprint, spec, out, workers, engine, stats)
-    with FolderLock(out):
-        resumed = _prepare_dir(out, fingerprint, overwrite)
-        if resumed is None:
-            return ConvertResult(out, read_manifest(out), 0, True)
-        return _convert(plan, progress, pool)
+    existed = out.exists()
+    try:
+        with FolderLock(out):
+            resumed = _prepare_dir(out, fingerprint, overwrite)
+            if resumed is None:
+                return ConvertResult(out, read_manifest(out), 0, True)
+            try:
+                return _convert(plan, progress, pool)
+            except CurationError:
+                if not resumed:  # refused input: nothing this run wrote is kept
+                    shutil.rmtree(plan.work, ignore_errors=True)
+                raise
+    except CurationError:
+        if not existed:
+            shutil.rmtree(out, ignore_errors=True)
+        raise
 
 
 def _convert(plan: _Plan, progress: Progress | None, pool: Any) -> ConvertResult:
@@ -226,7 +257,10 @@ def _scan_and_write(plan: _Plan, progress: Progress | None, pool: Any) -> _Scan:
 
     per_source = run_chained(
         scan_task,
-        [(s, spec) for s in srcs],
+        [
+            (s, spec, False, plan.curation, k) if plan.curation.active else (s, spec)
+            for k, s in enumerate(srcs)
+        ],
         parts_of,
         write_episode,
         plan.engine,
@@ -241,7 +275,20 @@ def _scan_and_write(plan: _Plan, progress: Progress | None, pool: Any) -> _Scan:
         raise Vla0Error(f"no episodes in {', '.join(srcs)}")
     scan = _Scan(episodes, count["resumed"])
     _check_consistent(scan.infos)
+    if not plan.allow_empty_task:
+        check_instructions(scan.infos)
     return scan
+
+
+def check_instructions(infos: Sequence[EpisodeInfo]) -> None:
+    """Refuse episodes without an instruction: VLA-0's prompt is the task text."""
+    empty = [e for e in infos if not e.task.strip()]
+    if empty:
+        e = empty[0]
+        raise CurationError(
+            f"{e.source}: {len(empty)} episode(s) have no instruction (episode {e.local_index} the first); "
+            'give one with --task TEXT or a task map (--task-map FILE), or pass --task "" to train without'
+        )
 
 
 def _import_assembly() -> None:

@@ -7,7 +7,7 @@ import os
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -20,6 +20,9 @@ from vla0_data.io.jsonfile import write_json_atomic
 from vla0_data.shards.tiling import compose, encode
 from vla0_data.sources import Episode, naming, open_recording
 from vla0_data.sources.model import Drops
+
+if TYPE_CHECKING:
+    from vla0_data.curate.apply import Curation
 
 ROWS_PER_BATCH = 64
 
@@ -40,24 +43,33 @@ class EpisodeInfo:
     repeated: dict[str, int]  # stream -> ticks repeating the previous message (fps above its rate)
 
 
-def scan_source(path: str, spec: PipelineSpec, native: bool = False) -> list[tuple[EpisodeInfo, Episode]]:
+def scan_source(
+    path: str, spec: PipelineSpec, native: bool = False, curation: Curation | None = None, source: int = 0
+) -> list[tuple[EpisodeInfo, Episode]]:
     """Open and plan one source (no image decoded): every episode with what stats need.
 
     The episodes come back picklable (their plan travels, their open file does not), so any
     worker can write any of them without planning the recording again. Their images decode at
     the spec's output size, or with ``native`` at the size they were recorded. The spec travels
     as it is (it was validated where it was read): a worker parses no TOML and imports no JSON
-    Schema validator.
+    Schema validator. ``curation`` (source number ``source``) maps instructions and filters
+    frames before the stats are taken.
     """
     with naming(path):
-        return _scan(path, spec, native)
+        return _scan(path, spec, native, curation, source)
 
 
-def _scan(path: str, spec: PipelineSpec, native: bool) -> list[tuple[EpisodeInfo, Episode]]:
+def _scan(
+    path: str, spec: PipelineSpec, native: bool, curation: Curation | None, source: int
+) -> list[tuple[EpisodeInfo, Episode]]:
     rec = open_recording(path, spec.format, spec.msg_files)
     size = None if native else (spec.output.image_width, spec.output.image_height)
     try:
-        eps = rec.episodes(spec, size)
+        eps = list(rec.episodes(spec, size))
+        if curation is not None and curation.active:
+            from vla0_data.curate.apply import curate_source
+
+            eps = curate_source(eps, source, curation)
         out = []
         for i, ep in enumerate(eps):
             actions = ep.actions()
@@ -84,15 +96,15 @@ def _scan(path: str, spec: PipelineSpec, native: bool) -> list[tuple[EpisodeInfo
     finally:
         rec.close()
     for _, ep in out:
-        if hasattr(ep, "recording"):
-            ep.recording = None  # reopened on demand by whoever writes it
+        base = getattr(ep, "base", ep)  # a filtered episode's reader
+        if hasattr(base, "recording"):
+            base.recording = None  # reopened on demand by whoever writes it
     return out
 
 
-def scan_task(
-    args: tuple[str, PipelineSpec] | tuple[str, PipelineSpec, bool],
-) -> list[tuple[EpisodeInfo, Episode]]:
-    """:func:`scan_source` on one (path, spec[, native]) tuple, the form the engines submit."""
+def scan_task(args: tuple[Any, ...]) -> list[tuple[EpisodeInfo, Episode]]:
+    """:func:`scan_source` on one (path, spec[, native[, curation, source]]) tuple, the form the
+    engines submit."""
     return scan_source(*args)
 
 

@@ -22,9 +22,10 @@ import pyarrow.parquet as pq
 from vla0_data import __version__
 from vla0_data.config.pipeline import PipelineSpec
 from vla0_data.convert.engine import Engine, make_pool, resolve_workers, run_chained, usable_cpus
-from vla0_data.convert.run import check_run, check_sources_exist
+from vla0_data.convert.run import check_instructions, check_run, check_sources_exist
 from vla0_data.convert.tasks import EpisodeInfo, scan_task
-from vla0_data.errors import Vla0Error
+from vla0_data.curate.apply import Curation
+from vla0_data.errors import CurationError, Vla0Error
 from vla0_data.export.episode import EpisodeTask, export_episode, png, trim_heap
 from vla0_data.export.lerobot_v3 import DatasetWriter, Layout
 from vla0_data.export.video import VideoSettings, available_encoder, transcode
@@ -74,9 +75,11 @@ def export(
     engine: Engine = "local",
     overwrite: bool = False,
     progress: Progress | None = None,
+    allow_empty_task: bool = False,
 ) -> ExportResult:
     """Export ``sources`` as one LeRobot v3.0 dataset in ``out_dir`` (a new or empty folder, or
-    with ``overwrite`` one this command wrote)."""
+    with ``overwrite`` one this command wrote). The spec's ``[filter]`` and task map apply as in
+    ``convert``; an episode without an instruction is refused unless ``allow_empty_task``."""
     if not sources:
         raise Vla0Error("no sources given")
     workers = resolve_workers(workers)
@@ -98,15 +101,30 @@ def export(
     out = Path(out_dir)
     srcs = tuple(str(s) for s in sources)
     check_sources_exist(srcs)
+    curation = Curation.of(spec.filter, spec.task_map, tuple(source_names(srcs)), srcs)
     pool = make_pool(engine, workers)
-    with FolderLock(out, "export"):
-        _prepare(out, overwrite)
-        work = out / WORK
-        work.mkdir(parents=True)
-        scanned = _scan_and_encode(srcs, spec, options, video, work, engine, workers, pool, progress)
-        trim_heap()
-        result = _assemble(out, srcs, spec, options, video, scanned, workers, progress)
-        shutil.rmtree(work, ignore_errors=True)
+    existed = out.exists()
+    try:
+        with FolderLock(out, "export"):
+            _prepare(out, overwrite)
+            work = out / WORK
+            work.mkdir(parents=True)
+            try:
+                scanned = _scan_and_encode(
+                    srcs, spec, options, video, work, engine, workers, pool, progress, curation
+                )
+                if not allow_empty_task:
+                    check_instructions([info for info, _ in scanned.episodes])
+            except CurationError:
+                shutil.rmtree(work, ignore_errors=True)  # refused input: nothing of this run is kept
+                raise
+            trim_heap()
+            result = _assemble(out, srcs, spec, options, video, scanned, workers, progress)
+            shutil.rmtree(work, ignore_errors=True)
+    except CurationError:
+        if not existed:
+            shutil.rmtree(out, ignore_errors=True)
+        raise
     return result
 
 
@@ -143,6 +161,7 @@ def _scan_and_encode(
     workers: int,
     pool: Any,
     progress: Progress | None,
+    curation: Curation,
 ) -> _Scanned:
     native = options.image_size is None
     count = {"scanned": 0, "episodes": 0, "written": 0}
@@ -168,7 +187,10 @@ def _scan_and_encode(
 
     per_source = run_chained(
         scan_task,
-        [(s, spec, native) for s in srcs],
+        [
+            (s, spec, native, curation, k) if curation.active else (s, spec, native)
+            for k, s in enumerate(srcs)
+        ],
         tasks_of,
         export_episode,
         engine,
