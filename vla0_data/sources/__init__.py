@@ -46,7 +46,7 @@ def naming(path: str | os.PathLike[str]) -> Iterator[None]:
     except Vla0Error as e:
         if str(path) in str(e):
             raise
-        raise Vla0Error(f"{path}: {e}") from None
+        raise type(e)(f"{path}: {e}") from None  # the same kind of error (a refusal stays one)
 
 
 def detect_format(path: str | os.PathLike[str]) -> str:

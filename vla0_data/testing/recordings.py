@@ -396,3 +396,53 @@ def write_foxglove_mcap(
             w.add_message(channel_id=ch, log_time=log, publish_time=log, data=payload, sequence=i)
         w.finish()
     return Path(path)
+
+
+@dataclass(frozen=True)
+class Scripted:
+    """A recording whose every value is given, one message per stream per frame at exactly
+    ``hz``: for tests that count frames exactly (curation). ``images[i]`` is the
+    :func:`camera_image` index frame i's camera message shows (repeat one: a frozen camera).
+    The camera's header stamp minus its log time changes linearly by ``camera_drift_ms`` from
+    the first frame to the last; the state's header stamp jumps 50 ms back at each of ``state_backwards``."""
+
+    state: np.ndarray  # (T, D)
+    action: np.ndarray  # (T, D)
+    images: tuple[int, ...]
+    hz: float = 30.0
+    image_size: tuple[int, int] = (64, 48)
+    camera_drift_ms: float = 0.0
+    state_backwards: tuple[int, ...] = ()
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(f"j{d}" for d in range(self.state.shape[1]))
+
+
+def write_scripted_bag(path: str | os.PathLike[str], rec: Scripted) -> Path:
+    """``rec`` as a ROS 2 bag (MCAP storage): ``/follower/joint_states`` (state),
+    ``/leader/joint_states`` (action), ``/camera/front/image/compressed`` (JPEG)."""
+
+    def messages(ts: Any) -> list[tuple[str, str, int, Any]]:
+        n = len(rec.images)
+        out = []
+        jpegs: dict[int, bytes] = {}
+        for i in range(n):
+            t = round(i * 1e9 / rec.hz) / 1e9
+            log = START_NS + round(i * 1e9 / rec.hz)
+            back = 0.05 if i in rec.state_backwards else 0.0
+            for topic, values, stamp in (
+                ("/follower/joint_states", rec.state[i], t - back),
+                ("/leader/joint_states", rec.action[i], t),
+            ):
+                msg = joint_state_msg(ts, stamp, rec.names, values, ros1=False)
+                out.append((topic, "sensor_msgs/msg/JointState", log, msg))
+            k = rec.images[i]
+            if k not in jpegs:
+                jpegs[k] = _encode_image(camera_image(k, rec.image_size), "jpeg")[0]
+            drift = rec.camera_drift_ms / 1e3 * i / max(n - 1, 1)
+            msg = compressed_image_msg(ts, t + drift, "front", jpegs[k], "jpeg", ros1=False)
+            out.append(("/camera/front/image/compressed", "sensor_msgs/msg/CompressedImage", log, msg))
+        return out
+
+    return write_ros2_messages(path, messages)
