@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 EXTRAS ?= train,sim,ray,rl,dev
 
-.PHONY: install test bench lint demo schemas clean interop
+.PHONY: install test bench lint demo schemas clean interop docs-img
 
 install: $(STAMP)
 
@@ -55,6 +55,10 @@ demo: install
 		--out build/demo/stats.json
 	$(BIN)/vla0-data export $(SAMPLE) --pipeline pipelines/so100_ros2.toml \
 		--out build/demo/lerobot --robot-type so100_follower --overwrite
+
+# The doctor picture in docs/curation.md: vla0-data doctor on the embedded sample.
+docs-img: install
+	$(BIN)/vla0-data doctor $(SAMPLE) --pipeline pipelines/so100_ros2.toml --plot docs/img/doctor.png
 
 # After editing a schema that another embeds (pipeline, stats): refresh the embedded copies.
 schemas: install

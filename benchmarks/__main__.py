@@ -7,7 +7,7 @@ import platform
 import sys
 from pathlib import Path
 
-from benchmarks import codec, convert, export, jumpstart, sources, train
+from benchmarks import codec, convert, doctor, export, jumpstart, sources, train
 from benchmarks.timing import markdown
 
 SECTIONS = {
@@ -15,6 +15,7 @@ SECTIONS = {
     "sources": sources.run,
     "convert": convert.run,
     "export": export.run,
+    "doctor": doctor.run,
     "train": train.run,
     "jumpstart": jumpstart.run,
 }

@@ -18,14 +18,24 @@ from vla0_data.curate.apply import Curation
 from vla0_data.curate.clock import stopped_s
 from vla0_data.curate.frozen import frames_since_change
 from vla0_data.curate.ids import episode_id
-from vla0_data.curate.measure import SMALL, camera_traces, frame_index_clock, message_clocks
+from vla0_data.curate.measure import (
+    SMALL,
+    CameraTrace,
+    StreamClock,
+    camera_traces,
+    frame_index_clock,
+    message_clocks,
+    message_pass,
+    plan_traces,
+)
 from vla0_data.curate.report import DimReport, DoctorReport, EpisodeReport, StreamReport
 from vla0_data.curate.tasks import shared_tasks, task_problem
 from vla0_data.errors import Vla0Error
 from vla0_data.sources import naming, open_recording
+from vla0_data.sources.camera import CameraDecoder
 
 Progress = Callable[[str, int, int], None]
-PLOT_POINTS = 2000  # clock offsets kept per stream for the picture
+PLOT_POINTS = 400  # clock offsets kept per stream for the picture
 
 
 def doctor(
@@ -110,8 +120,7 @@ def _source(
                 text = cur.task_map.lookup(cur.names, cur.paths, k, i)
                 if text is not None:
                     ep.task = text
-        traces = [camera_traces(ep) for ep in eps]
-        streams = _streams(rec, spec, cur.names[k])
+        traces, streams = _read_streams(rec, spec, eps, cur.names[k])
         frame_clocks = [frame_index_clock(ep) for ep in eps]
     finally:
         rec.close()
@@ -188,17 +197,33 @@ def _dims(vector: str, names: Sequence[str], values: np.ndarray, thr: np.ndarray
     return DimReport(source, vector, names, flat, near, dm.counter_dims(values), thr.tolist())
 
 
-def _streams(rec: object, spec: PipelineSpec, source: str) -> list[StreamReport]:
-    """The clocks of the streams the spec reads (message recordings; a LeRobot dataset's clock
-    is per episode, its timestamps against frame_index / fps)."""
-    if not hasattr(rec, "backend"):
-        return []
+def _roles(spec: PipelineSpec) -> dict[str, str]:
     roles = {c.topic: "camera" for c in spec.cameras}
     if spec.state is not None:
         roles.setdefault(spec.state.topic, "state")
     if spec.action.vector is not None:
         roles.setdefault(spec.action.vector.topic, "action")
-    clocks = message_clocks(rec, sorted(roles))
+    return roles
+
+
+def _read_streams(
+    rec: object, spec: PipelineSpec, eps: list, source: str
+) -> tuple[list[dict[str, CameraTrace]], list[StreamReport]]:
+    """Every episode's camera traces and the clocks of the streams the spec reads: for a message
+    recording of still images in one pass over it; otherwise frame by frame (video, LeRobot,
+    whose clock is per episode: its timestamps against frame_index / fps)."""
+    if not hasattr(rec, "backend"):
+        return [camera_traces(ep) for ep in eps], []
+    roles = _roles(spec)
+    types = rec.backend.topics()  # type: ignore[attr-defined]
+    cams = {c.topic: types[c.topic].msgtype for c in spec.cameras}
+    if any(CameraDecoder(m).is_video for m in cams.values()) or not all(hasattr(e, "plan") for e in eps):
+        return [camera_traces(ep) for ep in eps], _streams(message_clocks(rec, sorted(roles)), roles, source)
+    clocks, per_topic = message_pass(rec, sorted(roles), cams)
+    return [plan_traces(ep, per_topic) for ep in eps], _streams(clocks, roles, source)
+
+
+def _streams(clocks: dict[str, StreamClock], roles: dict[str, str], source: str) -> list[StreamReport]:
     ends = [int(c.log_ns[-1]) for c in clocks.values() if len(c.log_ns)]
     end = max(ends) if ends else 0
     start = min((int(c.log_ns[0]) for c in clocks.values() if len(c.log_ns)), default=0)

@@ -13,18 +13,12 @@ THUMB = 16
 
 
 def thumbnail(image: np.ndarray) -> np.ndarray:
-    """(16, 16) uint8 grey thumbnail of an HWC (or HW) image, by block means."""
-    a = np.asarray(image, dtype=np.float32)
-    grey = a.mean(axis=2) if a.ndim == 3 else a
-    h, w = grey.shape
-    ys = (np.arange(THUMB + 1) * h) // THUMB
-    xs = (np.arange(THUMB + 1) * w) // THUMB
-    if h >= THUMB and w >= THUMB:
-        rows = np.add.reduceat(grey, ys[:-1], axis=0) / np.diff(ys)[:, None]
-        cells = np.add.reduceat(rows, xs[:-1], axis=1) / np.diff(xs)[None, :]
-    else:  # a tiny image: nearest pixels
-        cells = grey[np.minimum(ys[:-1], h - 1)][:, np.minimum(xs[:-1], w - 1)]
-    return np.round(cells).astype(np.uint8)
+    """(16, 16) uint8 grey thumbnail of an HWC (or HW) uint8 image: block means (PIL's box filter)."""
+    from PIL import Image
+
+    a = np.ascontiguousarray(image, dtype=np.uint8)
+    img = Image.fromarray(a[..., :3] if a.ndim == 3 and a.shape[2] > 3 else a)
+    return np.asarray(img.convert("L").resize((THUMB, THUMB), Image.BOX))
 
 
 def frozen_mask(thumbs: np.ndarray, new_message: np.ndarray, tolerance: float = 0.0) -> np.ndarray:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import copy
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -57,6 +58,61 @@ def camera_traces(ep: Episode) -> dict[str, CameraTrace]:
     return {c: CameraTrace(thumbs[c], new[c], read) for c in cams}
 
 
+def message_pass(
+    rec: object, topics: Sequence[str], cameras: dict[str, str]
+) -> tuple[dict[str, StreamClock], dict[str, tuple[np.ndarray, np.ndarray]]]:
+    """One pass over a message recording's ``topics``: every stream's clock, and for each camera
+    topic (``cameras``: topic -> message type, still images only) every message's thumbnail in
+    log order with whether it decoded. What :func:`camera_traces` gives, per message."""
+    from vla0_data.sources.camera import CameraDecoder
+    from vla0_data.sources.images import ImageDecodeError
+
+    backend = rec.backend  # type: ignore[attr-defined]
+    decoders = {t: CameraDecoder(m, SMALL) for t, m in cameras.items()}
+    thumbs: dict[str, list[np.ndarray]] = {t: [] for t in cameras}
+    ok: dict[str, list[bool]] = {t: [] for t in cameras}
+    blank = np.zeros((THUMB, THUMB), dtype=np.uint8)
+    clocks = _Clocks(topics)
+    for topic, t_log, raw in backend.iter_raw(list(topics)):
+        clocks.take(backend, topic, t_log, raw)
+        dec = decoders.get(topic)
+        if dec is not None:
+            try:
+                thumbs[topic].append(thumbnail(dec.decode(backend.decode(topic, raw))))
+                ok[topic].append(True)
+            except ImageDecodeError:
+                thumbs[topic].append(blank)
+                ok[topic].append(False)
+    per_topic = {
+        t: (
+            np.stack(thumbs[t]) if thumbs[t] else np.zeros((0, THUMB, THUMB), np.uint8),
+            np.array(ok[t], bool),
+        )
+        for t in cameras
+    }
+    return clocks.result(), per_topic
+
+
+def plan_traces(ep: Episode, per_topic: dict[str, tuple[np.ndarray, np.ndarray]]) -> dict[str, CameraTrace]:
+    """:func:`camera_traces` of a message episode from :func:`message_pass`'s thumbnails: the
+    same arrays, without reading the recording again."""
+    plan = ep.plan  # type: ignore[attr-defined]
+    out = {}
+    n = ep.n_frames
+    read = np.ones(n, dtype=bool)
+    shown = {}
+    for c, topic in plan.cam_topics.items():
+        ordinals = np.asarray(plan.cam_ordinals[c], dtype=np.int64)
+        thumbs, ok = per_topic[topic]
+        read &= ok[ordinals] if n else read
+        shown[c] = (thumbs[ordinals], ordinals)
+    for c, (thumbs, ordinals) in shown.items():
+        new = np.ones(n, dtype=bool)
+        new[1:] = ordinals[1:] != ordinals[:-1]
+        out[c] = CameraTrace(thumbs, new, read.copy())
+    return out
+
+
 def _small(ep: Episode) -> Episode:
     """A copy of the episode that decodes images small and counts its drops apart."""
     if not hasattr(ep, "_decode_size"):
@@ -74,33 +130,47 @@ class StreamClock:
     stamp_ns: np.ndarray | None  # (m,) header stamps; None: the stream has none
 
 
-def message_clocks(rec: object, topics: Sequence[str]) -> dict[str, StreamClock]:
-    """Per topic of a message recording: its header stamps against its log times (a topic
-    without header stamps: its log times alone), from one pass over the raw messages."""
-    backend = rec.backend  # type: ignore[attr-defined]
-    logs: dict[str, list[int]] = {t: [] for t in topics}
-    stamps: dict[str, list[int]] = {t: [] for t in topics}
-    stamped = dict.fromkeys(topics, True)
-    for topic, t_log, raw in backend.iter_raw(list(topics)):
-        logs[topic].append(t_log)
-        if stamped[topic]:
+class _Clocks:
+    """Log times and header stamps per topic, gathered message by message."""
+
+    def __init__(self, topics: Sequence[str]) -> None:
+        self.topics = list(topics)
+        self.logs: dict[str, list[int]] = {t: [] for t in topics}
+        self.stamps: dict[str, list[int]] = {t: [] for t in topics}
+        self.stamped = dict.fromkeys(topics, True)
+
+    def take(self, backend: Any, topic: str, t_log: int, raw: Any) -> None:
+        self.logs[topic].append(t_log)
+        if self.stamped[topic]:
             try:
                 s = backend.header_stamp(topic, raw)
             except Vla0Error:
                 s = None
             if s is None:
-                stamped[topic] = False
+                self.stamped[topic] = False
             else:
-                stamps[topic].append(s)
-    out = {}
-    for t in topics:
-        log = np.asarray(logs[t], dtype=np.int64)
-        if stamped[t] and len(stamps[t]) == len(log) and len(log):
-            st = np.asarray(stamps[t], dtype=np.int64)
-            out[t] = StreamClock(clock_report(st, log), log, st)
-        else:
-            out[t] = StreamClock(clock_report(log), log, None)
-    return out
+                self.stamps[topic].append(s)
+
+    def result(self) -> dict[str, StreamClock]:
+        out = {}
+        for t in self.topics:
+            log = np.asarray(self.logs[t], dtype=np.int64)
+            if self.stamped[t] and len(self.stamps[t]) == len(log) and len(log):
+                st = np.asarray(self.stamps[t], dtype=np.int64)
+                out[t] = StreamClock(clock_report(st, log), log, st)
+            else:
+                out[t] = StreamClock(clock_report(log), log, None)
+        return out
+
+
+def message_clocks(rec: object, topics: Sequence[str]) -> dict[str, StreamClock]:
+    """Per topic of a message recording: its header stamps against its log times (a topic
+    without header stamps: its log times alone), from one pass over the raw messages."""
+    backend = rec.backend  # type: ignore[attr-defined]
+    clocks = _Clocks(topics)
+    for topic, t_log, raw in backend.iter_raw(list(topics)):
+        clocks.take(backend, topic, t_log, raw)
+    return clocks.result()
 
 
 def frame_index_clock(ep: Episode) -> ClockReport | None:

@@ -74,6 +74,6 @@ def plot_doctor(report: DoctorReport, path: str | os.PathLike[str], max_episodes
     fig.tight_layout()
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=72)
+    fig.savefig(out, dpi=64)
     plt.close(fig)
     return out
