@@ -45,11 +45,13 @@ def _read(bag: Path, spec: PipelineSpec) -> int:
 
 
 def _best(fn, repeat: int = 2) -> float:
+    """Least CPU time of ``repeat`` calls, this process's own: with one worker convert runs here
+    too, and CPU time is what the other load on a shared machine disturbs least."""
     best = float("inf")
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         fn()
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, time.process_time() - t0)
     return best
 
 
@@ -73,7 +75,7 @@ def run() -> list[Row]:
             t_idle = min(t_idle, _best(lambda: _convert(bag, idle, t / f"c{next(runs)}"), 1))
         t_frozen = _best(lambda: _convert(bag, frozen, t / f"c{next(runs)}"), 1)
     fps = lambda s: frames / s  # noqa: E731
-    note = f"{SECONDS:g} s at 640x480, 30 Hz, {frames} frames, 1 worker"
+    note = f"{SECONDS:g} s at 640x480, 30 Hz, {frames} frames, 1 worker, CPU time"
     return [
         Row("doctor vs convert (frames/s)", fps(t_doctor), fps(t_plain), "frames/s", 1.0, note),
         Row("doctor vs reading the frames (frames/s)", fps(t_doctor), fps(t_read), "frames/s", 1.0, note),

@@ -3,6 +3,7 @@ freshness (frames since its picture last changed), and the clock offset of each 
 
 from __future__ import annotations
 
+import io
 import os
 from pathlib import Path
 
@@ -26,7 +27,7 @@ def plot_doctor(report: DoctorReport, path: str | os.PathLike[str], max_episodes
         raise Vla0Error("--plot needs matplotlib: pip install 'vla0-data[sim]'") from None
     eps = report.episodes[:max_episodes]
     rows = max(len(eps), 1)
-    fig, axes = plt.subplots(rows, 3, figsize=(13, 2.3 * rows + 0.6), squeeze=False)
+    fig, axes = plt.subplots(rows, 3, figsize=(12, 2.1 * rows + 0.5), squeeze=False)
     for r, ep in enumerate(eps):
         ax_m, ax_c, ax_k = axes[r]
         t = np.arange(ep.frames)
@@ -74,6 +75,11 @@ def plot_doctor(report: DoctorReport, path: str | os.PathLike[str], max_episodes
     fig.tight_layout()
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=64)
+    buf = io.BytesIO()
+    fig.savefig(buf, dpi=60, format="png")
     plt.close(fig)
+    from PIL import Image
+
+    buf.seek(0)  # a 64-colour palette: a few lines on white need no more, at a third of the bytes
+    Image.open(buf).convert("RGB").quantize(64).save(out, format="PNG", optimize=True)
     return out
