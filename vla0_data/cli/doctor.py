@@ -35,9 +35,9 @@ def doctor(
 ) -> None:
     """Report idle spans, frozen cameras, clock problems, flat dimensions and missing task text,
     per episode; with a [filter], what convert and export would drop."""
-    from vla0_data.config.resolve import resolve_spec, with_curation
     from vla0_data.curate.doctor import doctor as run_doctor
     from vla0_data.sources import detect_format
+    from vla0_data.sources.resolve import resolve_spec, with_curation
 
     def curated(spec):  # type: ignore[no-untyped-def]
         return with_curation(

@@ -16,11 +16,11 @@ from vla0_data.errors import Vla0Error
 def stats(
     sources: Annotated[
         list[Path] | None,
-        typer.Argument(
-            help="Recordings (bags, .mcap, LeRobot datasets), or action arrays (.npy (N, D), .parquet)."
-        ),
+        typer.Argument(help=f"Recordings ({opt.RECORDINGS}), or action arrays (.npy (N, D), .parquet)."),
     ] = None,
-    out_path: Annotated[Path | None, typer.Option("--out", "-o", help="Write the stats JSON here.")] = None,
+    out_path: Annotated[
+        Path | None, typer.Option("--out", "--output", "-o", help="Write the stats JSON here.")
+    ] = None,
     pipeline: opt.PipelineOpt = None,
     camera: opt.CameraOpt = None,
     state: opt.StateOpt = None,
@@ -43,10 +43,12 @@ def stats(
     merge: Annotated[
         list[Path] | None, typer.Option("--merge", help="Merge these stats JSON files instead (repeatable).")
     ] = None,
+    skip_bad_episodes: opt.SkipBadOpt = False,
 ) -> None:
     """Per-dimension count/min/max/mean/std of actions: exact, and mergeable across files."""
-    from vla0_data.config.resolve import resolve_spec
-    from vla0_data.convert.measure import merge_stats_files, stats_of_sources
+    from vla0_data.config.pipeline import Overrides
+    from vla0_data.sources.resolve import resolve_spec
+    from vla0_data.stats.measure import merge_stats_files, stats_of_sources
 
     writing(out_path)
     if merge:
@@ -58,16 +60,26 @@ def stats(
         if not sources:
             raise Vla0Error("no SOURCES given (see vla0-data stats --help)")
         origin = [str(p) for p in sources]
-        rec = stats_of_sources(
-            sources,
-            lambda: resolve_spec(
-                sources, pipeline, camera or (), state, action, fps, val_fraction=val_fraction
-            ),
-            column,
-            names(dim_names) or None,
-            quantiles,
-            workers,
-        )
+        with opt.phases() as progress:
+            rec = stats_of_sources(
+                sources,
+                lambda: resolve_spec(
+                    sources,
+                    pipeline,
+                    camera or (),
+                    state,
+                    action,
+                    fps,
+                    overrides=Overrides(
+                        val_fraction=val_fraction, strict=False if skip_bad_episodes else None
+                    ),
+                ),
+                column,
+                names(dim_names) or None,
+                quantiles,
+                workers,
+                progress=progress,
+            )
         result = rec.stats
         if rec.dropped.total:
             out.print(

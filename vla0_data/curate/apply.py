@@ -4,7 +4,9 @@ those of the frames trained on."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -114,3 +116,15 @@ def curate_source(eps: list[Episode], source: int, cur: Curation) -> list[Episod
         )
     out[0].drops.update(carried)
     return out
+
+
+def check_instructions(infos: Sequence[Any]) -> None:
+    """Refuse episodes without an instruction (VLA-0's prompt is the task text); ``infos``: the
+    scan's episode infos (``task``, ``source``, ``local_index``)."""
+    empty = [e for e in infos if not e.task.strip()]
+    if empty:
+        e = empty[0]
+        raise CurationError(
+            f"{e.source}: {len(empty)} episode(s) have no instruction (episode {e.local_index} the first); "
+            'give one with --task TEXT or a task map (--task-map FILE), or pass --task "" to train without'
+        )

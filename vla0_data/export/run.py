@@ -1,17 +1,18 @@
-"""``vla0-data export``: recordings to a LeRobot v3.0 dataset.
+"""``vla0-data export``: recordings to a dataset of an export target (LeRobot v3.0 by default).
 
 The same reading as ``convert`` (pipeline spec, alignment, episode splitting, drops), then,
 per episode and in parallel, its vectors to a part file and each camera to its own mp4; then,
-in episode order, every part into the dataset's data files and every mp4 appended to its
-camera's video file. The dataset depends only on the inputs and the options, never on the
-worker count or engine.
+in episode order, every episode handed to the target's writer (for LeRobot: every part into the
+dataset's data files and every mp4 appended to its camera's video file; see
+:mod:`vla0_data.export.target`). The dataset depends only on the inputs and the options, never
+on the worker count or engine.
 """
 
 from __future__ import annotations
 
 import os
 import shutil
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -19,28 +20,30 @@ from typing import Any
 import numpy as np
 import pyarrow.parquet as pq
 
-from vla0_data import __version__
+from vla0_data._version import __version__
 from vla0_data.config.pipeline import PipelineSpec
-from vla0_data.convert.engine import Engine, make_pool, resolve_workers, run_chained, usable_cpus
-from vla0_data.convert.run import check_instructions, check_run, check_sources_exist
-from vla0_data.convert.tasks import EpisodeInfo, scan_task
-from vla0_data.curate.apply import Curation
+from vla0_data.curate.apply import Curation, check_instructions
 from vla0_data.errors import CurationError, Vla0Error
 from vla0_data.export.episode import EpisodeTask, export_episode, png, trim_heap
-from vla0_data.export.lerobot_v3 import DatasetWriter, Layout
-from vla0_data.export.video import VideoSettings, available_encoder, transcode
+from vla0_data.export.lerobot_v3 import LEROBOT_V3
+from vla0_data.export.target import DatasetShape, ExportedEpisode, ExportTarget
+from vla0_data.export.video import VideoSettings, transcode
 from vla0_data.io.arrow import array, to_numpy
 from vla0_data.io.jsonfile import read_json, write_json_atomic
 from vla0_data.io.lock import LOCK, FolderLock
 from vla0_data.io.schemas import validate
+from vla0_data.runner.checks import check_run, check_sources_exist
+from vla0_data.runner.engine import Engine, make_pool, resolve_workers, run_chained, usable_cpus
+from vla0_data.runner.progress import ChainProgress, Progress
+from vla0_data.runner.scan import EpisodeInfo, scan_task
 from vla0_data.shards.manifest import source_fingerprint, source_names
 from vla0_data.sources import Episode
 from vla0_data.sources.lerobot.layout import INFO
 from vla0_data.sources.model import Drops
 
-Progress = Callable[[str, int, int], None]  # (phase, done, total)
-REPORT = "meta/vla0_export.json"  # what was read and dropped (schemas/export_report.schema.json)
 WORK = ".work"
+# The targets export writes, by name: a new one is a module implementing export.target's Protocol.
+TARGETS: dict[str, ExportTarget] = {t.name: t for t in (LEROBOT_V3,)}
 
 
 @dataclass(frozen=True)
@@ -76,21 +79,19 @@ def export(
     overwrite: bool = False,
     progress: Progress | None = None,
     allow_empty_task: bool = False,
+    target: str | ExportTarget = LEROBOT_V3.name,
 ) -> ExportResult:
-    """Export ``sources`` as one LeRobot v3.0 dataset in ``out_dir`` (a new or empty folder, or
-    with ``overwrite`` one this command wrote). The spec's ``[filter]`` and task map apply as in
-    ``convert``; an episode without an instruction is refused unless ``allow_empty_task``."""
+    """Export ``sources`` as one dataset of ``target`` (a name in ``TARGETS``, or a target) in
+    ``out_dir`` (a new or empty folder, or with ``overwrite`` one this command wrote). The spec's
+    ``[filter]`` and task map apply as in ``convert``; an episode without an instruction is
+    refused unless ``allow_empty_task``."""
     if not sources:
         raise Vla0Error("no sources given")
+    into = _target(target)
     workers = resolve_workers(workers)
     check_run(spec, workers)
-    if abs(spec.fps - round(spec.fps)) > 1e-9:
-        raise Vla0Error(f"LeRobot datasets have a whole-number fps; got --fps {spec.fps:g}")
-    video = (
-        None
-        if options.video == "image"
-        else VideoSettings.lerobot(available_encoder(options.video), options.crf)
-    )
+    into.check(spec, options)
+    video = into.video(options)
     if video is not None and video.encoder == "libsvtav1":
         # Each worker's encoder gets its share of the CPUs (SVT-AV1's output does not depend on
         # its thread count, tested): 32 workers do not start 32 threads each.
@@ -106,7 +107,7 @@ def export(
     existed = out.exists()
     try:
         with FolderLock(out, "export"):
-            _prepare(out, overwrite)
+            _prepare(out, overwrite, into)
             work = out / WORK
             work.mkdir(parents=True)
             try:
@@ -119,7 +120,7 @@ def export(
                 shutil.rmtree(work, ignore_errors=True)  # refused input: nothing of this run is kept
                 raise
             trim_heap()
-            result = _assemble(out, srcs, spec, options, video, scanned, workers, progress)
+            result = _assemble(out, srcs, spec, options, video, scanned, workers, progress, into)
             shutil.rmtree(work, ignore_errors=True)
     except CurationError:
         if not existed:
@@ -128,20 +129,28 @@ def export(
     return result
 
 
-def _prepare(out: Path, overwrite: bool) -> None:
+def _target(target: str | ExportTarget) -> ExportTarget:
+    if not isinstance(target, str):
+        return target
+    if target not in TARGETS:
+        raise Vla0Error(f"unknown export target {target!r}; use {', '.join(TARGETS)}")
+    return TARGETS[target]
+
+
+def _prepare(out: Path, overwrite: bool, into: ExportTarget) -> None:
     if not out.exists():
         return
     entries = [p for p in out.iterdir() if p.name != LOCK]
     if not entries:
         return
-    done, unfinished = (out / REPORT).exists(), (out / WORK).exists()
+    done, unfinished = (out / into.report_path).exists(), (out / WORK).exists()
     if overwrite and (done or unfinished):
         for p in entries:
             shutil.rmtree(p) if p.is_dir() else p.unlink()
         return
     if unfinished and not done:
         raise Vla0Error(f"{out} holds an unfinished export; pass --overwrite to discard it")
-    if done or (out / INFO).exists():
+    if done or into.holds_dataset(out):
         raise Vla0Error(f"{out} already holds a dataset; choose another --out or pass --overwrite")
     raise Vla0Error(f"{out} is not empty; choose an empty or new folder")
 
@@ -164,7 +173,7 @@ def _scan_and_encode(
     curation: Curation,
 ) -> _Scanned:
     native = options.image_size is None
-    count = {"scanned": 0, "episodes": 0, "written": 0}
+    count = ChainProgress(progress, len(srcs), "encode")
     tasks: dict[int, list[EpisodeTask]] = {}
 
     def tasks_of(k: int, scanned: list[tuple[EpisodeInfo, Episode]]) -> list[EpisodeTask]:
@@ -172,18 +181,8 @@ def _scan_and_encode(
             EpisodeTask(ep, str(work), f"ep-{k:05d}-{i:06d}", options.image_size, video)
             for i, (_, ep) in enumerate(scanned)
         ]
-        count["episodes"] += len(tasks[k])
+        count.plan(len(tasks[k]))
         return tasks[k]
-
-    def scanned_one(_: int) -> None:
-        count["scanned"] += 1
-        if progress:
-            progress("scan", count["scanned"], len(srcs))
-
-    def wrote_one() -> None:
-        count["written"] += 1
-        if progress:
-            progress("encode", count["written"], count["episodes"])
 
     per_source = run_chained(
         scan_task,
@@ -195,8 +194,8 @@ def _scan_and_encode(
         export_episode,
         engine,
         workers,
-        on_first=scanned_one,
-        on_then=wrote_one,
+        on_first=count.scanned_one,
+        on_then=count.did_one,
         pool=pool,
     )
     episodes = [(info, tasks[k][i]) for k, per in enumerate(per_source) for i, (info, _) in enumerate(per)]
@@ -214,8 +213,9 @@ def _assemble(
     scanned: _Scanned,
     workers: int,
     progress: Progress | None,
+    into: ExportTarget,
 ) -> ExportResult:
-    """Every episode's part and videos into the dataset, in order, then its metadata."""
+    """Every episode's part and videos into the target's writer, in order, then the report."""
     docs = [read_json(task.meta) for _, task in scanned.episodes]
     drops = Drops.merged([info.drops for info, _ in scanned.episodes] + [d["read_drops"] for d in docs])
     kept = [
@@ -227,20 +227,18 @@ def _assemble(
     first_info, _, first_doc = kept[0]
     for info, _, _ in kept[1:]:
         _check_same(first_info, info)
-    cams = tuple(f"observation.images.{c}" for c in first_info.camera_names)
+    cams = tuple(into.camera_key(c) for c in first_info.camera_names)
     sizes = [tuple(s) for s in first_doc["sizes"]]
     states = first_info.state_names if _has_state(kept[0][1]) else None
-    layout = Layout(
-        fps=round(spec.fps),
+    shape = DatasetShape(
+        fps=spec.fps,
         robot_type=_robot_type(srcs, options.robot_type),
         action_names=first_info.action_names,
         state_names=tuple(states) if states is not None else None,
         cameras=tuple((key, w, h) for key, (w, h) in zip(cams, sizes, strict=True)),
         video=video,
-        data_files_size_in_mb=options.data_files_size_in_mb,
-        video_files_size_in_mb=options.video_files_size_in_mb,
     )
-    writer = DatasetWriter(out, layout)
+    writer = into.begin(out, shape, options)
     resized: dict[str, int] = {}
     for n, (info, task, doc) in enumerate(kept):
         table = pq.ParquetFile(task.part).read()  # read_table imports pyarrow.dataset: 0.5 s
@@ -255,21 +253,23 @@ def _assemble(
                     table = _resize_cells(table, c, sizes[c])
             videos.append(path)
         ticks = to_numpy(table.column("tick"))
-        writer.add(
-            info.task,
-            ticks - ticks[0],
-            to_numpy(table.column("action")),
-            to_numpy(table.column("state")) if layout.state_names is not None else None,
-            images=[table.column(f"image{c}").combine_chunks() for c in range(len(cams))]
-            if video is None
-            else (),
-            videos=videos if video is not None else (),
-            histograms=[np.asarray(h) for h in doc["pixel_histograms"] if h is not None],
-            nbytes=task.part.stat().st_size,
+        writer.add_episode(
+            ExportedEpisode(
+                info.task,
+                ticks - ticks[0],
+                to_numpy(table.column("action")),
+                to_numpy(table.column("state")) if shape.state_names is not None else None,
+                images=[table.column(f"image{c}").combine_chunks() for c in range(len(cams))]
+                if video is None
+                else (),
+                videos=videos if video is not None else (),
+                histograms=[np.asarray(h) for h in doc["pixel_histograms"] if h is not None],
+                nbytes=task.part.stat().st_size,
+            )
         )
         if progress:
             progress("assemble", n + 1, len(kept))
-    info_doc = writer.close()
+    wrote = writer.finish()
     report = {
         "tool": f"vla0-data {__version__}",
         "config": spec.to_dict(),
@@ -278,18 +278,18 @@ def _assemble(
             {"name": n, "fingerprint": source_fingerprint(s)}
             for n, s in zip(source_names(srcs), srcs, strict=True)
         ],
-        "episodes": info_doc["total_episodes"],
-        "frames": info_doc["total_frames"],
+        "episodes": wrote.episodes,
+        "frames": wrote.frames,
         "dropped": drops.to_dict(),
         "dropped_episodes": len(scanned.episodes) - len(kept),
         "resized": resized,
     }
     validate(report, "export_report", "export report")
-    write_json_atomic(out / REPORT, report)
+    write_json_atomic(out / into.report_path, report)
     return ExportResult(
         out,
-        info_doc["total_episodes"],
-        info_doc["total_frames"],
+        wrote.episodes,
+        wrote.frames,
         drops.to_dict(),
         resized,
         video.codec if video else None,

@@ -1,14 +1,16 @@
-"""The pipeline spec a command runs with: a file, a LeRobot dataset's defaults, or topic flags."""
+"""The pipeline spec a command runs with: a file, topic flags, or the spec a recording carries of
+itself (a LeRobot dataset's defaults: a format registered with ``own_spec``)."""
 
 from __future__ import annotations
 
 import re
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 
-from vla0_data.config.pipeline import ActionSpec, CameraSpec, PipelineSpec, VectorSpec
+from vla0_data.config.pipeline import ActionSpec, CameraSpec, Overrides, PipelineSpec, VectorSpec
 from vla0_data.errors import Vla0Error
-from vla0_data.sources import detect_format
+from vla0_data.sources import detect_format, open_recording, registry
 
 
 def camera_name(topic: str, taken: set[str]) -> str:
@@ -31,6 +33,29 @@ def parse_image_size(text: str | None) -> tuple[int | None, int | None]:
     return int(m.group(1)), int(m.group(2))
 
 
+def _own_spec(sources: Sequence[str | Path], under_a_file: bool = False) -> PipelineSpec | None:
+    """The spec the first recording carries of itself, when every one carries one; else None.
+    ``under_a_file``: a spec file will be laid over it, and may supply what the recording's own
+    lacks (its action feature), so the recording's refusal is not final."""
+    try:
+        fmts = [detect_format(s) for s in sources]
+    except Vla0Error:
+        if under_a_file:
+            return None  # a missing or unknown source: the command refuses it by name later
+        raise
+    if not fmts or not all(registry.get(f).own_spec for f in fmts):
+        return None
+    rec = open_recording(sources[0], fmts[0])
+    try:
+        return rec.default_spec()
+    except Vla0Error:
+        if under_a_file:
+            return None
+        raise
+    finally:
+        rec.close()
+
+
 def resolve_spec(
     sources: Sequence[str | Path],
     pipeline: str | Path | None = None,
@@ -39,15 +64,18 @@ def resolve_spec(
     action: str | None = None,
     fps: float | None = None,
     task: str | None = None,
-    **output: object,
+    overrides: Overrides | None = None,
 ) -> PipelineSpec:
-    """The spec from ``pipeline``, else from topic flags, else a LeRobot dataset's info.json;
-    ``fps``, ``task`` and ``output`` fields (horizon, bins, ...) override it."""
+    """The spec from ``pipeline``, else from topic flags, else the one the recordings carry (a
+    LeRobot dataset's info.json); ``fps``, ``task`` and ``overrides`` (horizon, bins, ...)
+    replace its settings."""
     flags = bool(cameras or state or action)
     if pipeline is not None:
         if flags:
             raise Vla0Error("give either --pipeline or --camera/--state/--action, not both")
-        spec = PipelineSpec.load(pipeline)
+        # over recordings that carry a spec of their own, a spec file needs to name only what it
+        # changes (strict = false, a task, ...): the rest comes from the recording, as with no file
+        spec = PipelineSpec.load(pipeline, _own_spec(sources, under_a_file=True))
     elif flags:
         if not state and not action:
             raise Vla0Error("name the state topic (--state) or a command topic (--action)")
@@ -59,16 +87,16 @@ def resolve_spec(
             action=ActionSpec("topic", VectorSpec(action)) if action else ActionSpec("next_state"),
         )
     else:
-        fmts = {detect_format(s) for s in sources}
-        if fmts != {"lerobot"}:
+        own = _own_spec(sources)
+        if own is None:
             raise Vla0Error(
-                "ROS bags and MCAP files need a spec: pass --pipeline FILE, or --state TOPIC "
+                f"{registry.without_own_spec()} need a spec: pass --pipeline FILE, or --state TOPIC "
                 "[--camera TOPIC ...] [--action TOPIC] [--fps HZ] (see vla0-data inspect --suggest-pipeline)"
             )
-        from vla0_data.sources.lerobot import LeRobotRecording
-
-        spec = LeRobotRecording(sources[0]).default_spec()
-    return spec.with_overrides(fps=fps, task=task, **output)
+        spec = own
+    given = overrides or Overrides()
+    fps = fps if fps is not None else given.fps
+    return replace(given, fps=fps, task=task if task is not None else given.task).apply(spec)
 
 
 def with_curation(
