@@ -130,6 +130,18 @@ def test_convert_drops_exactly_those_frames_and_chunks_stop_at_the_holes(bag, tm
         assert r["action_pad"] == [j + h >= e for h in range(HORIZON)]
 
 
+def test_stats_command_takes_the_stats_of_the_kept_frames_too(bag):
+    from vla0_data.stats.measure import stats_of_recordings
+
+    keep = ~_mask([*IDLE, FROZEN])
+    r = stats_of_recordings([bag], replace(SPEC, filter=FILTER), workers=1)
+    kept = _script().action[keep]
+    assert r.stats.count == len(kept)
+    np.testing.assert_array_equal(r.stats.min, kept.min(axis=0))
+    np.testing.assert_array_equal(r.stats.max, kept.max(axis=0))
+    assert r.dropped.to_dict()["filter"] == {"frozen_camera": 10, "idle": 55}
+
+
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     out, start = [], None
     for i, v in enumerate([*mask.tolist(), False]):

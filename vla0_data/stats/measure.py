@@ -128,19 +128,24 @@ def stats_of_recordings(
     dataset, registered with ``cameras_decide_frames=False``) is read without its cameras: its
     videos need not be there (unlike a bag's camera topics, whose message times decide which
     ticks are kept)."""
+    from vla0_data.curate.apply import Curation
     from vla0_data.runner.checks import check_run
     from vla0_data.runner.engine import resolve_workers, run_tasks
     from vla0_data.runner.scan import scan_task, split_episodes
+    from vla0_data.shards.manifest import source_names
     from vla0_data.sources import detect_format, registry
     from vla0_data.sources.model import Drops
 
     workers = resolve_workers(workers)
     check_run(spec, workers)
     no_cameras = replace(spec, cameras=())
+    srcs = tuple(str(s) for s in sources)
+    curation = Curation.of(spec.filter, spec.task_map, tuple(source_names(srcs)), srcs)  # as convert
     tasks: list[Any] = []
-    for s in sources:
+    for k, s in enumerate(srcs):
         fmt = detect_format(s) if spec.format == "auto" else spec.format
-        tasks.append((str(s), spec if registry.get(fmt).cameras_decide_frames else no_cameras))
+        read = spec if registry.get(fmt).cameras_decide_frames else no_cameras
+        tasks.append((s, read, False, curation, k) if curation.active else (s, read))
     scanned = [0]
 
     def on_done(_: int) -> None:
