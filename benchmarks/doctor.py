@@ -8,7 +8,7 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from benchmarks.timing import Row
+from benchmarks.timing import Row, best_of
 from vla0_data.config.pipeline import FilterSpec, IdleSpec, PipelineSpec
 from vla0_data.testing.recordings import SynthConfig, write_ros2_bag
 
@@ -47,12 +47,7 @@ def _read(bag: Path, spec: PipelineSpec) -> int:
 def _best(fn, repeat: int = 2) -> float:
     """Least CPU time of ``repeat`` calls, this process's own: with one worker convert runs here
     too, and CPU time is what the other load on a shared machine disturbs least."""
-    best = float("inf")
-    for _ in range(repeat):
-        t0 = time.process_time()
-        fn()
-        best = min(best, time.process_time() - t0)
-    return best
+    return best_of(fn, repeat, clock=time.process_time)
 
 
 def run() -> list[Row]:

@@ -35,13 +35,16 @@ class Row:
         return self.ratio >= self.target
 
 
-def best_of(fn: Callable[[], object], repeat: int = 3) -> float:
-    """Fastest wall time of ``repeat`` calls (the least disturbed by other load)."""
+def best_of(
+    fn: Callable[[], object], repeat: int = 3, clock: Callable[[], float] = time.perf_counter
+) -> float:
+    """Fastest time of ``repeat`` calls (the least disturbed by other load): wall time, or with
+    ``clock=time.process_time`` this process's CPU time."""
     best = float("inf")
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0 = clock()
         fn()
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, clock() - t0)
     return best
 
 

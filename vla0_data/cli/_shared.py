@@ -84,6 +84,10 @@ WorkersOpt = Annotated[
 ]
 
 # The [filter] and task-map flags of convert and export (over the spec's; see docs/curation.md).
+TaskOpt = Annotated[
+    str | None,
+    typer.Option("--task", help='The instruction for every episode (--task "": none, on purpose).'),
+]
 TaskMapOpt = Annotated[
     Path | None, typer.Option("--task-map", help="CSV or JSON: episode id or source -> instruction.")
 ]

@@ -41,10 +41,7 @@ def convert(
     state: opt.StateOpt = None,
     action: opt.ActionOpt = None,
     fps: opt.FpsOpt = None,
-    task: Annotated[
-        str | None,
-        typer.Option("--task", help='The instruction for every episode (--task "": none, on purpose).'),
-    ] = None,
+    task: opt.TaskOpt = None,
     task_map: opt.TaskMapOpt = None,
     idle_threshold: opt.IdleThresholdOpt = None,
     idle_window: opt.IdleWindowOpt = None,
@@ -85,16 +82,7 @@ def convert(
             strict=False if skip_bad_episodes else None,
         ),
     )
-    spec = with_curation(
-        spec,
-        task_map,
-        idle_threshold,
-        idle_window,
-        idle_keep_edges,
-        frozen_camera,
-        min_episode_frames,
-        max_episode_seconds,
-    )
+    spec = with_curation(spec, locals())  # the curation options, by name
     given = load_stats(stats_path) if stats_path else None
     with opt.phases() as progress:
         writing(out_dir)

@@ -39,17 +39,10 @@ def doctor(
     from vla0_data.sources import detect_format
     from vla0_data.sources.resolve import resolve_spec, with_curation
 
+    flags = locals()  # the curation options, by name
+
     def curated(spec):  # type: ignore[no-untyped-def]
-        return with_curation(
-            spec,
-            task_map,
-            idle_threshold,
-            idle_window,
-            idle_keep_edges,
-            frozen_camera,
-            min_episode_frames,
-            max_episode_seconds,
-        )
+        return with_curation(spec, flags)
 
     guess = pipeline is None and not (camera or state or action)
     if guess and any(detect_format(s) != "lerobot" for s in sources):

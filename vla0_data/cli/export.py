@@ -21,10 +21,7 @@ def export(
     state: opt.StateOpt = None,
     action: opt.ActionOpt = None,
     fps: opt.FpsOpt = None,
-    task: Annotated[
-        str | None,
-        typer.Option("--task", help='The instruction for every episode (--task "": none, on purpose).'),
-    ] = None,
+    task: opt.TaskOpt = None,
     task_map: opt.TaskMapOpt = None,
     idle_threshold: opt.IdleThresholdOpt = None,
     idle_window: opt.IdleWindowOpt = None,
@@ -69,16 +66,7 @@ def export(
         task,
         Overrides(strict=False if skip_bad_episodes else None),
     )
-    spec = with_curation(
-        spec,
-        task_map,
-        idle_threshold,
-        idle_window,
-        idle_keep_edges,
-        frozen_camera,
-        min_episode_frames,
-        max_episode_seconds,
-    )
+    spec = with_curation(spec, locals())  # the curation options, by name
     options = ExportOptions(video=video, crf=crf, image_size=size, robot_type=robot_type)  # type: ignore[arg-type]
     with opt.phases() as progress:
         writing(out_dir)

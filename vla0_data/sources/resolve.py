@@ -4,9 +4,10 @@ itself (a LeRobot dataset's defaults: a format registered with ``own_spec``)."""
 from __future__ import annotations
 
 import re
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 from vla0_data.config.pipeline import ActionSpec, CameraSpec, Overrides, PipelineSpec, VectorSpec
 from vla0_data.errors import Vla0Error
@@ -99,56 +100,49 @@ def resolve_spec(
     return replace(given, fps=fps, task=task if task is not None else given.task).apply(spec)
 
 
-def with_curation(
-    spec: PipelineSpec,
-    task_map: str | Path | None = None,
-    idle_threshold: str | None = None,
-    idle_window: int | None = None,
-    idle_keep_edges: int | None = None,
-    frozen_camera: str | None = None,
-    min_episode_frames: int | None = None,
-    max_episode_seconds: float | None = None,
-) -> PipelineSpec:
-    """``spec`` with the command line's filter and task-map flags over its ``[filter]`` and
-    ``task_map`` (None keeps the spec's). ``idle_threshold``: one number or one per dimension,
-    comma-separated; giving any idle flag turns the idle filter on."""
-    from dataclasses import replace
+# The command line's curation options (convert, export, doctor), by parameter name.
+CURATION_FLAGS = (
+    "task_map",
+    "idle_threshold",
+    "idle_window",
+    "idle_keep_edges",
+    "frozen_camera",
+    "min_episode_frames",
+    "max_episode_seconds",
+)
 
+
+def with_curation(spec: PipelineSpec, flags: Mapping[str, Any]) -> PipelineSpec:
+    """``spec`` with the command line's filter and task-map options over its ``[filter]`` and
+    ``task_map``: ``flags`` holds them by :data:`CURATION_FLAGS` name (a command passes its
+    ``locals()``; other names are ignored), None keeping the spec's. ``idle_threshold``: one
+    number or one per dimension, comma-separated; any idle option turns the idle filter on."""
     from vla0_data.config.pipeline import FilterSpec, IdleSpec
 
-    if task_map is not None:
-        spec = replace(spec, task_map=str(task_map))
-    flags = (
-        idle_threshold,
-        idle_window,
-        idle_keep_edges,
-        frozen_camera,
-        min_episode_frames,
-        max_episode_seconds,
-    )
-    if all(v is None for v in flags):
+    got = {k: flags.get(k) for k in CURATION_FLAGS}
+    if got["task_map"] is not None:
+        spec = replace(spec, task_map=str(got["task_map"]))
+    if all(v is None for k, v in got.items() if k != "task_map"):
         return spec
     f = spec.filter or FilterSpec()
-    if idle_threshold is not None or idle_window is not None or idle_keep_edges is not None:
+    text, window, edges = got["idle_threshold"], got["idle_window"], got["idle_keep_edges"]
+    if text is not None or window is not None or edges is not None:
         idle = f.idle or IdleSpec()
         threshold = idle.threshold
-        if idle_threshold is not None:
+        if text is not None:
             try:
-                values = tuple(float(v) for v in idle_threshold.split(",") if v.strip())
+                values = tuple(float(v) for v in text.split(",") if v.strip())
             except ValueError:
-                raise Vla0Error(f"--idle-threshold: expected numbers, got {idle_threshold!r}") from None
+                raise Vla0Error(f"--idle-threshold: expected numbers, got {text!r}") from None
             threshold = values[0] if len(values) == 1 else values
         idle = replace(
             idle,
             threshold=threshold,
-            window=idle.window if idle_window is None else idle_window,
-            keep_edges=idle.keep_edges if idle_keep_edges is None else idle_keep_edges,
+            window=idle.window if window is None else window,
+            keep_edges=idle.keep_edges if edges is None else edges,
         )
         f = replace(f, idle=idle)
-    if frozen_camera is not None:
-        f = replace(f, frozen_camera=frozen_camera)  # type: ignore[arg-type]
-    if min_episode_frames is not None:
-        f = replace(f, min_episode_frames=min_episode_frames)
-    if max_episode_seconds is not None:
-        f = replace(f, max_episode_seconds=max_episode_seconds)
+    for name in ("frozen_camera", "min_episode_frames", "max_episode_seconds"):
+        if got[name] is not None:
+            f = replace(f, **{name: got[name]})
     return replace(spec, filter=f)
