@@ -24,14 +24,14 @@ def thresholds(given: float | tuple[float, ...] | None, values: np.ndarray, wher
     dims = np.asarray(values).shape[1]
     if given is None:
         return default_threshold(values)
-    t = np.broadcast_to(np.asarray(given, dtype=np.float64), (dims,)) if np.ndim(given) == 0 else None
-    if t is None:
-        t = np.asarray(given, dtype=np.float64)
-        if t.shape != (dims,):
-            raise CurationError(f"{where}: idle threshold has {len(t)} values, the actions {dims} dimensions")
+    t = np.asarray(given, dtype=np.float64)
+    if t.ndim == 0:
+        t = np.full(dims, float(t))
+    elif t.shape != (dims,):
+        raise CurationError(f"{where}: idle threshold has {len(t)} values, the actions {dims} dimensions")
     if not np.isfinite(t).all() or (t < 0).any():
         raise CurationError(f"{where}: idle threshold must be finite and >= 0, got {list(map(float, t))}")
-    return np.array(t)
+    return t
 
 
 def idle_mask(values: np.ndarray, threshold: np.ndarray, window: int) -> np.ndarray:

@@ -104,7 +104,7 @@ def plan_traces(ep: Episode, per_topic: dict[str, tuple[np.ndarray, np.ndarray]]
     for c, topic in plan.cam_topics.items():
         ordinals = np.asarray(plan.cam_ordinals[c], dtype=np.int64)
         thumbs, ok = per_topic[topic]
-        read &= ok[ordinals] if n else read
+        read &= ok[ordinals]
         shown[c] = (thumbs[ordinals], ordinals)
     for c, (thumbs, ordinals) in shown.items():
         new = np.ones(n, dtype=bool)
