@@ -9,7 +9,6 @@ describes the file). ``from_dict(to_dict(spec)) == spec`` for every spec.
 from __future__ import annotations
 
 import os
-import tomllib
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, Literal
@@ -17,7 +16,7 @@ from typing import Any, Literal
 import tomli_w
 
 from vla0_data.core.align import AlignPolicy
-from vla0_data.errors import Vla0Error
+from vla0_data.io.jsonfile import read_toml
 from vla0_data.io.schemas import validate
 
 SPEC_VERSION = 1
@@ -159,6 +158,17 @@ class RobotSpec:
 
 
 @dataclass(frozen=True)
+class StorageSpec:
+    """How URIs (``s3://bucket/key``) are reached: an S3-compatible endpoint and a region (empty:
+    from the environment, see :mod:`vla0_data.storage.s3`). Credentials never go here: they come
+    from the AWS variables and profiles. Not part of a conversion: the commands take it out of
+    the spec (:meth:`PipelineSpec.without_storage`) before it is fingerprinted or stored."""
+
+    endpoint: str = ""
+    region: str = ""
+
+
+@dataclass(frozen=True)
 class Overrides:
     """Settings given beside a spec (the command-line options) that replace its own; None keeps
     the spec's. ``fps``, ``task``, ``name``, ``timeline`` and ``strict`` are the spec's fields, the
@@ -206,6 +216,7 @@ class PipelineSpec:
     task_map: str | None = None  # a CSV or JSON file: episode id or source name -> instruction
     output: OutputSpec = OutputSpec()
     robot: RobotSpec = RobotSpec()
+    storage: StorageSpec = StorageSpec()
     version: int = SPEC_VERSION
 
     def with_overrides(self, **changes: Any) -> PipelineSpec:
@@ -215,8 +226,14 @@ class PipelineSpec:
 
     # -- dict / TOML -------------------------------------------------------------------------------
 
+    def without_storage(self) -> PipelineSpec:
+        return replace(self, storage=StorageSpec())
+
     def to_dict(self) -> dict[str, Any]:
-        return _prune(asdict(self))
+        doc = _prune(asdict(self))
+        if self.storage == StorageSpec():
+            del doc["storage"]  # a spec without the section reads and hashes as before it existed
+        return doc
 
     @classmethod
     def from_dict(cls, doc: dict[str, Any], where: str = "pipeline spec") -> PipelineSpec:
@@ -229,12 +246,7 @@ class PipelineSpec:
         ``base`` (a table over a table, key by key; any other value, lists included, replaces),
         so a file that names one setting keeps every other of ``base``."""
         path = Path(path)
-        try:
-            doc = tomllib.loads(path.read_text())
-        except FileNotFoundError:
-            raise Vla0Error(f"{path}: no such pipeline spec") from None
-        except tomllib.TOMLDecodeError as e:
-            raise Vla0Error(f"{path}: not valid TOML: {e}") from None
+        doc = read_toml(path, "pipeline spec")
         if base is not None:
             doc = _laid_over(base.to_dict(), doc)
         spec = cls.from_dict(doc, str(path))
@@ -280,6 +292,7 @@ _NESTED = {
     (PipelineSpec, "episodes"): EpisodeSpec,
     (PipelineSpec, "output"): OutputSpec,
     (PipelineSpec, "robot"): RobotSpec,
+    (PipelineSpec, "storage"): StorageSpec,
     (PipelineSpec, "filter"): FilterSpec,
     (FilterSpec, "idle"): IdleSpec,
     (ActionSpec, "vector"): VectorSpec,

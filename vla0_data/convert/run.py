@@ -27,6 +27,7 @@ from vla0_data.convert.tasks import FRAMES_PER_PART, WriteTask, part_meta_path, 
 from vla0_data.core.prompt import system_prompt
 from vla0_data.core.stats import ActionStats
 from vla0_data.curate.apply import Curation, check_instructions
+from vla0_data.curate.taskmap import TaskMap
 from vla0_data.errors import CurationError, Vla0Error
 from vla0_data.io.durable import replace_durably, temp_path
 from vla0_data.io.jsonfile import read_json
@@ -55,11 +56,12 @@ from vla0_data.shards.manifest import (
 )
 from vla0_data.sources import Episode, detect_format
 from vla0_data.sources.model import Drops
+from vla0_data.storage.uri import display, is_uri
 
 
 @dataclass(frozen=True)
 class ConvertResult:
-    out_dir: Path
+    out_dir: Path | str  # a str for a URI
     manifest: Manifest
     resumed_parts: int
     up_to_date: bool
@@ -119,22 +121,16 @@ def convert(
             "[[cameras]] in the pipeline spec (vla0-data inspect lists the streams)"
         )
     srcs = tuple(str(s) for s in sources)
-    out = Path(out_dir)
     check_sources_exist(srcs)
+    if is_uri(str(out_dir)):
+        from vla0_data.convert.remote import convert_to_store
+
+        return convert_to_store(srcs, spec, str(out_dir), workers, engine, stats, overwrite, progress)
+    out = Path(out_dir)
     fmts = tuple(_resolve_format(spec, srcs))
     pool = make_pool(engine, workers)  # new workers start while the sources are fingerprinted
-    names = tuple(source_names(srcs))
+    names, fingerprints, fingerprint = fingerprints_of(srcs, spec, stats)
     curation = Curation.of(spec.filter, spec.task_map, names, srcs)
-    fingerprints = tuple(source_fingerprint(s) for s in srcs)
-    doc: dict[str, Any] = {
-        "config": spec.to_dict(),
-        "sources": list(zip(names, fingerprints, strict=True)),
-        "stats": stats.to_dict() if stats else None,
-        "tool": __version__,
-    }
-    if curation.task_map is not None:  # what the map says, not only where it lies
-        doc["task_map"] = [list(e) for e in curation.task_map.entries]
-    fingerprint = canonical_sha256(doc)
     plan = _Plan(
         srcs,
         names,
@@ -165,6 +161,24 @@ def convert(
         if not existed:
             shutil.rmtree(out, ignore_errors=True)
         raise
+
+
+def fingerprints_of(
+    srcs: Sequence[str], spec: PipelineSpec, stats: ActionStats | None
+) -> tuple[tuple[str, ...], tuple[str, ...], str]:
+    """(source names, source fingerprints, the conversion's fingerprint): what makes two runs the
+    same conversion. Neither where the sources lie nor where the output goes enters it."""
+    names = tuple(source_names(srcs))
+    fingerprints = tuple(source_fingerprint(s) for s in srcs)
+    doc: dict[str, Any] = {
+        "config": spec.to_dict(),
+        "sources": list(zip(names, fingerprints, strict=True)),
+        "stats": stats.to_dict() if stats else None,
+        "tool": __version__,
+    }
+    if spec.task_map is not None:  # what the map says, not only where it lies
+        doc["task_map"] = [list(e) for e in TaskMap.load(spec.task_map).entries]
+    return names, fingerprints, canonical_sha256(doc)
 
 
 def write_card(path: Path, text: str) -> None:
@@ -370,12 +384,17 @@ def _manifest(plan: _Plan, scan: _Scan, parts: _Parts, done: _Outcome) -> Manife
         ),
         splits=done.splits,
         sources=tuple(
-            SourceEntry(n, os.path.abspath(s), f, fp, sum(1 for e in infos if e.source == s))
+            SourceEntry(n, _where(s), f, fp, sum(1 for e in infos if e.source == s))
             for s, n, f, fp in zip(plan.sources, plan.names, plan.formats, plan.fingerprints, strict=True)
         ),
         stats_source=done.stats_source,
         tool_version=__version__,
     )
+
+
+def _where(source: str) -> str:
+    """A source's location for the manifest: an absolute path, or a URI without its options."""
+    return display(source) if is_uri(source) else os.path.abspath(source)
 
 
 def _decoding(spec: PipelineSpec, stats: ActionStats, first: EpisodeInfo) -> Decoding:

@@ -7,6 +7,7 @@ from collections.abc import Sequence
 
 from vla0_data.config.pipeline import PipelineSpec
 from vla0_data.errors import Vla0Error
+from vla0_data.io.paths import check_recording_path
 from vla0_data.sources import registry
 
 
@@ -22,7 +23,7 @@ def check_run(spec: PipelineSpec, workers: int) -> None:
 
 def check_sources_exist(sources: Sequence[str | os.PathLike[str]]) -> None:
     """Refuse a missing source at once: before a pool starts, whose workers a refused run would
-    otherwise wait for before it exits."""
+    otherwise wait for before it exits. A URI is looked up in its storage (a missing bucket,
+    wrong credentials or an unreachable endpoint are refused here, in one line)."""
     for s in sources:
-        if not os.path.exists(s):
-            raise Vla0Error(f"{s}: No such file or directory")
+        check_recording_path(s)

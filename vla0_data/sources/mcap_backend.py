@@ -3,7 +3,6 @@ the ``mcap`` library."""
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Callable
 from typing import Any
@@ -11,6 +10,7 @@ from typing import Any
 from vla0_data.errors import Vla0Error
 from vla0_data.sources.backend import Backend, RecordingError, TopicInfo
 from vla0_data.sources.backend import short_error as _short
+from vla0_data.storage.rpath import RemotePath, path_of
 
 
 def _mcap_decoder_factories() -> list[Any]:
@@ -20,7 +20,10 @@ def _mcap_decoder_factories() -> list[Any]:
         def decoder_for(self, message_encoding: str, schema: Any) -> Callable[[bytes], Any] | None:
             if message_encoding != "json":
                 return None
-            return lambda data: json.loads(data)
+            from vla0_data.io.jsonfile import parse_json
+
+            topic = "a JSON message"
+            return lambda data: parse_json(data, topic)
 
     factories: list[Any] = [JsonDecoderFactory()]
     try:
@@ -49,10 +52,10 @@ class McapBackend(Backend):
     def __init__(self, path: str | os.PathLike[str]) -> None:
         from mcap.reader import make_reader
 
-        self.path = str(path)
+        self.path = path.uri if isinstance(path, RemotePath) else str(path)  # a URI keeps its options
         try:
-            self._file = open(path, "rb")  # noqa: SIM115 (closed in close())
-            self._reader = make_reader(self._file)
+            self._file = path_of(path).open("rb")  # closed in close(); a URI's reads are ranged GETs
+            self._reader = make_reader(self._file, validate_crcs=True)
             self._header = self._reader.get_header()
         except Exception as e:
             raise RecordingError(f"{path}: cannot open as MCAP: {_short(e)}") from None
@@ -95,6 +98,7 @@ class McapBackend(Backend):
 
     def _iter(self, topics, start_ns, stop_ns):
         from mcap.reader import NonSeekingReader
+        from mcap.stream_reader import CRCValidationError
 
         topics = list(topics) if topics is not None else None
         try:
@@ -103,14 +107,20 @@ class McapBackend(Backend):
                     topics=topics, log_time_order=True, **_time_range(start_ns, stop_ns)
                 )
                 return
-            with open(self.path, "rb") as f:
-                for schema, channel, message in NonSeekingReader(f).iter_messages(topics=topics):
+            with path_of(self.path).open("rb") as f:
+                for schema, channel, message in NonSeekingReader(f, validate_crcs=True).iter_messages(
+                    topics=topics
+                ):
                     if (start_ns is None or message.log_time >= start_ns) and (
                         stop_ns is None or message.log_time < stop_ns
                     ):
                         yield schema, channel, message
         except Vla0Error:
             raise
+        except CRCValidationError as e:
+            raise RecordingError(
+                f"{self.path}: damaged MCAP data: {_short(e)} (bytes changed since it was written)"
+            ) from None
         except Exception as e:
             raise RecordingError(
                 f"{self.path}: unreadable MCAP data: {type(e).__name__}: {_short(e)}"

@@ -14,6 +14,7 @@ from typing import Any
 from vla0_data.errors import Vla0Error, Vla0Warning
 from vla0_data.sources.backend import Backend, RecordingError, TopicInfo
 from vla0_data.sources.backend import short_error as _short
+from vla0_data.storage.rpath import RemotePath, path_of
 
 
 def _ros2_name(msgtype: str) -> str:
@@ -54,7 +55,7 @@ def _fast_decoders() -> dict[str, tuple[Callable[[Any], Any], Callable[[Any], An
 _FAST = _fast_decoders()
 
 
-def _bag_files(path: Path) -> list[Path]:
+def _bag_files(path: Any) -> list[Any]:
     """What to hand rosbags: the path itself, or for a ROS 2 bag folder without metadata.yaml
     (rosbag2 writes it last, so a killed recording lacks it) its storage files, read directly."""
     if not path.is_dir() or (path / "metadata.yaml").exists():
@@ -119,11 +120,16 @@ class RosbagsBackend(Backend):
     def __init__(self, path: str | os.PathLike[str], msg_files: Sequence[str] = ()) -> None:
         from rosbags.highlevel import AnyReader
 
-        self.path = str(path)
+        self.path = path.uri if isinstance(path, RemotePath) else str(path)  # a URI keeps its options
         defaults = _DefaultTypes(msg_files)
-        paths = _bag_files(Path(path))
+        paths = _bag_files(path_of(path))  # a URI: rosbags reads it through its RPath protocol
         self._alias: str | None = None
-        if len(paths) == 1 and paths[0].is_dir() and paths[0].suffix.lower() == ".bag":
+        if (
+            len(paths) == 1
+            and isinstance(paths[0], Path)
+            and paths[0].is_dir()
+            and paths[0].suffix.lower() == ".bag"
+        ):
             # AnyReader takes any path ending in .bag for a ROS 1 bag; a ROS 2 bag folder named
             # so is read through a link without the suffix
             self._alias = tempfile.mkdtemp(prefix="vla0-ros2-")

@@ -12,13 +12,13 @@ from __future__ import annotations
 import json
 import math
 import os
-import tomllib
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
 from vla0_data.core.masking import MaskingConfig
 from vla0_data.errors import Vla0Error
+from vla0_data.io.jsonfile import read_toml
 from vla0_data.io.schemas import validate
 from vla0_data.shards.manifest import RUN_MANIFEST, read_manifest
 from vla0_data.train.augment import AugmentConfig
@@ -50,12 +50,7 @@ class TrainConfig:
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> TrainConfig:
-        try:
-            doc = tomllib.loads(Path(path).read_text())
-        except FileNotFoundError:
-            raise Vla0Error(f"{path}: no such train config") from None
-        except tomllib.TOMLDecodeError as e:
-            raise Vla0Error(f"{path}: not valid TOML: {e}") from None
+        doc = read_toml(path, "train config")
         return cls.from_dict(doc, str(path))
 
     @classmethod
@@ -106,10 +101,11 @@ def train(shards: str | os.PathLike[str], output: str | os.PathLike[str], cfg: T
     from vla0_data.models.families import family_of
     from vla0_data.models.qwen import load_tokenizer, save_processor
     from vla0_data.shards import load_shards
+    from vla0_data.storage.rpath import path_of
     from vla0_data.train.arguments import shard_training_arguments
     from vla0_data.train.collator import Vla0Collator, epoch_callback
 
-    shards, output = Path(shards), Path(output)
+    shards, output = path_of(shards), Path(output)
     manifest = read_manifest(shards)
     rows = manifest.counts.frames.get("train", 0)
     if not rows:

@@ -49,15 +49,17 @@ def from_shards(path: str | os.PathLike[str], episodes: Sequence[int] | None = N
 
     from vla0_data.shards.load import shard_paths
     from vla0_data.shards.manifest import MANIFEST, read_manifest
+    from vla0_data.storage.rpath import arrow_source, path_of
 
-    root = Path(path)
+    root = path_of(path)  # a folder, or a URI (s3://...)
     m = read_manifest(root)
     spec = m.spec(str(root / MANIFEST))
     cols: dict[int, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
     h, d = m.action.horizon, m.action.dims
     for split in m.splits:
         for f in shard_paths(root, split):
-            t = pq.read_table(f, columns=["episode", "frame", "actions", "state"])
+            src, fs = arrow_source(f)
+            t = pq.read_table(src, filesystem=fs, columns=["episode", "frame", "actions", "state"])
             ep = t["episode"].to_numpy()
             fr = t["frame"].to_numpy()
             flat = t["actions"].combine_chunks().flatten().flatten().to_numpy()
@@ -140,26 +142,17 @@ def read_predictions(path: str | os.PathLike[str], episodes: Sequence[int]) -> d
     """Predicted action strings: JSON lines ``{"episode", "frame", "text", ...}``
     (``schemas/predictions.schema.json``, as ``vla0-data predict --out`` writes them), or plain
     text with one string per line for a single episode (the first one validated)."""
-    import json
-
+    from vla0_data.io.jsonfile import parse_json, read_text
     from vla0_data.io.schemas import validate as check_schema
 
     p = Path(path)
-    try:
-        lines = p.read_text().splitlines()
-    except OSError as e:
-        raise Vla0Error(f"{p}: cannot read predictions: {e.strerror}") from None
+    lines = read_text(p, "predictions file").splitlines()
     if lines and lines[0].lstrip().startswith("{"):
         rows: dict[int, dict[int, str]] = {}
         for n, line in enumerate(lines, 1):
             if not line.strip():
                 continue
-            try:
-                d = json.loads(line)
-            except ValueError as e:
-                raise Vla0Error(
-                    f"{p}:{n}: not a JSON prediction record {{episode, frame, text}}: {e}"
-                ) from None
+            d = parse_json(line, f"{p}:{n}")
             check_schema(d, "predictions", f"{p}:{n}")
             frames = rows.setdefault(d["episode"], {})
             if d["frame"] in frames:
