@@ -8,7 +8,7 @@ import platform
 import sys
 from pathlib import Path
 
-from benchmarks import cluster, codec, convert, export, jumpstart, report, sources, storage, train
+from benchmarks import cluster, codec, convert, doctor, export, jumpstart, report, sources, storage, train
 from benchmarks.timing import markdown
 from vla0_data.runner.engine import usable_cpus
 
@@ -19,6 +19,7 @@ SECTIONS = {
     "export": export.run,
     "storage": storage.run,
     "cluster": cluster.run,
+    "doctor": doctor.run,
     "train": train.run,
     "jumpstart": jumpstart.run,
 }

@@ -19,6 +19,7 @@ def test_benchmarks_import_and_find_their_inputs():
         "export",
         "storage",
         "cluster",
+        "doctor",
         "train",
         "jumpstart",
     }

@@ -23,6 +23,7 @@ LAYERS: list[set[str]] = [
     {"config", "sim", "models"},  # the spec dataclasses; the simulated arm; model families
     {"sources"},  # recordings: the format registry and its readers
     {"shards"},  # the shard format and manifest
+    {"curate"},  # doctor's detectors and reports, the [filter] and task maps the jobs apply
     {"runner"},  # the process/Ray engine, the scan and checks every job starts with
     {"convert", "export", "stats"},  # the jobs over recordings
     {"train"},

@@ -49,7 +49,14 @@ def convert(
     state: opt.StateOpt = None,
     action: opt.ActionOpt = None,
     fps: opt.FpsOpt = None,
-    task: Annotated[str | None, typer.Option("--task", help="The instruction for every episode.")] = None,
+    task: opt.TaskOpt = None,
+    task_map: opt.TaskMapOpt = None,
+    idle_threshold: opt.IdleThresholdOpt = None,
+    idle_window: opt.IdleWindowOpt = None,
+    idle_keep_edges: opt.IdleEdgesOpt = None,
+    frozen_camera: opt.FrozenOpt = None,
+    min_episode_frames: opt.MinFramesOpt = None,
+    max_episode_seconds: opt.MaxSecondsOpt = None,
     overwrite: Annotated[
         bool, typer.Option("--overwrite", help="Replace a conversion with another config.")
     ] = False,
@@ -62,7 +69,7 @@ def convert(
     from vla0_data.convert.run import convert as convert_recordings
     from vla0_data.io.stats_file import load_stats
     from vla0_data.runner.engine import resolve_workers
-    from vla0_data.sources.resolve import parse_image_size, resolve_spec
+    from vla0_data.sources.resolve import parse_image_size, resolve_spec, with_curation
 
     workers = resolve_workers(workers)
     sources, qualify = opt.locations(sources, storage_endpoint, pipeline)
@@ -87,6 +94,7 @@ def convert(
             strict=False if skip_bad_episodes else None,
         ),
     ).without_storage()
+    spec = with_curation(spec, locals())  # the curation options, by name
     given = load_stats(stats_path) if stats_path else None
     with opt.phases() as progress:
         writing(None if is_uri(out_dir) else Path(out_dir))
@@ -100,6 +108,7 @@ def convert(
             overwrite,
             progress,
             ray_address,
+            allow_empty_task=task == "",
         )
     m = result.manifest
     if as_json:

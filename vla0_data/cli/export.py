@@ -24,7 +24,14 @@ def export(
     state: opt.StateOpt = None,
     action: opt.ActionOpt = None,
     fps: opt.FpsOpt = None,
-    task: Annotated[str | None, typer.Option("--task", help="The instruction for every episode.")] = None,
+    task: opt.TaskOpt = None,
+    task_map: opt.TaskMapOpt = None,
+    idle_threshold: opt.IdleThresholdOpt = None,
+    idle_window: opt.IdleWindowOpt = None,
+    idle_keep_edges: opt.IdleEdgesOpt = None,
+    frozen_camera: opt.FrozenOpt = None,
+    min_episode_frames: opt.MinFramesOpt = None,
+    max_episode_seconds: opt.MaxSecondsOpt = None,
     workers: opt.WorkersOpt = None,
     engine: opt.EngineOpt = "local",
     ray_address: opt.RayAddressOpt = None,
@@ -52,7 +59,7 @@ def export(
     from vla0_data.config.pipeline import Overrides
     from vla0_data.export import ExportOptions
     from vla0_data.export import export as export_recordings
-    from vla0_data.sources.resolve import parse_image_size, resolve_spec
+    from vla0_data.sources.resolve import parse_image_size, resolve_spec, with_curation
     from vla0_data.storage.uri import display, is_uri
 
     sources, qualify = opt.locations(sources, storage_endpoint, pipeline)
@@ -68,6 +75,7 @@ def export(
         task,
         Overrides(strict=False if skip_bad_episodes else None),
     ).without_storage()
+    spec = with_curation(spec, locals())  # the curation options, by name
     options = ExportOptions(video=video, crf=crf, image_size=size, robot_type=robot_type)  # type: ignore[arg-type]
     with opt.phases() as progress:
         writing(None if is_uri(out_dir) else Path(out_dir))
@@ -81,6 +89,7 @@ def export(
             overwrite,
             progress,
             ray_address=ray_address,
+            allow_empty_task=task == "",
         )
     if as_json:
         from dataclasses import asdict

@@ -39,6 +39,7 @@ def convert_to_store(
     overwrite: bool,
     progress: Progress | None,
     ray_address: str | None = None,
+    allow_empty_task: bool = False,
 ) -> ConvertResult:
     from vla0_data.convert.run import ConvertResult, convert, fingerprints_of
 
@@ -46,7 +47,9 @@ def convert_to_store(
     with commit.staged(location, "conversion") as (folder, lock):
         if _prepare(location, fingerprint, overwrite):
             return ConvertResult(location, read_manifest(location), 0, True)
-        local = convert(srcs, spec, folder, workers, engine, stats, overwrite, progress, ray_address)
+        local = convert(
+            srcs, spec, folder, workers, engine, stats, overwrite, progress, ray_address, allow_empty_task
+        )
         commit.publish(folder, location, MANIFEST, lock, keep=lambda rel: rel.startswith(f"{WORK}/"))
         commit.delete_object(child(location, MARKER))
     return ConvertResult(location, local.manifest, local.resumed_parts, False)

@@ -26,7 +26,9 @@ from vla0_data.config.pipeline import PipelineSpec
 from vla0_data.convert.tasks import FRAMES_PER_PART, WriteTask, part_meta_path, write_episode
 from vla0_data.core.prompt import system_prompt
 from vla0_data.core.stats import ActionStats
-from vla0_data.errors import Vla0Error
+from vla0_data.curate.apply import Curation, check_instructions
+from vla0_data.curate.taskmap import TaskMap
+from vla0_data.errors import CurationError, Vla0Error
 from vla0_data.io.durable import remove_temps, replace_durably, temp_path
 from vla0_data.io.jsonfile import read_json
 from vla0_data.io.lock import LOCK, FolderLock
@@ -92,6 +94,8 @@ class _Plan:
     workers: int
     engine: Engine
     stats: ActionStats | None
+    curation: Curation
+    allow_empty_task: bool
 
     @property
     def work(self) -> Path:
@@ -113,6 +117,7 @@ def convert(
     overwrite: bool = False,
     progress: Progress | None = None,
     ray_address: str | None = None,
+    allow_empty_task: bool = False,
 ) -> ConvertResult:
     """Convert ``sources`` into shards and a manifest in ``out_dir``, which this run locks.
 
@@ -120,7 +125,8 @@ def convert(
     shards are byte-identical whatever the count and engine. With engine "ray", ``ray_address``
     (or ``RAY_ADDRESS``) names a running cluster to join (see :func:`ray_engine`); its workers
     open the sources and write the parts and shards themselves, so both must lie where every
-    node can reach them."""
+    node can reach them. An episode without an instruction is refused unless
+    ``allow_empty_task`` (the command line's ``--task ""``)."""
     if not sources:
         raise Vla0Error("no sources given")
     workers = resolve_workers(workers)
@@ -137,18 +143,52 @@ def convert(
         from vla0_data.convert.remote import convert_to_store
 
         return convert_to_store(
-            srcs, spec, str(out_dir), workers, engine, stats, overwrite, progress, ray_address
+            srcs,
+            spec,
+            str(out_dir),
+            workers,
+            engine,
+            stats,
+            overwrite,
+            progress,
+            ray_address,
+            allow_empty_task,
         )
     out = Path(location(out_dir, engine))
     fmts = tuple(_resolve_format(spec, srcs))
     pool = make_pool(engine, workers)  # new workers start while the sources are fingerprinted
     names, fingerprints, fingerprint = fingerprints_of(srcs, spec, stats)
-    plan = _Plan(srcs, names, fmts, fingerprints, fingerprint, spec, out, workers, engine, stats)
-    with ray_engine(engine, workers, ray_address), FolderLock(out):
-        resumed = _prepare_dir(out, fingerprint, overwrite)
-        if resumed is None:
-            return ConvertResult(out, read_manifest(out), 0, True)
-        return _convert(plan, progress, pool)
+    curation = Curation.of(spec.filter, spec.task_map, names, srcs)
+    plan = _Plan(
+        srcs,
+        names,
+        fmts,
+        fingerprints,
+        fingerprint,
+        spec,
+        out,
+        workers,
+        engine,
+        stats,
+        curation,
+        allow_empty_task,
+    )
+    existed = out.exists()
+    try:
+        with ray_engine(engine, workers, ray_address), FolderLock(out):
+            resumed = _prepare_dir(out, fingerprint, overwrite)
+            if resumed is None:
+                return ConvertResult(out, read_manifest(out), 0, True)
+            try:
+                return _convert(plan, progress, pool)
+            except CurationError:
+                if not resumed:  # refused input: nothing this run wrote is kept
+                    shutil.rmtree(plan.work, ignore_errors=True)
+                raise
+    except CurationError:
+        if not existed:
+            shutil.rmtree(out, ignore_errors=True)
+        raise
 
 
 def fingerprints_of(
@@ -158,15 +198,15 @@ def fingerprints_of(
     same conversion. Neither where the sources lie nor where the output goes enters it."""
     names = tuple(source_names(srcs))
     fingerprints = tuple(source_fingerprint(s) for s in srcs)
-    fingerprint = canonical_sha256(
-        {
-            "config": spec.to_dict(),
-            "sources": list(zip(names, fingerprints, strict=True)),
-            "stats": stats.to_dict() if stats else None,
-            "tool": __version__,
-        }
-    )
-    return names, fingerprints, fingerprint
+    doc: dict[str, Any] = {
+        "config": spec.to_dict(),
+        "sources": list(zip(names, fingerprints, strict=True)),
+        "stats": stats.to_dict() if stats else None,
+        "tool": __version__,
+    }
+    if spec.task_map is not None:  # what the map says, not only where it lies
+        doc["task_map"] = [list(e) for e in TaskMap.load(spec.task_map).entries]
+    return names, fingerprints, canonical_sha256(doc)
 
 
 def write_card(path: Path, text: str) -> None:
@@ -222,7 +262,10 @@ def _scan_and_write(plan: _Plan, progress: Progress | None, pool: Any) -> _Scan:
 
     per_source = run_chained(
         scan_task,
-        [(s, spec) for s in plan.locations],
+        [
+            (s, spec, False, plan.curation, k) if plan.curation.active else (s, spec)
+            for k, s in enumerate(plan.locations)
+        ],
         parts_of,
         write_episode,
         plan.engine,
@@ -237,6 +280,8 @@ def _scan_and_write(plan: _Plan, progress: Progress | None, pool: Any) -> _Scan:
         raise Vla0Error(f"no episodes in {', '.join(srcs)}")
     scan = _Scan(episodes, count.resumed)
     _check_consistent(scan.infos)
+    if not plan.allow_empty_task:
+        check_instructions(scan.infos)
     return scan
 
 

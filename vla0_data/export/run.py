@@ -22,7 +22,8 @@ import pyarrow.parquet as pq
 
 from vla0_data._version import __version__
 from vla0_data.config.pipeline import PipelineSpec
-from vla0_data.errors import Vla0Error
+from vla0_data.curate.apply import Curation, check_instructions
+from vla0_data.errors import CurationError, Vla0Error
 from vla0_data.export.episode import EpisodeTask, export_episode, png, trim_heap
 from vla0_data.export.lerobot_v3 import LEROBOT_V3
 from vla0_data.export.target import DatasetShape, ExportedEpisode, ExportTarget
@@ -88,11 +89,13 @@ def export(
     progress: Progress | None = None,
     target: str | ExportTarget = LEROBOT_V3.name,
     ray_address: str | None = None,
+    allow_empty_task: bool = False,
 ) -> ExportResult:
     """Export ``sources`` as one dataset of ``target`` (a name in ``TARGETS``, or a target) in
     ``out_dir`` (a new or empty folder, or with ``overwrite`` one this command wrote). With
     engine "ray", ``ray_address`` (or ``RAY_ADDRESS``) names a running cluster to join, as for
-    ``convert``."""
+    ``convert``. The spec's ``[filter]`` and task map apply as in ``convert``; an episode without
+    an instruction is refused unless ``allow_empty_task``."""
     if not sources:
         raise Vla0Error("no sources given")
     into = _target(target)
@@ -113,18 +116,43 @@ def export(
     check_sources_exist(srcs)
     if is_uri(str(out_dir)):
         return _export_to_store(
-            srcs, spec, str(out_dir), options, workers, engine, overwrite, progress, target, ray_address
+            srcs,
+            spec,
+            str(out_dir),
+            options,
+            workers,
+            engine,
+            overwrite,
+            progress,
+            target,
+            ray_address,
+            allow_empty_task,
         )
     out = Path(location(out_dir, engine))
+    curation = Curation.of(spec.filter, spec.task_map, tuple(source_names(srcs)), srcs)
     pool = make_pool(engine, workers)
-    with ray_engine(engine, workers, ray_address), FolderLock(out, "export"):
-        _prepare(out, overwrite, into)
-        work = out / WORK
-        work.mkdir(parents=True)
-        scanned = _scan_and_encode(srcs, spec, options, video, work, engine, workers, pool, progress)
-        trim_heap()
-        result = _assemble(out, srcs, spec, options, video, scanned, workers, progress, into)
-        shutil.rmtree(work, ignore_errors=True)
+    existed = out.exists()
+    try:
+        with ray_engine(engine, workers, ray_address), FolderLock(out, "export"):
+            _prepare(out, overwrite, into)
+            work = out / WORK
+            work.mkdir(parents=True)
+            try:
+                scanned = _scan_and_encode(
+                    srcs, spec, options, video, work, engine, workers, pool, progress, curation
+                )
+                if not allow_empty_task:
+                    check_instructions([info for info, _ in scanned.episodes])
+            except CurationError:
+                shutil.rmtree(work, ignore_errors=True)  # refused input: nothing of this run is kept
+                raise
+            trim_heap()
+            result = _assemble(out, srcs, spec, options, video, scanned, workers, progress, into)
+            shutil.rmtree(work, ignore_errors=True)
+    except CurationError:
+        if not existed:
+            shutil.rmtree(out, ignore_errors=True)
+        raise
     return result
 
 
@@ -139,6 +167,7 @@ def _export_to_store(
     progress: Progress | None,
     target: str | ExportTarget,
     ray_address: str | None = None,
+    allow_empty_task: bool = False,
 ) -> ExportResult:
     """``--out s3://...``: the prefix locked, the dataset built in a staging folder by the local
     export, then published with its report (``meta/vla0_export.json``) last: a prefix holding the
@@ -161,7 +190,19 @@ def _export_to_store(
         elif there and marker not in there and not overwrite:
             raise Vla0Error(f"{display(location)} is not empty; choose an empty or new prefix")
         commit.put_bytes(b"", child(location, marker))
-        result = export(srcs, spec, folder, options, workers, engine, True, progress, target, ray_address)
+        result = export(
+            srcs,
+            spec,
+            folder,
+            options,
+            workers,
+            engine,
+            True,
+            progress,
+            target=target,
+            ray_address=ray_address,
+            allow_empty_task=allow_empty_task,
+        )
         commit.publish(folder, location, REPORT, lock, keep=lambda rel: rel == marker)
         commit.delete_object(child(location, marker))
     return result
@@ -208,6 +249,7 @@ def _scan_and_encode(
     workers: int,
     pool: Any,
     progress: Progress | None,
+    curation: Curation,
 ) -> _Scanned:
     native = options.image_size is None
     count = ChainProgress(progress, len(srcs), "encode")
@@ -223,7 +265,12 @@ def _scan_and_encode(
 
     per_source = run_chained(
         scan_task,
-        [(location(s, engine), spec, native) for s in srcs],
+        [
+            (location(s, engine), spec, native, curation, k)
+            if curation.active
+            else (location(s, engine), spec, native)
+            for k, s in enumerate(srcs)
+        ],
         tasks_of,
         export_episode,
         engine,
