@@ -8,7 +8,7 @@ import platform
 import sys
 from pathlib import Path
 
-from benchmarks import codec, convert, export, jumpstart, report, sources, storage, train
+from benchmarks import cluster, codec, convert, doctor, export, jumpstart, report, sources, storage, train
 from benchmarks.timing import markdown
 from vla0_data.runner.engine import usable_cpus
 
@@ -18,6 +18,8 @@ SECTIONS = {
     "convert": convert.run,
     "export": export.run,
     "storage": storage.run,
+    "cluster": cluster.run,
+    "doctor": doctor.run,
     "train": train.run,
     "jumpstart": jumpstart.run,
 }

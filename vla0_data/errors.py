@@ -23,6 +23,11 @@ class SchemaError(Vla0Error):
     """A file the toolkit reads does not match its JSON Schema."""
 
 
+class CurationError(Vla0Error):
+    """A filter, task map or instruction a conversion was given does not fit its recordings:
+    refused before anything is kept (the run's partial work is removed)."""
+
+
 class Terminated(BaseException):
     """SIGTERM, raised in the main thread so that a run stops the way Ctrl-C stops it: its pools
     shut down, its temporary files removed; the command line exits 143. Not an ``Exception``

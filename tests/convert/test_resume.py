@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import os
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -88,8 +89,9 @@ def test_kill_9_while_the_manifest_is_written_leaves_a_folder_the_rerun_finishes
     finally:
         procs.kill_group(proc.pid)
     assert said[:1] == ["writing"], said
-    # the name the folder check knows: .NAME.PID.tmp, PID the writer's
-    assert [t.name for t in temps] == [f".manifest.json.{proc.pid}.tmp"] == said[1:]
+    # the name the folder check knows: .NAME.HOST.PID.tmp, PID the writer's
+    name = f".manifest.json.{socket.gethostname().replace(os.sep, '_')}.{proc.pid}.tmp"
+    assert [t.name for t in temps] == [name] == said[1:]
     assert not (out / "manifest.json").exists() and (out / ".work").is_dir()
     r = procs.run([*CLI, "convert", *bags, "-p", spec_path, "--out", out], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr

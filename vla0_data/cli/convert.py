@@ -30,7 +30,8 @@ def convert(
     horizon: Annotated[int | None, typer.Option("--horizon", "-H", help="Action chunk length H.")] = None,
     bins: Annotated[int | None, typer.Option("--bins", "-B", help="Quantisation levels B.")] = None,
     workers: opt.WorkersOpt = None,
-    engine: Annotated[str, typer.Option("--engine", help="local (process pool) or ray.")] = "local",
+    engine: opt.EngineOpt = "local",
+    ray_address: opt.RayAddressOpt = None,
     val_fraction: Annotated[
         float | None, typer.Option("--val-fraction", help="Share of episodes for validation.")
     ] = None,
@@ -48,7 +49,14 @@ def convert(
     state: opt.StateOpt = None,
     action: opt.ActionOpt = None,
     fps: opt.FpsOpt = None,
-    task: Annotated[str | None, typer.Option("--task", help="The instruction for every episode.")] = None,
+    task: opt.TaskOpt = None,
+    task_map: opt.TaskMapOpt = None,
+    idle_threshold: opt.IdleThresholdOpt = None,
+    idle_window: opt.IdleWindowOpt = None,
+    idle_keep_edges: opt.IdleEdgesOpt = None,
+    frozen_camera: opt.FrozenOpt = None,
+    min_episode_frames: opt.MinFramesOpt = None,
+    max_episode_seconds: opt.MaxSecondsOpt = None,
     overwrite: Annotated[
         bool, typer.Option("--overwrite", help="Replace a conversion with another config.")
     ] = False,
@@ -61,7 +69,7 @@ def convert(
     from vla0_data.convert.run import convert as convert_recordings
     from vla0_data.io.stats_file import load_stats
     from vla0_data.runner.engine import resolve_workers
-    from vla0_data.sources.resolve import parse_image_size, resolve_spec
+    from vla0_data.sources.resolve import parse_image_size, resolve_spec, with_curation
 
     workers = resolve_workers(workers)
     sources, qualify = opt.locations(sources, storage_endpoint, pipeline)
@@ -86,10 +94,22 @@ def convert(
             strict=False if skip_bad_episodes else None,
         ),
     ).without_storage()
+    spec = with_curation(spec, locals())  # the curation options, by name
     given = load_stats(stats_path) if stats_path else None
     with opt.phases() as progress:
         writing(None if is_uri(out_dir) else Path(out_dir))
-        result = convert_recordings(sources, spec, out_dir, workers, engine, given, overwrite, progress)  # type: ignore[arg-type]
+        result = convert_recordings(
+            sources,
+            spec,
+            out_dir,
+            workers,
+            engine,  # type: ignore[arg-type]
+            given,
+            overwrite,
+            progress,
+            ray_address,
+            allow_empty_task=task == "",
+        )
     m = result.manifest
     if as_json:
         opt.print_json(
@@ -130,7 +150,17 @@ def convert(
             str(sum(m.counts.clipped[split])),
         )
     out.print(t)
-    out.print(f"{workers} worker process(es)" + (" (engine ray)" if engine == "ray" else ""))
+    if engine != "ray":
+        out.print(f"{workers} worker process(es)")
+    else:
+        from vla0_data.runner.engine import ray_address as joined
+
+        where = joined(ray_address)
+        out.print(
+            "engine ray ("
+            + (f"the cluster at {where}" if where else f"a local Ray of {workers} CPU(s)")
+            + ")"
+        )
     opt.print_dropped(m.counts.dropped)
     if result.resumed_parts:
         out.print(f"resumed: {result.resumed_parts} part(s) were already written")

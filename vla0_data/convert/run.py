@@ -26,12 +26,22 @@ from vla0_data.config.pipeline import PipelineSpec
 from vla0_data.convert.tasks import FRAMES_PER_PART, WriteTask, part_meta_path, write_episode
 from vla0_data.core.prompt import system_prompt
 from vla0_data.core.stats import ActionStats
-from vla0_data.errors import Vla0Error
+from vla0_data.curate.apply import Curation, check_instructions
+from vla0_data.curate.taskmap import TaskMap
+from vla0_data.errors import CurationError, Vla0Error
 from vla0_data.io.durable import is_temp_name, remove_temps, replace_durably, temp_path, written
 from vla0_data.io.jsonfile import read_json
 from vla0_data.io.lock import LOCK, FolderLock
 from vla0_data.runner.checks import check_run, check_sources_exist
-from vla0_data.runner.engine import Engine, make_pool, resolve_workers, run_chained, run_tasks
+from vla0_data.runner.engine import (
+    Engine,
+    location,
+    make_pool,
+    ray_engine,
+    resolve_workers,
+    run_chained,
+    run_tasks,
+)
 from vla0_data.runner.progress import ChainProgress, Progress
 from vla0_data.runner.scan import EpisodeInfo, scan_task, split_episodes
 from vla0_data.shards.card import CARD, shards_card
@@ -86,10 +96,17 @@ class _Plan:
     workers: int
     engine: Engine
     stats: ActionStats | None
+    curation: Curation
+    allow_empty_task: bool
 
     @property
     def work(self) -> Path:
         return self.out / WORK
+
+    @property
+    def locations(self) -> tuple[str, ...]:
+        """The sources as the tasks open them: on Ray, where any node can."""
+        return tuple(location(s, self.engine) for s in self.sources)
 
 
 def convert(
@@ -101,11 +118,17 @@ def convert(
     stats: ActionStats | None = None,
     overwrite: bool = False,
     progress: Progress | None = None,
+    ray_address: str | None = None,
+    allow_empty_task: bool = False,
 ) -> ConvertResult:
     """Convert ``sources`` into shards and a manifest in ``out_dir``, which this run locks.
 
     ``workers=None`` uses every CPU this process may use (the command line's default); the
-    shards are byte-identical whatever the count."""
+    shards are byte-identical whatever the count and engine. With engine "ray", ``ray_address``
+    (or ``RAY_ADDRESS``) names a running cluster to join (see :func:`ray_engine`); its workers
+    open the sources and write the parts and shards themselves, so both must lie where every
+    node can reach them. An episode without an instruction is refused unless
+    ``allow_empty_task`` (the command line's ``--task ""``)."""
     if not sources:
         raise Vla0Error("no sources given")
     workers = resolve_workers(workers)
@@ -121,17 +144,53 @@ def convert(
     if is_uri(str(out_dir)):
         from vla0_data.convert.remote import convert_to_store
 
-        return convert_to_store(srcs, spec, str(out_dir), workers, engine, stats, overwrite, progress)
-    out = Path(out_dir)
+        return convert_to_store(
+            srcs,
+            spec,
+            str(out_dir),
+            workers,
+            engine,
+            stats,
+            overwrite,
+            progress,
+            ray_address,
+            allow_empty_task,
+        )
+    out = Path(location(out_dir, engine))
     fmts = tuple(_resolve_format(spec, srcs))
     pool = make_pool(engine, workers)  # new workers start while the sources are fingerprinted
     names, fingerprints, fingerprint = fingerprints_of(srcs, spec, stats)
-    plan = _Plan(srcs, names, fmts, fingerprints, fingerprint, spec, out, workers, engine, stats)
-    with FolderLock(out):
-        resumed = _prepare_dir(out, fingerprint, overwrite)
-        if resumed is None:
-            return ConvertResult(out, read_manifest(out), 0, True)
-        return _convert(plan, progress, pool)
+    curation = Curation.of(spec.filter, spec.task_map, names, srcs)
+    plan = _Plan(
+        srcs,
+        names,
+        fmts,
+        fingerprints,
+        fingerprint,
+        spec,
+        out,
+        workers,
+        engine,
+        stats,
+        curation,
+        allow_empty_task,
+    )
+    existed = out.exists()
+    try:
+        with ray_engine(engine, workers, ray_address), FolderLock(out):
+            resumed = _prepare_dir(out, fingerprint, overwrite)
+            if resumed is None:
+                return ConvertResult(out, read_manifest(out), 0, True)
+            try:
+                return _convert(plan, progress, pool)
+            except CurationError:
+                if not resumed:  # refused input: nothing this run wrote is kept
+                    shutil.rmtree(plan.work, ignore_errors=True)
+                raise
+    except CurationError:
+        if not existed:
+            shutil.rmtree(out, ignore_errors=True)
+        raise
 
 
 def fingerprints_of(
@@ -141,15 +200,15 @@ def fingerprints_of(
     same conversion. Neither where the sources lie nor where the output goes enters it."""
     names = tuple(source_names(srcs))
     fingerprints = tuple(source_fingerprint(s) for s in srcs)
-    fingerprint = canonical_sha256(
-        {
-            "config": spec.to_dict(),
-            "sources": list(zip(names, fingerprints, strict=True)),
-            "stats": stats.to_dict() if stats else None,
-            "tool": __version__,
-        }
-    )
-    return names, fingerprints, fingerprint
+    doc: dict[str, Any] = {
+        "config": spec.to_dict(),
+        "sources": list(zip(names, fingerprints, strict=True)),
+        "stats": stats.to_dict() if stats else None,
+        "tool": __version__,
+    }
+    if spec.task_map is not None:  # what the map says, not only where it lies
+        doc["task_map"] = [list(e) for e in TaskMap.load(spec.task_map).entries]
+    return names, fingerprints, canonical_sha256(doc)
 
 
 def write_card(path: Path, text: str) -> None:
@@ -167,6 +226,7 @@ def _convert(plan: _Plan, progress: Progress | None, pool: Any) -> ConvertResult
     parts = _Parts.read(plan, scan)
     decoding = _decoding(spec, stats, scan.infos[0])
     splits = _assemble(plan, parts, decoding, ids, progress, pool)
+    remove_temps(plan.out / "data")
     manifest = _manifest(plan, scan, parts, _Outcome(decoding, stats, stats_source, ids, splits))
     write_card(plan.out / CARD, shards_card(manifest))  # before the manifest, the commit point
     manifest.write(plan.out / MANIFEST)
@@ -208,7 +268,10 @@ def _scan_and_write(plan: _Plan, progress: Progress | None, pool: Any) -> _Scan:
 
     per_source = run_chained(
         scan_task,
-        [(s, spec) for s in srcs],
+        [
+            (s, spec, False, plan.curation, k) if plan.curation.active else (s, spec)
+            for k, s in enumerate(plan.locations)
+        ],
         parts_of,
         write_episode,
         plan.engine,
@@ -223,6 +286,8 @@ def _scan_and_write(plan: _Plan, progress: Progress | None, pool: Any) -> _Scan:
         raise Vla0Error(f"no episodes in {', '.join(srcs)}")
     scan = _Scan(episodes, count.resumed, remade)
     _check_consistent(scan.infos)
+    if not plan.allow_empty_task:
+        check_instructions(scan.infos)
     return scan
 
 
@@ -354,8 +419,10 @@ def _manifest(plan: _Plan, scan: _Scan, parts: _Parts, done: _Outcome) -> Manife
         ),
         splits=done.splits,
         sources=tuple(
-            SourceEntry(n, _where(s), f, fp, sum(1 for e in infos if e.source == s))
-            for s, n, f, fp in zip(plan.sources, plan.names, plan.formats, plan.fingerprints, strict=True)
+            SourceEntry(n, _where(s), f, fp, sum(1 for e in scan.episodes if e[0] == k))
+            for k, (s, n, f, fp) in enumerate(
+                zip(plan.sources, plan.names, plan.formats, plan.fingerprints, strict=True)
+            )
         ),
         stats_source=done.stats_source,
         tool_version=__version__,

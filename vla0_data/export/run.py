@@ -22,7 +22,8 @@ import pyarrow.parquet as pq
 
 from vla0_data._version import __version__
 from vla0_data.config.pipeline import PipelineSpec
-from vla0_data.errors import Vla0Error
+from vla0_data.curate.apply import Curation, check_instructions
+from vla0_data.errors import CurationError, Vla0Error
 from vla0_data.export.episode import EpisodeTask, export_episode, png, trim_heap
 from vla0_data.export.lerobot_v3 import LEROBOT_V3
 from vla0_data.export.target import DatasetShape, ExportedEpisode, ExportTarget, TargetWriter
@@ -33,7 +34,15 @@ from vla0_data.io.jsonfile import read_json, write_json_atomic
 from vla0_data.io.lock import LOCK, FolderLock
 from vla0_data.io.schemas import validate
 from vla0_data.runner.checks import check_run, check_sources_exist
-from vla0_data.runner.engine import Engine, make_pool, resolve_workers, run_chained, usable_cpus
+from vla0_data.runner.engine import (
+    Engine,
+    location,
+    make_pool,
+    ray_engine,
+    resolve_workers,
+    run_chained,
+    usable_cpus,
+)
 from vla0_data.runner.progress import ChainProgress, Progress
 from vla0_data.runner.scan import EpisodeInfo, scan_task
 from vla0_data.shards.manifest import canonical_sha256, sha256_of, source_fingerprint, source_names
@@ -81,9 +90,14 @@ def export(
     overwrite: bool = False,
     progress: Progress | None = None,
     target: str | ExportTarget = LEROBOT_V3.name,
+    ray_address: str | None = None,
+    allow_empty_task: bool = False,
 ) -> ExportResult:
     """Export ``sources`` as one dataset of ``target`` (a name in ``TARGETS``, or a target) in
-    ``out_dir`` (a new or empty folder, or with ``overwrite`` one this command wrote)."""
+    ``out_dir`` (a new or empty folder, or with ``overwrite`` one this command wrote). With
+    engine "ray", ``ray_address`` (or ``RAY_ADDRESS``) names a running cluster to join, as for
+    ``convert``. The spec's ``[filter]`` and task map apply as in ``convert``; an episode without
+    an instruction is refused unless ``allow_empty_task``."""
     if not sources:
         raise Vla0Error("no sources given")
     into = _target(target)
@@ -104,18 +118,43 @@ def export(
     check_sources_exist(srcs)
     if is_uri(str(out_dir)):
         return _export_to_store(
-            srcs, spec, str(out_dir), options, workers, engine, overwrite, progress, target
+            srcs,
+            spec,
+            str(out_dir),
+            options,
+            workers,
+            engine,
+            overwrite,
+            progress,
+            target,
+            ray_address,
+            allow_empty_task,
         )
-    out = Path(out_dir)
+    out = Path(location(out_dir, engine))
+    curation = Curation.of(spec.filter, spec.task_map, tuple(source_names(srcs)), srcs)
     pool = make_pool(engine, workers)
     fingerprint = _fingerprint(srcs, spec, options, video)
-    with FolderLock(out, "export"):
-        _prepare(out, overwrite, into, fingerprint)
-        work = out / WORK
-        scanned = _scan_and_encode(srcs, spec, options, video, work, engine, workers, pool, progress)
-        trim_heap()
-        result = _assemble(out, srcs, spec, options, video, scanned, workers, progress, into)
-        shutil.rmtree(work, ignore_errors=True)
+    existed = out.exists()
+    try:
+        with ray_engine(engine, workers, ray_address), FolderLock(out, "export"):
+            _prepare(out, overwrite, into, fingerprint)
+            work = out / WORK
+            try:
+                scanned = _scan_and_encode(
+                    srcs, spec, options, video, work, engine, workers, pool, progress, curation
+                )
+                if not allow_empty_task:
+                    check_instructions([info for info, _ in scanned.episodes])
+            except CurationError:
+                shutil.rmtree(work, ignore_errors=True)  # refused input: nothing of this run is kept
+                raise
+            trim_heap()
+            result = _assemble(out, srcs, spec, options, video, scanned, workers, progress, into)
+            shutil.rmtree(work, ignore_errors=True)
+    except CurationError:
+        if not existed:
+            shutil.rmtree(out, ignore_errors=True)
+        raise
     return replace(result, resumed=scanned.resumed)
 
 
@@ -129,6 +168,8 @@ def _export_to_store(
     overwrite: bool,
     progress: Progress | None,
     target: str | ExportTarget,
+    ray_address: str | None = None,
+    allow_empty_task: bool = False,
 ) -> ExportResult:
     """``--out s3://...``: the prefix locked, the dataset built in a staging folder by the local
     export, then published with its report (``meta/vla0_export.json``) last: a prefix holding the
@@ -151,7 +192,19 @@ def _export_to_store(
         elif there and marker not in there and not overwrite:
             raise Vla0Error(f"{display(location)} is not empty; choose an empty or new prefix")
         commit.put_bytes(b"", child(location, marker))
-        result = export(srcs, spec, folder, options, workers, engine, True, progress, target)
+        result = export(
+            srcs,
+            spec,
+            folder,
+            options,
+            workers,
+            engine,
+            True,
+            progress,
+            target=target,
+            ray_address=ray_address,
+            allow_empty_task=allow_empty_task,
+        )
         commit.publish(folder, location, REPORT, lock, keep=lambda rel: rel == marker)
         commit.delete_object(child(location, marker))
     return result
@@ -229,6 +282,7 @@ def _scan_and_encode(
     workers: int,
     pool: Any,
     progress: Progress | None,
+    curation: Curation,
 ) -> _Scanned:
     native = options.image_size is None
     count = ChainProgress(progress, len(srcs), "encode")
@@ -245,7 +299,12 @@ def _scan_and_encode(
 
     per_source = run_chained(
         scan_task,
-        [(s, spec, native) for s in srcs],
+        [
+            (location(s, engine), spec, native, curation, k)
+            if curation.active
+            else (location(s, engine), spec, native)
+            for k, s in enumerate(srcs)
+        ],
         tasks_of,
         export_episode,
         engine,

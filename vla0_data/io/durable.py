@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import re
+import socket
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -22,20 +23,26 @@ def durable() -> bool:
 
 
 def temp_path(path: str | os.PathLike[str]) -> Path:
-    """A temporary name beside ``path``, unique to this process (two writers never share one)."""
+    """A temporary name beside ``path``, unique to this process on this machine (two writers
+    never share one, not even two Ray workers of one pid on two nodes of a shared folder)."""
     p = Path(path)
-    return p.with_name(f".{p.name}.{os.getpid()}.tmp")
+    return p.with_name(f".{p.name}.{_HOST}.{os.getpid()}.tmp")
+
+
+_HOST = socket.gethostname().replace(os.sep, "_")
 
 
 def is_temp_name(name: str) -> bool:
-    """Whether ``name`` is one :func:`temp_path` gives (``.NAME.PID.tmp``): a file a writer had not
+    """Whether ``name`` is one :func:`temp_path` gives (``.NAME.HOST.PID.tmp``): a file a writer had not
     finished, which a killed run leaves behind and the next one (holding the folder's lock) removes."""
     return _TEMP_NAME.match(name) is not None
 
 
 def remove_temps(folder: str | os.PathLike[str]) -> int:
-    """Remove every temporary file (:func:`is_temp_name`) under ``folder``; how many there were.
-    Only for a folder this process holds the lock of: no live writer owns them."""
+    """Remove every temporary file (:func:`is_temp_name`) under ``folder``, in its subfolders too;
+    how many there were. Only where no live writer owns them: a folder this process holds the
+    lock of, before it starts writing, or once its writers are done (a Ray task whose node was
+    lost mid-write, whose retry wrote the file whole under another name)."""
     root = Path(folder)
     if not root.is_dir():
         return 0
