@@ -339,7 +339,8 @@ def test_two_conversions_at_once_into_one_folder(bags, tmp_path):
 
 def test_temporary_names_are_unique_to_the_process(tmp_path):
     name = durable.temp_path(tmp_path / "x.parquet").name
-    assert name == f".x.parquet.{os.getpid()}.tmp"
+    assert name == f".x.parquet.{socket.gethostname().replace(os.sep, '_')}.{os.getpid()}.tmp"
+    assert durable.is_temp_name(name) and not durable.is_temp_name("x.parquet")
 
 
 # -- no process outlives its owner --------------------------------------------------------------------
