@@ -76,11 +76,15 @@ def test_every_command_help_shows_an_example():
 
 
 def test_shell_completion_is_enabled():
+    """The completion script, as `--install-completion` installs it (asked for by its
+    environment variable: `--show-completion` guesses the shell from the parent processes)."""
     script = Path(sys.executable).with_name("vla0-data")
-    proc = procs.run([script, "--show-completion", "bash"], capture_output=True, text=True)
+    env = {**os.environ, "_VLA0_DATA_COMPLETE": "source_bash"}
+    proc = procs.run([script], capture_output=True, text=True, env=env)
     assert proc.returncode == 0, proc.stderr
     complete = [ln for ln in proc.stdout.splitlines() if ln.startswith("complete ")]
     assert complete and complete[0].endswith(" vla0-data"), proc.stdout
+    assert "--install-completion" in run("--help").stdout
 
 
 @pytest.mark.parametrize("command", ["train", "convert", "export", "stats", "predict", "preview"])
