@@ -21,6 +21,7 @@ from vla0_data.cli import (
     export,
     inspect,
     jumpstart,
+    mix,
     predict,
     preview,
     prompt,
@@ -45,6 +46,7 @@ app = typer.Typer(
 for _command in (
     stats.stats,
     convert.convert,
+    mix.mix,
     export.export,
     train.train,
     predict.predict,

@@ -68,9 +68,23 @@ def load_shards(
 
     ``stats``: the stats a model was trained with; shards encoded with others are refused.
     ``masking=None`` adds no ``mask_positions`` column.
+
+    A folder written by ``vla0-data mix`` streams its members interleaved
+    (:mod:`vla0_data.mixture.stream`), epoch ``epoch`` of the mixture, each row with its member.
     """
     import datasets
 
+    from vla0_data.mixture.manifest import is_mixture_folder
+
+    if is_mixture_folder(path):
+        if not streaming or stats is not None or split != "train":
+            raise Vla0Error(
+                f"{path}: a mixture streams its members' own splits, each with its own stats: "
+                "load it with streaming=True, split='train' and no stats"
+            )
+        from vla0_data.mixture.stream import load_mixture
+
+        return load_mixture(path, masking, seed, epoch, verify=verify)
     m = read_manifest(path)
     if stats is not None and not _stats_equal(stats, m.action_stats()):
         raise Vla0Error(f"{path}: the shards were encoded with other stats than the ones given")

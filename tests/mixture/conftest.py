@@ -1,0 +1,66 @@
+"""Three members with different D, H and B, converted by the project's converter from ROS 2 bags
+written by the real writer (rosbags): small bags, tiny images."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import ROOT
+
+# name: (joints, H, B, fps, task prefix)
+MEMBERS = {
+    "arm6": (6, 4, 100, 10.0, ""),
+    "arm7": (7, 3, 256, 15.0, "panda: "),
+    "bimanual14": (14, 2, 1000, 10.0, "aloha: "),
+}
+
+
+def convert_member(tmp: Path, name: str, joints: int, horizon: int, bins: int, fps: float) -> Path:
+    from vla0_data.config.pipeline import PipelineSpec
+    from vla0_data.convert.run import convert
+    from vla0_data.testing.recordings import SynthConfig, write_ros2_bag
+
+    names = tuple(f"{name}_j{k}" for k in range(joints))
+    bag = write_ros2_bag(
+        tmp / f"{name}_bag", SynthConfig(duration_s=1.5, image_size=(64, 48), joints=names, seed=joints)
+    )
+    spec = PipelineSpec.load(ROOT / "pipelines/so100_ros2.toml")
+    spec = replace(
+        spec,
+        state=replace(spec.state, joints=names),
+        action=replace(spec.action, vector=replace(spec.action.vector, joints=names)),
+    ).with_overrides(fps=fps, horizon=horizon, bins=bins, image_width=56, image_height=56)
+    return convert([bag], spec, tmp / name).out_dir
+
+
+@pytest.fixture(scope="session")
+def members(tmp_path_factory) -> dict[str, Path]:
+    tmp = tmp_path_factory.mktemp("members")
+    return {name: convert_member(tmp, name, *cfg[:4]) for name, cfg in MEMBERS.items()}
+
+
+def mixture_toml(members: dict[str, Path], weights: dict[str, float], extra: str = "", **top) -> str:
+    lines = [f"{k} = {v!r}" if not isinstance(v, str) else f'{k} = "{v}"' for k, v in top.items()]
+    for name, path in members.items():
+        lines += ["", "[[members]]", f'name = "{name}"', f'shards = "{path}"', f"weight = {weights[name]}"]
+        if MEMBERS.get(name, ("",) * 5)[4]:
+            lines.append(f'task_prefix = "{MEMBERS[name][4]}"')
+    return "\n".join(lines) + "\n" + extra
+
+
+@pytest.fixture(scope="session")
+def mixture(members, tmp_path_factory) -> Path:
+    """A mixture folder: weights 1:2:3, a fixed epoch of 1200 rows."""
+    from vla0_data.mixture.manifest import build_mixture
+    from vla0_data.mixture.spec import MixtureSpec
+
+    tmp = tmp_path_factory.mktemp("mix")
+    toml = tmp / "mix.toml"
+    toml.write_text(
+        mixture_toml(members, {"arm6": 1, "arm7": 2, "bimanual14": 3}, name="three", seed=7, epoch=1200)
+    )
+    build_mixture(MixtureSpec.load(toml)).write(tmp / "out")
+    return tmp / "out"

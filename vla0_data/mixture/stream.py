@@ -1,0 +1,219 @@
+"""A mixture streamed as one ``datasets.IterableDataset``: the members interleaved by the plan.
+
+The epoch's positions are cut into :data:`~vla0_data.mixture.sampling.BLOCKS` contiguous
+blocks, the dataset's shards: ``datasets`` (and Accelerate through it) hands each rank and each
+data-loader worker its own blocks, so every position of an epoch is read once, by one of them.
+A block's rows of one member are a contiguous run of that member's cycle (the interleave assigns
+ordinals in order), so every reader reads each member's shards sequentially, row group by row
+group, and no two readers read the same rows. Each row keeps its own action text, prompt and
+stats and gains a ``member`` column; a member's task prefix is put before its instruction.
+"""
+
+from __future__ import annotations
+
+import bisect
+import os
+from functools import lru_cache
+from collections.abc import Iterator, Sequence
+from typing import Any
+
+import numpy as np
+
+from vla0_data.core.masking import MaskingConfig, mask_positions, masking_rng
+from vla0_data.mixture.manifest import Mixture
+from vla0_data.mixture.sampling import BLOCKS, block_bounds, member_start, rows_before_blocks, schedule
+
+COLUMNS = (
+    "images",
+    "prompt",
+    "completion",
+    "action_text",
+    "actions",
+    "action_pad",
+    "state",
+    "episode",
+    "frame",
+    "timestamp",
+    "task",
+    "source",
+)
+# A member whose split's shards are this small is held in memory by each reader.
+IN_MEMORY = 64 << 20
+
+
+class MemberCycle:
+    """A member's split as an endless cycle of rows in stored order, read by ordinal ranges."""
+
+    def __init__(self, files: Sequence[str], columns: Sequence[str] = COLUMNS) -> None:
+        import pyarrow.parquet as pq
+
+        self.columns = list(columns)
+        self._groups: list[tuple[str, int]] = []  # (file, row group)
+        self._starts: list[int] = []
+        n = 0
+        for f in files:
+            meta = pq.read_metadata(f)
+            for g in range(meta.num_row_groups):
+                self._groups.append((f, g))
+                self._starts.append(n)
+                n += meta.row_group(g).num_rows
+        self.rows = n
+        self._open: dict[str, Any] = {}
+        self._last: tuple[int, Any] = (-1, None)  # the row group read last: blocks meet inside one
+        self._small = sum(os.path.getsize(f) for f in files) <= IN_MEMORY
+        self._all: Any = None
+
+    def _whole(self) -> Any:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        if self._all is None:
+            self._all = pa.concat_tables([pq.read_table(f, columns=self.columns) for f in self._files()])
+        return self._all
+
+    def _files(self) -> list[str]:
+        return list(dict.fromkeys(f for f, _ in self._groups))
+
+    def read(self, start: int, count: int) -> Iterator[dict[str, Any]]:
+        """``count`` rows from ordinal ``start`` of the cycle (wrapping round as often as needed)."""
+        pos = start % self.rows
+        while count > 0:
+            take = min(count, self.rows - pos)
+            yield from self._linear(pos, pos + take)
+            count -= take
+            pos = 0
+
+    def _linear(self, a: int, b: int) -> Iterator[dict[str, Any]]:
+        import pyarrow.parquet as pq
+
+        if self._small:  # read once, then sliced: a small member repeats many times an epoch
+            yield from self._whole().slice(a, b - a).to_pylist()
+            return
+
+        k = bisect.bisect_right(self._starts, a) - 1
+        while a < b:
+            f, g = self._groups[k]
+            g0 = self._starts[k]
+            g1 = self._starts[k + 1] if k + 1 < len(self._starts) else self.rows
+            if self._last[0] == k:
+                t = self._last[1]
+            else:
+                pf = self._open.get(f)
+                if pf is None:
+                    pf = self._open[f] = pq.ParquetFile(f)
+                t = pf.read_row_group(g, columns=self.columns)
+                self._last = (k, t)
+            end = min(b, g1)
+            yield from t.slice(a - g0, end - a).to_pylist()
+            a, k = end, k + 1
+
+
+# ``datasets`` calls the generator once per block: what every block of a reader shares is kept.
+@lru_cache(maxsize=16)
+def _cycle(files: tuple[str, ...]) -> MemberCycle:
+    return MemberCycle(files)
+
+
+@lru_cache(maxsize=2)
+def _epoch(counts: tuple[int, ...], seed: int, epoch: int) -> tuple[np.ndarray, np.ndarray]:
+    """The epoch's labels, and per block boundary the rows each member gave before it."""
+    labels = schedule(counts, seed, epoch)
+    return labels, rows_before_blocks(labels, len(counts), len(labels))
+
+
+def _prefixed(row: dict[str, Any], prefix: str) -> dict[str, Any]:
+    task = row["task"]
+    row["task"] = prefix + task
+    for msg in row["prompt"]:
+        if msg["role"] == "user":
+            for part in msg["content"]:
+                if part["type"] == "text" and part["text"] == task:
+                    part["text"] = prefix + task
+    return row
+
+
+def mixture_rows(
+    blocks: list[int],
+    mix: Mixture,
+    files: tuple[tuple[str, ...], ...],
+    epochs: tuple[int, ...],
+    masking: MaskingConfig | None,
+    mask_seed: int,
+) -> Iterator[dict[str, Any]]:
+    """The rows of ``blocks`` (block ids of every epoch in ``epochs``, epoch by epoch), in the
+    interleave's order. The generator ``datasets`` runs once per reader with its share of blocks."""
+    from vla0_data.shards.load import sample_key
+
+    cycles = [_cycle(f) for f in files]
+    names = [m.name for m in mix.members]
+    prefixes = [m.spec.task_prefix for m in mix.members]
+    bounds = block_bounds(mix.plan.total)
+    for epoch in epochs:
+        labels, taken = _epoch(mix.plan.counts, mix.spec.seed, epoch)
+        for b in blocks:
+            lo, hi = bounds[b]
+            if lo == hi:
+                continue
+            part = labels[lo:hi]
+            start = member_start(mix.plan.counts, epoch, taken[b])
+            here = taken[b + 1] - taken[b]
+            streams = [
+                cycles[i].read(int(start[i]), int(here[i])) if here[i] else iter(()) for i in range(len(names))
+            ]
+            for i in part.tolist():
+                row = next(streams[i])
+                row["member"] = names[i]
+                if prefixes[i]:
+                    row = _prefixed(row, prefixes[i])
+                if masking is not None:
+                    rng = masking_rng(mask_seed, epoch, sample_key(row["episode"], row["frame"]))
+                    row["mask_positions"] = mask_positions(len(row["action_text"]), rng, masking).tolist()
+                yield row
+
+
+def features(masking: bool) -> Any:
+    """The rows' ``datasets.Features``: a shard's, with actions of any H and D, and ``member``."""
+    import datasets
+
+    from vla0_data.shards.schema import row_schema
+
+    base = datasets.Features.from_arrow_schema(row_schema(1, 1))
+    f = datasets.Features({k: base[k] for k in COLUMNS})
+    f["actions"] = datasets.List(datasets.List(datasets.Value("float64")))
+    f["action_pad"] = datasets.List(datasets.Value("bool"))
+    f["member"] = datasets.Value("string")
+    if masking:
+        f["mask_positions"] = datasets.List(datasets.Value("int64"))
+    return f
+
+
+def load_mixture(
+    path: str | os.PathLike[str],
+    masking: MaskingConfig | None,
+    seed: int = 0,
+    epoch: int = 0,
+    epochs: int = 1,
+    verify: bool = True,
+) -> Any:
+    """The ``datasets.IterableDataset`` of a mixture folder's epochs ``epoch .. epoch + epochs - 1``
+    (``seed`` seeds the masking; the interleave's seed is the mixture's)."""
+    import datasets
+
+    from vla0_data.mixture.manifest import read_mixture
+    from vla0_data.shards.load import shard_paths
+
+    mix = read_mixture(path, verify=False)
+    files = tuple(tuple(shard_paths(m.spec.shards, m.spec.split, verify)) for m in mix.members)
+
+    return datasets.IterableDataset.from_generator(
+        mixture_rows,
+        features=features(masking is not None),
+        gen_kwargs={
+            "blocks": list(range(BLOCKS)),
+            "mix": mix,
+            "files": files,
+            "epochs": tuple(range(epoch, epoch + epochs)),
+            "masking": masking,
+            "mask_seed": seed,
+        },
+    )
