@@ -15,7 +15,13 @@ from vla0_data.shards import load_shards
 
 shards, out, workers = sys.argv[1], Path(sys.argv[2]), int(sys.argv[3])
 acc = Accelerator(cpu=True, dataloader_config=DataLoaderConfiguration(dispatch_batches=False))
-ds = load_shards(shards, masking=None).select_columns(["episode", "frame"])
+ds = load_shards(shards, masking=None)
+cols = ["episode", "frame", *(["member"] if "member" in (ds.column_names or ()) else [])]  # a mixture's
+ds = ds.select_columns(cols)
 loader = acc.prepare(DataLoader(ds, batch_size=2, num_workers=workers))
-rows = [[int(e), int(f)] for batch in loader for e, f in zip(batch["episode"], batch["frame"], strict=True)]
+rows = [
+    [int(e), int(f), *([batch["member"][k]] if "member" in batch else [])]
+    for batch in loader
+    for k, (e, f) in enumerate(zip(batch["episode"], batch["frame"], strict=True))
+]
 (out / f"rank-{acc.process_index}.json").write_text(json.dumps(rows))

@@ -18,7 +18,8 @@ def inspect(
     source: Annotated[
         Path,
         typer.Argument(
-            help="A ROS bag (.bag, bag folder, .db3), an .mcap file, a LeRobot dataset, or a shards folder."
+            help="A ROS bag (.bag, bag folder, .db3), an .mcap file, a LeRobot dataset, a shards folder "
+            "or a mixture folder."
         ),
     ],
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object instead of tables.")] = False,
@@ -29,12 +30,13 @@ def inspect(
 ) -> None:
     """List streams (type, count, rate, span), episodes, cameras and joint topics of a recording;
     or summarise a folder written by convert (splits, H/D/B, stats, sources)."""
+    from vla0_data.mixture.manifest import is_mixture_folder
     from vla0_data.shards.inspect import inspect_shards
     from vla0_data.shards.manifest import is_shards_folder
     from vla0_data.sources.inspect import inspect_recording
     from vla0_data.sources.suggest import suggest_spec
 
-    if is_shards_folder(source):
+    if is_shards_folder(source) or is_mixture_folder(source):
         if suggest_pipeline is not None:
             raise Vla0Error(
                 f"{source}: a shards folder has no streams to suggest a pipeline from; the pipeline "
@@ -43,6 +45,11 @@ def inspect(
         summary = inspect_shards(source)
         if as_json:
             typer.echo(json.dumps(summary, indent=2))
+        elif summary["format"] == "mixture":
+            from vla0_data.cli.mix import print_members
+
+            print_members(summary, f"{summary['path']}: mixture of {len(summary['members'])} members, "
+                          f"{summary['epoch_rows']} rows an epoch")
         else:
             _print_shards(summary)
         return

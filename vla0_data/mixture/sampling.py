@@ -13,6 +13,7 @@ permutation of the members' labels drawn from (seed, epoch).
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -60,14 +61,12 @@ def apportion(p: np.ndarray, total: int) -> np.ndarray:
     return out
 
 
-def plan(
-    sampling: str, weights: list[float], rows: list[int], temperature: float, epoch: str | int
-) -> Plan:
+def plan(sampling: str, weights: list[float], rows: list[int], temperature: float, epoch: str | int) -> Plan:
     """The per-epoch rows of each member; ``epoch`` is ``"largest"`` or a row count."""
     p = shares(sampling, weights, rows, temperature)
     if epoch == "largest":
         big = int(np.argmax(rows))
-        total = max(rows[big], int(round(rows[big] / p[big])))
+        total = max(rows[big], round(rows[big] / p[big]))
         counts = np.zeros(len(rows), dtype=np.int64)
         counts[big] = rows[big]
         rest = [i for i in range(len(rows)) if i != big]
@@ -90,7 +89,7 @@ def schedule(counts: tuple[int, ...], seed: int, epoch: int) -> np.ndarray:
 def block_bounds(total: int, blocks: int = BLOCKS) -> list[tuple[int, int]]:
     """``blocks`` contiguous [start, end) pieces of ``total`` positions, sizes differing by at most one."""
     edges = [total * k // blocks for k in range(blocks + 1)]
-    return list(zip(edges[:-1], edges[1:], strict=True))
+    return list(itertools.pairwise(edges))
 
 
 def member_start(counts: tuple[int, ...], epoch: int, taken_before: np.ndarray) -> np.ndarray:

@@ -100,12 +100,6 @@ class MixtureSpec:
     def dumps(self) -> str:
         return tomli_w.dumps(self.to_dict())
 
-    def member(self, name: str) -> MemberSpec:
-        for m in self.members:
-            if m.name == name:
-                return m
-        raise Vla0Error(f"no member {name!r} in mixture {self.name!r}; it has {[m.name for m in self.members]}")
-
 
 def _with(m: MemberSpec, shards: str) -> MemberSpec:
     return MemberSpec(m.name, shards, m.weight, m.robot, m.task_prefix, m.split)

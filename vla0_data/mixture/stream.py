@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import bisect
 import os
-from functools import lru_cache
 from collections.abc import Iterator, Sequence
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -158,7 +158,8 @@ def mixture_rows(
             start = member_start(mix.plan.counts, epoch, taken[b])
             here = taken[b + 1] - taken[b]
             streams = [
-                cycles[i].read(int(start[i]), int(here[i])) if here[i] else iter(()) for i in range(len(names))
+                cycles[i].read(int(start[i]), int(here[i])) if here[i] else iter(())
+                for i in range(len(names))
             ]
             for i in part.tolist():
                 row = next(streams[i])
@@ -169,6 +170,18 @@ def mixture_rows(
                     rng = masking_rng(mask_seed, epoch, sample_key(row["episode"], row["frame"]))
                     row["mask_positions"] = mask_positions(len(row["action_text"]), rng, masking).tolist()
                 yield row
+
+
+def first_rows(path: str | os.PathLike[str], n: int) -> list[dict[str, Any]]:
+    """The first ``n`` rows of a mixture's epoch 0 as stored (images as bytes), for a preview."""
+    from itertools import islice
+
+    from vla0_data.mixture.manifest import read_mixture
+    from vla0_data.shards.load import shard_paths
+
+    mix = read_mixture(path, verify=False)
+    files = tuple(tuple(shard_paths(m.spec.shards, m.spec.split)) for m in mix.members)
+    return list(islice(mixture_rows(list(range(BLOCKS)), mix, files, (0,), None, 0), n))
 
 
 def features(masking: bool) -> Any:

@@ -20,10 +20,17 @@ _LINE_PX = 12
 
 
 def pick_rows(shards: str | os.PathLike[str], n: int, split: str = "train") -> list[dict[str, Any]]:
-    """``n`` rows spread evenly over the split, in order (the first and the last included)."""
+    """``n`` rows spread evenly over the split, in order (the first and the last included); of a
+    mixture, its first ``n`` rows as training streams them (from several members)."""
     import pyarrow.parquet as pq
 
+    from vla0_data.mixture.manifest import is_mixture_folder
     from vla0_data.shards.load import shard_paths
+
+    if is_mixture_folder(shards):
+        from vla0_data.mixture.stream import first_rows
+
+        return first_rows(shards, n)
 
     total = read_manifest(shards).split(split, shards).rows
     want = sorted(set(np.linspace(0, total - 1, min(n, total)).round().astype(int).tolist()))
@@ -72,7 +79,8 @@ def preview_grid(
     width_chars = max(20, w // 6)
     captions = []
     for r in rows:
-        lines = [f"episode {r['episode']} frame {r['frame']}", *textwrap.wrap(r["task"], width_chars)[:2]]
+        where = f"{r['member']}: " if "member" in r else ""
+        lines = [f"{where}episode {r['episode']} frame {r['frame']}", *textwrap.wrap(r["task"], width_chars)[:2]]
         lines += ["target:", *textwrap.wrap(r["action_text"], width_chars)]
         if masked:
             lines += ["input (masked):", *textwrap.wrap(masked_text(r), width_chars)]
