@@ -18,7 +18,9 @@ MEMBERS = {
 }
 
 
-def convert_member(tmp: Path, name: str, joints: int, horizon: int, bins: int, fps: float) -> Path:
+def convert_member(
+    tmp: Path, name: str, joints: int, horizon: int, bins: int, fps: float, size: int = 56
+) -> Path:
     from vla0_data.config.pipeline import PipelineSpec
     from vla0_data.convert.run import convert
     from vla0_data.testing.recordings import SynthConfig, write_ros2_bag
@@ -32,7 +34,7 @@ def convert_member(tmp: Path, name: str, joints: int, horizon: int, bins: int, f
         spec,
         state=replace(spec.state, joints=names),
         action=replace(spec.action, vector=replace(spec.action.vector, joints=names)),
-    ).with_overrides(fps=fps, horizon=horizon, bins=bins, image_width=56, image_height=56)
+    ).with_overrides(fps=fps, horizon=horizon, bins=bins, image_width=size, image_height=size)
     return convert([bag], spec, tmp / name).out_dir
 
 
