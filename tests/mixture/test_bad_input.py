@@ -88,7 +88,7 @@ def test_a_member_whose_shard_was_changed(tmp_path, two):
 
 
 def test_a_split_the_member_does_not_have(tmp_path, two):
-    toml = mixture_toml(two, {"arm6": 1, "arm7": 1}) .replace('weight = 1\n', 'weight = 1\nsplit = "val"\n', 1)
+    toml = mixture_toml(two, {"arm6": 1, "arm7": 1}).replace("weight = 1\n", 'weight = 1\nsplit = "val"\n', 1)
     _refused(*_mix(tmp_path, toml), "member 'arm6'", "no split 'val'")
 
 
@@ -106,7 +106,9 @@ def test_a_member_changed_after_mix_is_refused_by_name(tmp_path, members):
 
     copy = tmp_path / "arm6"
     shutil.copytree(members["arm6"], copy)
-    (tmp_path / "m.toml").write_text(mixture_toml({"arm6": copy, "arm7": members["arm7"]}, {"arm6": 1, "arm7": 1}))
+    (tmp_path / "m.toml").write_text(
+        mixture_toml({"arm6": copy, "arm7": members["arm7"]}, {"arm6": 1, "arm7": 1})
+    )
     build_mixture(MixtureSpec.load(tmp_path / "m.toml")).write(tmp_path / "out")
     assert sum(1 for _ in load_shards(tmp_path / "out", masking=None)) > 0
     # the member converted again with other settings, in place

@@ -205,7 +205,9 @@ def test_inspect_and_preview_a_mixture_folder(mixture, tmp_path):
     assert out.returncode == 0, out.stderr
     doc = json.loads(out.stdout)
     assert doc["format"] == "mixture" and [m["dims"] for m in doc["members"]] == [6, 7, 14]
-    table = procs.run([sys.executable, "-m", "vla0_data", "inspect", str(mixture)], capture_output=True, text=True)
+    table = procs.run(
+        [sys.executable, "-m", "vla0_data", "inspect", str(mixture)], capture_output=True, text=True
+    )
     assert table.returncode == 0 and "bimanual14" in table.stdout
     rows = pick_rows(mixture, 12)
     assert len({r["member"] for r in rows}) >= 2

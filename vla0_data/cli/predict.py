@@ -27,24 +27,38 @@ def predict(
     ] = None,
     report: Annotated[Path | None, typer.Option("--report", help="Write the report as JSON.")] = None,
     batch_size: Annotated[int, typer.Option("--batch-size", help="Rows per generate call.")] = 8,
+    robot: Annotated[
+        str | None, typer.Option("--robot", help="A mixture's policy: decode for this robot's member.")
+    ] = None,
+    member: Annotated[
+        str | None, typer.Option("--member", help="A mixture's policy: decode with this member's stats.")
+    ] = None,
 ) -> None:
     """Predict on held-out rows: decode statuses and action error in physical units."""
     from vla0_data.io.jsonfile import write_json_atomic
     from vla0_data.train.policy import Vla0Policy
-    from vla0_data.train.predict import choose_rows, predict_records, summarise, write_predictions
+    from vla0_data.train.predict import (
+        choose_rows,
+        predict_records,
+        resolve_member,
+        summarise,
+        write_predictions,
+    )
 
     if n < 1 or batch_size < 1:
         raise Vla0Error(f"--n and --batch-size must be at least 1, got {n} and {batch_size}")
     writing(out_path)
     writing(report)
     policy = Vla0Policy.from_pretrained(policy_dir)
-    split, rows = choose_rows(shards, None if episodes else n, ints(episodes, "--episodes"))
+    name, source = resolve_member(policy, shards, robot, member)
+    split, rows = choose_rows(source, None if episodes else n, ints(episodes, "--episodes"))
     with bar("predict", len(rows)) as advance:
-        records = list(predict_records(policy, rows, batch_size, advance))
+        records = list(predict_records(policy, rows, batch_size, advance, member=name))
     if out_path is not None:
         write_predictions(out_path, records)
-    rep = summarise(records, rows, policy.codec, split, out_path)
-    t = Table(title=f"{rep['rows']} {rep['split']} rows; statuses: {rep['statuses']}")
+    rep = summarise(records, rows, policy.head(member=name).codec, split, out_path)
+    who = f"member {name}: " if name else ""
+    t = Table(title=f"{who}{rep['rows']} {rep['split']} rows; statuses: {rep['statuses']}")
     for col in ("dimension", "mean |error|", "max |error|", "quantisation bound"):
         t.add_column(col, justify="left" if col == "dimension" else "right")
     for name in rep["quantisation_bound"]:

@@ -12,8 +12,15 @@ from vla0_data.cli._shared import out, writing
 
 
 def train(
-    shards: Annotated[Path, typer.Argument(help="A folder written by vla0-data convert.")],
-    output: Annotated[Path, typer.Option("--output", "-o", help="Where checkpoints and the final model go.")],
+    shards: Annotated[
+        Path | None, typer.Argument(help="A folder written by vla0-data convert or vla0-data mix.")
+    ] = None,
+    output: Annotated[
+        Path | None, typer.Option("--output", "-o", help="Where checkpoints and the final model go.")
+    ] = None,
+    shards_opt: Annotated[
+        Path | None, typer.Option("--shards", help="The same as the argument: shards or a mixture folder.")
+    ] = None,
     config: Annotated[
         Path | None, typer.Option("--config", help="Train config (TOML, schemas/train.schema.json).")
     ] = None,
@@ -45,8 +52,15 @@ def train(
     """Fine-tune a VLM on the shards with the VLA-0 recipe (transformers.Trainer).
 
     Flags override the config file (--config), which overrides the paper's defaults."""
+    from vla0_data.errors import Vla0Error
     from vla0_data.shards.manifest import RUN_MANIFEST
     from vla0_data.train.recipe import TrainConfig
+
+    if (shards is None) == (shards_opt is None):
+        raise Vla0Error("give the shards (or mixture) folder once: as the argument or with --shards")
+    if output is None:
+        raise Vla0Error("--output is required: where checkpoints and the final model go")
+    shards = shards or shards_opt
     from vla0_data.train.recipe import train as run_training
 
     cfg = TrainConfig.load(config) if config else TrainConfig()
@@ -66,4 +80,5 @@ def train(
     out_dir = run_training(shards, output, cfg)
     world = int(os.environ.get("WORLD_SIZE", "1"))  # set by torchrun and accelerate launch
     if int(os.environ.get("RANK", "0")) == 0:
-        out.print(f"wrote {out_dir} (weights, tokenizer, {RUN_MANIFEST}); {world} process(es)")
+        kept = RUN_MANIFEST if (out_dir / RUN_MANIFEST).exists() else "every member's manifest"
+        out.print(f"wrote {out_dir} (weights, tokenizer, {kept}); {world} process(es)")

@@ -54,17 +54,50 @@ class Prediction:
     status: DecodeStatus
 
 
+@dataclass(frozen=True)
+class Head:
+    """What decoding one member's actions takes: its manifest (stats, H, D, B, prompt, cameras)
+    and, in a mixture, its name, robot and task prefix."""
+
+    manifest: Manifest
+    name: str = ""
+    robot: str = ""
+    task_prefix: str = ""
+
+    @property
+    def codec(self) -> Any:
+        return self.manifest.codec()
+
+    @property
+    def system(self) -> str:
+        return self.manifest.action.system_prompt
+
+    @property
+    def cameras(self) -> list[str]:
+        return list(self.manifest.image.cameras)
+
+
 class Vla0Policy:
-    def __init__(self, model: Any, processor: Any, manifest: Manifest, device: str | None = None) -> None:
+    """A trained policy. One trained on a mixture has one :class:`Head` per member, and every
+    call that decodes names the member (``member=``) or its robot (``robot=``)."""
+
+    def __init__(
+        self,
+        model: Any,
+        processor: Any,
+        manifest: Manifest | None,
+        device: str | None = None,
+        heads: Sequence[Head] = (),
+    ) -> None:
         import torch
 
         self.model = model.eval()
         self.processor = processor
-        self.manifest = manifest
-        self.codec = manifest.codec()
-        self.system = manifest.action.system_prompt
-        self.cameras: list[str] = list(manifest.image.cameras)
-        self.tile = manifest.tile
+        if not heads:
+            if manifest is None:
+                raise Vla0Error("a policy needs a manifest or a head per mixture member")
+            heads = (Head(manifest),)
+        self.heads: dict[str, Head] = {h.name: h for h in heads}
         self.device = device or ("cuda" if torch.cuda.is_available() else "cpu")
         self.model.to(self.device)
         tok = processor.tokenizer
@@ -73,46 +106,109 @@ class Vla0Policy:
         chars = char_token_ids(tok)  # refuses a tokenizer that merges digits
         self._processor = action_logits_processor((*(chars[c] for c in "0123456789 "), *self.end_ids))
         self.ensembler: TemporalEnsembler | None = None
+        self._active: Head | None = None
 
-    def split_tiles(self, image: Any) -> dict[str, np.ndarray]:
+    @property
+    def is_mixture(self) -> bool:
+        return len(self.heads) > 1 or "" not in self.heads
+
+    def head(self, robot: str | None = None, member: str | None = None) -> Head:
+        """The member a prediction is decoded for: by name, by robot, or the only one."""
+        listed = ", ".join(f"{h.name} (robot {h.robot})" for h in self.heads.values() if h.name)
+        if member is not None:
+            if member not in self.heads or not self.is_mixture:
+                raise Vla0Error(
+                    f"unknown member {member!r}: the policy was trained on {listed or 'no mixture'}"
+                )
+            return self.heads[member]
+        if robot is not None:
+            found = [h for h in self.heads.values() if h.robot == robot]
+            if not found or not self.is_mixture:
+                raise Vla0Error(
+                    f"unknown robot {robot!r}: the policy was trained on {listed or 'no mixture'}"
+                )
+            if len({h.manifest.binding_sha256 for h in found}) > 1:
+                names = ", ".join(h.name for h in found)
+                raise Vla0Error(
+                    f"robot {robot!r} is members {names}, each with its own stats: say which with member="
+                )
+            return found[0]
+        if self.is_mixture:
+            raise Vla0Error(
+                f"the policy was trained on a mixture ({listed}): say which member's stats decode its "
+                "predictions with robot= or member="
+            )
+        return self.heads[""]
+
+    # The single-dataset policy's decoder, as attributes (a mixture's: ask head()).
+    @property
+    def manifest(self) -> Manifest:
+        return self.head().manifest
+
+    @property
+    def codec(self) -> Any:
+        return self.head().codec
+
+    @property
+    def system(self) -> str:
+        return self.head().system
+
+    @property
+    def cameras(self) -> list[str]:
+        return self.head().cameras
+
+    @property
+    def tile(self) -> tuple[int, int]:
+        return self.head().manifest.tile
+
+    def split_tiles(
+        self, image: Any, robot: str | None = None, member: str | None = None
+    ) -> dict[str, np.ndarray]:
         """A shard image (cameras tiled left to right) back into one image per camera."""
+        h = self.head(robot, member)
         arr = np.asarray(image)
-        if not self.cameras:
-            return {}
-        w = self.tile[0]
-        return {c: arr[:, k * w : (k + 1) * w] for k, c in enumerate(self.cameras)}
+        w = h.manifest.tile[0]
+        return {c: arr[:, k * w : (k + 1) * w] for k, c in enumerate(h.cameras)}
 
     @classmethod
     def from_pretrained(cls, path: str | os.PathLike[str], device: str | None = None) -> Vla0Policy:
-        """A folder written by ``vla0-data train``: weights, tokenizer, and the shards' manifest."""
+        """A folder written by ``vla0-data train``: weights, tokenizer, and the shards' manifest
+        (for a mixture, every member's)."""
         from transformers import AutoModelForImageTextToText
 
+        from vla0_data.mixture.manifest import RUN_MIXTURE
         from vla0_data.models.families import family_of
         from vla0_data.models.qwen import load_tokenizer
 
         root = Path(path)
-        manifest_path = root / RUN_MANIFEST
-        if not manifest_path.exists():
-            raise Vla0Error(f"{root}: no {RUN_MANIFEST}; not a folder written by vla0-data train")
-        manifest = read_manifest_file(manifest_path)
-        pixels = max(manifest.image.width * manifest.image.height, 28 * 28)
+        if (root / RUN_MIXTURE).exists():
+            heads = run_heads(root)
+            first = heads[0].manifest
+        else:
+            manifest_path = root / RUN_MANIFEST
+            if not manifest_path.exists():
+                raise Vla0Error(f"{root}: no {RUN_MANIFEST}; not a folder written by vla0-data train")
+            first = read_manifest_file(manifest_path)
+            heads = [Head(first)]
+        pixels = max(first.image.width * first.image.height, 28 * 28)
         model = AutoModelForImageTextToText.from_pretrained(str(root))
         family = family_of(model)
         processor = family.build_processor(load_tokenizer(root, family), pixels, pixels)
-        return cls(model, processor, manifest, device)
+        return cls(model, processor, None, device, heads)
 
-    def _inputs(self, images: Sequence[Mapping[str, np.ndarray]], instructions: Sequence[str]) -> Any:
+    def _inputs(
+        self, images: Sequence[Mapping[str, np.ndarray]], instructions: Sequence[str], h: Head
+    ) -> Any:
         texts, pil = [], []
+        cameras = h.cameras
         for imgs, instr in zip(images, instructions, strict=True):
-            missing = [c for c in self.cameras if c not in imgs]
+            missing = [c for c in cameras if c not in imgs]
             if missing:
-                raise Vla0Error(
-                    f"observation lacks camera(s) {missing}; the policy was trained on {self.cameras}"
-                )
-            if self.cameras:
-                tiled = compose(imgs, self.cameras, self.tile)
-                pil.append(augment(tiled, len(self.cameras), AugmentConfig(), rng=None))  # centre crop
-            messages = prompt_messages(self.system, instr, n_images=1 if self.cameras else 0)
+                raise Vla0Error(f"observation lacks camera(s) {missing}; the policy was trained on {cameras}")
+            if cameras:
+                tiled = compose(imgs, cameras, h.manifest.tile)
+                pil.append(augment(tiled, len(cameras), AugmentConfig(), rng=None))  # centre crop
+            messages = prompt_messages(h.system, h.task_prefix + instr, n_images=1 if cameras else 0)
             texts.append(
                 self.processor.apply_chat_template(messages, tokenize=False, add_generation_prompt=True)
             )
@@ -122,15 +218,24 @@ class Vla0Policy:
         )
 
     def predict_batch(
-        self, images: Sequence[Mapping[str, np.ndarray]], instructions: Sequence[str], greedy: bool = True
+        self,
+        images: Sequence[Mapping[str, np.ndarray]],
+        instructions: Sequence[str],
+        greedy: bool = True,
+        robot: str | None = None,
+        member: str | None = None,
     ) -> list[Prediction]:
+        """Generate and decode with the stats of the member asked about (a mixture's member puts
+        its task prefix before each instruction, as in training)."""
         import torch
 
-        inputs = self._inputs(images, instructions)
+        h = self.head(robot, member)
+        codec = h.codec
+        inputs = self._inputs(images, instructions, h)
         with torch.no_grad():
             out = self.model.generate(
                 **inputs,
-                max_new_tokens=self.codec.max_chars + 1,
+                max_new_tokens=codec.max_chars + 1,
                 do_sample=not greedy,
                 logits_processor=[self._processor],
                 eos_token_id=self.end_ids,
@@ -139,17 +244,30 @@ class Vla0Policy:
         new = out[:, inputs["input_ids"].shape[1] :]
         texts = self.processor.tokenizer.batch_decode(new, skip_special_tokens=True)
         return [
-            Prediction(r.actions, t, r.status)
-            for t, r in zip(texts, self.codec.decode_batch(texts), strict=True)
+            Prediction(r.actions, t, r.status) for t, r in zip(texts, codec.decode_batch(texts), strict=True)
         ]
 
-    def predict(self, images: Mapping[str, np.ndarray], instruction: str) -> Prediction:
-        return self.predict_batch([images], [instruction])[0]
+    def predict(
+        self,
+        images: Mapping[str, np.ndarray],
+        instruction: str,
+        robot: str | None = None,
+        member: str | None = None,
+    ) -> Prediction:
+        return self.predict_batch([images], [instruction], robot=robot, member=member)[0]
 
-    def reset(self, weighting: Weighting = "official", execution_horizon: int = 1) -> None:
-        """Start a new episode for :meth:`step`."""
+    def reset(
+        self,
+        weighting: Weighting = "official",
+        execution_horizon: int = 1,
+        robot: str | None = None,
+        member: str | None = None,
+    ) -> None:
+        """Start a new episode for :meth:`step` (of a mixture's policy, for one member)."""
+        self._active = self.head(robot, member)
+        codec = self._active.codec
         self.ensembler = TemporalEnsembler(
-            self.codec.horizon, self.codec.dims, weighting, execution_horizon=execution_horizon
+            codec.horizon, codec.dims, weighting, execution_horizon=execution_horizon
         )
 
     def step(self, images: Mapping[str, np.ndarray], instruction: str) -> np.ndarray:
@@ -157,5 +275,31 @@ class Vla0Policy:
         if self.ensembler is None:
             self.reset()
         assert self.ensembler is not None
-        chunk = self.predict(images, instruction).actions if self.ensembler.needs_query else None
+        assert self._active is not None
+        h = self._active
+        chunk = (
+            self.predict(images, instruction, member=h.name or None).actions
+            if self.ensembler.needs_query
+            else None
+        )
         return self.ensembler.step(chunk)
+
+
+def run_heads(root: Path) -> list[Head]:
+    """A mixture run's heads: its copy of the mixture manifest and each member's manifest, every
+    one checked against the binding the mixture recorded."""
+    from vla0_data.io.jsonfile import read_json
+    from vla0_data.mixture.manifest import RUN_MEMBERS, RUN_MIXTURE
+    from vla0_data.mixture.members import manifest_digest
+
+    doc = read_json(root / RUN_MIXTURE, schema="mixture_manifest")
+    heads = []
+    for m in doc["members"]:
+        path = root / RUN_MEMBERS / f"{m['name']}.json"
+        if not path.exists():
+            raise Vla0Error(f"{root}: no {RUN_MEMBERS}/{m['name']}.json for member {m['name']!r}")
+        man = read_manifest_file(path)
+        if manifest_digest(man) != m["manifest_digest"]:
+            raise Vla0Error(f"{path}: member {m['name']!r}: not the manifest {RUN_MIXTURE} was trained with")
+        heads.append(Head(man, m["name"], m["robot"], m["task_prefix"]))
+    return heads

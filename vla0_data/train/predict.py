@@ -61,17 +61,21 @@ def predict_records(
     rows: Sequence[dict[str, Any]],
     batch_size: int = 8,
     progress: Callable[[int], None] | None = None,
+    member: str | None = None,
 ) -> Iterator[dict[str, Any]]:
     """One record per row: episode, frame, the generated text, its decode status and the decoded
-    (H, D) chunk in physical units (the mid-range action where nothing decoded)."""
+    (H, D) chunk in physical units (the mid-range action where nothing decoded); of a mixture's
+    policy, decoded for ``member``."""
     from PIL import Image
 
     for i in range(0, len(rows), batch_size):
         chunk = rows[i : i + batch_size]
         images = [
-            policy.split_tiles(Image.open(io.BytesIO(r["images"][0]["bytes"])).convert("RGB")) for r in chunk
+            policy.split_tiles(Image.open(io.BytesIO(r["images"][0]["bytes"])).convert("RGB"), member=member)
+            for r in chunk
         ]
-        for r, p in zip(chunk, policy.predict_batch(images, [r["task"] for r in chunk]), strict=True):
+        preds = policy.predict_batch(images, [r["task"] for r in chunk], member=member)
+        for r, p in zip(chunk, preds, strict=True):
             yield {
                 "episode": int(r["episode"]),
                 "frame": int(r["frame"]),
@@ -135,17 +139,54 @@ def summarise(
     return report
 
 
+def resolve_member(
+    policy: Any, shards: str | os.PathLike[str], robot: str | None = None, member: str | None = None
+) -> tuple[str | None, str]:
+    """(the member to decode for, the shard folder to read its rows from). A mixture folder gives
+    the member's own shards; a shard folder given to a mixture's policy must be one of its
+    members' (matched by binding when neither ``robot`` nor ``member`` says which)."""
+    from vla0_data.mixture.manifest import is_mixture_folder, read_mixture
+
+    if not policy.is_mixture:
+        if robot is not None or member is not None:
+            policy.head(robot, member)  # refuses: the policy has no members
+        return None, str(shards)
+    if is_mixture_folder(shards):
+        head = policy.head(robot, member)
+        return head.name, read_mixture(shards, verify=False).member(head.name).spec.shards
+    binding = read_manifest(shards).binding_sha256
+    if robot is None and member is None:
+        found = [h for h in policy.heads.values() if h.manifest.binding_sha256 == binding]
+        if not found:
+            raise Vla0Error(
+                f"{shards}: encoded with other stats than every member of the policy's mixture "
+                f"({', '.join(policy.heads)}); give the member's own shards or the mixture folder"
+            )
+        return found[0].name, str(shards)
+    head = policy.head(robot, member)
+    if head.manifest.binding_sha256 != binding:
+        raise Vla0Error(
+            f"{shards}: not member {head.name!r}'s shards (other stats, H, D, B or image): its "
+            "predictions would decode wrong"
+        )
+    return head.name, str(shards)
+
+
 def predict_report(
     policy_dir: str | os.PathLike[str],
     shards: str | os.PathLike[str],
     n: int | None = 32,
     batch_size: int = 8,
     episodes: Sequence[int] | None = None,
+    robot: str | None = None,
+    member: str | None = None,
 ) -> dict[str, Any]:
-    """:func:`summarise` of a policy's predictions on :func:`choose_rows`."""
+    """:func:`summarise` of a policy's predictions on :func:`choose_rows` (of a mixture's policy,
+    for the member or robot asked about)."""
     from vla0_data.train.policy import Vla0Policy
 
     policy = Vla0Policy.from_pretrained(policy_dir)
+    name, shards = resolve_member(policy, shards, robot, member)
     split, rows = choose_rows(shards, n, episodes)
-    records = list(predict_records(policy, rows, batch_size))
-    return summarise(records, rows, policy.codec, split)
+    records = list(predict_records(policy, rows, batch_size, member=name))
+    return summarise(records, rows, policy.head(member=name).codec, split)

@@ -103,6 +103,7 @@ def train(shards: str | os.PathLike[str], output: str | os.PathLike[str], cfg: T
     import torch
     from transformers import AutoModelForImageTextToText, Trainer, TrainingArguments
 
+    from vla0_data.mixture.manifest import is_mixture_folder, read_mixture
     from vla0_data.models.families import family_of
     from vla0_data.models.qwen import load_tokenizer, save_processor
     from vla0_data.shards import load_shards
@@ -110,8 +111,10 @@ def train(shards: str | os.PathLike[str], output: str | os.PathLike[str], cfg: T
     from vla0_data.train.collator import Vla0Collator, epoch_callback
 
     shards, output = Path(shards), Path(output)
-    manifest = read_manifest(shards)
-    rows = manifest.counts.frames.get("train", 0)
+    mixture = read_mixture(shards) if is_mixture_folder(shards) else None
+    # a mixture's members share one image layout (vla0-data mix checks it): the first stands for all
+    manifest = mixture.members[0].manifest if mixture else read_manifest(shards)
+    rows = mixture.plan.total if mixture else manifest.counts.frames.get("train", 0)
     if not rows:
         raise Vla0Error(f"{shards}: the train split has no rows")
     pixels = max(manifest.image.width * manifest.image.height, 28 * 28)
@@ -163,7 +166,10 @@ def train(shards: str | os.PathLike[str], output: str | os.PathLike[str], cfg: T
         seed=cfg.seed,
         use_cpu=not torch.cuda.is_available(),
     )
-    dataset = load_shards(shards, masking=None)  # the collator masks, epoch by epoch
+    if mixture is None:
+        dataset = load_shards(shards, masking=None)  # the collator masks, epoch by epoch
+    else:
+        dataset = _mixture_dataset(shards, cfg, rows, accum, max_steps)
     trainer = Trainer(
         model=model,
         args=args,
@@ -178,6 +184,34 @@ def train(shards: str | os.PathLike[str], output: str | os.PathLike[str], cfg: T
         save_processor(processor, output)  # tokenizer, chat template, image-processor config
         # the manifest as verified at the start (hashes recomputed, shards' binding checked), not
         # whatever the file holds now
-        manifest.write(output / RUN_MANIFEST)
+        if mixture is None:
+            manifest.write(output / RUN_MANIFEST)
+        else:
+            save_mixture(mixture, output)
         (output / "vla0_train_config.json").write_text(json.dumps(cfg.to_dict(), indent=2, default=str))
     return output
+
+
+def _mixture_dataset(shards: Path, cfg: TrainConfig, rows: int, accum: int, max_steps: int) -> Any:
+    """A mixture's stream over as many of its epochs as the run takes. Each row carries its mask
+    drawn for its own mixture epoch (one pass of the Trainer covers them all)."""
+    from vla0_data.mixture.stream import load_mixture
+
+    samples = max_steps * accum * cfg.per_device_batch_size * _world_size()
+    masking = cfg.masking if cfg.masking.enabled else None
+    return load_mixture(shards, masking, cfg.seed, 0, max(1, math.ceil(samples / rows)))
+
+
+def save_mixture(mixture: Any, output: Path) -> None:
+    """The mixture as verified at the start, and each member's manifest, for the policy to decode
+    every member with its own stats."""
+    from vla0_data.io.jsonfile import write_json_atomic
+    from vla0_data.io.schemas import validate
+    from vla0_data.mixture.manifest import RUN_MEMBERS, RUN_MIXTURE
+
+    doc = mixture.to_dict()
+    validate(doc, "mixture_manifest", str(output / RUN_MIXTURE))
+    (output / RUN_MEMBERS).mkdir(parents=True, exist_ok=True)
+    for m in mixture.members:
+        m.manifest.write(output / RUN_MEMBERS / f"{m.name}.json")
+    write_json_atomic(output / RUN_MIXTURE, doc)

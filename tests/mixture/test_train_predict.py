@@ -1,0 +1,120 @@
+"""A tiny model trained on a three-member mixture, then predictions for two members, each
+decoded with its own member's stats."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+import numpy as np
+import pytest
+
+pytest.importorskip("transformers")
+
+from tests import procs
+from vla0_data import Vla0Error
+from vla0_data.shards import read_manifest
+
+
+def _cli(*args, timeout=900):
+    return procs.run(
+        [sys.executable, "-m", "vla0_data", *map(str, args)], capture_output=True, text=True, timeout=timeout
+    )
+
+
+@pytest.fixture(scope="module")
+def run(mixture, tmp_path_factory):
+    from vla0_data.models.qwen import load_tokenizer, tiny_qwen25_vl
+
+    tmp = tmp_path_factory.mktemp("run")
+    tiny_qwen25_vl().save_pretrained(tmp / "tiny")
+    load_tokenizer().save_pretrained(tmp / "tiny")
+    (tmp / "train.toml").write_text(
+        f'model = "{tmp / "tiny"}"\nlearning_rate = 1e-3\neffective_batch_size = 3\nper_device_batch_size = 3\n'
+        "save_steps = 100\nlogging_steps = 1\ndataloader_workers = 0\ngradient_checkpointing = false\n"
+    )
+    proc = _cli(
+        "train",
+        "--shards",
+        mixture,
+        "--output",
+        tmp / "run",
+        "--config",
+        tmp / "train.toml",
+        "--max-steps",
+        2,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return tmp / "run"
+
+
+def test_the_run_keeps_every_members_manifest(run, members):
+    doc = json.loads((run / "vla0_mixture.json").read_text())
+    assert [m["name"] for m in doc["members"]] == list(members)
+    for name, path in members.items():
+        kept = json.loads((run / "vla0_members" / f"{name}.json").read_text())
+        assert kept["stats"] == json.loads((path / "manifest.json").read_text())["stats"]
+    assert not (run / "vla0_manifest.json").exists()
+    state = (
+        json.loads(next(run.glob("checkpoint-*/trainer_state.json")).read_text())
+        if list(run.glob("checkpoint-*"))
+        else None
+    )
+    assert state is None or state["global_step"] == 2
+
+
+@pytest.mark.parametrize(
+    ("flag", "value", "member"), [("--member", "arm7", "arm7"), ("--robot", "bimanual14", "bimanual14")]
+)
+def test_predict_decodes_each_member_with_its_own_stats(run, mixture, members, tmp_path, flag, value, member):
+    from vla0_data.core.codec import DecodeStatus
+
+    proc = _cli(
+        "predict",
+        run,
+        "--shards",
+        mixture,
+        flag,
+        value,
+        "--n",
+        3,
+        "--out",
+        tmp_path / "p.jsonl",
+        "--report",
+        tmp_path / "r.json",
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    m = read_manifest(members[member])
+    codec = m.codec()
+    report = json.loads((tmp_path / "r.json").read_text())
+    assert list(report["quantisation_bound"]) == list(m.action.names)
+    assert np.allclose(list(report["quantisation_bound"].values()), codec.bound)
+    for rec in map(json.loads, (tmp_path / "p.jsonl").read_text().splitlines()):
+        assert np.asarray(rec["actions"]).shape == (m.action.horizon, m.action.dims)
+        decoded = codec.decode(rec["text"])
+        if decoded.status == DecodeStatus.OK:
+            assert np.allclose(decoded.actions, rec["actions"])
+
+
+def test_the_policy_refuses_an_unknown_robot_or_no_choice(run, members):
+    from vla0_data.train.policy import Vla0Policy
+
+    policy = Vla0Policy.from_pretrained(run, device="cpu")
+    with pytest.raises(Vla0Error, match="unknown robot 'ur5'"):
+        policy.head(robot="ur5")
+    with pytest.raises(Vla0Error, match="unknown member 'ur5'"):
+        policy.head(member="ur5")
+    with pytest.raises(Vla0Error, match="trained on a mixture"):
+        _ = policy.codec
+    img = np.zeros((56, 56, 3), np.uint8)
+    a = policy.predict({"front": img}, "pick", member="arm6")
+    b = policy.predict({"front": img}, "pick", robot="bimanual14")
+    assert a.actions.shape == (4, 6) and b.actions.shape == (2, 14)
+    from vla0_data.train.predict import resolve_member
+
+    with pytest.raises(Vla0Error, match="unknown robot 'ur5'"):
+        resolve_member(policy, members["arm6"], robot="ur5")
+    with pytest.raises(Vla0Error, match="not member 'arm7'"):
+        resolve_member(policy, members["arm6"], member="arm7")
+    # a member's own folder is matched to its member by binding when nothing says which
+    assert resolve_member(policy, members["arm6"]) == ("arm6", str(members["arm6"]))
