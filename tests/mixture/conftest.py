@@ -66,3 +66,38 @@ def mixture(members, tmp_path_factory) -> Path:
     )
     build_mixture(MixtureSpec.load(toml)).write(tmp / "out")
     return tmp / "out"
+
+
+def cli(*args, timeout=900):
+    import sys
+
+    from tests import procs
+
+    cmd = [sys.executable, "-m", "vla0_data", *map(str, args)]
+    return procs.run(cmd, capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.fixture(scope="session")
+def run(mixture, tmp_path_factory):
+    from vla0_data.models.qwen import load_tokenizer, tiny_qwen25_vl
+
+    tmp = tmp_path_factory.mktemp("run")
+    tiny_qwen25_vl().save_pretrained(tmp / "tiny")
+    load_tokenizer().save_pretrained(tmp / "tiny")
+    (tmp / "train.toml").write_text(
+        f'model = "{tmp / "tiny"}"\nlearning_rate = 1e-3\neffective_batch_size = 3\nper_device_batch_size = 3\n'
+        "save_steps = 100\nlogging_steps = 1\ndataloader_workers = 0\ngradient_checkpointing = false\n"
+    )
+    proc = cli(
+        "train",
+        "--shards",
+        mixture,
+        "--output",
+        tmp / "run",
+        "--config",
+        tmp / "train.toml",
+        "--max-steps",
+        2,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return tmp / "run"

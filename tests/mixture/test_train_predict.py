@@ -4,48 +4,15 @@ decoded with its own member's stats."""
 from __future__ import annotations
 
 import json
-import sys
 
 import numpy as np
 import pytest
 
 pytest.importorskip("transformers")
 
-from tests import procs
+from tests.mixture.conftest import cli
 from vla0_data import Vla0Error
 from vla0_data.shards import read_manifest
-
-
-def _cli(*args, timeout=900):
-    return procs.run(
-        [sys.executable, "-m", "vla0_data", *map(str, args)], capture_output=True, text=True, timeout=timeout
-    )
-
-
-@pytest.fixture(scope="module")
-def run(mixture, tmp_path_factory):
-    from vla0_data.models.qwen import load_tokenizer, tiny_qwen25_vl
-
-    tmp = tmp_path_factory.mktemp("run")
-    tiny_qwen25_vl().save_pretrained(tmp / "tiny")
-    load_tokenizer().save_pretrained(tmp / "tiny")
-    (tmp / "train.toml").write_text(
-        f'model = "{tmp / "tiny"}"\nlearning_rate = 1e-3\neffective_batch_size = 3\nper_device_batch_size = 3\n'
-        "save_steps = 100\nlogging_steps = 1\ndataloader_workers = 0\ngradient_checkpointing = false\n"
-    )
-    proc = _cli(
-        "train",
-        "--shards",
-        mixture,
-        "--output",
-        tmp / "run",
-        "--config",
-        tmp / "train.toml",
-        "--max-steps",
-        2,
-    )
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    return tmp / "run"
 
 
 def test_the_run_keeps_every_members_manifest(run, members):
@@ -69,7 +36,7 @@ def test_the_run_keeps_every_members_manifest(run, members):
 def test_predict_decodes_each_member_with_its_own_stats(run, mixture, members, tmp_path, flag, value, member):
     from vla0_data.core.codec import DecodeStatus
 
-    proc = _cli(
+    proc = cli(
         "predict",
         run,
         "--shards",

@@ -571,12 +571,17 @@ class ValidateRequest:
 def run_validation(req: ValidateRequest, bar: Bar) -> dict[str, Any]:
     """The inputs (shards or recordings) with the flags' overrides, the predictions (a file or a
     policy run on the shards' images), then :func:`validate`."""
+    from vla0_data.mixture.manifest import is_mixture_folder
     from vla0_data.shards.manifest import is_shards_folder
 
     if req.predictions is not None and req.policy is not None:
         raise Vla0Error("give --predictions or --policy, not both")
     if not 0 <= req.max_undecoded_share <= 1:
         raise Vla0Error(f"--max-undecoded-share must lie in [0, 1], got {req.max_undecoded_share:g}")
+    if len(req.sources) == 1 and is_mixture_folder(req.sources[0]):  # per member
+        from vla0_data.validate.mixture import validate_request
+
+        return validate_request(req, bar)
     shards_in = len(req.sources) == 1 and is_shards_folder(req.sources[0])
     if shards_in:
         if req.spec_flags:
