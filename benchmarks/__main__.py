@@ -7,7 +7,7 @@ import platform
 import sys
 from pathlib import Path
 
-from benchmarks import codec, convert, export, jumpstart, sources, train
+from benchmarks import codec, convert, export, jumpstart, mixture, sources, train
 from benchmarks.timing import markdown
 
 SECTIONS = {
@@ -16,6 +16,7 @@ SECTIONS = {
     "convert": convert.run,
     "export": export.run,
     "train": train.run,
+    "mixture": mixture.run,
     "jumpstart": jumpstart.run,
 }
 

@@ -85,7 +85,8 @@ def run(mixture, tmp_path_factory):
     tiny_qwen25_vl().save_pretrained(tmp / "tiny")
     load_tokenizer().save_pretrained(tmp / "tiny")
     (tmp / "train.toml").write_text(
-        f'model = "{tmp / "tiny"}"\nlearning_rate = 1e-3\neffective_batch_size = 3\nper_device_batch_size = 3\n'
+        f'model = "{tmp / "tiny"}"\nlearning_rate = 1e-3\n'
+        "effective_batch_size = 3\nper_device_batch_size = 3\n"
         "save_steps = 100\nlogging_steps = 1\ndataloader_workers = 0\ngradient_checkpointing = false\n"
     )
     proc = cli(
