@@ -12,7 +12,7 @@ from benchmarks.timing import Row, best_of_pair
 from benchmarks.train import GPU_DEMAND
 
 # (D, frames): a 6-joint arm, a 7-joint arm and a bimanual rig; the largest is streamed alone
-MEMBERS = {"arm6": (6, 384), "arm7": (7, 192), "bimanual14": (14, 128)}
+MEMBERS = {"arm6": (6, 768), "arm7": (7, 384), "bimanual14": (14, 256)}
 
 
 def _member(tmp: Path, name: str, dims: int, frames: int, horizon: int) -> Path:

@@ -20,7 +20,9 @@ import numpy as np
 
 # Contiguous pieces of an epoch that ranks and data-loader workers divide among themselves: 240
 # divides evenly by 1-6, 8, 10, 12, 15, 16, 20, 24, 30, 40, 48, 60, 80, 120 and 240 consumers.
+# An epoch too short for 240 blocks of BLOCK_ROWS rows has fewer (each block costs a table).
 BLOCKS = 240
+BLOCK_ROWS = 64
 _SALT = 0x6D6978  # "mix": keeps the interleave's stream apart from the masking generator's
 
 
@@ -86,7 +88,12 @@ def schedule(counts: tuple[int, ...], seed: int, epoch: int) -> np.ndarray:
     return rng.permutation(labels)
 
 
-def block_bounds(total: int, blocks: int = BLOCKS) -> list[tuple[int, int]]:
+def block_count(total: int) -> int:
+    """How many blocks an epoch of ``total`` rows is cut into."""
+    return max(1, min(BLOCKS, total // BLOCK_ROWS))
+
+
+def block_bounds(total: int, blocks: int) -> list[tuple[int, int]]:
     """``blocks`` contiguous [start, end) pieces of ``total`` positions, sizes differing by at most one."""
     edges = [total * k // blocks for k in range(blocks + 1)]
     return list(itertools.pairwise(edges))
@@ -98,7 +105,7 @@ def member_start(counts: tuple[int, ...], epoch: int, taken_before: np.ndarray) 
     return np.asarray(counts, dtype=np.int64) * epoch + taken_before
 
 
-def rows_before_blocks(labels: np.ndarray, members: int, total: int, blocks: int = BLOCKS) -> np.ndarray:
+def rows_before_blocks(labels: np.ndarray, members: int, total: int, blocks: int) -> np.ndarray:
     """(blocks + 1, members): how many rows each member gave before each block boundary."""
     edges = np.asarray([e for e, _ in block_bounds(total, blocks)] + [total])
     out = np.zeros((blocks + 1, members), dtype=np.int64)

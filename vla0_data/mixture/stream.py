@@ -1,11 +1,13 @@
 """A mixture streamed as one ``datasets.IterableDataset``: the members interleaved by the plan.
 
-The epoch's positions are cut into :data:`~vla0_data.mixture.sampling.BLOCKS` contiguous
-blocks, the dataset's shards: ``datasets`` (and Accelerate through it) hands each rank and each
-data-loader worker its own blocks, so every position of an epoch is read once, by one of them.
-A block's rows of one member are a contiguous run of that member's cycle (the interleave assigns
-ordinals in order), so every reader reads each member's shards sequentially, row group by row
-group, and no two readers read the same rows. Each row keeps its own action text, prompt and
+The epoch's positions are cut into contiguous blocks (240; fewer for a short epoch, see
+:func:`~vla0_data.mixture.sampling.block_count`), the dataset's shards: ``datasets`` (and
+Accelerate through it) hands each rank and each data-loader worker its own blocks, so every
+position of an epoch is read once, by one of them. A block's rows of one member are a contiguous
+run of that member's cycle (the interleave assigns ordinals in order), so every reader reads
+each member's shards sequentially, row group by row group, and no two readers read the same
+rows. Each block is one arrow table, so rows reach ``datasets`` as a shard's do (decoded by its
+formatter, not re-encoded). Each row keeps its own action text, prompt and
 stats and gains a ``member`` column; a member's task prefix is put before its instruction.
 """
 
@@ -21,7 +23,7 @@ import numpy as np
 
 from vla0_data.core.masking import MaskingConfig, mask_positions, masking_rng
 from vla0_data.mixture.manifest import Mixture
-from vla0_data.mixture.sampling import BLOCKS, block_bounds, member_start, rows_before_blocks, schedule
+from vla0_data.mixture.sampling import block_bounds, block_count, member_start, rows_before_blocks, schedule
 
 COLUMNS = (
     "images",
@@ -74,22 +76,25 @@ class MemberCycle:
     def _files(self) -> list[str]:
         return list(dict.fromkeys(f for f, _ in self._groups))
 
-    def read(self, start: int, count: int) -> Iterator[dict[str, Any]]:
-        """``count`` rows from ordinal ``start`` of the cycle (wrapping round as often as needed)."""
-        pos = start % self.rows
+    def read(self, start: int, count: int) -> Any:
+        """A table of ``count`` rows from ordinal ``start`` of the cycle (wrapping round as often
+        as needed)."""
+        import pyarrow as pa
+
+        parts, pos = [], start % self.rows
         while count > 0:
             take = min(count, self.rows - pos)
-            yield from self._linear(pos, pos + take)
+            parts += self._linear(pos, pos + take)
             count -= take
             pos = 0
+        return pa.concat_tables(parts) if len(parts) != 1 else parts[0]
 
-    def _linear(self, a: int, b: int) -> Iterator[dict[str, Any]]:
+    def _linear(self, a: int, b: int) -> list[Any]:
         import pyarrow.parquet as pq
 
         if self._small:  # read once, then sliced: a small member repeats many times an epoch
-            yield from self._whole().slice(a, b - a).to_pylist()
-            return
-
+            return [self._whole().slice(a, b - a)]
+        out = []
         k = bisect.bisect_right(self._starts, a) - 1
         while a < b:
             f, g = self._groups[k]
@@ -104,8 +109,9 @@ class MemberCycle:
                 t = pf.read_row_group(g, columns=self.columns)
                 self._last = (k, t)
             end = min(b, g1)
-            yield from t.slice(a - g0, end - a).to_pylist()
+            out.append(t.slice(a - g0, end - a))
             a, k = end, k + 1
+        return out
 
 
 # ``datasets`` calls the generator once per block: what every block of a reader shares is kept.
@@ -118,36 +124,46 @@ def _cycle(files: tuple[str, ...]) -> MemberCycle:
 def _epoch(counts: tuple[int, ...], seed: int, epoch: int) -> tuple[np.ndarray, np.ndarray]:
     """The epoch's labels, and per block boundary the rows each member gave before it."""
     labels = schedule(counts, seed, epoch)
-    return labels, rows_before_blocks(labels, len(counts), len(labels))
+    total = len(labels)
+    return labels, rows_before_blocks(labels, len(counts), total, block_count(total))
 
 
-def _prefixed(row: dict[str, Any], prefix: str) -> dict[str, Any]:
-    task = row["task"]
-    row["task"] = prefix + task
-    for msg in row["prompt"]:
-        if msg["role"] == "user":
-            for part in msg["content"]:
-                if part["type"] == "text" and part["text"] == task:
-                    part["text"] = prefix + task
-    return row
+def _prefixed(t: Any, prefix: str) -> Any:
+    """The member's task prefix before its instruction, in ``task`` and in the user turn."""
+    import pyarrow as pa
+
+    tasks = t.column("task").to_pylist()
+    prompts = t.column("prompt").to_pylist()
+    for task, prompt in zip(tasks, prompts, strict=True):
+        for msg in prompt:
+            if msg["role"] == "user":
+                for part in msg["content"]:
+                    if part["type"] == "text" and part["text"] == task:
+                        part["text"] = prefix + task
+    t = t.set_column(t.schema.get_field_index("task"), "task", pa.array([prefix + x for x in tasks]))
+    i = t.schema.get_field_index("prompt")
+    return t.set_column(i, "prompt", pa.array(prompts, type=t.schema.field("prompt").type))
 
 
-def mixture_rows(
+def mixture_tables(
     blocks: list[int],
     mix: Mixture,
     files: tuple[tuple[str, ...], ...],
     epochs: tuple[int, ...],
     masking: MaskingConfig | None,
     mask_seed: int,
-) -> Iterator[dict[str, Any]]:
-    """The rows of ``blocks`` (block ids of every epoch in ``epochs``, epoch by epoch), in the
-    interleave's order. The generator ``datasets`` runs once per reader with its share of blocks."""
+) -> Iterator[tuple[str, Any]]:
+    """One arrow table per block of ``blocks`` (block ids, each epoch of ``epochs`` in turn), its
+    rows in the interleave's order. ``datasets`` runs this once per block, in each reader."""
+    import pyarrow as pa
+
     from vla0_data.shards.load import sample_key
 
     cycles = [_cycle(f) for f in files]
-    names = [m.name for m in mix.members]
+    names = np.asarray([m.name for m in mix.members])
     prefixes = [m.spec.task_prefix for m in mix.members]
-    bounds = block_bounds(mix.plan.total)
+    schema = _common_schema()
+    bounds = block_bounds(mix.plan.total, block_count(mix.plan.total))
     for epoch in epochs:
         labels, taken = _epoch(mix.plan.counts, mix.spec.seed, epoch)
         for b in blocks:
@@ -157,31 +173,60 @@ def mixture_rows(
             part = labels[lo:hi]
             start = member_start(mix.plan.counts, epoch, taken[b])
             here = taken[b + 1] - taken[b]
-            streams = [
-                cycles[i].read(int(start[i]), int(here[i])) if here[i] else iter(())
-                for i in range(len(names))
-            ]
-            for i in part.tolist():
-                row = next(streams[i])
-                row["member"] = names[i]
+            tables = []
+            for i in np.flatnonzero(here):
+                t = cycles[i].read(int(start[i]), int(here[i]))
                 if prefixes[i]:
-                    row = _prefixed(row, prefixes[i])
-                if masking is not None:
-                    rng = masking_rng(mask_seed, epoch, sample_key(row["episode"], row["frame"]))
-                    row["mask_positions"] = mask_positions(len(row["action_text"]), rng, masking).tolist()
-                yield row
+                    t = _prefixed(t, prefixes[i])
+                tables.append(t.cast(schema))
+            # the members' rows, concatenated member by member, put in the interleave's order
+            where = np.empty(len(part), dtype=np.int64)
+            where[np.argsort(part, kind="stable")] = np.arange(len(part))
+            t = pa.concat_tables(tables).take(pa.array(where))
+            t = t.append_column("member", pa.array(names[part].tolist(), type=pa.string()))
+            if masking is not None:
+                lengths = pa.compute.utf8_length(t.column("action_text")).to_numpy()
+                keys = zip(t.column("episode").to_numpy(), t.column("frame").to_numpy(), strict=True)
+                masks = [
+                    mask_positions(int(n), masking_rng(mask_seed, epoch, sample_key(e, f)), masking).tolist()
+                    for n, (e, f) in zip(lengths, keys, strict=True)
+                ]
+                t = t.append_column("mask_positions", pa.array(masks, type=pa.list_(pa.int64())))
+            yield f"{epoch}:{b}", t
+
+
+@lru_cache(maxsize=1)
+def _common_schema() -> Any:
+    """A shard row's arrow schema with actions of any H and D: every member's rows fit it."""
+    import pyarrow as pa
+
+    from vla0_data.shards.schema import row_schema
+
+    base = row_schema(1, 1)
+    fields = []
+    for name in COLUMNS:
+        f = base.field(name)
+        if name == "actions":
+            f = pa.field(name, pa.list_(pa.list_(pa.float64())))
+        elif name == "action_pad":
+            f = pa.field(name, pa.list_(pa.bool_()))
+        fields.append(f)
+    return pa.schema(fields)
 
 
 def first_rows(path: str | os.PathLike[str], n: int) -> list[dict[str, Any]]:
     """The first ``n`` rows of a mixture's epoch 0 as stored (images as bytes), for a preview."""
-    from itertools import islice
-
     from vla0_data.mixture.manifest import read_mixture
     from vla0_data.shards.load import shard_paths
 
     mix = read_mixture(path, verify=False)
     files = tuple(tuple(shard_paths(m.spec.shards, m.spec.split)) for m in mix.members)
-    return list(islice(mixture_rows(list(range(BLOCKS)), mix, files, (0,), None, 0), n))
+    rows: list[dict[str, Any]] = []
+    for _, t in mixture_tables(list(range(block_count(mix.plan.total))), mix, files, (0,), None, 0):
+        rows += t.slice(0, n - len(rows)).to_pylist()
+        if len(rows) >= n:
+            break
+    return rows
 
 
 def features(masking: bool) -> Any:
@@ -218,15 +263,16 @@ def load_mixture(
     mix = read_mixture(path, verify=False)
     files = tuple(tuple(shard_paths(m.spec.shards, m.spec.split, verify)) for m in mix.members)
 
-    return datasets.IterableDataset.from_generator(
-        mixture_rows,
-        features=features(masking is not None),
-        gen_kwargs={
-            "blocks": list(range(BLOCKS)),
-            "mix": mix,
-            "files": files,
-            "epochs": tuple(range(epoch, epoch + epochs)),
-            "masking": masking,
-            "mask_seed": seed,
-        },
-    )
+    from datasets.iterable_dataset import ArrowExamplesIterable
+
+    kwargs = {
+        # the one list: datasets divides it among ranks and workers
+        "blocks": list(range(block_count(mix.plan.total))),
+        "mix": mix,
+        "files": files,
+        "epochs": tuple(range(epoch, epoch + epochs)),
+        "masking": masking,
+        "mask_seed": seed,
+    }
+    info = datasets.DatasetInfo(features=features(masking is not None))
+    return datasets.IterableDataset(ArrowExamplesIterable(mixture_tables, kwargs), info=info)
