@@ -197,7 +197,7 @@ def test_masking_draws_per_row_epoch_and_keeps_the_clean_text(mixture):
 def test_inspect_and_preview_a_mixture_folder(mixture, tmp_path):
     from PIL import Image
 
-    from vla0_data.shards.preview import pick_rows
+    from vla0_data.mixture.stream import first_rows
 
     out = procs.run(
         [sys.executable, "-m", "vla0_data", "inspect", str(mixture), "--json"], capture_output=True, text=True
@@ -209,7 +209,7 @@ def test_inspect_and_preview_a_mixture_folder(mixture, tmp_path):
         [sys.executable, "-m", "vla0_data", "inspect", str(mixture)], capture_output=True, text=True
     )
     assert table.returncode == 0 and "bimanual14" in table.stdout
-    rows = pick_rows(mixture, 12)
+    rows = first_rows(mixture, 12)
     assert len({r["member"] for r in rows}) >= 2
     png = tmp_path / "p.png"
     pv = procs.run(

@@ -30,7 +30,7 @@ def inspect(
 ) -> None:
     """List streams (type, count, rate, span), episodes, cameras and joint topics of a recording;
     or summarise a folder written by convert (splits, H/D/B, stats, sources)."""
-    from vla0_data.mixture.manifest import is_mixture_folder
+    from vla0_data.mixture.manifest import inspect_mixture, is_mixture_folder
     from vla0_data.shards.inspect import inspect_shards
     from vla0_data.shards.manifest import is_shards_folder
     from vla0_data.sources.inspect import inspect_recording
@@ -42,14 +42,17 @@ def inspect(
                 f"{source}: a shards folder has no streams to suggest a pipeline from; the pipeline "
                 "it was converted with is the manifest's 'config'"
             )
-        summary = inspect_shards(source)
+        summary = inspect_mixture(source) if is_mixture_folder(source) else inspect_shards(source)
         if as_json:
             typer.echo(json.dumps(summary, indent=2))
         elif summary["format"] == "mixture":
             from vla0_data.cli.mix import print_members
 
-            print_members(summary, f"{summary['path']}: mixture of {len(summary['members'])} members, "
-                          f"{summary['epoch_rows']} rows an epoch")
+            print_members(
+                summary,
+                f"{summary['path']}: mixture of {len(summary['members'])} members, "
+                f"{summary['epoch_rows']} rows an epoch",
+            )
         else:
             _print_shards(summary)
         return

@@ -11,7 +11,7 @@ from vla0_data.cli._shared import out, writing
 
 
 def preview(
-    shards: Annotated[Path, typer.Argument(help="A folder written by vla0-data convert.")],
+    shards: Annotated[Path, typer.Argument(help="A folder written by vla0-data convert or mix.")],
     out_path: Annotated[Path, typer.Option("--out", "-o", help="The PNG to write.")],
     n: Annotated[int, typer.Option("--n", help="How many rows, spread over the split.")] = 16,
     masked: Annotated[
@@ -20,7 +20,16 @@ def preview(
     split: Annotated[str, typer.Option("--split", help="train or val.")] = "train",
 ) -> None:
     """Draw shard rows as the model sees them: image, task, action text (and its masked input)."""
+    from vla0_data.mixture.manifest import is_mixture_folder
     from vla0_data.shards.preview import preview_grid
 
+    rows = None
+    if is_mixture_folder(shards):  # the first rows as training streams them, from several members
+        from vla0_data.errors import Vla0Error
+        from vla0_data.mixture.stream import first_rows
+
+        if n < 1:
+            raise Vla0Error(f"--n must be at least 1, got {n}")
+        rows = first_rows(shards, n)
     writing(out_path)
-    out.print(f"wrote {preview_grid(shards, out_path, n, masked, split)}")
+    out.print(f"wrote {preview_grid(shards, out_path, n, masked, split, rows)}")

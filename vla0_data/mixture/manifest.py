@@ -20,7 +20,7 @@ from vla0_data.mixture.members import Member, member_summary, open_members, prom
 from vla0_data.mixture.sampling import Plan, plan
 from vla0_data.mixture.spec import MixtureSpec
 
-MIXTURE = "mixture.json"
+MIXTURE = "mixture.json"  # shards.load names it too, to open a mixture folder
 RUN_MIXTURE = "vla0_mixture.json"  # the copy a training run keeps beside its weights
 RUN_MEMBERS = "vla0_members"  # and each member's verified manifest, as <name>.json
 FORMAT = "vla0-data/mixture"
@@ -78,6 +78,11 @@ class Mixture:
         doc = self.to_dict()
         validate(doc, "mixture_manifest", str(path))
         return write_json_atomic(path, doc)
+
+
+def inspect_mixture(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """``vla0-data inspect`` on a mixture folder: its manifest, every member checked."""
+    return read_mixture(path).to_dict() | {"path": str(path), "format": "mixture"}
 
 
 def build_mixture(spec: MixtureSpec, verify: bool = True) -> Mixture:

@@ -9,11 +9,8 @@ from typing import Any
 def inspect_shards(path: str | os.PathLike[str]) -> dict[str, Any]:
     """A conversion's output folder in brief: splits, H/D/B, the stats, image layout, counts and
     sources, from its manifest (read and checked against the shards' footers)."""
-    from vla0_data.mixture.manifest import is_mixture_folder, read_mixture
     from vla0_data.shards.manifest import read_manifest
 
-    if is_mixture_folder(path):
-        return read_mixture(path).to_dict() | {"path": str(path), "format": "mixture"}
     m = read_manifest(path)
     a, st = m.action, m.stats
     return {

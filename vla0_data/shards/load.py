@@ -8,6 +8,7 @@ same row masks the same way whatever the worker layout. The clean ``action_text`
 from __future__ import annotations
 
 import os
+from importlib import import_module
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +21,7 @@ from vla0_data.errors import Vla0Error
 from vla0_data.shards.manifest import Manifest, read_manifest, sha256_of
 
 DEFAULT_MASKING = MaskingConfig()
+MIXTURE = "mixture.json"  # what ``vla0-data mix`` writes (vla0_data.mixture.manifest.MIXTURE)
 
 
 def sample_key(episode: int, frame: int) -> int:
@@ -74,16 +76,14 @@ def load_shards(
     """
     import datasets
 
-    from vla0_data.mixture.manifest import is_mixture_folder
-
-    if is_mixture_folder(path):
+    if (Path(path) / MIXTURE).is_file():
         if not streaming or stats is not None or split != "train":
             raise Vla0Error(
                 f"{path}: a mixture streams its members' own splits, each with its own stats: "
                 "load it with streaming=True, split='train' and no stats"
             )
-        from vla0_data.mixture.stream import load_mixture
-
+        # the mixture layer sits above the shard format: named here, imported when asked for
+        load_mixture = import_module("vla0_data.mixture.stream").load_mixture
         return load_mixture(path, masking, seed, epoch, verify=verify)
     m = read_manifest(path)
     if stats is not None and not _stats_equal(stats, m.action_stats()):

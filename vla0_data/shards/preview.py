@@ -20,17 +20,10 @@ _LINE_PX = 12
 
 
 def pick_rows(shards: str | os.PathLike[str], n: int, split: str = "train") -> list[dict[str, Any]]:
-    """``n`` rows spread evenly over the split, in order (the first and the last included); of a
-    mixture, its first ``n`` rows as training streams them (from several members)."""
+    """``n`` rows spread evenly over the split, in order (the first and the last included)."""
     import pyarrow.parquet as pq
 
-    from vla0_data.mixture.manifest import is_mixture_folder
     from vla0_data.shards.load import shard_paths
-
-    if is_mixture_folder(shards):
-        from vla0_data.mixture.stream import first_rows
-
-        return first_rows(shards, n)
 
     total = read_manifest(shards).split(split, shards).rows
     want = sorted(set(np.linspace(0, total - 1, min(n, total)).round().astype(int).tolist()))
@@ -67,20 +60,25 @@ def preview_grid(
     n: int = 16,
     masked: bool = False,
     split: str = "train",
+    rows: list[dict[str, Any]] | None = None,
 ) -> Path:
-    """Draw ``n`` rows (images with their captions) into one PNG at ``out``."""
+    """Draw ``n`` rows (images with their captions) into one PNG at ``out``; ``rows``: these
+    instead of the split's (a mixture's, each captioned with its member)."""
     from PIL import Image, ImageDraw
 
     if n < 1:
         raise Vla0Error(f"--n must be at least 1, got {n}")
-    rows = pick_rows(shards, n, split)
+    rows = pick_rows(shards, n, split) if rows is None else rows
     tiles = [Image.open(io.BytesIO(r["images"][0]["bytes"])).convert("RGB") for r in rows]
     w, h = tiles[0].size
     width_chars = max(20, w // 6)
     captions = []
     for r in rows:
         where = f"{r['member']}: " if "member" in r else ""
-        lines = [f"{where}episode {r['episode']} frame {r['frame']}", *textwrap.wrap(r["task"], width_chars)[:2]]
+        lines = [
+            f"{where}episode {r['episode']} frame {r['frame']}",
+            *textwrap.wrap(r["task"], width_chars)[:2],
+        ]
         lines += ["target:", *textwrap.wrap(r["action_text"], width_chars)]
         if masked:
             lines += ["input (masked):", *textwrap.wrap(masked_text(r), width_chars)]
