@@ -14,7 +14,9 @@ from vla0_data.cli._shared import out, writing
 
 def mix(
     mixture: Annotated[Path, typer.Argument(help="The mixture file (TOML, schemas/mixture.schema.json).")],
-    out_dir: Annotated[Path, typer.Option("--out", "-o", help="The folder to write mixture.json in.")],
+    out_dir: Annotated[
+        Path, typer.Option("--out", "--output", "-o", help="The folder to write mixture.json in.")
+    ],
     as_json: Annotated[bool, typer.Option("--json", help="Print the mixture manifest as JSON.")] = False,
 ) -> None:
     """Check a mixture's members (manifests, shards, image layouts) and write its manifest:

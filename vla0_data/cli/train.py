@@ -16,7 +16,8 @@ def train(
         Path | None, typer.Argument(help="A folder written by vla0-data convert or vla0-data mix.")
     ] = None,
     output: Annotated[
-        Path | None, typer.Option("--output", "-o", help="Where checkpoints and the final model go.")
+        Path | None,
+        typer.Option("--out", "--output", "-o", help="Where checkpoints and the final model go."),
     ] = None,
     shards_opt: Annotated[
         Path | None, typer.Option("--shards", help="The same as the argument: shards or a mixture folder.")

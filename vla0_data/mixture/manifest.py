@@ -51,7 +51,7 @@ class Mixture:
         return [m.name for m in self.members]
 
     def to_dict(self) -> dict[str, Any]:
-        from vla0_data import __version__
+        from vla0_data._version import __version__
 
         first = self.members[0].manifest
         w, h = first.tile

@@ -25,7 +25,7 @@ REPORT_VERSION = 1
 
 def codec_errors(codec: ActionCodec, actions: np.ndarray, names: tuple[str, ...]) -> dict[str, Any]:
     """What quantisation costs a member, per dimension, in its own units."""
-    from vla0_data.validate.run import decode_round_trip
+    from vla0_data.validate.sweep import decode_round_trip
 
     decoded, clipped = decode_round_trip(codec, actions)
     err = np.abs(decoded - actions).max(axis=0)
@@ -46,7 +46,8 @@ def validate_member(
     policy: Any = None,
     max_undecoded_share: float = 0.0,
 ) -> dict[str, Any]:
-    from vla0_data.validate.run import from_shards, validate
+    from vla0_data.validate.inputs import from_shards
+    from vla0_data.validate.report import validate
 
     inp = from_shards(shards, episodes)
     if robot_model:
