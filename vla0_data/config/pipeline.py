@@ -9,7 +9,6 @@ describes the file). ``from_dict(to_dict(spec)) == spec`` for every spec.
 from __future__ import annotations
 
 import os
-import tomllib
 from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import Any, Literal
@@ -17,8 +16,8 @@ from typing import Any, Literal
 import tomli_w
 
 from vla0_data.core.align import AlignPolicy
-from vla0_data.errors import Vla0Error
 from vla0_data.io.schemas import validate
+from vla0_data.io.tomlfile import read_toml
 
 SPEC_VERSION = 1
 # "auto" or a registered recording format (vla0_data.sources.registry, above this module: the name
@@ -191,12 +190,7 @@ class PipelineSpec:
         ``base`` (a table over a table, key by key; any other value, lists included, replaces),
         so a file that names one setting keeps every other of ``base``."""
         path = Path(path)
-        try:
-            doc = tomllib.loads(path.read_text())
-        except FileNotFoundError:
-            raise Vla0Error(f"{path}: no such pipeline spec") from None
-        except tomllib.TOMLDecodeError as e:
-            raise Vla0Error(f"{path}: not valid TOML: {e}") from None
+        doc = read_toml(path, "pipeline spec")
         if base is not None:
             doc = _laid_over(base.to_dict(), doc)
         spec = cls.from_dict(doc, str(path))

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import math
 import os
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
@@ -18,6 +17,7 @@ import tomli_w
 
 from vla0_data.errors import Vla0Error
 from vla0_data.io.schemas import validate
+from vla0_data.io.tomlfile import read_toml
 
 MIXTURE_SPEC_VERSION = 1
 Sampling = Literal["weight", "size", "temperature"]
@@ -81,12 +81,7 @@ class MixtureSpec:
     def load(cls, path: str | os.PathLike[str]) -> MixtureSpec:
         """A mixture file; relative member paths are made relative to the file's folder."""
         path = Path(path)
-        try:
-            doc = tomllib.loads(path.read_text())
-        except FileNotFoundError:
-            raise Vla0Error(f"{path}: no such mixture file") from None
-        except tomllib.TOMLDecodeError as e:
-            raise Vla0Error(f"{path}: not valid TOML: {e}") from None
+        doc = read_toml(path, "mixture file")
         spec = cls.from_dict(doc, str(path))
         return spec.relative_to(path.parent)
 

@@ -12,7 +12,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tomllib
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -20,6 +19,7 @@ from typing import Any
 from vla0_data.core.masking import MaskingConfig
 from vla0_data.errors import Vla0Error
 from vla0_data.io.schemas import validate
+from vla0_data.io.tomlfile import read_toml
 from vla0_data.shards.manifest import RUN_MANIFEST, read_manifest
 from vla0_data.train.augment import AugmentConfig
 
@@ -50,12 +50,7 @@ class TrainConfig:
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> TrainConfig:
-        try:
-            doc = tomllib.loads(Path(path).read_text())
-        except FileNotFoundError:
-            raise Vla0Error(f"{path}: no such train config") from None
-        except tomllib.TOMLDecodeError as e:
-            raise Vla0Error(f"{path}: not valid TOML: {e}") from None
+        doc = read_toml(path, "train config")
         return cls.from_dict(doc, str(path))
 
     @classmethod
