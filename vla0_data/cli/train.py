@@ -56,13 +56,13 @@ def train(
     from vla0_data.errors import Vla0Error
     from vla0_data.shards.manifest import RUN_MANIFEST
     from vla0_data.train.recipe import TrainConfig
+    from vla0_data.train.recipe import train as run_training
 
     if (shards is None) == (shards_opt is None):
         raise Vla0Error("give the shards (or mixture) folder once: as the argument or with --shards")
     if output is None:
         raise Vla0Error("--output is required: where checkpoints and the final model go")
     shards = shards or shards_opt
-    from vla0_data.train.recipe import train as run_training
 
     cfg = TrainConfig.load(config) if config else TrainConfig()
     cfg = cfg.with_overrides(

@@ -189,12 +189,13 @@ def train(shards: str | os.PathLike[str], output: str | os.PathLike[str], cfg: T
 
 def _mixture_dataset(shards: Path, cfg: TrainConfig, rows: int, accum: int, max_steps: int) -> Any:
     """A mixture's stream over as many of its epochs as the run takes. Each row carries its mask
-    drawn for its own mixture epoch (one pass of the Trainer covers them all)."""
+    drawn for its own mixture epoch (one pass of the Trainer covers them all). Its shards were
+    hashed when the run read the mixture."""
     from vla0_data.mixture.stream import load_mixture
 
     samples = max_steps * accum * cfg.per_device_batch_size * _world_size()
     masking = cfg.masking if cfg.masking.enabled else None
-    return load_mixture(shards, masking, cfg.seed, 0, max(1, math.ceil(samples / rows)))
+    return load_mixture(shards, masking, cfg.seed, 0, max(1, math.ceil(samples / rows)), verify=False)
 
 
 def save_mixture(mixture: Any, output: Path) -> None:
