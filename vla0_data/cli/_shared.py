@@ -62,6 +62,9 @@ CameraOpt = Annotated[Repeat, typer.Option("--camera", help="Camera topic (repea
 StateOpt = Annotated[str | None, typer.Option("--state", help="State topic, without a spec.")]
 ActionOpt = Annotated[str | None, typer.Option("--action", help="Action topic (absent: the next state).")]
 FpsOpt = Annotated[float | None, typer.Option("--fps", help="Control rate (Hz).")]
+JsonOpt = Annotated[
+    bool, typer.Option("--json", help="Print the report as one JSON object on stdout instead of tables.")
+]
 SkipBadOpt = Annotated[
     bool,
     typer.Option(
@@ -82,6 +85,41 @@ WorkersOpt = Annotated[
         show_default=False,
     ),
 ]
+
+StorageEndpointOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--storage-endpoint",
+        help=(
+            "S3-compatible endpoint for s3:// URIs, e.g. http://127.0.0.1:9000 (default: the pipeline "
+            "spec's [storage], else VLA0_S3_ENDPOINT, else AWS_ENDPOINT_URL)."
+        ),
+        show_default=False,
+    ),
+]
+
+
+def storage_of(endpoint: str | None, pipeline: str | Path | None) -> tuple[str | None, str | None]:
+    """(endpoint, region) for URIs: the option, else the pipeline spec's ``[storage]`` section."""
+    region = None
+    if pipeline is not None:
+        from vla0_data.config.pipeline import PipelineSpec
+
+        st = PipelineSpec.load(pipeline).storage
+        endpoint, region = endpoint or st.endpoint or None, st.region or None
+    return endpoint, region
+
+
+def locations(
+    sources: list[str], endpoint: str | None = None, pipeline: str | Path | None = None
+) -> tuple[list[str], Callable[[str], str]]:
+    """The sources with their URI globs expanded, and how to qualify any other URI the command
+    is given (its ``--out``), both with the endpoint and region applied."""
+    from vla0_data.storage.uri import expand_sources, with_endpoint
+
+    ep, region = storage_of(endpoint, pipeline)
+    return expand_sources(sources, ep, region), lambda loc: with_endpoint(str(loc), ep, region)
+
 
 # The folder or file a command is writing, for OS errors that name no path (a failed write()).
 WRITING: list[Path] = []
@@ -176,6 +214,13 @@ def phases() -> Iterator[Callable[[str, int, int], None]]:
             bar.update(ids[phase], completed=done)
 
         yield progress
+
+
+def print_json(doc: object) -> None:
+    """A report for a script: one JSON object on stdout."""
+    import json
+
+    typer.echo(json.dumps(doc, indent=2, default=str))
 
 
 def print_dropped(dropped: Mapping[str, Mapping[str, int]]) -> None:

@@ -12,12 +12,19 @@ from rich.table import Table
 from vla0_data.cli import _shared as opt
 from vla0_data.cli._shared import out, writing
 from vla0_data.errors import Vla0Warning
+from vla0_data.storage.uri import display, is_uri
 
 
 def convert(
-    sources: Annotated[list[Path], typer.Argument(help=f"Recordings: {opt.RECORDINGS}.")],
+    sources: Annotated[
+        list[str],
+        typer.Argument(help=f"Recordings: {opt.RECORDINGS}; paths or URIs (s3://bucket/runs/*.mcap)."),
+    ],
     out_dir: Annotated[
-        Path, typer.Option("--out", "--output", "-o", help="Output folder for shards and manifest.json.")
+        str,
+        typer.Option(
+            "--out", "--output", "-o", help="Output folder or URI (s3://...) for shards and manifest.json."
+        ),
     ],
     pipeline: opt.PipelineOpt = None,
     horizon: Annotated[int | None, typer.Option("--horizon", "-H", help="Action chunk length H.")] = None,
@@ -46,6 +53,8 @@ def convert(
         bool, typer.Option("--overwrite", help="Replace a conversion with another config.")
     ] = False,
     skip_bad_episodes: opt.SkipBadOpt = False,
+    as_json: opt.JsonOpt = False,
+    storage_endpoint: opt.StorageEndpointOpt = None,
 ) -> None:
     """Convert recordings into chunked (image, prompt, action text) SFT shards and a manifest."""
     from vla0_data.config.pipeline import Overrides
@@ -55,6 +64,8 @@ def convert(
     from vla0_data.sources.resolve import parse_image_size, resolve_spec
 
     workers = resolve_workers(workers)
+    sources, qualify = opt.locations(sources, storage_endpoint, pipeline)
+    out_dir = qualify(out_dir)
     w, h = parse_image_size(image_size)
     spec = resolve_spec(
         sources,
@@ -74,15 +85,40 @@ def convert(
             shard_size_mb=shard_size_mb,
             strict=False if skip_bad_episodes else None,
         ),
-    )
+    ).without_storage()
     given = load_stats(stats_path) if stats_path else None
     with opt.phases() as progress:
-        writing(out_dir)
+        writing(None if is_uri(out_dir) else Path(out_dir))
         result = convert_recordings(sources, spec, out_dir, workers, engine, given, overwrite, progress)  # type: ignore[arg-type]
     m = result.manifest
+    if as_json:
+        opt.print_json(
+            {
+                "out": display(out_dir),
+                "up_to_date": result.up_to_date,
+                "resumed_parts": result.resumed_parts,
+                "workers": workers,
+                "engine": engine,
+                "horizon": m.action.horizon,
+                "dims": m.action.dims,
+                "bins": m.action.bins,
+                "splits": {
+                    split: {
+                        "episodes": m.counts.episodes[split],
+                        "frames": m.counts.frames[split],
+                        "shards": len(info.shards),
+                        "clipped": sum(m.counts.clipped[split]),
+                    }
+                    for split, info in m.splits.items()
+                },
+                "dropped": m.counts.dropped,
+                "repeated": m.counts.repeated,
+            }
+        )
+        return
     if result.up_to_date:
-        out.print(f"{out_dir} is up to date (same sources and config)")
-    t = Table(title=f"{out_dir}: {m.action.horizon}x{m.action.dims} actions, B={m.action.bins}")
+        out.print(f"{display(out_dir)} is up to date (same sources and config)")
+    t = Table(title=f"{display(out_dir)}: {m.action.horizon}x{m.action.dims} actions, B={m.action.bins}")
     for col in ("split", "episodes", "frames", "shards", "clipped values"):
         t.add_column(col, justify="left" if col == "split" else "right")
     for split, info in m.splits.items():

@@ -15,11 +15,14 @@ from vla0_data.errors import Vla0Error
 
 def stats(
     sources: Annotated[
-        list[Path] | None,
-        typer.Argument(help=f"Recordings ({opt.RECORDINGS}), or action arrays (.npy (N, D), .parquet)."),
+        list[str] | None,
+        typer.Argument(
+            help=f"Recordings ({opt.RECORDINGS}; paths or URIs), or action arrays (.npy (N, D), .parquet)."
+        ),
     ] = None,
     out_path: Annotated[
-        Path | None, typer.Option("--out", "--output", "-o", help="Write the stats JSON here.")
+        str | None,
+        typer.Option("--out", "--output", "-o", help="Write the stats JSON here (a path or a URI)."),
     ] = None,
     pipeline: opt.PipelineOpt = None,
     camera: opt.CameraOpt = None,
@@ -44,13 +47,18 @@ def stats(
         list[Path] | None, typer.Option("--merge", help="Merge these stats JSON files instead (repeatable).")
     ] = None,
     skip_bad_episodes: opt.SkipBadOpt = False,
+    as_json: opt.JsonOpt = False,
+    storage_endpoint: opt.StorageEndpointOpt = None,
 ) -> None:
     """Per-dimension count/min/max/mean/std of actions: exact, and mergeable across files."""
     from vla0_data.config.pipeline import Overrides
     from vla0_data.sources.resolve import resolve_spec
     from vla0_data.stats.measure import merge_stats_files, stats_of_sources
+    from vla0_data.storage.uri import display, is_uri
 
-    writing(out_path)
+    sources, qualify = opt.locations(sources or [], storage_endpoint, pipeline)
+    out_path = qualify(out_path) if out_path is not None else None
+    writing(None if out_path is None or is_uri(out_path) else Path(out_path))
     if merge:
         if sources:
             raise Vla0Error("give either SOURCES or --merge files, not both")
@@ -59,7 +67,7 @@ def stats(
     else:
         if not sources:
             raise Vla0Error("no SOURCES given (see vla0-data stats --help)")
-        origin = [str(p) for p in sources]
+        origin = [display(p) for p in sources]
         with opt.phases() as progress:
             rec = stats_of_sources(
                 sources,
@@ -81,17 +89,26 @@ def stats(
                 progress=progress,
             )
         result = rec.stats
-        if rec.dropped.total:
+        dropped = rec.dropped.to_dict()
+        if rec.dropped.total and not as_json:
             out.print(
                 f"{rec.episodes} episode(s); {rec.dropped.total} tick(s) dropped and not counted "
                 f"({rec.dropped.summary()})"
             )
-    out.print(stats_table(result, f"{result.count} action vectors, {result.dims} dimensions"))
     if out_path is not None:
         from vla0_data.io.stats_file import save_stats
+        from vla0_data.storage.commit import written_to
 
-        save_stats(result, out_path, origin)
-        out.print(f"wrote {out_path}")
+        with written_to(out_path) as local:
+            save_stats(result, local, origin)
+    if as_json:
+        opt.print_json(
+            {"stats": result.to_dict(), "dropped": dropped if not merge else {}, "sources": origin}
+        )
+        return
+    out.print(stats_table(result, f"{result.count} action vectors, {result.dims} dimensions"))
+    if out_path is not None:
+        out.print(f"wrote {display(out_path)}")
 
 
 def stats_table(stats, title: str) -> Table:

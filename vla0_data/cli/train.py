@@ -13,14 +13,15 @@ from vla0_data.cli._shared import out, writing
 
 def train(
     shards: Annotated[
-        Path | None, typer.Argument(help="A folder written by vla0-data convert or vla0-data mix.")
+        str | None,
+        typer.Argument(help="A folder or URI (s3://...) written by vla0-data convert, or by vla0-data mix."),
     ] = None,
     output: Annotated[
         Path | None,
         typer.Option("--out", "--output", "-o", help="Where checkpoints and the final model go."),
     ] = None,
     shards_opt: Annotated[
-        Path | None, typer.Option("--shards", help="The same as the argument: shards or a mixture folder.")
+        str | None, typer.Option("--shards", help="The same as the argument: shards or a mixture folder.")
     ] = None,
     config: Annotated[
         Path | None, typer.Option("--config", help="Train config (TOML, schemas/train.schema.json).")

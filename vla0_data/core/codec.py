@@ -22,14 +22,17 @@ from typing import Literal
 import numpy as np
 
 from vla0_data.core import _codec_fast as fast
-from vla0_data.core.stats import ActionStats
-from vla0_data.errors import CodecError
+from vla0_data.core.stats import ActionStats, check_magnitudes
+from vla0_data.errors import CodecError, StatsError
 
 DEFAULT_BINS = 1000
 # ASCII digits only, with an optional minus (clipped to 0, as the official code's int() would
 # give a negative): \d would also take Arabic-Indic or full-width digits, int() a leading "+".
 _INT_TOKEN = re.compile(r"-?[0-9]+", re.ASCII)
 _SEPARATORS = re.compile(r"[ \t\r\n]+")
+# A token longer than this is not a number a model meant (B < 10^6: at most 6 digits): that sample is
+# invalid, and int() never sees it (it refuses strings past 4300 digits, leading zeros included).
+MAX_TOKEN_CHARS = 32
 
 
 class DecodeStatus(StrEnum):
@@ -90,7 +93,7 @@ def decode_reference(text: str, stats: ActionStats, horizon: int, bins: int = DE
     whole step decodes to the mid-range action, ``invalid``."""
     d, step = stats.dims, (stats.max - stats.min) / bins
     tokens = [t for t in _SEPARATORS.split(text) if t]
-    whole = all(_INT_TOKEN.fullmatch(t) for t in tokens)
+    whole = all(len(t) <= MAX_TOKEN_CHARS and _INT_TOKEN.fullmatch(t) for t in tokens)
     values = np.array([_saturated(t, bins) for t in tokens] if whole else [], dtype=np.int64)
     n_steps = len(values) // d
     if n_steps == 0:
@@ -131,12 +134,18 @@ class ActionCodec:
     ) -> None:
         if horizon < 1:
             raise CodecError(f"horizon must be >= 1, got {horizon}")
-        if not 1 <= bins <= 999_999:
-            raise CodecError(f"bins must lie in 1..999999, got {bins}")
+        if not 2 <= bins <= 999_999:
+            raise CodecError(
+                f"bins must lie in 2..999999 (B = 1 leaves each value only min or max), got {bins}"
+            )
         if out_of_range not in ("clip", "error"):
             raise CodecError(f"out_of_range must be 'clip' or 'error', got {out_of_range!r}")
         if stats.count == 0:
             raise CodecError("stats of zero samples cannot define an action range")
+        try:
+            check_magnitudes({"min": stats.min, "max": stats.max}, stats.names, "action stats")
+        except StatsError as e:
+            raise CodecError(str(e)) from None
         self.stats = stats
         self.horizon = horizon
         self.dims = stats.dims

@@ -16,8 +16,8 @@ from typing import Any, Literal
 import tomli_w
 
 from vla0_data.errors import Vla0Error
+from vla0_data.io.jsonfile import read_toml
 from vla0_data.io.schemas import validate
-from vla0_data.io.tomlfile import read_toml
 
 MIXTURE_SPEC_VERSION = 1
 Sampling = Literal["weight", "size", "temperature"]

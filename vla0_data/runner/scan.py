@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from vla0_data.config.pipeline import PipelineSpec
+from vla0_data.core.prompt import check_instruction
 from vla0_data.core.stats import ActionStats
 from vla0_data.errors import Vla0Error
 from vla0_data.sources import Episode, naming, open_recording
@@ -58,6 +59,7 @@ def _scan(path: str, spec: PipelineSpec, native: bool) -> list[tuple[EpisodeInfo
                 if len(actions)
                 else None
             )
+            check_instruction(ep.task, f"{path} episode {ep.index}")
             ep.ticks()  # computed now, so that it travels with the episode
             info = EpisodeInfo(
                 source=path,

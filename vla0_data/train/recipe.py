@@ -18,8 +18,8 @@ from typing import Any
 
 from vla0_data.core.masking import MaskingConfig
 from vla0_data.errors import Vla0Error
+from vla0_data.io.jsonfile import read_toml
 from vla0_data.io.schemas import validate
-from vla0_data.io.tomlfile import read_toml
 from vla0_data.shards.manifest import RUN_MANIFEST, read_manifest
 from vla0_data.train.augment import AugmentConfig
 
@@ -102,10 +102,11 @@ def train(shards: str | os.PathLike[str], output: str | os.PathLike[str], cfg: T
     from vla0_data.models.families import family_of
     from vla0_data.models.qwen import load_tokenizer, save_processor
     from vla0_data.shards import load_shards
+    from vla0_data.storage.rpath import path_of
     from vla0_data.train.arguments import shard_training_arguments
     from vla0_data.train.collator import Vla0Collator, epoch_callback
 
-    shards, output = Path(shards), Path(output)
+    shards, output = path_of(shards), Path(output)
     mixture = read_mixture(shards) if is_mixture_folder(shards) else None
     # a mixture's members share one image layout (vla0-data mix checks it): the first stands for all
     manifest = mixture.members[0].manifest if mixture else read_manifest(shards)
