@@ -18,6 +18,8 @@ def test_benchmarks_import_and_find_their_inputs():
         "convert",
         "export",
         "storage",
+        "cluster",
+        "doctor",
         "train",
         "mixture",
         "jumpstart",

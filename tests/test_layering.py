@@ -23,7 +23,7 @@ LAYERS: list[set[str]] = [
     {"config", "sim", "models"},  # the spec dataclasses; the simulated arm; model families
     {"sources"},  # recordings: the format registry and its readers
     {"shards"},  # the shard format and manifest
-    {"mixture"},  # several shard folders as one training stream
+    {"curate", "mixture"},  # doctor's detectors, [filter] and task maps; shard folders as one stream
     {"runner"},  # the process/Ray engine, the scan and checks every job starts with
     {"convert", "export", "stats"},  # the jobs over recordings
     {"train"},

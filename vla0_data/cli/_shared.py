@@ -86,6 +86,36 @@ WorkersOpt = Annotated[
     ),
 ]
 
+# The [filter] and task-map flags of convert and export (over the spec's; see docs/curation.md).
+TaskOpt = Annotated[
+    str | None,
+    typer.Option("--task", help='The instruction for every episode (--task "": none, on purpose).'),
+]
+TaskMapOpt = Annotated[
+    Path | None, typer.Option("--task-map", help="CSV or JSON: episode id or source -> instruction.")
+]
+IdleThresholdOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--idle-threshold",
+        help="Drop idle frames: the most every action dimension may move over the window, in its "
+        "units (one number, or one per dimension, comma-separated).",
+    ),
+]
+IdleWindowOpt = Annotated[int | None, typer.Option("--idle-window", help="Frames an idle stretch lasts.")]
+IdleEdgesOpt = Annotated[
+    int | None, typer.Option("--idle-keep-edges", help="Frames kept at each end of an idle span.")
+]
+FrozenOpt = Annotated[
+    str | None, typer.Option("--frozen-camera", help="drop: drop frames whose camera froze; keep.")
+]
+MinFramesOpt = Annotated[
+    int | None, typer.Option("--min-episode-frames", help="Drop episodes left with fewer frames.")
+]
+MaxSecondsOpt = Annotated[
+    float | None, typer.Option("--max-episode-seconds", help="Drop frames past this time in an episode.")
+]
+
 StorageEndpointOpt = Annotated[
     str | None,
     typer.Option(
@@ -93,6 +123,23 @@ StorageEndpointOpt = Annotated[
         help=(
             "S3-compatible endpoint for s3:// URIs, e.g. http://127.0.0.1:9000 (default: the pipeline "
             "spec's [storage], else VLA0_S3_ENDPOINT, else AWS_ENDPOINT_URL)."
+        ),
+        show_default=False,
+    ),
+]
+EngineOpt = Annotated[
+    str,
+    typer.Option(
+        "--engine", help="local (process pool) or ray (a local Ray, or the cluster of --ray-address)."
+    ),
+]
+RayAddressOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--ray-address",
+        help=(
+            "With --engine ray: join this running Ray cluster (host:port, auto, ray://host:port; "
+            "default: RAY_ADDRESS, else start a local Ray)."
         ),
         show_default=False,
     ),
