@@ -8,7 +8,19 @@ import platform
 import sys
 from pathlib import Path
 
-from benchmarks import cluster, codec, convert, doctor, export, jumpstart, report, sources, storage, train
+from benchmarks import (
+    cluster,
+    codec,
+    convert,
+    doctor,
+    export,
+    jumpstart,
+    mixture,
+    report,
+    sources,
+    storage,
+    train,
+)
 from benchmarks.timing import markdown
 from vla0_data.runner.engine import usable_cpus
 
@@ -21,6 +33,7 @@ SECTIONS = {
     "cluster": cluster.run,
     "doctor": doctor.run,
     "train": train.run,
+    "mixture": mixture.run,
     "jumpstart": jumpstart.run,
 }
 

@@ -21,6 +21,7 @@ def test_benchmarks_import_and_find_their_inputs():
         "cluster",
         "doctor",
         "train",
+        "mixture",
         "jumpstart",
     }
     assert convert.ROOT == ROOT and convert._spec().fps == 30.0

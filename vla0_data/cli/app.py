@@ -22,6 +22,7 @@ from vla0_data.cli import (
     export,
     inspect,
     jumpstart,
+    mix,
     predict,
     preview,
     prompt,
@@ -47,6 +48,7 @@ app = typer.Typer(
 for _command in (
     stats.stats,
     convert.convert,
+    mix.mix,
     export.export,
     train.train,
     predict.predict,

@@ -6,6 +6,7 @@ EXAMPLES: dict[str, str] = {
     "stats": "vla0-data stats run1.bag run2.bag --pipeline spec.toml --out stats.json",
     "convert": "vla0-data convert run1.bag run2.bag --pipeline spec.toml --out shards/ -H 8",
     "export": "vla0-data export run1.bag --pipeline spec.toml --out my_dataset/ --robot-type so100",
+    "mix": "vla0-data mix arms.toml --out mixes/arms",
     "train": "vla0-data train shards/ --out runs/so100 --config examples/train/cpu-smoke.toml",
     "predict": "vla0-data predict runs/so100 --shards shards/ --episodes 0 --out preds.jsonl",
     "validate": "vla0-data validate shards/ --bins-sweep 250,1000 --report report.json --plot report.png",

@@ -18,7 +18,9 @@ from vla0_data.errors import Vla0Error
 def inspect(
     source: Annotated[
         str,
-        typer.Argument(help=f"A recording ({RECORDINGS}), or a shards folder; a path or a URI (s3://...)."),
+        typer.Argument(
+            help=f"A recording ({RECORDINGS}), a shards folder or a mixture folder; a path or a URI (s3://...)."
+        ),
     ],
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object instead of tables.")] = False,
     suggest_pipeline: Annotated[
@@ -37,6 +39,7 @@ def inspect(
 ) -> None:
     """List streams (type, count, rate, span), episodes, cameras and joint topics of a recording;
     or summarise a folder written by convert (splits, H/D/B, stats, sources)."""
+    from vla0_data.mixture.manifest import inspect_mixture, is_mixture_folder
     from vla0_data.shards.inspect import inspect_shards
     from vla0_data.shards.manifest import is_shards_folder
     from vla0_data.sources.inspect import inspect_recording
@@ -46,15 +49,23 @@ def inspect(
     if len(found) != 1:
         raise Vla0Error(f"{source}: matches {len(found)} objects; inspect takes one")
     source = found[0]
-    if is_shards_folder(source):
+    if is_shards_folder(source) or is_mixture_folder(source):
         if suggest_pipeline is not None:
             raise Vla0Error(
                 f"{source}: a shards folder has no streams to suggest a pipeline from; the pipeline "
                 "it was converted with is the manifest's 'config'"
             )
-        summary = inspect_shards(source, verify)
+        summary = inspect_mixture(source) if is_mixture_folder(source) else inspect_shards(source, verify)
         if as_json:
             typer.echo(json.dumps(summary, indent=2))
+        elif summary["format"] == "mixture":
+            from vla0_data.cli.mix import print_members
+
+            print_members(
+                summary,
+                f"{summary['path']}: mixture of {len(summary['members'])} members, "
+                f"{summary['epoch_rows']} rows an epoch",
+            )
         else:
             _print_shards(summary)
         return

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Iterator
+from importlib import import_module
 from typing import Any
 
 import numpy as np
@@ -22,6 +23,7 @@ from vla0_data.storage.rpath import RemotePath, arrow_source, path_of
 from vla0_data.storage.uri import is_uri
 
 DEFAULT_MASKING = MaskingConfig()
+MIXTURE = "mixture.json"  # what ``vla0-data mix`` writes (vla0_data.mixture.manifest.MIXTURE)
 
 
 def sample_key(episode: int, frame: int) -> int:
@@ -76,9 +78,21 @@ def load_shards(
 
     ``stats``: the stats a model was trained with; shards encoded with others are refused.
     ``masking=None`` adds no ``mask_positions`` column.
+
+    A folder written by ``vla0-data mix`` streams its members interleaved
+    (:mod:`vla0_data.mixture.stream`), epoch ``epoch`` of the mixture, each row with its member.
     """
     import datasets
 
+    if os.path.isfile(os.path.join(os.fspath(path), MIXTURE)):  # a local mixture folder
+        if not streaming or stats is not None or split != "train":
+            raise Vla0Error(
+                f"{path}: a mixture streams its members' own splits, each with its own stats: "
+                "load it with streaming=True, split='train' and no stats"
+            )
+        # the mixture layer sits above the shard format: named here, imported when asked for
+        load_mixture = import_module("vla0_data.mixture.stream").load_mixture
+        return load_mixture(path, masking, seed, epoch, verify=verify)
     m = read_manifest(path)
     if stats is not None and not _stats_equal(stats, m.action_stats()):
         raise Vla0Error(f"{path}: the shards were encoded with other stats than the ones given")

@@ -1,0 +1,278 @@
+"""A mixture streamed as one ``datasets.IterableDataset``: the members interleaved by the plan.
+
+The epoch's positions are cut into contiguous blocks (240; fewer for a short epoch, see
+:func:`~vla0_data.mixture.sampling.block_count`), the dataset's shards: ``datasets`` (and
+Accelerate through it) hands each rank and each data-loader worker its own blocks, so every
+position of an epoch is read once, by one of them. A block's rows of one member are a contiguous
+run of that member's cycle (the interleave assigns ordinals in order), so every reader reads
+each member's shards sequentially, row group by row group, and no two readers read the same
+rows. Each block is one arrow table, so rows reach ``datasets`` as a shard's do (decoded by its
+formatter, not re-encoded). Each row keeps its own action text, prompt and
+stats and gains a ``member`` column; a member's task prefix is put before its instruction.
+"""
+
+from __future__ import annotations
+
+import bisect
+import os
+from collections.abc import Iterator, Sequence
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+
+from vla0_data.core.masking import MaskingConfig, mask_positions, masking_rng
+from vla0_data.mixture.manifest import Mixture
+from vla0_data.mixture.sampling import block_bounds, block_count, member_start, rows_before_blocks, schedule
+
+COLUMNS = (
+    "images",
+    "prompt",
+    "completion",
+    "action_text",
+    "actions",
+    "action_pad",
+    "state",
+    "episode",
+    "frame",
+    "timestamp",
+    "task",
+    "source",
+)
+# A member whose split's shards are this small is held in memory by each reader.
+IN_MEMORY = 64 << 20
+
+
+class MemberCycle:
+    """A member's split as an endless cycle of rows in stored order, read by ordinal ranges."""
+
+    def __init__(self, files: Sequence[str], columns: Sequence[str] = COLUMNS) -> None:
+        import pyarrow.parquet as pq
+
+        self.columns = list(columns)
+        self._groups: list[tuple[str, int]] = []  # (file, row group)
+        self._starts: list[int] = []
+        n = 0
+        for f in files:
+            meta = pq.read_metadata(f)
+            for g in range(meta.num_row_groups):
+                self._groups.append((f, g))
+                self._starts.append(n)
+                n += meta.row_group(g).num_rows
+        self.rows = n
+        self._open: dict[str, Any] = {}
+        self._last: tuple[int, Any] = (-1, None)  # the row group read last: blocks meet inside one
+        self._small = sum(os.path.getsize(f) for f in files) <= IN_MEMORY
+        self._all: Any = None
+
+    def _whole(self) -> Any:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        if self._all is None:
+            self._all = pa.concat_tables([pq.read_table(f, columns=self.columns) for f in self._files()])
+        return self._all
+
+    def _files(self) -> list[str]:
+        return list(dict.fromkeys(f for f, _ in self._groups))
+
+    def read(self, start: int, count: int) -> Any:
+        """A table of ``count`` rows from ordinal ``start`` of the cycle (wrapping round as often
+        as needed)."""
+        import pyarrow as pa
+
+        parts, pos = [], start % self.rows
+        while count > 0:
+            take = min(count, self.rows - pos)
+            parts += self._linear(pos, pos + take)
+            count -= take
+            pos = 0
+        return pa.concat_tables(parts) if len(parts) != 1 else parts[0]
+
+    def _linear(self, a: int, b: int) -> list[Any]:
+        import pyarrow.parquet as pq
+
+        if self._small:  # read once, then sliced: a small member repeats many times an epoch
+            return [self._whole().slice(a, b - a)]
+        out = []
+        k = bisect.bisect_right(self._starts, a) - 1
+        while a < b:
+            f, g = self._groups[k]
+            g0 = self._starts[k]
+            g1 = self._starts[k + 1] if k + 1 < len(self._starts) else self.rows
+            if self._last[0] == k:
+                t = self._last[1]
+            else:
+                pf = self._open.get(f)
+                if pf is None:
+                    pf = self._open[f] = pq.ParquetFile(f)
+                t = pf.read_row_group(g, columns=self.columns)
+                self._last = (k, t)
+            end = min(b, g1)
+            out.append(t.slice(a - g0, end - a))
+            a, k = end, k + 1
+        return out
+
+
+# ``datasets`` calls the generator once per block: what every block of a reader shares is kept.
+@lru_cache(maxsize=16)
+def _cycle(files: tuple[str, ...]) -> MemberCycle:
+    return MemberCycle(files)
+
+
+@lru_cache(maxsize=2)
+def _epoch(counts: tuple[int, ...], seed: int, epoch: int) -> tuple[np.ndarray, np.ndarray]:
+    """The epoch's labels, and per block boundary the rows each member gave before it."""
+    labels = schedule(counts, seed, epoch)
+    total = len(labels)
+    return labels, rows_before_blocks(labels, len(counts), total, block_count(total))
+
+
+def _prefixed(t: Any, prefix: str) -> Any:
+    """The member's task prefix before its instruction, in ``task`` and in the user turn."""
+    import pyarrow as pa
+
+    tasks = t.column("task").to_pylist()
+    prompts = t.column("prompt").to_pylist()
+    for task, prompt in zip(tasks, prompts, strict=True):
+        for msg in prompt:
+            if msg["role"] == "user":
+                for part in msg["content"]:
+                    if part["type"] == "text" and part["text"] == task:
+                        part["text"] = prefix + task
+    t = t.set_column(t.schema.get_field_index("task"), "task", pa.array([prefix + x for x in tasks]))
+    i = t.schema.get_field_index("prompt")
+    return t.set_column(i, "prompt", pa.array(prompts, type=t.schema.field("prompt").type))
+
+
+def mixture_tables(
+    blocks: list[int],
+    mix: Mixture,
+    files: tuple[tuple[str, ...], ...],
+    epochs: tuple[int, ...],
+    masking: MaskingConfig | None,
+    mask_seed: int,
+) -> Iterator[tuple[str, Any]]:
+    """One arrow table per block of ``blocks`` (block ids, each epoch of ``epochs`` in turn), its
+    rows in the interleave's order. ``datasets`` runs this once per block, in each reader."""
+    import pyarrow as pa
+
+    from vla0_data.shards.load import sample_key
+
+    cycles = [_cycle(f) for f in files]
+    names = np.asarray([m.name for m in mix.members])
+    prefixes = [m.spec.task_prefix for m in mix.members]
+    schema = _common_schema()
+    bounds = block_bounds(mix.plan.total, block_count(mix.plan.total))
+    for epoch in epochs:
+        labels, taken = _epoch(mix.plan.counts, mix.spec.seed, epoch)
+        for b in blocks:
+            lo, hi = bounds[b]
+            if lo == hi:
+                continue
+            part = labels[lo:hi]
+            start = member_start(mix.plan.counts, epoch, taken[b])
+            here = taken[b + 1] - taken[b]
+            tables = []
+            for i in np.flatnonzero(here):
+                t = cycles[i].read(int(start[i]), int(here[i]))
+                if prefixes[i]:
+                    t = _prefixed(t, prefixes[i])
+                tables.append(t.cast(schema))
+            # the members' rows, concatenated member by member, put in the interleave's order
+            where = np.empty(len(part), dtype=np.int64)
+            where[np.argsort(part, kind="stable")] = np.arange(len(part))
+            t = pa.concat_tables(tables).take(pa.array(where))
+            t = t.append_column("member", pa.array(names[part].tolist(), type=pa.string()))
+            if masking is not None:
+                lengths = pa.compute.utf8_length(t.column("action_text")).to_numpy()
+                keys = zip(t.column("episode").to_numpy(), t.column("frame").to_numpy(), strict=True)
+                masks = [
+                    mask_positions(int(n), masking_rng(mask_seed, epoch, sample_key(e, f)), masking).tolist()
+                    for n, (e, f) in zip(lengths, keys, strict=True)
+                ]
+                t = t.append_column("mask_positions", pa.array(masks, type=pa.list_(pa.int64())))
+            yield f"{epoch}:{b}", t
+
+
+@lru_cache(maxsize=1)
+def _common_schema() -> Any:
+    """A shard row's arrow schema with actions of any H and D: every member's rows fit it."""
+    import pyarrow as pa
+
+    from vla0_data.shards.schema import row_schema
+
+    base = row_schema(1, 1)
+    fields = []
+    for name in COLUMNS:
+        f = base.field(name)
+        if name == "actions":
+            f = pa.field(name, pa.list_(pa.list_(pa.float64())))
+        elif name == "action_pad":
+            f = pa.field(name, pa.list_(pa.bool_()))
+        fields.append(f)
+    return pa.schema(fields)
+
+
+def first_rows(path: str | os.PathLike[str], n: int) -> list[dict[str, Any]]:
+    """The first ``n`` rows of a mixture's epoch 0 as stored (images as bytes), for a preview."""
+    from vla0_data.mixture.manifest import read_mixture
+    from vla0_data.shards.load import shard_paths
+
+    mix = read_mixture(path, verify=False)
+    files = tuple(tuple(shard_paths(m.spec.shards, m.spec.split)) for m in mix.members)
+    rows: list[dict[str, Any]] = []
+    for _, t in mixture_tables(list(range(block_count(mix.plan.total))), mix, files, (0,), None, 0):
+        rows += t.slice(0, n - len(rows)).to_pylist()
+        if len(rows) >= n:
+            break
+    return rows
+
+
+def features(masking: bool) -> Any:
+    """The rows' ``datasets.Features``: a shard's, with actions of any H and D, and ``member``."""
+    import datasets
+
+    from vla0_data.shards.schema import row_schema
+
+    base = datasets.Features.from_arrow_schema(row_schema(1, 1))
+    f = datasets.Features({k: base[k] for k in COLUMNS})
+    f["actions"] = datasets.List(datasets.List(datasets.Value("float64")))
+    f["action_pad"] = datasets.List(datasets.Value("bool"))
+    f["member"] = datasets.Value("string")
+    if masking:
+        f["mask_positions"] = datasets.List(datasets.Value("int64"))
+    return f
+
+
+def load_mixture(
+    path: str | os.PathLike[str],
+    masking: MaskingConfig | None,
+    seed: int = 0,
+    epoch: int = 0,
+    epochs: int = 1,
+    verify: bool = True,
+) -> Any:
+    """The ``datasets.IterableDataset`` of a mixture folder's epochs ``epoch .. epoch + epochs - 1``
+    (``seed`` seeds the masking; the interleave's seed is the mixture's)."""
+    import datasets
+
+    from vla0_data.mixture.manifest import read_mixture
+    from vla0_data.shards.load import shard_paths
+
+    mix = read_mixture(path, verify=False)
+    files = tuple(tuple(shard_paths(m.spec.shards, m.spec.split, verify)) for m in mix.members)
+
+    from datasets.iterable_dataset import ArrowExamplesIterable
+
+    kwargs = {
+        # the one list: datasets divides it among ranks and workers
+        "blocks": list(range(block_count(mix.plan.total))),
+        "mix": mix,
+        "files": files,
+        "epochs": tuple(range(epoch, epoch + epochs)),
+        "masking": masking,
+        "mask_seed": seed,
+    }
+    info = datasets.DatasetInfo(features=features(masking is not None))
+    return datasets.IterableDataset(ArrowExamplesIterable(mixture_tables, kwargs), info=info)
