@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 EXTRAS ?= train,sim,ray,rl,dev
 
-.PHONY: install test test-fast bench pictures lint demo schemas clean interop docs-img
+.PHONY: install test test-fast bench pictures lint demo schemas clean interop
 
 install: $(STAMP)
 
@@ -30,8 +30,7 @@ bench: install
 
 # The documentation's pictures in docs/img/, drawn from the embedded sample; tests/test_pictures.py
 # draws them again and fails while a committed one is stale. Each picture is registered in
-# docs/pictures.py (PICTURES); the doctor's picture (docs/img/doctor.png, drawn by `vla0-data
-# doctor`) is registered there beside the others once that command exists.
+# docs/pictures.py (PICTURES).
 pictures: install
 	$(BIN)/python docs/pictures.py docs/img
 
@@ -67,9 +66,6 @@ demo: install
 	$(BIN)/vla0-data export $(SAMPLE) --pipeline pipelines/so100_ros2.toml \
 		--out build/demo/lerobot --robot-type so100_follower --overwrite
 
-# The doctor picture in docs/curation.md: vla0-data doctor on the embedded sample.
-docs-img: install
-	$(BIN)/vla0-data doctor $(SAMPLE) --pipeline pipelines/so100_ros2.toml --plot docs/img/doctor.png
 
 # After editing a schema that another embeds (pipeline, stats): refresh the embedded copies.
 schemas: install

@@ -53,6 +53,12 @@ def validation(out: Path, work: Path) -> None:
     )  # fmt: skip
 
 
+def doctor(out: Path, work: Path) -> None:
+    """``vla0-data doctor`` on the sample's three episodes: motion, idle spans, camera freshness."""
+    episodes = [SAMPLE / f"episode_{i}" for i in range(3)]
+    _vla0("doctor", *episodes, "--pipeline", PIPELINE, "--plot", out, cwd=work)
+
+
 # The design diagram: (label, x, y, width) of each box, and the arrows between boxes' labels.
 BOXES = {
     "recordings": ("recordings\nMCAP · ROS 1/2 bags · LeRobot", 0.11, 0.78, 0.20),
@@ -118,8 +124,7 @@ PICTURES: dict[str, Callable[[Path, Path], None]] = {
     "design.png": design,
     "preview.png": preview,
     "validation.png": validation,
-    # doctor.png: `vla0-data doctor`'s picture of a dataset's episodes is registered here, drawn by
-    # that command from the sample as the two above are, once the command exists.
+    "doctor.png": doctor,
 }
 
 
