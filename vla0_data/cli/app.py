@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import os
 import sys
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 from rich.console import Console
@@ -17,10 +17,12 @@ from rich.console import Console
 from vla0_data._version import __version__
 from vla0_data.cli import (
     convert,
+    doctor,
     encode,
     export,
     inspect,
     jumpstart,
+    mix,
     predict,
     preview,
     prompt,
@@ -32,7 +34,7 @@ from vla0_data.cli._shared import WRITING, out
 from vla0_data.cli.entry import show_warnings_as_ours
 from vla0_data.cli.examples import epilog
 from vla0_data.cli.extras import missing_extra_message
-from vla0_data.errors import Vla0Error
+from vla0_data.errors import Terminated, Vla0Error
 
 app = typer.Typer(
     name="vla0-data",
@@ -46,6 +48,7 @@ app = typer.Typer(
 for _command in (
     stats.stats,
     convert.convert,
+    mix.mix,
     export.export,
     train.train,
     predict.predict,
@@ -53,6 +56,7 @@ for _command in (
     jumpstart.jumpstart,
     encode.encode,
     inspect.inspect,
+    doctor.doctor,
     preview.preview,
     prompt.prompt,
 ):
@@ -87,19 +91,32 @@ def main() -> None:
         _fail(str(e))
     except OSError as e:  # read-only output, disk full, a file-size limit: the OS said no
         _fail(_os_error(e))
+    except Terminated:
+        _fail("terminated (SIGTERM)", code=143)
     except (typer.Abort, KeyboardInterrupt):
         _fail("aborted", code=130)
     except typer.Exit as e:
         sys.exit(e.exit_code)
     except Exception as e:  # click usage errors (typer may vendor click) and anything unforeseen
         if callable(getattr(e, "show", None)) and isinstance(getattr(e, "exit_code", None), int):
-            e.show()
-            sys.exit(e.exit_code)
+            _usage_error(e)
         if isinstance(e, ModuleNotFoundError) and (missing := missing_extra_message(e, _command_name())):
             _fail(missing)  # an optional dependency: name the extra that brings it
         if os.environ.get("VLA0_DEBUG"):
             raise
         _fail(f"internal error: {type(e).__name__}: {e} (set VLA0_DEBUG=1 for a traceback)", code=1)
+
+
+def _usage_error(e: Any) -> None:
+    """A usage error (a value that is not a number, a missing argument) as one line, like every
+    other error, naming where the help is. Help shown for a bare command stays as it is."""
+    if e.exit_code == 0 or type(e).__name__ == "NoArgsIsHelpError":
+        e.show()
+        sys.exit(e.exit_code)
+    message = e.format_message() if callable(getattr(e, "format_message", None)) else str(e)
+    ctx = getattr(e, "ctx", None)
+    command = ctx.command_path if ctx is not None else "vla0-data"
+    _fail(f"{' '.join(message.split())} (see {command} --help)", code=e.exit_code)
 
 
 def _command_name() -> str | None:

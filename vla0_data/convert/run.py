@@ -26,12 +26,22 @@ from vla0_data.config.pipeline import PipelineSpec
 from vla0_data.convert.tasks import FRAMES_PER_PART, WriteTask, part_meta_path, write_episode
 from vla0_data.core.prompt import system_prompt
 from vla0_data.core.stats import ActionStats
-from vla0_data.errors import Vla0Error
-from vla0_data.io.durable import replace_durably, temp_path
+from vla0_data.curate.apply import Curation, check_instructions
+from vla0_data.curate.taskmap import TaskMap
+from vla0_data.errors import CurationError, Vla0Error
+from vla0_data.io.durable import is_temp_name, remove_temps, replace_durably, temp_path, written
 from vla0_data.io.jsonfile import read_json
 from vla0_data.io.lock import LOCK, FolderLock
 from vla0_data.runner.checks import check_run, check_sources_exist
-from vla0_data.runner.engine import Engine, make_pool, resolve_workers, run_chained, run_tasks
+from vla0_data.runner.engine import (
+    Engine,
+    location,
+    make_pool,
+    ray_engine,
+    resolve_workers,
+    run_chained,
+    run_tasks,
+)
 from vla0_data.runner.progress import ChainProgress, Progress
 from vla0_data.runner.scan import EpisodeInfo, scan_task, split_episodes
 from vla0_data.shards.card import CARD, shards_card
@@ -49,19 +59,22 @@ from vla0_data.shards.manifest import (
     Split,
     canonical_sha256,
     read_manifest,
+    sha256_of,
     source_fingerprint,
     source_names,
 )
 from vla0_data.sources import Episode, detect_format
 from vla0_data.sources.model import Drops
+from vla0_data.storage.uri import display, is_uri
 
 
 @dataclass(frozen=True)
 class ConvertResult:
-    out_dir: Path
+    out_dir: Path | str  # a str for a URI
     manifest: Manifest
     resumed_parts: int
     up_to_date: bool
+    remade_parts: int = 0  # parts a previous run had written that were damaged, so written again
 
 
 def _resolve_format(spec: PipelineSpec, sources: Sequence[str]) -> list[str]:
@@ -83,10 +96,17 @@ class _Plan:
     workers: int
     engine: Engine
     stats: ActionStats | None
+    curation: Curation
+    allow_empty_task: bool
 
     @property
     def work(self) -> Path:
         return self.out / WORK
+
+    @property
+    def locations(self) -> tuple[str, ...]:
+        """The sources as the tasks open them: on Ray, where any node can."""
+        return tuple(location(s, self.engine) for s in self.sources)
 
 
 def convert(
@@ -98,11 +118,17 @@ def convert(
     stats: ActionStats | None = None,
     overwrite: bool = False,
     progress: Progress | None = None,
+    ray_address: str | None = None,
+    allow_empty_task: bool = False,
 ) -> ConvertResult:
     """Convert ``sources`` into shards and a manifest in ``out_dir``, which this run locks.
 
     ``workers=None`` uses every CPU this process may use (the command line's default); the
-    shards are byte-identical whatever the count."""
+    shards are byte-identical whatever the count and engine. With engine "ray", ``ray_address``
+    (or ``RAY_ADDRESS``) names a running cluster to join (see :func:`ray_engine`); its workers
+    open the sources and write the parts and shards themselves, so both must lie where every
+    node can reach them. An episode without an instruction is refused unless
+    ``allow_empty_task`` (the command line's ``--task ""``)."""
     if not sources:
         raise Vla0Error("no sources given")
     workers = resolve_workers(workers)
@@ -114,32 +140,80 @@ def convert(
             "[[cameras]] in the pipeline spec (vla0-data inspect lists the streams)"
         )
     srcs = tuple(str(s) for s in sources)
-    out = Path(out_dir)
     check_sources_exist(srcs)
+    if is_uri(str(out_dir)):
+        from vla0_data.convert.remote import convert_to_store
+
+        return convert_to_store(
+            srcs,
+            spec,
+            str(out_dir),
+            workers,
+            engine,
+            stats,
+            overwrite,
+            progress,
+            ray_address,
+            allow_empty_task,
+        )
+    out = Path(location(out_dir, engine))
     fmts = tuple(_resolve_format(spec, srcs))
     pool = make_pool(engine, workers)  # new workers start while the sources are fingerprinted
+    names, fingerprints, fingerprint = fingerprints_of(srcs, spec, stats)
+    curation = Curation.of(spec.filter, spec.task_map, names, srcs)
+    plan = _Plan(
+        srcs,
+        names,
+        fmts,
+        fingerprints,
+        fingerprint,
+        spec,
+        out,
+        workers,
+        engine,
+        stats,
+        curation,
+        allow_empty_task,
+    )
+    existed = out.exists()
+    try:
+        with ray_engine(engine, workers, ray_address), FolderLock(out):
+            resumed = _prepare_dir(out, fingerprint, overwrite)
+            if resumed is None:
+                return ConvertResult(out, read_manifest(out), 0, True)
+            try:
+                return _convert(plan, progress, pool)
+            except CurationError:
+                if not resumed:  # refused input: nothing this run wrote is kept
+                    shutil.rmtree(plan.work, ignore_errors=True)
+                raise
+    except CurationError:
+        if not existed:
+            shutil.rmtree(out, ignore_errors=True)
+        raise
+
+
+def fingerprints_of(
+    srcs: Sequence[str], spec: PipelineSpec, stats: ActionStats | None
+) -> tuple[tuple[str, ...], tuple[str, ...], str]:
+    """(source names, source fingerprints, the conversion's fingerprint): what makes two runs the
+    same conversion. Neither where the sources lie nor where the output goes enters it."""
     names = tuple(source_names(srcs))
     fingerprints = tuple(source_fingerprint(s) for s in srcs)
-    fingerprint = canonical_sha256(
-        {
-            "config": spec.to_dict(),
-            "sources": list(zip(names, fingerprints, strict=True)),
-            "stats": stats.to_dict() if stats else None,
-            "tool": __version__,
-        }
-    )
-    plan = _Plan(srcs, names, fmts, fingerprints, fingerprint, spec, out, workers, engine, stats)
-    with FolderLock(out):
-        resumed = _prepare_dir(out, fingerprint, overwrite)
-        if resumed is None:
-            return ConvertResult(out, read_manifest(out), 0, True)
-        return _convert(plan, progress, pool)
+    doc: dict[str, Any] = {
+        "config": spec.to_dict(),
+        "sources": list(zip(names, fingerprints, strict=True)),
+        "stats": stats.to_dict() if stats else None,
+        "tool": __version__,
+    }
+    if spec.task_map is not None:  # what the map says, not only where it lies
+        doc["task_map"] = [list(e) for e in TaskMap.load(spec.task_map).entries]
+    return names, fingerprints, canonical_sha256(doc)
 
 
 def write_card(path: Path, text: str) -> None:
-    tmp = temp_path(path)
-    tmp.write_text(text)
-    replace_durably(tmp, path)
+    with written(path) as tmp:
+        tmp.write_text(text)
 
 
 def _convert(plan: _Plan, progress: Progress | None, pool: Any) -> ConvertResult:
@@ -152,11 +226,12 @@ def _convert(plan: _Plan, progress: Progress | None, pool: Any) -> ConvertResult
     parts = _Parts.read(plan, scan)
     decoding = _decoding(spec, stats, scan.infos[0])
     splits = _assemble(plan, parts, decoding, ids, progress, pool)
+    remove_temps(plan.out / "data")
     manifest = _manifest(plan, scan, parts, _Outcome(decoding, stats, stats_source, ids, splits))
     write_card(plan.out / CARD, shards_card(manifest))  # before the manifest, the commit point
     manifest.write(plan.out / MANIFEST)
     shutil.rmtree(plan.work, ignore_errors=True)
-    return ConvertResult(plan.out, manifest, scan.resumed, False)
+    return ConvertResult(plan.out, manifest, scan.resumed, False, scan.remade)
 
 
 @dataclass(frozen=True)
@@ -165,6 +240,7 @@ class _Scan:
 
     episodes: list[tuple[int, int, EpisodeInfo, Episode]]  # (source, episode in source, info, episode)
     resumed: int  # parts a previous run had written
+    remade: int  # parts a previous run had written that failed their checksum, written again
 
     @property
     def infos(self) -> list[EpisodeInfo]:
@@ -175,6 +251,7 @@ def _scan_and_write(plan: _Plan, progress: Progress | None, pool: Any) -> _Scan:
     """Scan each source; write its episodes' parts as soon as it is scanned."""
     spec, work, srcs = plan.spec, plan.work, plan.sources
     count = ChainProgress(progress, len(srcs), "write")
+    remade = 0
 
     def parts_of(k: int, scanned: list[tuple[EpisodeInfo, Episode]]) -> list[WriteTask]:
         tasks = [
@@ -182,13 +259,19 @@ def _scan_and_write(plan: _Plan, progress: Progress | None, pool: Any) -> _Scan:
             for i, (_, ep) in enumerate(scanned)
             for r, (a, b) in enumerate(ep.frame_ranges(FRAMES_PER_PART))
         ]
-        todo = [t for t in tasks if not _part_done(t.part_path)]  # a resumed run keeps its parts
+        nonlocal remade
+        done = [_part_state(t.part_path) for t in tasks]  # a resumed run keeps its sound parts
+        todo = [t for t, d in zip(tasks, done, strict=True) if d != "sound"]
+        remade += done.count("damaged")
         count.plan(len(tasks), resumed=len(tasks) - len(todo))
         return todo
 
     per_source = run_chained(
         scan_task,
-        [(s, spec) for s in srcs],
+        [
+            (s, spec, False, plan.curation, k) if plan.curation.active else (s, spec)
+            for k, s in enumerate(plan.locations)
+        ],
         parts_of,
         write_episode,
         plan.engine,
@@ -201,8 +284,10 @@ def _scan_and_write(plan: _Plan, progress: Progress | None, pool: Any) -> _Scan:
     episodes = [(k, i, info, ep) for k, per in enumerate(per_source) for i, (info, ep) in enumerate(per)]
     if not episodes:
         raise Vla0Error(f"no episodes in {', '.join(srcs)}")
-    scan = _Scan(episodes, count.resumed)
+    scan = _Scan(episodes, count.resumed, remade)
     _check_consistent(scan.infos)
+    if not plan.allow_empty_task:
+        check_instructions(scan.infos)
     return scan
 
 
@@ -334,12 +419,19 @@ def _manifest(plan: _Plan, scan: _Scan, parts: _Parts, done: _Outcome) -> Manife
         ),
         splits=done.splits,
         sources=tuple(
-            SourceEntry(n, os.path.abspath(s), f, fp, sum(1 for e in infos if e.source == s))
-            for s, n, f, fp in zip(plan.sources, plan.names, plan.formats, plan.fingerprints, strict=True)
+            SourceEntry(n, _where(s), f, fp, sum(1 for e in scan.episodes if e[0] == k))
+            for k, (s, n, f, fp) in enumerate(
+                zip(plan.sources, plan.names, plan.formats, plan.fingerprints, strict=True)
+            )
         ),
         stats_source=done.stats_source,
         tool_version=__version__,
     )
+
+
+def _where(source: str) -> str:
+    """A source's location for the manifest: an absolute path, or a URI without its options."""
+    return display(source) if is_uri(source) else os.path.abspath(source)
 
 
 def _decoding(spec: PipelineSpec, stats: ActionStats, first: EpisodeInfo) -> Decoding:
@@ -367,8 +459,17 @@ def _part_path(work: Path, source: int, episode: int, part: int) -> Path:
     return work / f"ep-{source:05d}-{episode:06d}-{part:05d}.parquet"
 
 
-def _part_done(part_path: str) -> bool:
-    return Path(part_path).exists() and part_meta_path(part_path).exists()
+def _part_state(part_path: str) -> str:
+    """``sound``: written whole by a previous run, its checksum matching; ``missing``: not
+    written; ``damaged``: written, but changed since (a flipped bit, a cut) or its metadata unreadable."""
+    part, meta = Path(part_path), part_meta_path(part_path)
+    if not meta.exists():
+        return "missing"
+    try:
+        digest = read_json(meta).get("sha256")
+    except (Vla0Error, AttributeError):
+        return "damaged"
+    return "sound" if part.is_file() and digest == sha256_of(part) else "damaged"
 
 
 def _clipped(actions: np.ndarray, stats: ActionStats) -> np.ndarray:
@@ -391,32 +492,40 @@ def _check_consistent(infos: list[EpisodeInfo]) -> None:
 
 
 def _prepare_dir(out: Path, fingerprint: str, overwrite: bool) -> bool | None:
-    """None: the folder already holds this exact conversion. Otherwise True when resuming."""
+    """None: the folder already holds this exact conversion. Otherwise True when resuming.
+
+    Everything is decided before anything is deleted: ``overwrite`` discards only a folder that
+    holds nothing but a conversion's files, and only once this run is sure to go ahead."""
     work = out / WORK
     marker = work / "fingerprint"
+    if (out / MANIFEST).exists() and not overwrite:
+        existing = read_json(out / MANIFEST).get("fingerprint")  # checked in full when returned
+        if existing == fingerprint:
+            shutil.rmtree(work, ignore_errors=True)  # a run killed after its manifest, while it cleaned up
+            return None
+        raise Vla0Error(
+            f"{out} already holds a conversion with a different config or different sources; "
+            "choose another --out or pass --overwrite"
+        )
+    if not overwrite and marker.exists() and marker.read_text().strip() != fingerprint:
+        raise Vla0Error(
+            f"{out} holds an unfinished conversion with a different config; pass --overwrite to discard it"
+        )
+    card = (CARD,) if work.is_dir() or (out / MANIFEST).exists() else ()  # a card only beside them
+    ours = (WORK, "data", LOCK, MANIFEST, *card)
+    foreign = sorted(p.name for p in out.iterdir() if p.name not in ours and not is_temp_name(p.name))
+    if foreign:
+        raise Vla0Error(
+            f"{out} is not empty and holds no vla0-data conversion ({foreign[0]} is not one of its "
+            "files); choose an empty or new folder"
+        )
     if overwrite:
         for p in (out / MANIFEST, out / CARD, out / "data", work):
             if p.is_dir():
                 shutil.rmtree(p)
             elif p.exists():
                 p.unlink()
-    if (out / MANIFEST).exists():
-        existing = read_json(out / MANIFEST).get("fingerprint")  # checked in full when returned
-        if existing == fingerprint:
-            return None
-        raise Vla0Error(
-            f"{out} already holds a conversion with a different config or different sources; "
-            "choose another --out or pass --overwrite"
-        )
-    if marker.exists() and marker.read_text().strip() != fingerprint:
-        raise Vla0Error(
-            f"{out} holds an unfinished conversion with a different config; pass --overwrite to discard it"
-        )
-    ours = (WORK, "data", LOCK, CARD) if work.is_dir() else (WORK, "data", LOCK)  # a card only beside work
-    if out.exists() and any(p for p in out.iterdir() if p.name not in ours):
-        raise Vla0Error(
-            f"{out} is not empty and holds no vla0-data conversion; choose an empty or new folder"
-        )
+    remove_temps(out)  # what a killed run was writing (the manifest's, a part's, a shard's)
     resuming = marker.exists()
     work.mkdir(parents=True, exist_ok=True)
     if not resuming:

@@ -14,8 +14,9 @@ import numpy as np
 from vla0_data.config.pipeline import OutputSpec
 from vla0_data.convert.chunks import episode_chunks
 from vla0_data.core.prompt import prompt_messages, system_prompt
-from vla0_data.io.durable import replace_durably, temp_path
+from vla0_data.io.durable import written
 from vla0_data.io.jsonfile import write_json_atomic
+from vla0_data.shards.manifest import sha256_of
 from vla0_data.shards.tiling import compose, encode
 from vla0_data.sources import Episode, naming
 from vla0_data.sources.model import Drops
@@ -44,9 +45,10 @@ class WriteTask:
 class PartResult:
     rows: int
     drops: dict[str, dict[str, int]]
+    sha256: str  # of the part file: a resumed run re-makes a part that no longer matches
 
     def to_dict(self) -> dict[str, Any]:
-        return {"rows": self.rows, "drops": self.drops}
+        return {"rows": self.rows, "drops": self.drops, "sha256": self.sha256}
 
 
 def part_meta_path(part_path: str | os.PathLike[str]) -> Path:
@@ -75,10 +77,9 @@ def write_episode(task: WriteTask) -> PartResult:
     schema = part_schema(out.horizon, actions.shape[1])
     cams = list(ep.camera_names)
     size = (out.image_width, out.image_height)
-    tmp = temp_path(task.part_path)
-    tmp.parent.mkdir(parents=True, exist_ok=True)
+    Path(task.part_path).parent.mkdir(parents=True, exist_ok=True)
     rows = 0
-    batch: list[tuple[int, Any, list[dict[str, Any]], int]] = []  # frame, state, images, stamp
+    batch: list[tuple[int, Any, list[dict[str, Any]], int, int]] = []  # frame, state, images, stamp, tick
 
     def flush() -> None:
         idx = np.array([b[0] for b in batch], dtype=np.int64)
@@ -90,7 +91,10 @@ def write_episode(task: WriteTask) -> PartResult:
             "action_pad": pad[idx],
             "state": [[] if b[1] is None else b[1].tolist() for b in batch],
             "frame": idx,
-            "timestamp": np.array([b[3] for b in batch], dtype=np.int64) / 1e9,
+            "timestamp": np.array([b[4] for b in batch], dtype=np.int64) / ep.fps,
+            "log_time_ns": (
+                np.array([b[3] for b in batch], dtype=np.int64) if ep.absolute_clock else [None] * n
+            ),
             "task": [ep.task] * n,
             "source": [task.source_name] * n,
         }
@@ -103,7 +107,7 @@ def write_episode(task: WriteTask) -> PartResult:
     # be fooled by a reused id.
     held: list[np.ndarray] = []
     encoded = b""
-    with pq.ParquetWriter(tmp, schema) as writer, naming(ep.source):
+    with written(task.part_path) as tmp, pq.ParquetWriter(tmp, schema) as writer, naming(ep.source):
         for frame in ep.frames(task.start, task.stop):
             i = frame.index
             if not usable[i]:
@@ -116,7 +120,7 @@ def write_episode(task: WriteTask) -> PartResult:
                     encoded = encode(compose(frame.images, cams, size), out.image_format, out.jpeg_quality)
                     held = arrays
                 images = [{"bytes": encoded, "path": None}]
-            batch.append((i, frame.state, images, frame.timestamp_ns))
+            batch.append((i, frame.state, images, frame.timestamp_ns, frame.tick))
             if len(batch) == ROWS_PER_BATCH:
                 flush()
                 rows += len(batch)
@@ -124,10 +128,9 @@ def write_episode(task: WriteTask) -> PartResult:
         if batch:
             flush()
             rows += len(batch)
-    replace_durably(tmp, task.part_path)
     drops = (ep.drops if task.start == 0 else Drops(ep.drops.counts - before)).to_dict()
     if not_usable:
         drops.setdefault("chunk", {})["end_of_run"] = not_usable
-    result = PartResult(rows, drops)
+    result = PartResult(rows, drops, sha256_of(task.part_path))
     write_json_atomic(part_meta_path(task.part_path), result.to_dict())
     return result

@@ -22,23 +22,34 @@ import pyarrow.parquet as pq
 
 from vla0_data._version import __version__
 from vla0_data.config.pipeline import PipelineSpec
-from vla0_data.errors import Vla0Error
+from vla0_data.curate.apply import Curation, check_instructions
+from vla0_data.errors import CurationError, Vla0Error
 from vla0_data.export.episode import EpisodeTask, export_episode, png, trim_heap
 from vla0_data.export.lerobot_v3 import LEROBOT_V3
-from vla0_data.export.target import DatasetShape, ExportedEpisode, ExportTarget
-from vla0_data.export.video import VideoSettings, transcode
+from vla0_data.export.target import DatasetShape, ExportedEpisode, ExportTarget, TargetWriter
+from vla0_data.export.video import VideoSettings, check_video_size, transcode
 from vla0_data.io.arrow import array, to_numpy
+from vla0_data.io.durable import remove_temps, written
 from vla0_data.io.jsonfile import read_json, write_json_atomic
 from vla0_data.io.lock import LOCK, FolderLock
 from vla0_data.io.schemas import validate
 from vla0_data.runner.checks import check_run, check_sources_exist
-from vla0_data.runner.engine import Engine, make_pool, resolve_workers, run_chained, usable_cpus
+from vla0_data.runner.engine import (
+    Engine,
+    location,
+    make_pool,
+    ray_engine,
+    resolve_workers,
+    run_chained,
+    usable_cpus,
+)
 from vla0_data.runner.progress import ChainProgress, Progress
 from vla0_data.runner.scan import EpisodeInfo, scan_task
-from vla0_data.shards.manifest import source_fingerprint, source_names
+from vla0_data.shards.manifest import canonical_sha256, sha256_of, source_fingerprint, source_names
 from vla0_data.sources import Episode
 from vla0_data.sources.lerobot.layout import INFO
 from vla0_data.sources.model import Drops
+from vla0_data.storage.uri import is_uri
 
 WORK = ".work"
 # The targets export writes, by name: a new one is a module implementing export.target's Protocol.
@@ -66,6 +77,7 @@ class ExportResult:
     resized: dict[str, int]  # camera -> episodes recorded at another size, resized to the first's
     codec: str | None  # None: images as PNG
     workers: int
+    resumed: int = 0  # episodes an interrupted run had encoded, kept
 
 
 def export(
@@ -78,9 +90,14 @@ def export(
     overwrite: bool = False,
     progress: Progress | None = None,
     target: str | ExportTarget = LEROBOT_V3.name,
+    ray_address: str | None = None,
+    allow_empty_task: bool = False,
 ) -> ExportResult:
     """Export ``sources`` as one dataset of ``target`` (a name in ``TARGETS``, or a target) in
-    ``out_dir`` (a new or empty folder, or with ``overwrite`` one this command wrote)."""
+    ``out_dir`` (a new or empty folder, or with ``overwrite`` one this command wrote). With
+    engine "ray", ``ray_address`` (or ``RAY_ADDRESS``) names a running cluster to join, as for
+    ``convert``. The spec's ``[filter]`` and task map apply as in ``convert``; an episode without
+    an instruction is refused unless ``allow_empty_task``."""
     if not sources:
         raise Vla0Error("no sources given")
     into = _target(target)
@@ -94,19 +111,102 @@ def export(
         video = replace(video, threads=max(1, usable_cpus() // workers))
     if options.image_size is not None:
         w, h = options.image_size
+        if video is not None:
+            check_video_size((w, h), video.encoder, "--image-size")
         spec = spec.with_overrides(image_width=w, image_height=h)
-    out = Path(out_dir)
     srcs = tuple(str(s) for s in sources)
     check_sources_exist(srcs)
+    if is_uri(str(out_dir)):
+        return _export_to_store(
+            srcs,
+            spec,
+            str(out_dir),
+            options,
+            workers,
+            engine,
+            overwrite,
+            progress,
+            target,
+            ray_address,
+            allow_empty_task,
+        )
+    out = Path(location(out_dir, engine))
+    curation = Curation.of(spec.filter, spec.task_map, tuple(source_names(srcs)), srcs)
     pool = make_pool(engine, workers)
-    with FolderLock(out, "export"):
-        _prepare(out, overwrite, into)
-        work = out / WORK
-        work.mkdir(parents=True)
-        scanned = _scan_and_encode(srcs, spec, options, video, work, engine, workers, pool, progress)
-        trim_heap()
-        result = _assemble(out, srcs, spec, options, video, scanned, workers, progress, into)
-        shutil.rmtree(work, ignore_errors=True)
+    fingerprint = _fingerprint(srcs, spec, options, video)
+    existed = out.exists()
+    try:
+        with ray_engine(engine, workers, ray_address), FolderLock(out, "export"):
+            _prepare(out, overwrite, into, fingerprint)
+            work = out / WORK
+            try:
+                scanned = _scan_and_encode(
+                    srcs, spec, options, video, work, engine, workers, pool, progress, curation
+                )
+                if not allow_empty_task:
+                    check_instructions([info for info, _ in scanned.episodes])
+            except CurationError:
+                shutil.rmtree(work, ignore_errors=True)  # refused input: nothing of this run is kept
+                raise
+            trim_heap()
+            result = _assemble(out, srcs, spec, options, video, scanned, workers, progress, into)
+            shutil.rmtree(work, ignore_errors=True)
+    except CurationError:
+        if not existed:
+            shutil.rmtree(out, ignore_errors=True)
+        raise
+    return replace(result, resumed=scanned.resumed)
+
+
+def _export_to_store(
+    srcs: tuple[str, ...],
+    spec: PipelineSpec,
+    location: str,
+    options: ExportOptions,
+    workers: int,
+    engine: Engine,
+    overwrite: bool,
+    progress: Progress | None,
+    target: str | ExportTarget,
+    ray_address: str | None = None,
+    allow_empty_task: bool = False,
+) -> ExportResult:
+    """``--out s3://...``: the prefix locked, the dataset built in a staging folder by the local
+    export, then published with its report (``meta/vla0_export.json``) last: a prefix holding the
+    report holds a whole dataset (see :mod:`vla0_data.storage.commit`). ``PREFIX/.work/export``
+    marks an unfinished export: its rerun keeps the objects it had published."""
+    from vla0_data.export.lerobot_v3 import REPORT
+    from vla0_data.storage import commit
+    from vla0_data.storage.lock import LOCK as PREFIX_LOCK
+    from vla0_data.storage.uri import child, display
+
+    marker = f"{WORK}/export"
+    with commit.staged(location, "export") as (folder, lock):
+        there = {k: v for k, v in commit.remote_files(location).items() if k != PREFIX_LOCK}
+        if REPORT in there:
+            if not overwrite:
+                raise Vla0Error(
+                    f"{display(location)} already holds a dataset; choose another --out or pass --overwrite"
+                )
+            commit.delete_object(child(location, REPORT))  # uncommitted first
+        elif there and marker not in there and not overwrite:
+            raise Vla0Error(f"{display(location)} is not empty; choose an empty or new prefix")
+        commit.put_bytes(b"", child(location, marker))
+        result = export(
+            srcs,
+            spec,
+            folder,
+            options,
+            workers,
+            engine,
+            True,
+            progress,
+            target=target,
+            ray_address=ray_address,
+            allow_empty_task=allow_empty_task,
+        )
+        commit.publish(folder, location, REPORT, lock, keep=lambda rel: rel == marker)
+        commit.delete_object(child(location, marker))
     return result
 
 
@@ -118,27 +218,58 @@ def _target(target: str | ExportTarget) -> ExportTarget:
     return TARGETS[target]
 
 
-def _prepare(out: Path, overwrite: bool, into: ExportTarget) -> None:
-    if not out.exists():
-        return
+def _fingerprint(
+    srcs: tuple[str, ...], spec: PipelineSpec, options: ExportOptions, video: VideoSettings | None
+) -> str:
+    """What an unfinished export must match to be resumed: config, options, encoder, sources."""
+    return canonical_sha256(
+        {
+            "config": spec.to_dict(),
+            "options": _options_doc(options),
+            "encoder": video.encoder if video else "image",
+            "sources": [[n, source_fingerprint(s)] for n, s in zip(source_names(srcs), srcs, strict=True)],
+            "tool": __version__,
+        }
+    )
+
+
+def _prepare(out: Path, overwrite: bool, into: ExportTarget, fingerprint: str) -> None:
+    """Make ``out`` ready: new, resumed (an unfinished export of the same inputs, options and
+    target: its encoded episodes are kept, what the assembly had written is made again), or
+    with ``overwrite`` emptied of a dataset this command wrote. Nothing is deleted before the
+    run knows it goes ahead."""
+    work, marker = out / WORK, out / WORK / "fingerprint"
     entries = [p for p in out.iterdir() if p.name != LOCK]
-    if not entries:
-        return
-    done, unfinished = (out / into.report_path).exists(), (out / WORK).exists()
-    if overwrite and (done or unfinished):
-        for p in entries:
+    done, unfinished = (out / into.report_path).exists(), work.is_dir()
+    same = not done and marker.is_file() and marker.read_text().strip() == fingerprint
+    if entries and not same and not (overwrite and (done or unfinished)):
+        raise Vla0Error(_refusal(out, into, done, unfinished))
+    for p in entries:  # resuming: what the assembly had written, made again from the episodes
+        if not (same and p.name == WORK):
             shutil.rmtree(p) if p.is_dir() else p.unlink()
+    if same:
+        remove_temps(out)
         return
+    work.mkdir(parents=True)
+    with written(marker) as tmp:
+        tmp.write_text(fingerprint)
+
+
+def _refusal(out: Path, into: ExportTarget, done: bool, unfinished: bool) -> str:
     if unfinished and not done:
-        raise Vla0Error(f"{out} holds an unfinished export; pass --overwrite to discard it")
+        return (
+            f"{out} holds an unfinished export of other sources or options (or of another "
+            "version); pass --overwrite to discard it"
+        )
     if done or into.holds_dataset(out):
-        raise Vla0Error(f"{out} already holds a dataset; choose another --out or pass --overwrite")
-    raise Vla0Error(f"{out} is not empty; choose an empty or new folder")
+        return f"{out} already holds a dataset; choose another --out or pass --overwrite"
+    return f"{out} is not empty; choose an empty or new folder"
 
 
 @dataclass(frozen=True)
 class _Scanned:
     episodes: list[tuple[EpisodeInfo, EpisodeTask]]  # in source order
+    resumed: int  # episodes a previous run had encoded, their files checked
 
 
 def _scan_and_encode(
@@ -151,6 +282,7 @@ def _scan_and_encode(
     workers: int,
     pool: Any,
     progress: Progress | None,
+    curation: Curation,
 ) -> _Scanned:
     native = options.image_size is None
     count = ChainProgress(progress, len(srcs), "encode")
@@ -161,12 +293,18 @@ def _scan_and_encode(
             EpisodeTask(ep, str(work), f"ep-{k:05d}-{i:06d}", options.image_size, video)
             for i, (_, ep) in enumerate(scanned)
         ]
-        count.plan(len(tasks[k]))
-        return tasks[k]
+        todo = [t for t in tasks[k] if not _encoded(t)]  # a resumed run keeps what is whole
+        count.plan(len(tasks[k]), resumed=len(tasks[k]) - len(todo))
+        return todo
 
     per_source = run_chained(
         scan_task,
-        [(s, spec, native) for s in srcs],
+        [
+            (location(s, engine), spec, native, curation, k)
+            if curation.active
+            else (location(s, engine), spec, native)
+            for k, s in enumerate(srcs)
+        ],
         tasks_of,
         export_episode,
         engine,
@@ -178,7 +316,20 @@ def _scan_and_encode(
     episodes = [(info, tasks[k][i]) for k, per in enumerate(per_source) for i, (info, _) in enumerate(per)]
     if not episodes:
         raise Vla0Error(f"no episodes in {', '.join(srcs)}")
-    return _Scanned(episodes)
+    return _Scanned(episodes, count.resumed)
+
+
+def _encoded(task: EpisodeTask) -> bool:
+    """Whether a previous run wrote this episode's files whole: its meta, and every file the
+    meta lists with the sha256 it lists."""
+    try:
+        digests = read_json(task.meta).get("sha256") if task.meta.is_file() else None
+    except (Vla0Error, AttributeError):
+        return False
+    if not isinstance(digests, dict) or task.part.name not in digests:
+        return False
+    folder = Path(task.work)
+    return all((folder / n).is_file() and sha256_of(folder / n) == d for n, d in digests.items())
 
 
 def _assemble(
@@ -216,6 +367,50 @@ def _assemble(
         video=video,
     )
     writer = into.begin(out, shape, options)
+    try:
+        resized = _add_episodes(writer, kept, cams, sizes, spec, shape, progress)
+        wrote = writer.finish()
+    except BaseException:
+        writer.abort()
+        raise
+    report = {
+        "tool": f"vla0-data {__version__}",
+        "config": spec.to_dict(),
+        "options": _options_doc(options),
+        "sources": [
+            {"name": n, "fingerprint": source_fingerprint(s)}
+            for n, s in zip(source_names(srcs), srcs, strict=True)
+        ],
+        "episodes": wrote.episodes,
+        "frames": wrote.frames,
+        "dropped": drops.to_dict(),
+        "dropped_episodes": len(scanned.episodes) - len(kept),
+        "resized": resized,
+    }
+    validate(report, "export_report", "export report")
+    write_json_atomic(out / into.report_path, report)
+    return ExportResult(
+        out,
+        wrote.episodes,
+        wrote.frames,
+        drops.to_dict(),
+        resized,
+        video.codec if video else None,
+        workers,
+    )
+
+
+def _add_episodes(
+    writer: TargetWriter,
+    kept: list[tuple[EpisodeInfo, EpisodeTask, dict[str, Any]]],
+    cams: tuple[str, ...],
+    sizes: list[tuple[int, ...]],
+    spec: PipelineSpec,
+    shape: DatasetShape,
+    progress: Progress | None,
+) -> dict[str, int]:
+    """Every kept episode's rows and videos to ``writer``, in order; how many were resized, by camera."""
+    video = shape.video
     resized: dict[str, int] = {}
     for n, (info, task, doc) in enumerate(kept):
         table = pq.ParquetFile(task.part).read()  # read_table imports pyarrow.dataset: 0.5 s
@@ -246,32 +441,11 @@ def _assemble(
         )
         if progress:
             progress("assemble", n + 1, len(kept))
-    wrote = writer.finish()
-    report = {
-        "tool": f"vla0-data {__version__}",
-        "config": spec.to_dict(),
-        "options": {k: list(v) if isinstance(v, tuple) else v for k, v in options.__dict__.items()},
-        "sources": [
-            {"name": n, "fingerprint": source_fingerprint(s)}
-            for n, s in zip(source_names(srcs), srcs, strict=True)
-        ],
-        "episodes": wrote.episodes,
-        "frames": wrote.frames,
-        "dropped": drops.to_dict(),
-        "dropped_episodes": len(scanned.episodes) - len(kept),
-        "resized": resized,
-    }
-    validate(report, "export_report", "export report")
-    write_json_atomic(out / into.report_path, report)
-    return ExportResult(
-        out,
-        wrote.episodes,
-        wrote.frames,
-        drops.to_dict(),
-        resized,
-        video.codec if video else None,
-        workers,
-    )
+    return resized
+
+
+def _options_doc(options: ExportOptions) -> dict[str, Any]:
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in options.__dict__.items()}
 
 
 def _robot_type(srcs: tuple[str, ...], given: str) -> str:

@@ -66,6 +66,10 @@ class TargetWriter(Protocol):
         """Finish every file and write the metadata."""
         ...
 
+    def abort(self) -> None:
+        """Stop after a failure: remove the files being filled (they would be half-written)."""
+        ...
+
 
 class ExportTarget(Protocol):
     """A dataset format ``export`` writes."""

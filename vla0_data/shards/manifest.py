@@ -4,8 +4,11 @@
 
 It is bound to its shards. Everything a decoder depends on (stats, H, D, B, dimension names,
 system prompt, image layout) is hashed into ``binding_sha256``, which every shard also carries
-in its parquet metadata, and every hash is recomputed when the manifest is read: an edited
-manifest, or shards from another conversion beside it, is refused instead of decoding wrong.
+in its parquet metadata; the whole document (every field but those in ``UNBOUND``: the shard
+list with each shard's sha256 and size, the splits' episodes, the config, the sources and their
+fingerprints) is hashed into ``manifest_sha256``. Every hash is recomputed when the manifest is
+read: an edited manifest, or shards from another conversion beside it, is refused instead of
+decoding wrong. What re-hashing could forge, the rows themselves show (``shards.verify``).
 """
 
 from __future__ import annotations
@@ -32,6 +35,8 @@ FORMAT = "vla0-data/manifest"
 VERSION = 2
 STATS_KEY = b"vla0_data.stats_sha256"
 BINDING_KEY = b"vla0_data.binding_sha256"
+DIGEST = "manifest_sha256"
+UNBOUND = (DIGEST, "usage")  # the fields manifest_sha256 does not cover: itself, and advice to readers
 
 USAGE = (
     "Read with vla0_data.load_shards(DIR, split=...) (masking on the fly, shards verified) or "
@@ -48,10 +53,17 @@ def canonical_sha256(doc: Any) -> str:
     return hashlib.sha256(json.dumps(doc, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
 
 
+def manifest_digest(doc: Mapping[str, Any]) -> str:
+    """``manifest_sha256``: the canonical sha256 of the document less its ``UNBOUND`` fields."""
+    return canonical_sha256({k: v for k, v in doc.items() if k not in UNBOUND})
+
+
 def sha256_of(path: str | os.PathLike[str]) -> str:
     """A whole file's sha256, read in blocks."""
+    from vla0_data.storage.rpath import path_of
+
     h = hashlib.sha256()
-    with open(path, "rb") as f:
+    with path_of(path).open("rb") as f:
         for block in iter(lambda: f.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()
@@ -60,14 +72,16 @@ def sha256_of(path: str | os.PathLike[str]) -> str:
 def source_fingerprint(path: str | os.PathLike[str]) -> str:
     """sha256 over every file's relative path, size and first and last MiB: cheap on big bags,
     and it changes when a recording is replaced, extended or cut. Where the recording lies does
-    not enter it."""
-    root = Path(path)
+    not enter it: a recording in object storage has the fingerprint of its local copy."""
+    from vla0_data.storage.rpath import path_of
+
+    root = path_of(path)
     files = sorted(p for p in root.rglob("*") if p.is_file()) if root.is_dir() else [root]
     h = hashlib.sha256()
     for f in files:
         size = f.stat().st_size
         h.update(f"{f.relative_to(root) if root.is_dir() else f.name}\0{size}\0".encode())
-        with open(f, "rb") as fh:
+        with f.open("rb") as fh:
             h.update(fh.read(1 << 20))
             if size > 2 << 20:
                 fh.seek(-(1 << 20), os.SEEK_END)
@@ -78,8 +92,14 @@ def source_fingerprint(path: str | os.PathLike[str]) -> str:
 def source_names(paths: Sequence[str | os.PathLike[str]]) -> list[str]:
     """How the shards name each source: its file or folder name, with as many parent folders as
     it takes to tell the sources apart (``day1/bag``, ``day2/bag``). So the same recordings give
-    the same shards from wherever they are converted, as long as they keep their names."""
-    parts = [Path(os.path.abspath(p)).parts for p in paths]
+    the same shards from wherever they are converted (a local folder or a bucket), as long as
+    they keep their names."""
+    from vla0_data.storage.uri import display, is_uri
+
+    parts = [
+        tuple(display(p).split("://", 1)[1].split("/")) if is_uri(p) else Path(os.path.abspath(p)).parts
+        for p in paths
+    ]
     longest = max((len(p) for p in parts), default=1)
     names: list[str] = []
     for k in range(1, longest + 1):
@@ -91,7 +111,9 @@ def source_names(paths: Sequence[str | os.PathLike[str]]) -> list[str]:
 
 def is_shards_folder(path: str | os.PathLike[str]) -> bool:
     """A conversion's output folder, finished or not (whose reader then says which)."""
-    p = Path(path)
+    from vla0_data.storage.rpath import path_of
+
+    p = path_of(path)
     return (p / MANIFEST).is_file() or (p / WORK).is_dir()
 
 
@@ -317,7 +339,7 @@ class Manifest:
         return {e: name for name, s in self.splits.items() for e in s.episodes}
 
     def to_dict(self) -> dict[str, Any]:
-        return {
+        doc = {
             "format": FORMAT,
             "version": VERSION,
             "tool_version": self.tool_version,
@@ -334,6 +356,7 @@ class Manifest:
             "sources": [s.to_dict() for s in self.sources],
             "usage": USAGE,
         }
+        return {**doc, DIGEST: manifest_digest(doc)}
 
     @classmethod
     def from_dict(cls, m: Mapping[str, Any], where: str) -> Manifest:
@@ -361,8 +384,10 @@ class Manifest:
     def read(cls, out_dir: str | os.PathLike[str], check_shards: bool = True) -> Manifest:
         """The manifest of a finished conversion, checked against itself and (``check_shards``)
         the footers of its shards: row counts and binding. Shard contents are hashed by
-        ``shard_paths``."""
-        root = Path(out_dir)
+        ``shard_paths``. ``out_dir`` may be a URI (``s3://bucket/shards``)."""
+        from vla0_data.storage.rpath import path_of
+
+        root = path_of(out_dir)
         path = root / MANIFEST
         if not path.exists():
             if (root / WORK).is_dir():
@@ -388,8 +413,10 @@ class Manifest:
         validate(doc, "manifest", str(path))
         return write_json_atomic(path, doc)
 
-    def _check_shards(self, root: Path) -> None:
+    def _check_shards(self, root: Any) -> None:
         import pyarrow.parquet as pq
+
+        from vla0_data.storage.rpath import arrow_source
 
         for info in self.splits.values():
             for sh in info.shards:
@@ -397,7 +424,8 @@ class Manifest:
                 if not p.is_file():
                     raise Vla0Error(f"{p}: shard listed in the manifest is missing")
                 try:
-                    meta = pq.read_metadata(p)
+                    src, fs = arrow_source(p)
+                    meta = pq.read_metadata(src, filesystem=fs)
                 except (OSError, ValueError) as e:
                     raise Vla0Error(f"{p}: not a readable parquet shard: {e}") from None
                 kv = meta.metadata or {}
@@ -443,3 +471,6 @@ def _verify(m: Mapping[str, Any], where: str) -> None:
             raise bad(f"split {split!r}: its shards hold {rows} rows, 'counts.frames' says so otherwise")
         if len(info["episodes"]) != m["counts"]["episodes"].get(split):
             raise bad(f"split {split!r}: {len(info['episodes'])} episodes, 'counts.episodes' says otherwise")
+    if manifest_digest(m) != m[DIGEST]:
+        bound = ", ".join(sorted(k for k in m if k not in UNBOUND))
+        raise bad(f"its fields do not match '{DIGEST}' (which covers {bound})")

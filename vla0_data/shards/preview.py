@@ -14,6 +14,7 @@ import numpy as np
 
 from vla0_data.errors import Vla0Error
 from vla0_data.shards.manifest import read_manifest
+from vla0_data.storage.rpath import arrow_source
 
 # Characters per text line under a tile, and the line height of PIL's default font, in pixels.
 _LINE_PX = 12
@@ -30,7 +31,8 @@ def pick_rows(shards: str | os.PathLike[str], n: int, split: str = "train") -> l
     cols = ["images", "task", "action_text", "episode", "frame"]
     rows, start = [], 0
     for path in shard_paths(shards, split):
-        f = pq.ParquetFile(path)
+        src, fs = arrow_source(path)
+        f = pq.ParquetFile(src, filesystem=fs)
         count = f.metadata.num_rows
         local = [i - start for i in want if start <= i < start + count]
         if local:
@@ -60,19 +62,25 @@ def preview_grid(
     n: int = 16,
     masked: bool = False,
     split: str = "train",
+    rows: list[dict[str, Any]] | None = None,
 ) -> Path:
-    """Draw ``n`` rows (images with their captions) into one PNG at ``out``."""
+    """Draw ``n`` rows (images with their captions) into one PNG at ``out``; ``rows``: these
+    instead of the split's (a mixture's, each captioned with its member)."""
     from PIL import Image, ImageDraw
 
     if n < 1:
         raise Vla0Error(f"--n must be at least 1, got {n}")
-    rows = pick_rows(shards, n, split)
+    rows = pick_rows(shards, n, split) if rows is None else rows
     tiles = [Image.open(io.BytesIO(r["images"][0]["bytes"])).convert("RGB") for r in rows]
     w, h = tiles[0].size
     width_chars = max(20, w // 6)
     captions = []
     for r in rows:
-        lines = [f"episode {r['episode']} frame {r['frame']}", *textwrap.wrap(r["task"], width_chars)[:2]]
+        where = f"{r['member']}: " if "member" in r else ""
+        lines = [
+            f"{where}episode {r['episode']} frame {r['frame']}",
+            *textwrap.wrap(r["task"], width_chars)[:2],
+        ]
         lines += ["target:", *textwrap.wrap(r["action_text"], width_chars)]
         if masked:
             lines += ["input (masked):", *textwrap.wrap(masked_text(r), width_chars)]

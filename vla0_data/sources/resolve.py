@@ -4,9 +4,10 @@ itself (a LeRobot dataset's defaults: a format registered with ``own_spec``)."""
 from __future__ import annotations
 
 import re
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 from vla0_data.config.pipeline import ActionSpec, CameraSpec, Overrides, PipelineSpec, VectorSpec
 from vla0_data.errors import Vla0Error
@@ -97,3 +98,51 @@ def resolve_spec(
     given = overrides or Overrides()
     fps = fps if fps is not None else given.fps
     return replace(given, fps=fps, task=task if task is not None else given.task).apply(spec)
+
+
+# The command line's curation options (convert, export, doctor), by parameter name.
+CURATION_FLAGS = (
+    "task_map",
+    "idle_threshold",
+    "idle_window",
+    "idle_keep_edges",
+    "frozen_camera",
+    "min_episode_frames",
+    "max_episode_seconds",
+)
+
+
+def with_curation(spec: PipelineSpec, flags: Mapping[str, Any]) -> PipelineSpec:
+    """``spec`` with the command line's filter and task-map options over its ``[filter]`` and
+    ``task_map``: ``flags`` holds them by :data:`CURATION_FLAGS` name (a command passes its
+    ``locals()``; other names are ignored), None keeping the spec's. ``idle_threshold``: one
+    number or one per dimension, comma-separated; any idle option turns the idle filter on."""
+    from vla0_data.config.pipeline import FilterSpec, IdleSpec
+
+    got = {k: flags.get(k) for k in CURATION_FLAGS}
+    if got["task_map"] is not None:
+        spec = replace(spec, task_map=str(got["task_map"]))
+    if all(v is None for k, v in got.items() if k != "task_map"):
+        return spec
+    f = spec.filter or FilterSpec()
+    text, window, edges = got["idle_threshold"], got["idle_window"], got["idle_keep_edges"]
+    if text is not None or window is not None or edges is not None:
+        idle = f.idle or IdleSpec()
+        threshold = idle.threshold
+        if text is not None:
+            try:
+                values = tuple(float(v) for v in text.split(",") if v.strip())
+            except ValueError:
+                raise Vla0Error(f"--idle-threshold: expected numbers, got {text!r}") from None
+            threshold = values[0] if len(values) == 1 else values
+        idle = replace(
+            idle,
+            threshold=threshold,
+            window=idle.window if window is None else window,
+            keep_edges=idle.keep_edges if edges is None else edges,
+        )
+        f = replace(f, idle=idle)
+    for name in ("frozen_camera", "min_episode_frames", "max_episode_seconds"):
+        if got[name] is not None:
+            f = replace(f, **{name: got[name]})
+    return replace(spec, filter=f)

@@ -14,6 +14,7 @@ from vla0_data.io.stats_file import load_stats
 
 if TYPE_CHECKING:
     from vla0_data.config.pipeline import PipelineSpec
+    from vla0_data.runner.engine import Engine
     from vla0_data.sources.model import Drops
 
 
@@ -79,16 +80,17 @@ def stats_of_sources(
     quantiles: bool = False,
     workers: int | None = 1,
     progress: Callable[[str, int, int], None] | None = None,
+    engine: Engine = "local",
+    ray_address: str | None = None,
 ) -> RecordingStats:
     """Stats over action arrays (every source a ``.npy``/``.parquet`` file) or over recordings,
     read with the spec ``spec()`` resolves to (asked only for recordings); ``progress(phase,
     done, total)`` after each recording is scanned."""
-    from pathlib import Path
-
     from vla0_data.sources import registry
     from vla0_data.sources.model import Drops
+    from vla0_data.storage.rpath import path_of
 
-    paths = [Path(p) for p in sources]
+    paths = [path_of(p) for p in sources]  # a URI as a RemotePath
     if not paths:
         raise StatsError("no sources given")
     recording_suffixes = registry.suffixes()
@@ -101,7 +103,7 @@ def stats_of_sources(
             )
     if all(p.is_file() and p.suffix.lower() in ARRAY_SUFFIXES for p in paths):
         return RecordingStats(stats_of_files(paths, column, names, quantiles), 0, Drops())
-    return stats_of_recordings(paths, spec(), workers, progress=progress)
+    return stats_of_recordings([str(s) for s in sources], spec(), workers, engine, progress, ray_address)
 
 
 @dataclass(frozen=True)
@@ -117,30 +119,37 @@ def stats_of_recordings(
     sources: Sequence[str | os.PathLike[str]],
     spec: PipelineSpec,
     workers: int | None = 1,
-    engine: str = "local",
+    engine: Engine = "local",
     progress: Callable[[str, int, int], None] | None = None,
+    ray_address: str | None = None,
 ) -> RecordingStats:
     """Action stats over the training episodes of recordings, exactly as ``convert`` computes
     them: per-episode stats (computed in parallel, one task per source) merged in order;
-    ``workers=None`` uses every usable CPU.
+    ``workers=None`` uses every usable CPU; ``engine`` and ``ray_address`` as for ``convert``.
 
     No image is decoded, so a format whose cameras do not decide which frames survive (a LeRobot
     dataset, registered with ``cameras_decide_frames=False``) is read without its cameras: its
     videos need not be there (unlike a bag's camera topics, whose message times decide which
     ticks are kept)."""
+    from vla0_data.curate.apply import Curation
     from vla0_data.runner.checks import check_run
-    from vla0_data.runner.engine import resolve_workers, run_tasks
+    from vla0_data.runner.engine import location, ray_engine, resolve_workers, run_tasks
     from vla0_data.runner.scan import scan_task, split_episodes
+    from vla0_data.shards.manifest import source_names
     from vla0_data.sources import detect_format, registry
     from vla0_data.sources.model import Drops
 
     workers = resolve_workers(workers)
     check_run(spec, workers)
     no_cameras = replace(spec, cameras=())
+    srcs = tuple(str(s) for s in sources)
+    curation = Curation.of(spec.filter, spec.task_map, tuple(source_names(srcs)), srcs)  # as convert
     tasks: list[Any] = []
-    for s in sources:
+    for k, s in enumerate(srcs):
         fmt = detect_format(s) if spec.format == "auto" else spec.format
-        tasks.append((str(s), spec if registry.get(fmt).cameras_decide_frames else no_cameras))
+        read = spec if registry.get(fmt).cameras_decide_frames else no_cameras
+        where = location(s, engine)
+        tasks.append((where, read, False, curation, k) if curation.active else (where, read))
     scanned = [0]
 
     def on_done(_: int) -> None:
@@ -148,7 +157,8 @@ def stats_of_recordings(
         if progress:
             progress("scan", scanned[0], len(tasks))
 
-    per_source = run_tasks(scan_task, tasks, engine, workers, on_done=on_done)  # type: ignore[arg-type]
+    with ray_engine(engine, workers, ray_address):
+        per_source = run_tasks(scan_task, tasks, engine, workers, on_done=on_done)  # type: ignore[arg-type]
     infos = [info for per in per_source for info, _ in per]
     train, _ = split_episodes(len(infos), spec.output.val_fraction, spec.output.split_seed)
     parts = [ActionStats.from_dict(infos[i].stats) for i in train if infos[i].stats]

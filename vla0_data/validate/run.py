@@ -11,7 +11,12 @@ from typing import Any
 
 from vla0_data.config.pipeline import PipelineSpec
 from vla0_data.errors import Vla0Error
-from vla0_data.validate.inputs import from_recordings, from_shards, policy_predictions, read_predictions
+from vla0_data.validate.inputs import (  # read_predictions: imported from here by its callers
+    from_recordings,
+    from_shards,
+    policy_predictions,
+    read_predictions,  # noqa: F401
+)
 from vla0_data.validate.report import validate
 
 Bar = Callable[[str, int, str], AbstractContextManager[Callable[[int], None]]]  # (what, total, unit)
@@ -43,12 +48,17 @@ class ValidateRequest:
 def run_validation(req: ValidateRequest, bar: Bar) -> dict[str, Any]:
     """The inputs (shards or recordings) with the flags' overrides, the predictions (a file or a
     policy run on the shards' images), then :func:`validate`."""
+    from vla0_data.mixture.manifest import is_mixture_folder
     from vla0_data.shards.manifest import is_shards_folder
 
     if req.predictions is not None and req.policy is not None:
         raise Vla0Error("give --predictions or --policy, not both")
     if not 0 <= req.max_undecoded_share <= 1:
         raise Vla0Error(f"--max-undecoded-share must lie in [0, 1], got {req.max_undecoded_share:g}")
+    if len(req.sources) == 1 and is_mixture_folder(req.sources[0]):  # per member
+        from vla0_data.validate.mixture import validate_request
+
+        return validate_request(req, bar)
     shards_in = len(req.sources) == 1 and is_shards_folder(req.sources[0])
     if shards_in:
         if req.spec_flags:
@@ -74,14 +84,17 @@ def run_validation(req: ValidateRequest, bar: Bar) -> dict[str, Any]:
 
         inp = replace(inp, stats=load_stats(req.stats_file))
     frames = sum(len(e.actions) for e in inp.episodes)
-    preds = None
+    preds, matched = None, None
     if req.predictions is not None:
-        preds = read_predictions(req.predictions, [e.episode for e in inp.episodes])
+        from vla0_data.validate.predictions_check import match_frames
+
+        matched = match_frames(req.predictions, inp.episodes, chosen=req.episodes is not None)
+        preds = matched.texts
     elif req.policy is not None:
         with bar("predict", frames, "rows") as advance:
             preds = policy_predictions(req.policy, req.sources[0], inp, progress=advance)
     with bar("replay", frames, "frames") as advance:
-        return validate(
+        report = validate(
             inp,
             req.bins_sweep,
             req.max_ee_error_mm,
@@ -91,3 +104,4 @@ def run_validation(req: ValidateRequest, bar: Bar) -> dict[str, Any]:
             max_predicted_ee_error_mm=req.max_predicted_ee_error_mm,
             max_undecoded_share=req.max_undecoded_share,
         )
+    return matched.apply(report) if matched is not None else report
