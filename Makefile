@@ -78,7 +78,7 @@ TEACHER_SEEDS ?= 3
 
 teacher-demo: install
 	rm -rf $(TEACHER)
-	$(BIN)/python -m vla0_data.jumpstart.demos $(TEACHER)/demos --episodes $(TEACHER_DEMOS)
+	$(BIN)/python -m vla0_data.testing.reach_demos $(TEACHER)/demos --episodes $(TEACHER_DEMOS)
 	$(BIN)/vla0-data inspect $(TEACHER)/demos/episode_000
 	$(BIN)/vla0-data convert $(TEACHER)/demos/episode_* --pipeline pipelines/reach_demos.toml --out $(TEACHER)/shards
 	$(BIN)/python -m vla0_data.models.tiny $(TEACHER)/tiny

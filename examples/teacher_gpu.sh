@@ -13,7 +13,7 @@ export MUJOCO_GL=${MUJOCO_GL:-egl}
 
 "$PY" -c 'import torch, sys; sys.exit(0 if torch.cuda.is_available() else "no GPU: use make teacher-demo")'
 rm -rf "$OUT"
-"$PY" -m vla0_data.jumpstart.demos "$OUT/demos" --episodes "$DEMOS"
+"$PY" -m vla0_data.testing.reach_demos "$OUT/demos" --episodes "$DEMOS"
 "$PY" -m vla0_data convert "$OUT"/demos/episode_* --pipeline pipelines/reach_demos.toml --out "$OUT/shards"
 "$PY" -m vla0_data train "$OUT/shards" --out "$OUT/run" --config examples/train/teacher-gpu.toml --model "$MODEL"
 "$PY" -m vla0_data.jumpstart.chain "$OUT/run" --episodes 100 --report "$OUT/policy_alone.json"

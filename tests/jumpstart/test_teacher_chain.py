@@ -20,7 +20,7 @@ from tests.conftest import ROOT
 from vla0_data import Vla0Error
 from vla0_data.convert.run import convert
 from vla0_data.io.schemas import validate as check_schema
-from vla0_data.jumpstart.demos import DemoConfig, demo_spec, write_demos
+from vla0_data.testing.reach_demos import DemoConfig, demo_spec, write_demos
 
 SMALL = DemoConfig(episodes=3, image_size=56)
 

@@ -118,10 +118,10 @@ def write_demos(out: str | os.PathLike[str], cfg: DemoConfig = DemoConfig()) -> 
 
 
 def main(argv: list[str] | None = None) -> None:
-    """``python -m vla0_data.jumpstart.demos OUT [--episodes N] [--seed S]``."""
+    """``python -m vla0_data.testing.reach_demos OUT [--episodes N] [--seed S]``."""
     import argparse
 
-    ap = argparse.ArgumentParser(prog="python -m vla0_data.jumpstart.demos", description=__doc__)
+    ap = argparse.ArgumentParser(prog="python -m vla0_data.testing.reach_demos", description=__doc__)
     ap.add_argument("out")
     ap.add_argument("--episodes", type=int, default=DemoConfig.episodes)
     ap.add_argument("--seed", type=int, default=DemoConfig.seed)
