@@ -40,7 +40,6 @@ def jumpstart(
     from vla0_data.cli.extras import require
 
     require("jumpstart", "torch", "gymnasium")
-    from vla0_data.io.jsonfile import write_json_atomic
     from vla0_data.jumpstart.experiment import JumpstartConfig, compare, plot_curves
     from vla0_data.jumpstart.guidance import ScheduleConfig
     from vla0_data.jumpstart.teachers import teacher_factory
@@ -75,16 +74,10 @@ def jumpstart(
         )
     out.print(t)
     out.print(f"steps to target, guided / alone: {rep['steps_ratio_guided_over_alone']:.2f}")
-    if report is not None:
-        write_json_atomic(report, rep)
-        out.print(f"wrote {report}")
-    if plot is not None:
-        plot_curves(rep, plot)
-        out.print(f"wrote {plot}")
+    _write(rep, report, plot, plot_curves)
 
 
 def _three_arms(cfg, factory, teacher: str, report: Path | None, plot: Path | None, progress) -> None:
-    from vla0_data.io.jsonfile import write_json_atomic
     from vla0_data.io.schemas import validate
     from vla0_data.jumpstart.chain import ARMS, plot_arms, three_arms
     from vla0_data.jumpstart.teachers import ScriptedReachTeacher
@@ -112,9 +105,15 @@ def _three_arms(cfg, factory, teacher: str, report: Path | None, plot: Path | No
     out.print(t)
     ratio = rep["steps_ratio_over_alone"]
     out.print(f"steps to target / alone: scripted {ratio['scripted']:.2f}, policy {ratio['policy']:.2f}")
+    _write(rep, report, plot, plot_arms)
+
+
+def _write(rep: dict, report: Path | None, plot: Path | None, draw) -> None:
+    from vla0_data.io.jsonfile import write_json_atomic
+
     if report is not None:
         write_json_atomic(report, rep)
         out.print(f"wrote {report}")
     if plot is not None:
-        plot_arms(rep, plot)
+        draw(rep, plot)
         out.print(f"wrote {plot}")
