@@ -60,6 +60,9 @@ class NpzTarget:
     def begin(self, out: Path, shape: DatasetShape, options) -> NpzWriter:
         return NpzWriter(out, shape)
 
+    def card(self, out: Path, report) -> str:
+        return f"# npz\n\n{report['episodes']} episode(s), {report['frames']} frames\n"
+
 
 @pytest.fixture(scope="module")
 def bag(tmp_path_factory):
@@ -78,6 +81,7 @@ def test_a_second_target_is_one_module(bag, tmp_path):
     assert json.loads((tmp_path / "npz" / "shape.json").read_text())["fps"] == 15.0
     report = json.loads((tmp_path / "npz" / target.report_path).read_text())
     assert (report["episodes"], report["frames"]) == (1, r.frames)
+    assert (tmp_path / "npz" / "README.md").read_text() == f"# npz\n\n1 episode(s), {r.frames} frames\n"
     # the same reading, written by the LeRobot target: the same actions
     lr = export([bag], SPEC, tmp_path / "lerobot", ExportOptions(video="image"), workers=1)
     (data,) = sorted((tmp_path / "lerobot" / "data").rglob("*.parquet"))

@@ -97,3 +97,32 @@ def test_time_is_stored_the_same_way_for_every_source(tmp_path):
     assert all(r["log_time_ns"] is None for r in from_lerobot)
     first = [r for r in from_lerobot if r["frame"] == 0]
     assert first and all(r["timestamp"] == 0.0 for r in first)
+
+
+def test_an_exported_dataset_has_a_card(tmp_path):
+    import json
+
+    from vla0_data.export import ExportOptions, export
+
+    spec = PipelineSpec.load(ROOT / "pipelines" / "so100_ros2.toml")
+    out = tmp_path / "lerobot"
+    export(SAMPLE[:2], spec, out, ExportOptions(video="image", robot_type="so100_follower"), workers=1)
+    text = (out / "README.md").read_text()
+    meta = yaml.safe_load(re.match(r"^---\n(.*?)\n---\n", text, re.S).group(1))
+    info = json.loads((out / "meta" / "info.json").read_text())
+    report = json.loads((out / "meta" / "vla0_export.json").read_text())
+    assert (
+        meta["task_categories"] == ["robotics"]
+        and "LeRobot" in meta["tags"]
+        and "so100_follower" in meta["tags"]
+    )
+    assert meta["size_categories"] == [size_category(info["total_frames"])]
+    assert meta["configs"][0]["data_files"] == [{"split": "train", "path": "data/*/*.parquet"}]
+    for key, feature in info["features"].items():
+        assert f"| {key} | {feature['dtype']} |" in text
+    stats = json.loads((out / "meta" / "stats.json").read_text())
+    for name, lo in zip(info["features"]["action"]["names"], stats["action"]["min"], strict=True):
+        assert f"| action | {name} | {lo:.6g} |" in text
+    for s in report["sources"]:
+        assert f"| {s['name']} |" in text
+    assert json.dumps(info, indent=2) in text

@@ -12,7 +12,7 @@ roll over by size as LeRobot's writer does; chunks hold ``chunks_size`` files.
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -27,6 +27,7 @@ from vla0_data.export.target import DatasetShape, ExportedEpisode, TargetReport
 from vla0_data.export.video import VideoAppender, VideoSettings, available_encoder
 from vla0_data.io.arrow import table
 from vla0_data.io.durable import replace_durably, temp_path, written
+from vla0_data.io.jsonfile import read_json
 from vla0_data.sources.lerobot.layout import INFO, V3_DATA, V3_EPISODES, V3_TASKS, V3_VIDEO
 
 if TYPE_CHECKING:
@@ -310,6 +311,11 @@ class LeRobotV3:
 
     def holds_dataset(self, out: Path) -> bool:
         return (out / INFO).exists()
+
+    def card(self, out: Path, report: Mapping[str, Any]) -> str:
+        from vla0_data.export.card import lerobot_card
+
+        return lerobot_card(read_json(out / INFO), read_json(out / STATS), report)
 
     def begin(self, out: Path, shape: DatasetShape, options: ExportOptions) -> DatasetWriter:
         layout = Layout(

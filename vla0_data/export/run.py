@@ -45,6 +45,7 @@ from vla0_data.runner.engine import (
 )
 from vla0_data.runner.progress import ChainProgress, Progress
 from vla0_data.runner.scan import EpisodeInfo, scan_task
+from vla0_data.shards.card import CARD
 from vla0_data.shards.manifest import canonical_sha256, sha256_of, source_fingerprint, source_names
 from vla0_data.sources import Episode
 from vla0_data.sources.lerobot.layout import INFO
@@ -388,6 +389,8 @@ def _assemble(
         "resized": resized,
     }
     validate(report, "export_report", "export report")
+    with written(out / CARD) as tmp:  # before the report, the commit point
+        tmp.write_text(into.card(out, report))
     write_json_atomic(out / into.report_path, report)
     return ExportResult(
         out,

@@ -10,10 +10,10 @@ implements these (LeRobot v3.0: :mod:`vla0_data.export.lerobot_v3`), listed in `
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -94,3 +94,8 @@ class ExportTarget(Protocol):
         ...
 
     def begin(self, out: Path, shape: DatasetShape, options: ExportOptions) -> TargetWriter: ...
+
+    def card(self, out: Path, report: Mapping[str, Any]) -> str:
+        """The dataset's card (``README.md`` at its root: the Hugging Face dataset card format),
+        from the finished dataset in ``out`` and export's ``report``."""
+        ...
