@@ -2,6 +2,7 @@
 needs, read back by the ``datasets`` library itself."""
 
 import re
+from dataclasses import replace
 
 import datasets
 import pytest
@@ -126,3 +127,26 @@ def test_an_exported_dataset_has_a_card(tmp_path):
     for s in report["sources"]:
         assert f"| {s['name']} |" in text
     assert json.dumps(info, indent=2) in text
+
+
+def test_inspect_and_the_card_say_what_the_action_claims_rest_on(shards, tmp_path):
+    import json
+    import sys
+
+    from tests import procs
+
+    text = (shards / "README.md").read_text()
+    assert "action kind absolute (assumed: the defaults); units rad (assumed: the defaults)" in text
+    cli = [sys.executable, "-m", "vla0_data", "inspect", shards]
+    doc = json.loads(procs.run([*cli, "--json"], capture_output=True, text=True).stdout)
+    assert doc["claims"]["kind"] == {"value": "absolute", "basis": "assumed"}
+    assert "(assumed: the defaults)" in procs.run(cli, capture_output=True, text=True).stdout
+    # a spec that states them
+    spec = PipelineSpec.load(ROOT / "pipelines" / "so100_ros2.toml")
+    stated = replace(spec, robot=replace(spec.robot, units=("deg",), action="delta"))
+    out = tmp_path / "stated"
+    convert(SAMPLE[:1], stated.with_overrides(image_width=16, image_height=16), out)
+    assert (
+        "action kind delta (the pipeline spec); units deg (the pipeline spec)"
+        in (out / "README.md").read_text()
+    )

@@ -112,6 +112,9 @@ def _print_shards(s: dict[str, Any]) -> None:
         f"images {im['width']}x{im['height']} {im['format']} ({', '.join(im['cameras'])})",
         highlight=False,
     )
+    from vla0_data.core.claims import describe
+
+    out.print(describe(s["claims"]), highlight=False)
     t = Table(title="splits")
     for col in ("split", "episodes", "frames", "shards", "MB"):
         t.add_column(col, justify="left" if col == "split" else "right")

@@ -94,7 +94,7 @@ def shards_card(manifest: Manifest) -> str:
         "## Actions",
         "",
         f"{a.horizon} steps x {a.dims} dimensions, B = {a.bins}, at {m.config.get('fps', '?')} Hz; "
-        f"stats {m.stats_source} over the training split.",
+        f"stats {m.stats_source} over the training split; {_claims_line(m)}.",
         "",
         *table(
             ["dimension", "min", "max"],
@@ -123,6 +123,13 @@ def shards_card(manifest: Manifest) -> str:
         "",
     ]
     return "\n".join(lines)
+
+
+def _claims_line(m: Manifest) -> str:
+    from vla0_data.core.claims import describe
+    from vla0_data.shards.inspect import claims_of
+
+    return describe(claims_of(m))
 
 
 def _yaml_str(text: str) -> str:

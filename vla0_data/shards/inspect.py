@@ -56,6 +56,15 @@ def inspect_shards(path: str | os.PathLike[str], verify: bool = False) -> dict[s
         "dropped": m.counts.to_dict()["dropped"],
         "clipped": m.counts.to_dict()["clipped"],
         "sources": [{k: getattr(s, k) for k in ("name", "format", "episodes", "path")} for s in m.sources],
+        "claims": claims_of(m),
         "binding_sha256": m.binding_sha256,
         "checked": CHECKED[verify],
     }
+
+
+def claims_of(m: Any) -> dict[str, Any]:
+    """What the actions' kind and units rest on (see :mod:`vla0_data.core.claims`)."""
+    from vla0_data.core.claims import DEFAULT_KIND, DEFAULT_UNITS, action_claims
+
+    robot = m.config.get("robot", {})
+    return action_claims(m.action.names, robot.get("action", DEFAULT_KIND), robot.get("units", DEFAULT_UNITS))
