@@ -169,9 +169,10 @@ def test_a_decompression_bomb_among_good_frames_is_dropped_and_counted(tmp_path)
     assert all(camera_index(f.images["front"]) % 4 != 3 for f in fr)
     assert read_all(cut)[0][0].drops.to_dict() == ep.drops.to_dict()  # counted as a cut image is
 
-    manifest = convert([bomb], ROS_SPEC, tmp_path / "shards", workers=1).manifest
+    spec = ROS_SPEC.with_overrides(task="pick")
+    manifest = convert([bomb], spec, tmp_path / "shards", workers=1).manifest
     assert manifest.counts.dropped["camera:front"]["decode_error"] == bad
-    exported = export([bomb], ROS_SPEC, tmp_path / "ds", ExportOptions(video="libx264"), workers=1)
+    exported = export([bomb], spec, tmp_path / "ds", ExportOptions(video="libx264"), workers=1)
     assert exported.dropped["camera:front"]["decode_error"] == bad
 
 
