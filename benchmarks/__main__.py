@@ -8,7 +8,19 @@ import platform
 import sys
 from pathlib import Path
 
-from benchmarks import codec, convert, export, jumpstart, report, sources, train
+from benchmarks import (
+    cluster,
+    codec,
+    convert,
+    doctor,
+    export,
+    jumpstart,
+    mixture,
+    report,
+    sources,
+    storage,
+    train,
+)
 from benchmarks.timing import markdown
 from vla0_data.runner.engine import usable_cpus
 
@@ -17,7 +29,11 @@ SECTIONS = {
     "sources": sources.run,
     "convert": convert.run,
     "export": export.run,
+    "storage": storage.run,
+    "cluster": cluster.run,
+    "doctor": doctor.run,
     "train": train.run,
+    "mixture": mixture.run,
     "jumpstart": jumpstart.run,
 }
 

@@ -18,10 +18,12 @@ import import_graph
 LAYERS: list[set[str]] = [
     {"errors", "_version"},
     {"core"},  # pure: no I/O
+    {"storage"},  # where bytes live: local paths and object stores (URIs), the commit protocol
     {"io"},  # files, schemas, arrow
     {"config", "sim", "models"},  # the spec dataclasses; the simulated arm; model families
     {"sources"},  # recordings: the format registry and its readers
     {"shards"},  # the shard format and manifest
+    {"curate", "mixture"},  # doctor's detectors, [filter] and task maps; shard folders as one stream
     {"runner"},  # the process/Ray engine, the scan and checks every job starts with
     {"convert", "export", "stats"},  # the jobs over recordings
     {"train"},

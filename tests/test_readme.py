@@ -111,11 +111,16 @@ def test_shell_block_runs_as_written(workdir, k):
         assert report["passed"] and report["episodes"] == [1] and len(preds) == report["frames"] > 0
         assert sum(report["predicted"]["statuses"].values()) == len(preds)
         assert json.loads((workdir / "loop/predict.json").read_text())["rows"] == len(preds)
+    elif "vla0-data mix" in code:  # docs/mixtures.md: two members of the sample, one mixture
+        doc = json.loads((workdir / "mix/arms/mixture.json").read_text())
+        assert [m["name"] for m in doc["members"]] == ["fast", "slow"] and doc["epoch_rows"] == 260
     elif "vla0-data export" in code:  # the sample's LeRobot copy, as examples/ holds it
         made, committed = workdir / "build/readme/lerobot", ROOT / "examples/data/sim/lerobot"
         assert json.loads((made / "meta/info.json").read_text())["total_frames"] == 585
         for rel in ("data/chunk-000/file-000.parquet", "meta/tasks.parquet", "meta/stats.json"):
             assert (made / rel).read_bytes() == (committed / rel).read_bytes(), rel
+    elif "vla0_data.storage.local_server" in code:  # docs/storage.md: the sample from S3 into S3
+        assert "s3://demo/shards" in r.stdout and "episode_0 0 " in r.stdout, r.stdout[-3000:]
     # Any other block: exiting 0 with no traceback (asserted above) is its check.
 
 

@@ -17,10 +17,12 @@ from rich.console import Console
 from vla0_data._version import __version__
 from vla0_data.cli import (
     convert,
+    doctor,
     encode,
     export,
     inspect,
     jumpstart,
+    mix,
     predict,
     preview,
     prompt,
@@ -32,7 +34,7 @@ from vla0_data.cli._shared import WRITING, out
 from vla0_data.cli.entry import show_warnings_as_ours
 from vla0_data.cli.examples import epilog
 from vla0_data.cli.extras import missing_extra_message
-from vla0_data.errors import Vla0Error
+from vla0_data.errors import Terminated, Vla0Error
 
 app = typer.Typer(
     name="vla0-data",
@@ -46,6 +48,7 @@ app = typer.Typer(
 for _command in (
     stats.stats,
     convert.convert,
+    mix.mix,
     export.export,
     train.train,
     predict.predict,
@@ -53,6 +56,7 @@ for _command in (
     jumpstart.jumpstart,
     encode.encode,
     inspect.inspect,
+    doctor.doctor,
     preview.preview,
     prompt.prompt,
 ):
@@ -87,6 +91,8 @@ def main() -> None:
         _fail(str(e))
     except OSError as e:  # read-only output, disk full, a file-size limit: the OS said no
         _fail(_os_error(e))
+    except Terminated:
+        _fail("terminated (SIGTERM)", code=143)
     except (typer.Abort, KeyboardInterrupt):
         _fail("aborted", code=130)
     except typer.Exit as e:

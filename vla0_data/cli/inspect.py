@@ -10,40 +10,67 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from vla0_data.cli import _shared as opt
 from vla0_data.cli._shared import RECORDINGS, out
 from vla0_data.errors import Vla0Error
 
 
 def inspect(
     source: Annotated[
-        Path,
-        typer.Argument(help=f"A recording ({RECORDINGS}), or a shards folder."),
+        str,
+        typer.Argument(
+            help=f"A recording ({RECORDINGS}), a shards folder or a mixture folder; a path or a URI (s3://...)."
+        ),
     ],
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object instead of tables.")] = False,
     suggest_pipeline: Annotated[
         Path | None,
         typer.Option("--suggest-pipeline", help="Write a pipeline spec (TOML) to edit and pass to convert."),
     ] = None,
+    verify: Annotated[
+        bool,
+        typer.Option(
+            "--verify",
+            help="A shards folder: also hash every shard and check every row against the manifest "
+            "(reads every shard; without it only the manifest and the shards' footers are checked).",
+        ),
+    ] = False,
+    storage_endpoint: opt.StorageEndpointOpt = None,
 ) -> None:
     """List streams (type, count, rate, span), episodes, cameras and joint topics of a recording;
     or summarise a folder written by convert (splits, H/D/B, stats, sources)."""
+    from vla0_data.mixture.manifest import inspect_mixture, is_mixture_folder
     from vla0_data.shards.inspect import inspect_shards
     from vla0_data.shards.manifest import is_shards_folder
     from vla0_data.sources.inspect import inspect_recording
     from vla0_data.sources.suggest import suggest_spec
 
-    if is_shards_folder(source):
+    found, _ = opt.locations([source], storage_endpoint)
+    if len(found) != 1:
+        raise Vla0Error(f"{source}: matches {len(found)} objects; inspect takes one")
+    source = found[0]
+    if is_shards_folder(source) or is_mixture_folder(source):
         if suggest_pipeline is not None:
             raise Vla0Error(
                 f"{source}: a shards folder has no streams to suggest a pipeline from; the pipeline "
                 "it was converted with is the manifest's 'config'"
             )
-        summary = inspect_shards(source)
+        summary = inspect_mixture(source) if is_mixture_folder(source) else inspect_shards(source, verify)
         if as_json:
             typer.echo(json.dumps(summary, indent=2))
+        elif summary["format"] == "mixture":
+            from vla0_data.cli.mix import print_members
+
+            print_members(
+                summary,
+                f"{summary['path']}: mixture of {len(summary['members'])} members, "
+                f"{summary['epoch_rows']} rows an epoch",
+            )
         else:
             _print_shards(summary)
         return
+    if verify:
+        raise Vla0Error(f"{source}: --verify checks a shards folder written by convert; this is a recording")
     info = inspect_recording(source)
     if suggest_pipeline is not None:
         suggestion = suggest_spec(source)
@@ -85,6 +112,9 @@ def _print_shards(s: dict[str, Any]) -> None:
         f"images {im['width']}x{im['height']} {im['format']} ({', '.join(im['cameras'])})",
         highlight=False,
     )
+    from vla0_data.core.claims import describe
+
+    out.print(describe(s["claims"]), highlight=False)
     t = Table(title="splits")
     for col in ("split", "episodes", "frames", "shards", "MB"):
         t.add_column(col, justify="left" if col == "split" else "right")
@@ -106,3 +136,4 @@ def _print_shards(s: dict[str, Any]) -> None:
     dropped = sum(n for reasons in s["dropped"].values() for n in reasons.values())
     if dropped:
         out.print(f"dropped: {dropped} tick(s) (vla0-data inspect --json lists them by stream and reason)")
+    out.print(f"checked: {s['checked']}", highlight=False)

@@ -13,12 +13,11 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 from vla0_data.errors import Vla0Error
-from vla0_data.io.durable import replace_durably
+from vla0_data.io.durable import written
 from vla0_data.io.paths import check_readable
 from vla0_data.io.schemas import validate
 
@@ -31,24 +30,21 @@ def write_json_atomic(path: str | os.PathLike[str], doc: Any) -> Path:
     """Write via a temporary file and a durable rename, so a reader never sees half a file."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(doc, f, indent=2, sort_keys=False, allow_nan=False)
-            f.write("\n")
-        os.chmod(tmp, 0o644)  # mkstemp creates 0600; the file is meant to be shared
-        replace_durably(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with written(path) as tmp, open(tmp, "w") as f:  # .NAME.PID.tmp, a name folder checks know
+        json.dump(doc, f, indent=2, sort_keys=False, allow_nan=False)
+        f.write("\n")
     return path
 
 
 def read_text(path: str | os.PathLike[str], what: str = "file") -> str:
     """The text of a regular UTF-8 file, without a leading BOM; a missing, unreadable or
-    non-UTF-8 file is one :class:`Vla0Error` naming it."""
-    path = Path(path)
-    check_readable(path, what)
+    non-UTF-8 file is one :class:`Vla0Error` naming it. A URI (``s3://...``) is read from its
+    storage."""
+    from vla0_data.storage.rpath import path_of
+
+    path = path_of(path)
+    if isinstance(path, Path):
+        check_readable(path, what)
     try:
         data = path.read_bytes()
     except FileNotFoundError:

@@ -43,7 +43,10 @@ class TeacherAdapter:
     step: int = -1
 
     def delta(self, observation: Mapping[str, Any], state: np.ndarray) -> np.ndarray:
-        chunk = np.asarray(self.teacher(observation), dtype=np.float64)
+        return self.delta_of(self.teacher(observation), state)
+
+    def delta_of(self, chunk: Any, state: np.ndarray) -> np.ndarray:
+        chunk = np.asarray(chunk, dtype=np.float64)
         if chunk.ndim != 2 or chunk.shape[1] != len(state):
             raise Vla0Error(f"the teacher returned shape {chunk.shape}; expected (H, {len(state)})")
         return (chunk[self.step] - state) / self.action_scale

@@ -23,6 +23,7 @@ def check_run(spec: PipelineSpec, workers: int) -> None:
 
 def check_sources_exist(sources: Sequence[str | os.PathLike[str]]) -> None:
     """Refuse a missing source at once: before a pool starts, whose workers a refused run would
-    otherwise wait for before it exits."""
+    otherwise wait for before it exits. A URI is looked up in its storage (a missing bucket,
+    wrong credentials or an unreachable endpoint are refused here, in one line)."""
     for s in sources:
         check_recording_path(s)

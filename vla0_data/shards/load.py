@@ -8,7 +8,8 @@ same row masks the same way whatever the worker layout. The clean ``action_text`
 from __future__ import annotations
 
 import os
-from pathlib import Path
+from collections.abc import Iterator
+from importlib import import_module
 from typing import Any
 
 import numpy as np
@@ -18,8 +19,11 @@ from vla0_data.core.masking import MaskingConfig, mask_positions, masking_rng
 from vla0_data.core.stats import ActionStats
 from vla0_data.errors import Vla0Error
 from vla0_data.shards.manifest import Manifest, read_manifest, sha256_of
+from vla0_data.storage.rpath import RemotePath, arrow_source, path_of
+from vla0_data.storage.uri import is_uri
 
 DEFAULT_MASKING = MaskingConfig()
+MIXTURE = "mixture.json"  # what ``vla0-data mix`` writes (vla0_data.mixture.manifest.MIXTURE)
 
 
 def sample_key(episode: int, frame: int) -> int:
@@ -33,11 +37,15 @@ def _stats_equal(a: ActionStats, b: ActionStats) -> bool:
 
 def shard_paths(path: str | os.PathLike[str], split: str = "train", verify: bool = True) -> list[str]:
     """The split's shard files. The manifest is checked against itself and the shards' footers
-    (binding, rows) on reading; ``verify`` also hashes every shard against its sha256."""
-    return _split_files(Path(path), read_manifest(path), split, verify)
+    (binding, rows) on reading; ``verify`` also hashes every shard against its sha256 and checks
+    its rows (``shards.verify``: action text, episodes, order). For a URI
+    (``s3://bucket/shards``) the shards are URIs too."""
+    return _split_files(path_of(path), read_manifest(path), split, verify)
 
 
-def _split_files(root: Path, m: Manifest, split: str, verify: bool) -> list[str]:
+def _split_files(root: Any, m: Manifest, split: str, verify: bool) -> list[str]:
+    from vla0_data.shards.verify import verify_rows
+
     out = []
     for sh in m.split(split, root).shards:
         p = root / sh.path
@@ -45,7 +53,9 @@ def _split_files(root: Path, m: Manifest, split: str, verify: bool) -> list[str]
             raise Vla0Error(f"{p}: shard listed in the manifest is missing")
         if verify and sha256_of(p) != sh.sha256:
             raise Vla0Error(f"{p}: sha256 does not match the manifest (the shard was changed or is corrupt)")
-        out.append(str(p))
+        out.append(p.uri if isinstance(p, RemotePath) else str(p))
+    if verify:
+        verify_rows(root, m, [split])
     return out
 
 
@@ -68,14 +78,29 @@ def load_shards(
 
     ``stats``: the stats a model was trained with; shards encoded with others are refused.
     ``masking=None`` adds no ``mask_positions`` column.
+
+    A folder written by ``vla0-data mix`` streams its members interleaved
+    (:mod:`vla0_data.mixture.stream`), epoch ``epoch`` of the mixture, each row with its member.
     """
     import datasets
 
+    if os.path.isfile(os.path.join(os.fspath(path), MIXTURE)):  # a local mixture folder
+        if not streaming or stats is not None or split != "train":
+            raise Vla0Error(
+                f"{path}: a mixture streams its members' own splits, each with its own stats: "
+                "load it with streaming=True, split='train' and no stats"
+            )
+        # the mixture layer sits above the shard format: named here, imported when asked for
+        load_mixture = import_module("vla0_data.mixture.stream").load_mixture
+        return load_mixture(path, masking, seed, epoch, verify=verify)
     m = read_manifest(path)
     if stats is not None and not _stats_equal(stats, m.action_stats()):
         raise Vla0Error(f"{path}: the shards were encoded with other stats than the ones given")
-    files = _split_files(Path(path), m, split, verify)
-    ds = datasets.load_dataset("parquet", data_files=files, split="train", streaming=streaming)
+    files = _split_files(path_of(path), m, split, verify)
+    if is_uri(str(path)):
+        ds = _remote_dataset(files, streaming)
+    else:
+        ds = datasets.load_dataset("parquet", data_files=files, split="train", streaming=streaming)
     if streaming:
         ds = _decoded_once(ds)
     if masking is None:
@@ -98,6 +123,30 @@ def load_shards(
 
     ds.set_transform(transform)
     return ds
+
+
+def _shard_rows(files: list[str]) -> Iterator[dict[str, Any]]:
+    """The rows of these shards in order, read in row groups with ranged reads."""
+    import pyarrow.parquet as pq
+
+    for f in files:
+        src, fs = arrow_source(RemotePath(f))
+        with pq.ParquetFile(src, filesystem=fs) as pf:
+            for batch in pf.iter_batches(batch_size=256):
+                yield from batch.to_pylist()
+
+
+def _remote_dataset(files: list[str], streaming: bool) -> Any:
+    """The shards in object storage as ``load_dataset("parquet", ...)`` gives local ones: the
+    same features (from the shards' own metadata) and rows, one generator shard per file (so a
+    streaming dataset splits across ranks and DataLoader workers by file, as it does locally)."""
+    import datasets
+    import pyarrow.parquet as pq
+
+    src, fs = arrow_source(RemotePath(files[0]))
+    features = datasets.Features.from_arrow_schema(pq.read_schema(src, filesystem=fs))
+    cls = datasets.IterableDataset if streaming else datasets.Dataset
+    return cls.from_generator(_shard_rows, features=features, gen_kwargs={"files": files})
 
 
 def _decoded_once(ds: Any) -> Any:

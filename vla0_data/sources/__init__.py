@@ -16,13 +16,13 @@ from __future__ import annotations
 import os
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from vla0_data.errors import Vla0Error
 from vla0_data.io.folders import MANIFEST, WORK
 from vla0_data.io.paths import check_recording_path
 from vla0_data.sources import registry
+from vla0_data.storage.rpath import path_of
 
 if TYPE_CHECKING:
     from vla0_data.sources.backend import RecordingError
@@ -60,14 +60,15 @@ def naming(path: str | os.PathLike[str]) -> Iterator[None]:
     except Vla0Error as e:
         if str(path) in str(e):
             raise
-        raise Vla0Error(f"{path}: {e}") from None
+        raise type(e)(f"{path}: {e}") from None  # the same kind of error (a refusal stays one)
 
 
 def detect_format(path: str | os.PathLike[str]) -> str:
     """The registered format that claims ``path`` (``lerobot``, ``rosbag``, ``mcap`` (non-ROS
-    MCAP), ...), from the path and file header; a shards folder is refused by name."""
-    p = Path(path)
-    check_recording_path(p)  # present, and no FIFO, NUL byte or symlink loop
+    MCAP), ...), from the path and file header; a shards folder is refused by name. A URI
+    (``s3://...``) is looked at in its storage."""
+    p = path_of(path)
+    check_recording_path(p)  # present, and no FIFO, NUL byte or symlink loop (a URI: in its storage)
     if p.is_dir():
         if (p / MANIFEST).exists():
             raise Vla0Error(f"{p}: a vla0-data shards folder ({MANIFEST}), not a recording")
@@ -87,7 +88,7 @@ def open_recording(
     if fmt == registry.AUTO:
         return registry.get(detect_format(path)).open(path, tuple(msg_files))
     asked = registry.get(fmt)
-    if Path(path).exists() and not asked.claims(Path(path)):
+    if path_of(path).exists() and not asked.claims(path_of(path)):
         try:
             found = detect_format(path)
         except Vla0Error:  # nothing else claims it either: let the reader asked for try
