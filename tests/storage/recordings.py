@@ -16,7 +16,7 @@ from vla0_data.testing.recordings import (
 
 CFG = SynthConfig(duration_s=1.5, image_size=(96, 72))
 # the source tests' specs, with small images and shards (several shards from a short recording)
-SMALL = {"image_width": 64, "image_height": 48, "shard_size_mb": 0.02}
+SMALL = {"image_width": 64, "image_height": 48, "shard_size_mb": 0.02, "task": "pick up the cube"}
 ROS_SPEC = sources.ROS_SPEC.with_overrides(**SMALL)
 FOX_SPEC = sources.FOX_SPEC.with_overrides(**SMALL)
 LEROBOT = ROOT / "examples/data/sim/lerobot"  # LeRobot v3.0 with AV1/H.264 video, as export writes it

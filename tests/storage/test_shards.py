@@ -110,3 +110,17 @@ def test_train_streams_shards_from_s3(s3, shards, tmp_path):
     assert r.returncode == 0, r.stderr[-3000:]
     kept = json.loads((tmp_path / "run" / "vla0_manifest.json").read_text())
     assert kept == json.loads((shards[0] / "manifest.json").read_text())
+
+
+def test_shards_rewritten_under_the_same_uri_are_never_read_from_a_stale_cache(s3, tmp_path):
+    """``datasets`` caches a map-style dataset by its generator's arguments: the shards' hashes
+    are among them, so another conversion published under the same URI reads as itself."""
+    bag = str(write("ros2-mcap", tmp_path))
+    uri = f"{s3.bucket('shards')}/rewritten"
+    for task in ("stack the cups", "open the drawer"):
+        local = convert(
+            [bag], ROS_SPEC.with_overrides(task=task, val_fraction=0.0), tmp_path / task, workers=1
+        )
+        s3.upload(Path(local.out_dir), uri)
+        rows = list(load_shards(uri, streaming=False, masking=None))
+        assert rows and {r["task"] for r in rows} == {task}

@@ -50,13 +50,15 @@ def test_a_recording_in_s3_converts_to_the_shards_of_its_local_copy(kind, upload
     shards = sorted(k for k in a if k.startswith("data/"))
     assert len(shards) >= 2, "the fixture is meant to give several shards"
     assert {k: a[k] for k in shards} == {k: b[k] for k in b if k.startswith("data/")}
-    # the manifest differs only where it names where the source lay
+    # the manifest differs only where it names where the source lay (and in the digest that binds
+    # the whole manifest, that path included)
     import json
 
     ma, mb = (json.loads((Path(d) / "manifest.json").read_text()) for d in (here, there))
     assert mb["sources"][0]["path"] == uri
     for m in (ma, mb):
         m["sources"][0].pop("path")
+        m.pop("manifest_sha256")
     assert ma == mb
 
 

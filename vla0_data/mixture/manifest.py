@@ -28,7 +28,10 @@ VERSION = 1
 
 
 def is_mixture_folder(path: str | os.PathLike[str]) -> bool:
-    return (Path(path) / MIXTURE).is_file()
+    """Whether ``path`` (a folder, or a URI in object storage) holds a mixture written by ``mix``."""
+    from vla0_data.storage.rpath import path_of
+
+    return (path_of(path) / MIXTURE).is_file()
 
 
 @dataclass(frozen=True)

@@ -98,7 +98,8 @@ def load_shards(
         raise Vla0Error(f"{path}: the shards were encoded with other stats than the ones given")
     files = _split_files(path_of(path), m, split, verify)
     if is_uri(str(path)):
-        ds = _remote_dataset(files, streaming)
+        shas = [sh.sha256 for sh in m.split(split, path_of(path)).shards]
+        ds = _remote_dataset(files, streaming, shas)
     else:
         ds = datasets.load_dataset("parquet", data_files=files, split="train", streaming=streaming)
     if streaming:
@@ -125,8 +126,10 @@ def load_shards(
     return ds
 
 
-def _shard_rows(files: list[str]) -> Iterator[dict[str, Any]]:
-    """The rows of these shards in order, read in row groups with ranged reads."""
+def _shard_rows(files: list[str], sha256: list[str]) -> Iterator[dict[str, Any]]:
+    """The rows of these shards in order, read in row groups with ranged reads. ``sha256`` (the
+    manifest's hashes of the files) is what the rows are: ``datasets`` keys its cache on these
+    arguments, so a shard rewritten under the same name is never read from a stale cache."""
     import pyarrow.parquet as pq
 
     for f in files:
@@ -136,7 +139,7 @@ def _shard_rows(files: list[str]) -> Iterator[dict[str, Any]]:
                 yield from batch.to_pylist()
 
 
-def _remote_dataset(files: list[str], streaming: bool) -> Any:
+def _remote_dataset(files: list[str], streaming: bool, sha256: list[str]) -> Any:
     """The shards in object storage as ``load_dataset("parquet", ...)`` gives local ones: the
     same features (from the shards' own metadata) and rows, one generator shard per file (so a
     streaming dataset splits across ranks and DataLoader workers by file, as it does locally)."""
@@ -146,7 +149,7 @@ def _remote_dataset(files: list[str], streaming: bool) -> Any:
     src, fs = arrow_source(RemotePath(files[0]))
     features = datasets.Features.from_arrow_schema(pq.read_schema(src, filesystem=fs))
     cls = datasets.IterableDataset if streaming else datasets.Dataset
-    return cls.from_generator(_shard_rows, features=features, gen_kwargs={"files": files})
+    return cls.from_generator(_shard_rows, features=features, gen_kwargs={"files": files, "sha256": sha256})
 
 
 def _decoded_once(ds: Any) -> Any:

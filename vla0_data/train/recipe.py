@@ -106,7 +106,7 @@ def train(shards: str | os.PathLike[str], output: str | os.PathLike[str], cfg: T
     from vla0_data.train.arguments import shard_training_arguments
     from vla0_data.train.collator import Vla0Collator, epoch_callback
 
-    shards, output = path_of(shards), Path(output)
+    location, shards, output = shards, path_of(shards), Path(output)
     mixture = read_mixture(shards) if is_mixture_folder(shards) else None
     # a mixture's members share one image layout (vla0-data mix checks it): the first stands for all
     manifest = mixture.members[0].manifest if mixture else read_manifest(shards)
@@ -163,7 +163,7 @@ def train(shards: str | os.PathLike[str], output: str | os.PathLike[str], cfg: T
         use_cpu=not torch.cuda.is_available(),
     )
     if mixture is None:
-        dataset = load_shards(shards, masking=None)  # the collator masks, epoch by epoch
+        dataset = load_shards(location, masking=None)  # the collator masks, epoch by epoch
     else:
         dataset = _mixture_dataset(shards, cfg, rows, accum, max_steps)
     trainer = Trainer(
