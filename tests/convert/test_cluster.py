@@ -280,26 +280,39 @@ def test_refusals_are_one_line(cluster, sources, tmp_path):
 
 
 def test_a_worker_node_lost_mid_run_is_retried_and_the_bytes_are_the_same(cluster, sources, local, tmp_path):
-    """Runs last: it takes a worker node away from the module's cluster."""
-    assert len(cluster.workers) == 2
-    out = tmp_path / "lost"
-    proc = _start(_convert_cmd(sources, out, "--ray-address", cluster.address), cluster.env)
-    try:
-        _wait_for_a_part(out, proc)
-        assert not (out / "manifest.json").exists()
-        lost = cluster.workers.pop()
-        cluster.cluster.remove_node(lost, allow_graceful=False)
-        _, err = proc.communicate(timeout=300)
-    finally:
-        procs.kill_group(proc.pid)
-    assert proc.returncode == 0, err
-    assert _files(out) == _files(local)
-    # the kill landed on work: some task of the run ran again (workers report task events to
-    # the cluster once a second)
-    deadline = time.monotonic() + 30
-    while max(e.attempt_number for e in cluster.state()._get_all_task_events()) < 1:
-        assert time.monotonic() < deadline, "no task was retried: the node was lost between tasks"
-        time.sleep(0.5)
+    """Runs last: it takes worker nodes away from the module's cluster. A node can be lost between
+    two of its tasks (then nothing needs a retry), so the run is tried up to three times, a fresh
+    node added each time, until the loss has landed on a running task; every run's bytes must be
+    those of the local engine."""
+
+    def retries() -> int:  # workers report task events to the cluster once a second
+        return sum(1 for e in cluster.state()._get_all_task_events() if e.attempt_number >= 1)
+
+    before, retried = retries(), False
+    for attempt in range(3):
+        assert len(cluster.workers) == 2
+        out = tmp_path / f"lost{attempt}"
+        proc = _start(_convert_cmd(sources, out, "--ray-address", cluster.address), cluster.env)
+        try:
+            _wait_for_a_part(out, proc)
+            assert not (out / "manifest.json").exists()
+            lost = cluster.workers.pop()
+            cluster.cluster.remove_node(lost, allow_graceful=False)
+            _, err = proc.communicate(timeout=300)
+        finally:
+            procs.kill_group(proc.pid)
+        assert proc.returncode == 0, err
+        assert _files(out) == _files(local)
+        deadline = time.monotonic() + 10
+        while not (retried := retries() > before) and time.monotonic() < deadline:
+            time.sleep(0.5)
+        if retried:
+            break
+        cluster.workers.append(
+            cluster.cluster.add_node(node_ip_address="127.0.0.1", object_store_memory=80 * 2**20, num_cpus=1)
+        )
+        cluster.cluster.wait_for_nodes()
+    assert retried, "no task was retried in three runs: every node was lost between its tasks"
     _nothing_left(cluster)
 
 

@@ -527,6 +527,12 @@ def test_the_suggested_spec_converts_as_written(tmp_path):
     spec = PipelineSpec.load(spec_path)
     assert spec.fps <= 12.0
     assert spec.state.align.max_age_ms >= 1.5 * 1000 / 12
+    # the recording names no instruction: the spec says where to write it, and convert refuses it unwritten
+    text = spec_path.read_text()
+    assert 'task = ""' in text and 'write it in task = "..."' in text
+    code, _, err = cli("convert", bag, "-p", spec_path, "--out", tmp_path / "refused")
+    assert code == 2 and "no instruction" in err, err
+    spec_path.write_text(text.replace('task = ""', 'task = "pick up the cube"'))
     code, _, err = cli("convert", bag, "-p", spec_path, "--out", tmp_path / "o")
     assert code == 0 and "warning" not in err, err
     m = json.loads((tmp_path / "o" / "manifest.json").read_text())
