@@ -8,9 +8,7 @@ import json
 from collections.abc import Mapping
 from typing import Any
 
-import tomli_w
-
-from vla0_data.shards.card import dropped_table, header, table
+from vla0_data.shards.card import drops_and_pipeline, header, table
 
 
 def lerobot_card(info: Mapping[str, Any], stats: Mapping[str, Any], report: Mapping[str, Any]) -> str:
@@ -71,16 +69,7 @@ def lerobot_card(info: Mapping[str, Any], stats: Mapping[str, Any], report: Mapp
             [(s["name"], f"`{s['fingerprint'][:16]}`") for s in report["sources"]],
         ),
         "",
-        "## Dropped",
-        "",
-        *dropped_table(report["dropped"]),
-        "",
-        "## Pipeline",
-        "",
-        "```toml",
-        tomli_w.dumps(dict(report["config"])).rstrip(),
-        "```",
-        "",
+        *drops_and_pipeline(report["dropped"], report["config"]),
         "## meta/info.json",
         "",
         "```json",

@@ -111,18 +111,15 @@ def shards_card(manifest: Manifest) -> str:
             [(s.name, s.format, s.episodes, f"`{s.fingerprint[:16]}`") for s in m.sources],
         ),
         "",
-        "## Dropped",
-        "",
-        *dropped_table(m.counts.dropped),
-        "",
-        "## Pipeline",
-        "",
-        "```toml",
-        tomli_w.dumps(dict(m.config)).rstrip(),
-        "```",
-        "",
+        *drops_and_pipeline(m.counts.dropped, m.config),
     ]
     return "\n".join(lines)
+
+
+def drops_and_pipeline(dropped: Mapping[str, Mapping[str, int]], config: Mapping[str, Any]) -> list[str]:
+    """A card's last sections: what was dropped, and the pipeline spec that read the recordings."""
+    pipeline = tomli_w.dumps(dict(config)).rstrip()
+    return ["## Dropped", "", *dropped_table(dropped), "", "## Pipeline", "", "```toml", pipeline, "```", ""]
 
 
 def _claims_line(m: Manifest) -> str:
