@@ -111,3 +111,19 @@ def test_once_a_worker_is_up_the_first_task_goes_to_the_pool_too_and_meanwhile_r
         assert calls == [0]
     finally:
         pool.shutdown()
+
+
+def _endpoint_seen(_: int) -> str | None:
+    return os.environ.get("VLA0_S3_ENDPOINT")
+
+
+def test_workers_use_the_object_store_environment_of_their_caller(monkeypatch):
+    """Workers fork from a fork server that keeps the environment it started with; a pool's
+    workers take the storage variables (endpoint, credentials) of the process using it now."""
+    from vla0_data.runner.engine import make_pool, run_tasks
+
+    make_pool("local", 2)  # the fork server and a pool exist before the variable is set
+    for endpoint in ("http://127.0.0.1:1", "http://127.0.0.1:2"):
+        monkeypatch.setenv("VLA0_S3_ENDPOINT", endpoint)
+        seen = run_tasks(_endpoint_seen, [0, 1, 2, 3], "local", 2, pool=make_pool("local", 2))
+        assert seen == [endpoint] * 4

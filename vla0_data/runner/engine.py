@@ -43,7 +43,7 @@ PRELOAD = [
 
 # The pools of this process, by (pid, workers): a later conversion in the same process (a
 # notebook, ``stats`` then ``convert``) reuses warm workers instead of starting new ones.
-_POOLS: dict[tuple[int, int], ProcessPoolExecutor] = {}
+_POOLS: dict[tuple[Any, ...], ProcessPoolExecutor] = {}
 
 
 def usable_cpus() -> int:
@@ -75,10 +75,18 @@ def make_pool(engine: Engine, workers: int) -> ProcessPoolExecutor | None:
     """
     if engine != "local" or workers <= 1:
         return None
-    key = (os.getpid(), workers)
+    key = (os.getpid(), workers, _storage_environment())
     if key not in _POOLS:
         _POOLS[key] = new_pool(workers)
     return _POOLS[key]
+
+
+def _storage_environment() -> tuple[tuple[str, str | None], ...]:
+    """The variables that decide which object store and identity a worker talks to (endpoint,
+    region, credentials), as this process has them now."""
+    from vla0_data.storage.registry import ENVIRONMENT
+
+    return tuple((v, os.environ.get(v)) for v in ENVIRONMENT)
 
 
 def start_fork_server() -> None:
@@ -96,7 +104,10 @@ def new_pool(workers: int) -> ProcessPoolExecutor:
     ctx = multiprocessing.get_context("forkserver")
     ctx.set_forkserver_preload(PRELOAD)
     pool = ProcessPoolExecutor(
-        max_workers=workers, mp_context=ctx, initializer=_worker_init, initargs=(os.getpid(),)
+        max_workers=workers,
+        mp_context=ctx,
+        initializer=_worker_init,
+        initargs=(os.getpid(), _storage_environment()),
     )
 
     def start() -> None:
@@ -154,8 +165,13 @@ def _started() -> None:
     """A task that does nothing: submitting it makes the pool start a worker."""
 
 
-def _worker_init(owner: int) -> None:
+def _worker_init(owner: int, storage: tuple[tuple[str, str | None], ...] = ()) -> None:
     """Workers are the parallelism: keep pyarrow's own thread pools from oversubscribing cores.
+
+    A worker is forked from the fork server, whose environment is the one this process had when
+    the server started: ``storage`` (the object-store variables as the pool's maker has them)
+    is applied, so a worker reads ``s3://`` from the endpoint, with the credentials, its caller
+    uses (a pool is kept per such environment, see :func:`make_pool`).
 
     A worker ends itself as soon as ``owner`` (the process that made the pool) has died, however
     it died: after a ``kill -9`` nothing else would end it, since a pool worker only waits on its
@@ -166,6 +182,12 @@ def _worker_init(owner: int) -> None:
     collection writes to every object it tracks, which in a forked worker copies every inherited
     page (tens of MB, as page faults that tripled a scan's time)."""
     import gc
+
+    for var, value in storage:
+        if value is None:
+            os.environ.pop(var, None)
+        else:
+            os.environ[var] = value
 
     import pyarrow as pa
 
