@@ -137,6 +137,43 @@ def test_collator_renders_each_prompt_once_and_the_same_text(tiny_dataset, proce
     assert len(calls) == len(rows) + len(TASKS) + 2  # + two renders that find the assistant header
 
 
+@pytest.mark.parametrize("family", FAMILIES)
+def test_logits_for_the_labels_only_give_the_full_loss_and_gradients(tiny_dataset, family):
+    """The collator's ``logits_for_labels_only`` (what ``vla0-data train`` uses) projects onto the
+    vocabulary only where the loss reads: the loss and every gradient are the full computation's."""
+    import torch
+
+    from vla0_data.models.families import FAMILIES as ADAPTERS
+    from vla0_data.models.qwen import load_tokenizer
+    from vla0_data.train.collator import Vla0Collator
+
+    adapter = ADAPTERS[family]
+    processor = adapter.build_processor(load_tokenizer(family=adapter), 56 * 56, 56 * 56)
+    torch.manual_seed(0)
+    model = adapter.tiny_model()
+    rows = list(load_shards(tiny_dataset, masking=MaskingConfig(p_none=0.0, max_fraction=0.4), seed=1))
+    masking = MaskingConfig(p_none=0.0, max_fraction=0.4)
+    runs = []
+    for sliced in (False, True):
+        col = Vla0Collator(
+            processor, cameras=1, masking=masking, augmentation=None, logits_for_labels_only=sliced
+        )
+        batch = col(rows)
+        model.zero_grad()
+        out = model(**batch)
+        out.loss.backward()
+        grads = {n: p.grad.clone() for n, p in model.named_parameters() if p.grad is not None}
+        runs.append((batch, out, grads))
+    (full, full_out, full_grads), (cut, cut_out, cut_grads) = runs
+    labelled = (full["labels"][:, 1:] != -100).any(0)
+    assert cut_out.logits.shape[1] == int(labelled.sum()) < full_out.logits.shape[1]
+    assert torch.equal(cut["logits_to_keep"], labelled.nonzero().squeeze(1))
+    torch.testing.assert_close(cut_out.loss, full_out.loss, rtol=1e-5, atol=1e-6)
+    assert full_grads.keys() == cut_grads.keys() and len(full_grads) > 10
+    for name, g in full_grads.items():
+        torch.testing.assert_close(cut_grads[name], g, rtol=1e-4, atol=1e-6, msg=name)
+
+
 def test_refuses_a_tokenizer_that_merges_digits():
     from tokenizers import Tokenizer, models, pre_tokenizers
     from transformers import PreTrainedTokenizerFast

@@ -40,6 +40,11 @@ class Vla0Collator:
     seed: int = 0
     epoch: int = 0
     end_in_loss: Literal["im_end+newline", "im_end", "none"] = "im_end+newline"
+    # Project onto the vocabulary only where the loss looks (see _loss_positions): the stock
+    # ``logits_to_keep`` and ``shift_labels`` of transformers' causal-LM loss. Off by default:
+    # a trainer that reads ``outputs.logits`` against ``labels`` itself (TRL's token accuracy)
+    # needs every position's logits. ``vla0-data train`` turns it on.
+    logits_for_labels_only: bool = False
 
     _chat: dict[str, tuple[str, str] | None] = field(default_factory=dict, init=False, repr=False)
 
@@ -104,6 +109,10 @@ class Vla0Collator:
 
         batch["input_ids"] = torch.from_numpy(ids_np)
         batch["labels"] = torch.from_numpy(labels)
+        if self.logits_for_labels_only:
+            keep, shifted = _loss_positions(labels)
+            batch["logits_to_keep"] = torch.from_numpy(keep)
+            batch["shift_labels"] = torch.from_numpy(shifted)
         return dict(batch)
 
     def _render(self, row: dict[str, Any]) -> str:
@@ -128,6 +137,18 @@ class Vla0Collator:
             ok = full.startswith(head) and full[len(head) :].startswith(text)
             self._chat[key] = (head, full[len(head) + len(text) :]) if ok else None
         return full
+
+
+def _loss_positions(labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(positions whose next token is a label in any row, those next tokens per row).
+
+    The vocabulary-wide projection (151 k outputs for Qwen) of every position, and its softmax,
+    is most of a small VLM's training step, yet the loss reads only the action text's positions,
+    under half of a VLA-0 row. The loss over these positions is the full loss, term for term."""
+    shifted = np.full_like(labels, IGNORE)
+    shifted[:, :-1] = labels[:, 1:]
+    keep = np.flatnonzero((shifted != IGNORE).any(axis=0))
+    return keep, np.ascontiguousarray(shifted[:, keep])
 
 
 def assistant_header_ids(processor: Any) -> tuple[int, ...]:

@@ -135,6 +135,7 @@ def train(shards: str | os.PathLike[str], output: str | os.PathLike[str], cfg: T
         train=True,
         seed=cfg.seed,
         end_in_loss=cfg.end_in_loss,  # type: ignore[arg-type]
+        logits_for_labels_only=True,
     )
     accum, max_steps = plan_steps(cfg, rows)
     bf16 = (
