@@ -8,7 +8,7 @@ same row masks the same way whatever the worker layout. The clean ``action_text`
 from __future__ import annotations
 
 import os
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from importlib import import_module
 from typing import Any
 
@@ -102,21 +102,18 @@ def load_shards(
         ds = _remote_dataset(files, streaming, shas)
     else:
         ds = datasets.load_dataset("parquet", data_files=files, split="train", streaming=streaming)
-    if streaming:
-        ds = _decoded_once(ds)
-    if masking is None:
-        return ds
 
     def positions(texts: list[str], episodes: list[int], frames: list[int]) -> list[list[int]]:
+        assert masking is not None
         return [
             mask_positions(len(t), masking_rng(seed, epoch, sample_key(e, f)), masking).tolist()
             for t, e, f in zip(texts, episodes, frames, strict=True)
         ]
 
     if streaming:
-        return ds.map(
-            lambda b: {"mask_positions": positions(b["action_text"], b["episode"], b["frame"])}, batched=True
-        )
+        return _streamed(ds, None if masking is None else positions)
+    if masking is None:
+        return ds
 
     def transform(batch: dict[str, list]) -> dict[str, list]:
         batch["mask_positions"] = positions(batch["action_text"], batch["episode"], batch["frame"])
@@ -152,23 +149,36 @@ def _remote_dataset(files: list[str], streaming: bool, sha256: list[str]) -> Any
     return cls.from_generator(_shard_rows, features=features, gen_kwargs={"files": files, "sha256": sha256})
 
 
-def _decoded_once(ds: Any) -> Any:
-    """``ds`` with each row's images decoded once, by the dataset's own image feature.
+def _streamed(ds: Any, positions: Callable[[list[str], list[int], list[int]], list[list[int]]] | None) -> Any:
+    """``ds`` with each row's images decoded once, by the dataset's own image feature, and its
+    ``mask_positions`` when ``positions`` is given, in one batched map.
 
     datasets 5.2 decodes a list of images twice: it decodes the first element to learn whether
     decoding changes it, then every element (``decode_nested_example``), so a row of one image
     costs two JPEG decodes. Here the list is read undecoded and decoded in a batched map that
-    declares the same features: the rows and ``features`` are as before."""
+    declares the same features: the rows and ``features`` are as before. One map, not one for
+    the images and one for the masks: each layer of a streaming dataset turns rows into a batch
+    and back, which costs about what a small image's decode does."""
+    import datasets
+
     features = ds.features
     image = getattr(features.get("images"), "feature", None) if features else None
-    if image is None or not getattr(image, "decode", False):
+    decoding = image is not None and getattr(image, "decode", False)
+    if not decoding and positions is None:
         return ds
+    if positions is not None:
+        features = features.copy() if features else None
+        if features is not None:
+            features["mask_positions"] = datasets.List(datasets.Value("int64"))
 
-    def decode(batch: dict[str, list]) -> dict[str, list]:
-        return {
-            "images": [
+    def batch_fn(batch: dict[str, list]) -> dict[str, list]:
+        out: dict[str, list] = {}
+        if decoding:
+            out["images"] = [
                 [None if c is None else image.decode_example(c) for c in cells] for cells in batch["images"]
             ]
-        }
+        if positions is not None:
+            out["mask_positions"] = positions(batch["action_text"], batch["episode"], batch["frame"])
+        return out
 
-    return ds.decode(False).map(decode, batched=True, features=features)
+    return (ds.decode(False) if decoding else ds).map(batch_fn, batched=True, features=features)
