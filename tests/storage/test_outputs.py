@@ -63,9 +63,14 @@ def test_convert_to_s3_writes_the_bytes_of_a_local_conversion_and_reruns_up_to_d
     }
 
 
+def _parts_in(s3, out: str) -> list[str]:
+    return [k for k in s3.keys(out) if k.startswith(".work/ep-") and k.endswith(".json")]
+
+
 def test_a_killed_run_resumes_and_ends_with_the_local_bytes(s3, bags, local, tmp_path):
     """Killed while it builds: the lock it left is taken over (its holder is dead), the parts it
-    finished are kept, the prefix holds no manifest until the rerun has put every shard."""
+    finished in the prefix's work folder are kept, the prefix holds no manifest until the rerun
+    has put every shard; nothing is built in a local staging folder."""
     out = f"{s3.bucket('outputs')}/killed"
     spec_path = tmp_path / "spec.toml"
     ROS_SPEC.save(spec_path)
@@ -80,19 +85,19 @@ def test_a_killed_run_resumes_and_ends_with_the_local_bytes(s3, bags, local, tmp
     )
     try:
         deadline = time.time() + 120
-        while time.time() < deadline and not list(staging.glob("killed-*/.work/ep-*.json")):
-            time.sleep(0.02)
+        while time.time() < deadline and not _parts_in(s3, out):
+            time.sleep(0.05)
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait()
     finally:
         procs.kill_group(proc.pid)
-    assert list(staging.glob("killed-*/.work/ep-*.json")), "killed after it had finished a part"
+    assert _parts_in(s3, out), "killed after it had finished a part"
     assert "manifest.json" not in s3.keys(out)
     assert ".lock" in s3.keys(out), "the killed run's lock is still there"
     res = convert(bags, ROS_SPEC, out, workers=1)
     assert res.resumed_parts >= 1
     assert _tree(s3.download(out, tmp_path / "back")) == _tree(local)
-    assert not list(staging.glob("killed-*")), "the staging folder goes once the manifest is up"
+    assert not list(staging.glob("killed-*")), "a conversion needs no staging folder"
 
 
 def test_a_rerun_keeps_the_shards_already_published_and_replaces_the_wrong_ones(s3, bags, local, tmp_path):

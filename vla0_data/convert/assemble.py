@@ -3,12 +3,16 @@
 Rows keep episode order, so the shards depend only on the parts, never on which worker wrote
 which part or when; shards are independent jobs, written in parallel like the parts. Assembly
 adds the columns that need the stats (the action text) or the episode's global id.
+
+Parts and shards are local paths or URIs alike: a shard task reads its parts with ranged reads
+and, for a URI, PUTs its shard from a temporary file of its own machine (:func:`output_file`).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -17,11 +21,11 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from vla0_data.convert.tasks import output_file
 from vla0_data.core.codec import ActionCodec
 from vla0_data.core.prompt import completion_messages
 from vla0_data.core.stats import ActionStats
 from vla0_data.io.arrow import array, to_numpy
-from vla0_data.io.durable import written
 from vla0_data.shards.manifest import ShardEntry, sha256_of
 
 # Shard counts that divide evenly among typical process x dataloader-worker counts.
@@ -44,7 +48,7 @@ def shard_count(rows: int, total_bytes: int, shard_bytes: float) -> int:
 class ShardJob:
     """One shard: which row ranges of which parts it holds, in order, and how to encode them."""
 
-    out_dir: str
+    out_dir: str  # a folder, or a URI prefix
     path: str  # relative
     pieces: tuple[tuple[str, int, int, int], ...]  # (part file, first row, row count, episode id)
     schema: pa.Schema
@@ -54,20 +58,24 @@ class ShardJob:
 
 
 def plan_shards(
-    parts: Sequence[tuple[Path, int]],
-    out_dir: Path,
+    parts: Sequence[tuple[str | Path, int]],
+    out_dir: str | Path,
     split: str,
     schema: pa.Schema,
     shard_bytes: float,
     stats: dict[str, Any],
     horizon: int,
     bins: int,
+    sizes: Sequence[tuple[int, int]] | None = None,
 ) -> list[ShardJob]:
     """Cut the concatenated rows of ``parts`` ((part file, episode id) pairs) into shards of
-    equal row counts (+-1)."""
-    rows = [pq.ParquetFile(p).metadata.num_rows for p, _ in parts]
+    equal row counts (+-1). ``sizes``, each part's (rows, bytes), saves opening the parts (the
+    conversion knows them from the parts' metadata and a listing); without it, they are read."""
+    if sizes is None:
+        sizes = [(pq.ParquetFile(p).metadata.num_rows, Path(p).stat().st_size) for p, _ in parts]
+    rows = [r for r, _ in sizes]
     total = sum(rows)
-    n = shard_count(total, sum(p.stat().st_size for p, _ in parts), shard_bytes)
+    n = shard_count(total, sum(b for _, b in sizes), shard_bytes)
     starts = [0]
     for r in rows:
         starts.append(starts[-1] + r)
@@ -101,23 +109,30 @@ def write_shard(job: ShardJob) -> ShardEntry:
     """Write one shard atomically and hash it, in row groups of ROW_GROUP rows; memory holds one
     part row group and at most one shard row group at a time."""
     codec = ActionCodec(ActionStats.from_dict(job.stats), job.horizon, job.bins)
-    out = Path(job.out_dir) / job.path
-    out.parent.mkdir(parents=True, exist_ok=True)
     rows = 0
     pending: list[pa.Table] = []
-    with written(out) as tmp, pq.ParquetWriter(tmp, job.schema, compression="snappy") as w:
-        for piece in _pieces(job, codec):
-            pending.append(piece)
-            rows += piece.num_rows
-            if sum(t.num_rows for t in pending) >= ROW_GROUP:
-                group = pa.concat_tables(pending)
-                while group.num_rows >= ROW_GROUP:
-                    _write_group(w, group.slice(0, ROW_GROUP))
-                    group = group.slice(ROW_GROUP)
-                pending = [group] if group.num_rows else []
-        if pending:
-            _write_group(w, pa.concat_tables(pending))
-    return ShardEntry(job.path, rows, out.stat().st_size, sha256_of(out))
+    with output_file(_at(job.out_dir, job.path)) as tmp:
+        with pq.ParquetWriter(tmp, job.schema, compression="snappy") as w:
+            for piece in _pieces(job, codec):
+                pending.append(piece)
+                rows += piece.num_rows
+                if sum(t.num_rows for t in pending) >= ROW_GROUP:
+                    group = pa.concat_tables(pending)
+                    while group.num_rows >= ROW_GROUP:
+                        _write_group(w, group.slice(0, ROW_GROUP))
+                        group = group.slice(ROW_GROUP)
+                    pending = [group] if group.num_rows else []
+            if pending:
+                _write_group(w, pa.concat_tables(pending))
+        entry = ShardEntry(job.path, rows, tmp.stat().st_size, sha256_of(tmp))
+    return entry
+
+
+def _at(out_dir: str, rel: str) -> str:
+    """``rel`` under a folder or a URI prefix (whose options stay at its end)."""
+    from vla0_data.storage.uri import child, is_uri
+
+    return child(out_dir, rel) if is_uri(out_dir) else str(Path(out_dir) / rel)
 
 
 def _write_group(writer: pq.ParquetWriter, rows: pa.Table) -> None:
@@ -129,13 +144,28 @@ def _write_group(writer: pq.ParquetWriter, rows: pa.Table) -> None:
 def _pieces(job: ShardJob, codec: ActionCodec) -> Iterator[pa.Table]:
     """The shard's rows, completed, one part row group (or less) at a time."""
     for part, first, count, episode in job.pieces:
-        f = pq.ParquetFile(part)
-        group_start = 0
-        for g in range(f.num_row_groups):
-            g_rows = f.metadata.row_group(g).num_rows
-            a, b = max(first, group_start), min(first + count, group_start + g_rows)
-            if a < b:
-                yield complete_rows(
-                    f.read_row_group(g).slice(a - group_start, b - a), episode, codec, job.schema
-                )
-            group_start += g_rows
+        with _opened(part) as f:
+            group_start = 0
+            for g in range(f.num_row_groups):
+                g_rows = f.metadata.row_group(g).num_rows
+                a, b = max(first, group_start), min(first + count, group_start + g_rows)
+                if a < b:
+                    yield complete_rows(
+                        f.read_row_group(g).slice(a - group_start, b - a), episode, codec, job.schema
+                    )
+                group_start += g_rows
+
+
+@contextmanager
+def _opened(part: str) -> Iterator[pq.ParquetFile]:
+    """A part for reading: a local file, or an object read by ranged GETs, a row group's column
+    chunks coalesced into few requests (``pre_buffer``)."""
+    from vla0_data.storage.rpath import arrow_source
+
+    source, fs = arrow_source(part)
+    if fs is None:
+        with pq.ParquetFile(source) as f:
+            yield f
+        return
+    with fs.open_input_file(source) as raw, pq.ParquetFile(raw, pre_buffer=True) as f:
+        yield f

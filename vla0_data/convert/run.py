@@ -8,6 +8,10 @@ scanned, the episodes are split into train and validation deterministically and 
 merged over the training episodes. *Assemble* the parts, in episode order, into shards of equal
 row counts, adding the action text, and write the manifest last. The output depends only on the
 inputs and the config, never on the worker count or engine.
+
+An output URI (``s3://bucket/prefix``) runs the same steps with ``PREFIX/.work`` in the store:
+every task reads its source and PUTs its part or shard itself, and this process writes only the
+card and the manifest (:mod:`vla0_data.convert.remote`), so the workers may be on any machine.
 """
 
 from __future__ import annotations
@@ -65,7 +69,7 @@ from vla0_data.shards.manifest import (
 )
 from vla0_data.sources import Episode, detect_format
 from vla0_data.sources.model import Drops
-from vla0_data.storage.uri import display, is_uri
+from vla0_data.storage.uri import child, display, is_uri
 
 
 @dataclass(frozen=True)
@@ -92,7 +96,7 @@ class _Plan:
     fingerprints: tuple[str, ...]
     fingerprint: str
     spec: PipelineSpec
-    out: Path
+    out: str  # a folder, or a URI prefix
     workers: int
     engine: Engine
     stats: ActionStats | None
@@ -100,8 +104,8 @@ class _Plan:
     allow_empty_task: bool
 
     @property
-    def work(self) -> Path:
-        return self.out / WORK
+    def work(self) -> str:
+        return _at(self.out, WORK)
 
     @property
     def locations(self) -> tuple[str, ...]:
@@ -127,8 +131,9 @@ def convert(
     shards are byte-identical whatever the count and engine. With engine "ray", ``ray_address``
     (or ``RAY_ADDRESS``) names a running cluster to join (see :func:`ray_engine`); its workers
     open the sources and write the parts and shards themselves, so both must lie where every
-    node can reach them. An episode without an instruction is refused unless
-    ``allow_empty_task`` (the command line's ``--task ""``)."""
+    node can reach them (a shared folder, or object storage: ``out_dir`` may be a URI). An
+    episode without an instruction is refused unless ``allow_empty_task`` (the command line's
+    ``--task ""``)."""
     if not sources:
         raise Vla0Error("no sources given")
     workers = resolve_workers(workers)
@@ -141,22 +146,7 @@ def convert(
         )
     srcs = tuple(str(s) for s in sources)
     check_sources_exist(srcs)
-    if is_uri(str(out_dir)):
-        from vla0_data.convert.remote import convert_to_store
-
-        return convert_to_store(
-            srcs,
-            spec,
-            str(out_dir),
-            workers,
-            engine,
-            stats,
-            overwrite,
-            progress,
-            ray_address,
-            allow_empty_task,
-        )
-    out = Path(location(out_dir, engine))
+    out = location(out_dir, engine)
     fmts = tuple(_resolve_format(spec, srcs))
     pool = make_pool(engine, workers)  # new workers start while the sources are fingerprinted
     names, fingerprints, fingerprint = fingerprints_of(srcs, spec, stats)
@@ -175,12 +165,14 @@ def convert(
         curation,
         allow_empty_task,
     )
-    existed = out.exists()
+    if is_uri(out):
+        return _convert_to_store(plan, progress, pool, overwrite, ray_address)
+    existed = Path(out).exists()
     try:
-        with ray_engine(engine, workers, ray_address), FolderLock(out):
-            resumed = _prepare_dir(out, fingerprint, overwrite)
+        with ray_engine(engine, workers, ray_address), FolderLock(Path(out)):
+            resumed = _prepare_dir(Path(out), fingerprint, overwrite)
             if resumed is None:
-                return ConvertResult(out, read_manifest(out), 0, True)
+                return ConvertResult(Path(out), read_manifest(out), 0, True)
             try:
                 return _convert(plan, progress, pool)
             except CurationError:
@@ -191,6 +183,25 @@ def convert(
         if not existed:
             shutil.rmtree(out, ignore_errors=True)
         raise
+
+
+def _convert_to_store(
+    plan: _Plan, progress: Progress | None, pool: Any, overwrite: bool, ray_address: str | None
+) -> ConvertResult:
+    """``convert`` into a URI prefix: locked by a lease object, ``PREFIX/.work`` as the work
+    folder, the manifest PUT last (see :mod:`vla0_data.convert.remote`)."""
+    from vla0_data.convert import remote
+
+    with ray_engine(plan.engine, plan.workers, ray_address), remote.locked(plan.out) as lock:
+        resumed = remote.prepare(plan.out, plan.fingerprint, overwrite)
+        if resumed is None:
+            return ConvertResult(plan.out, read_manifest(plan.out), 0, True)
+        try:
+            return _convert(plan, progress, pool, lock)
+        except CurationError:
+            if not resumed:  # refused input: the prefix is left as it was
+                remote.discard_work(plan.out)
+            raise
 
 
 def fingerprints_of(
@@ -216,9 +227,11 @@ def write_card(path: Path, text: str) -> None:
         tmp.write_text(text)
 
 
-def _convert(plan: _Plan, progress: Progress | None, pool: Any) -> ConvertResult:
-    """Scan and write parts (steps 1 and 2), stats, assemble (3), manifest (4)."""
-    scan = _scan_and_write(plan, progress, pool)
+def _convert(plan: _Plan, progress: Progress | None, pool: Any, lock: Any = None) -> ConvertResult:
+    """Scan and write parts (steps 1 and 2), stats, assemble (3), manifest (4). ``lock``: the
+    prefix's :class:`~vla0_data.storage.lock.PrefixLock`, for an output URI."""
+    found = _found_parts(plan, pool) if is_uri(plan.out) else None
+    scan = _scan_and_write(plan, progress, pool, found)
     spec = plan.spec
     train, val = split_episodes(len(scan.infos), spec.output.val_fraction, spec.output.split_seed)
     ids = {"train": train, "val": val}
@@ -226,12 +239,18 @@ def _convert(plan: _Plan, progress: Progress | None, pool: Any) -> ConvertResult
     parts = _Parts.read(plan, scan)
     decoding = _decoding(spec, stats, scan.infos[0])
     splits = _assemble(plan, parts, decoding, ids, progress, pool)
-    remove_temps(plan.out / "data")
     manifest = _manifest(plan, scan, parts, _Outcome(decoding, stats, stats_source, ids, splits))
-    write_card(plan.out / CARD, shards_card(manifest))  # before the manifest, the commit point
-    manifest.write(plan.out / MANIFEST)
+    if lock is not None:
+        from vla0_data.convert.remote import commit
+
+        commit(plan.out, manifest, lock)
+        return ConvertResult(plan.out, manifest, scan.resumed, False, scan.remade)
+    out = Path(plan.out)
+    remove_temps(out / "data")
+    write_card(out / CARD, shards_card(manifest))  # before the manifest, the commit point
+    manifest.write(out / MANIFEST)
     shutil.rmtree(plan.work, ignore_errors=True)
-    return ConvertResult(plan.out, manifest, scan.resumed, False, scan.remade)
+    return ConvertResult(out, manifest, scan.resumed, False, scan.remade)
 
 
 @dataclass(frozen=True)
@@ -247,20 +266,26 @@ class _Scan:
         return [info for _, _, info, _ in self.episodes]
 
 
-def _scan_and_write(plan: _Plan, progress: Progress | None, pool: Any) -> _Scan:
-    """Scan each source; write its episodes' parts as soon as it is scanned."""
+def _scan_and_write(
+    plan: _Plan, progress: Progress | None, pool: Any, found: dict[str, str] | None = None
+) -> _Scan:
+    """Scan each source; write its episodes' parts as soon as it is scanned. ``found``: the
+    state of every part a previous run left in the store (see :func:`_found_parts`); without
+    it, each part's state is looked up here."""
     spec, work, srcs = plan.spec, plan.work, plan.sources
     count = ChainProgress(progress, len(srcs), "write")
     remade = 0
 
     def parts_of(k: int, scanned: list[tuple[EpisodeInfo, Episode]]) -> list[WriteTask]:
         tasks = [
-            WriteTask(ep, spec.output, str(_part_path(work, k, i, r)), plan.names[k], a, b)
+            WriteTask(ep, spec.output, _part_path(work, k, i, r), plan.names[k], a, b)
             for i, (_, ep) in enumerate(scanned)
             for r, (a, b) in enumerate(ep.frame_ranges(FRAMES_PER_PART))
         ]
         nonlocal remade
-        done = [_part_state(t.part_path) for t in tasks]  # a resumed run keeps its sound parts
+        done = [  # a resumed run keeps its sound parts
+            _part_state(t.part_path) if found is None else found.get(t.part_path, "missing") for t in tasks
+        ]
         todo = [t for t, d in zip(tasks, done, strict=True) if d != "sound"]
         remade += done.count("damaged")
         count.plan(len(tasks), resumed=len(tasks) - len(todo))
@@ -291,6 +316,17 @@ def _scan_and_write(plan: _Plan, progress: Progress | None, pool: Any) -> _Scan:
     return scan
 
 
+def _found_parts(plan: _Plan, pool: Any) -> dict[str, str]:
+    """Part location -> ``sound`` or ``damaged``, for every part whose metadata a previous run
+    left in the store: checked by the workers, each hashing its part as it reads it from the
+    store, so no part's bytes come to this process."""
+    from vla0_data.storage.commit import remote_files
+
+    metas = sorted(r for r in remote_files(plan.work) if r.startswith("ep-") and r.endswith(".json"))
+    parts = [_at(plan.work, f"{r.removesuffix('.json')}.parquet") for r in metas]
+    return dict(zip(parts, run_tasks(_part_state, parts, plan.engine, plan.workers, pool=pool), strict=True))
+
+
 def _import_assembly() -> None:
     """What step 3 imports (pyarrow with it), while the workers write."""
     import vla0_data.convert.assemble  # noqa: F401
@@ -316,8 +352,9 @@ def _stats(plan: _Plan, infos: list[EpisodeInfo], train: list[int]) -> tuple[Act
 class _Parts:
     """What the written parts hold, per episode (by global id, in scan order)."""
 
-    paths: list[list[Path]]
+    paths: list[list[str]]
     docs: list[list[dict[str, Any]]]  # each part's metadata: rows, drops
+    sizes: list[list[int]]  # each part's bytes
 
     @classmethod
     def read(cls, plan: _Plan, scan: _Scan) -> _Parts:
@@ -325,8 +362,21 @@ class _Parts:
             [_part_path(plan.work, k, i, r) for r in range(len(ep.frame_ranges(FRAMES_PER_PART)))]
             for k, i, _, ep in scan.episodes
         ]
-        docs = [[read_json(part_meta_path(p)) for p in ps] for ps in paths]
-        parts = cls(paths, docs)
+        flat = [p for ps in paths for p in ps]
+        if is_uri(plan.out):  # small GETs, many at once; the sizes from one listing
+            from concurrent.futures import ThreadPoolExecutor
+
+            from vla0_data.storage.commit import remote_files
+
+            with ThreadPoolExecutor(16) as threads:
+                metas = iter(list(threads.map(lambda p: read_json(part_meta_path(p)), flat)))
+            listed = remote_files(plan.work)
+            sizes = iter([listed[p.split("?", 1)[0].rsplit("/", 1)[-1]].size for p in flat])
+        else:
+            metas = (read_json(part_meta_path(p)) for p in flat)
+            sizes = (os.path.getsize(p) for p in flat)
+        docs = [[next(metas) for _ in ps] for ps in paths]
+        parts = cls(paths, docs, [[next(sizes) for _ in ps] for ps in paths])
         if not any(d["rows"] for ds in docs for d in ds):
             why = parts.drops().summary() or "none counted"
             raise Vla0Error(
@@ -369,10 +419,13 @@ def _assemble(
         if not eps:
             continue
         chosen = [
-            (p, i) for i in eps for p, d in zip(parts.paths[i], parts.docs[i], strict=True) if d["rows"] > 0
+            (p, i, d["rows"], b)
+            for i in eps
+            for p, d, b in zip(parts.paths[i], parts.docs[i], parts.sizes[i], strict=True)
+            if d["rows"] > 0
         ]
         jobs = plan_shards(
-            chosen,
+            [(p, i) for p, i, _, _ in chosen],
             plan.out,
             name,
             schema,
@@ -380,6 +433,7 @@ def _assemble(
             dict(decoding.stats),
             out.horizon,
             out.bins,
+            sizes=[(r, b) for _, _, r, b in chosen],
         )
         shards = run_tasks(write_shard, jobs, plan.engine, plan.workers, pool=pool)
         splits[name] = Split(tuple(eps), tuple(shards))
@@ -455,21 +509,29 @@ def _repeated(infos: list[EpisodeInfo]) -> dict[str, int]:
     return out
 
 
-def _part_path(work: Path, source: int, episode: int, part: int) -> Path:
-    return work / f"ep-{source:05d}-{episode:06d}-{part:05d}.parquet"
+def _at(base: str, *names: str) -> str:
+    """``names`` under a folder or a URI prefix (whose options stay at its end)."""
+    return child(base, *names) if is_uri(base) else os.path.join(base, *names)
+
+
+def _part_path(work: str, source: int, episode: int, part: int) -> str:
+    return _at(work, f"ep-{source:05d}-{episode:06d}-{part:05d}.parquet")
 
 
 def _part_state(part_path: str) -> str:
     """``sound``: written whole by a previous run, its checksum matching; ``missing``: not
-    written; ``damaged``: written, but changed since (a flipped bit, a cut) or its metadata unreadable."""
-    part, meta = Path(part_path), part_meta_path(part_path)
+    written; ``damaged``: written, but changed since (a flipped bit, a cut) or its metadata unreadable.
+    A path or a URI (a task of :func:`_found_parts`)."""
+    from vla0_data.storage.rpath import path_of
+
+    part, meta = path_of(part_path), path_of(part_meta_path(part_path))
     if not meta.exists():
         return "missing"
     try:
-        digest = read_json(meta).get("sha256")
+        digest = read_json(part_meta_path(part_path)).get("sha256")
     except (Vla0Error, AttributeError):
         return "damaged"
-    return "sound" if part.is_file() and digest == sha256_of(part) else "damaged"
+    return "sound" if part.is_file() and digest == sha256_of(part_path) else "damaged"
 
 
 def _clipped(actions: np.ndarray, stats: ActionStats) -> np.ndarray:

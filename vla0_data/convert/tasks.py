@@ -1,10 +1,17 @@
 """The work unit of a conversion, as a plain function of picklable arguments (for process pools
-and Ray alike): write one episode's rows to a part file (the scan is :mod:`vla0_data.runner.scan`)."""
+and Ray alike): write one episode's rows to a part file (the scan is :mod:`vla0_data.runner.scan`).
+
+A part's location is a local path or a URI. For a URI the task writes a temporary file of its
+own machine and PUTs it, then its metadata: nothing goes through the process that planned the
+run, nor touches its disk, so a task runs on any node that reaches the store."""
 
 from __future__ import annotations
 
 import os
+import tempfile
 from collections import Counter
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -15,7 +22,7 @@ from vla0_data.config.pipeline import OutputSpec
 from vla0_data.convert.chunks import episode_chunks
 from vla0_data.core.prompt import prompt_messages, system_prompt
 from vla0_data.io.durable import written
-from vla0_data.io.jsonfile import write_json_atomic
+from vla0_data.io.jsonfile import json_text, write_json_atomic
 from vla0_data.shards.manifest import sha256_of
 from vla0_data.shards.tiling import compose, encode
 from vla0_data.sources import Episode, naming
@@ -35,7 +42,7 @@ class WriteTask:
 
     episode: Episode
     output: OutputSpec
-    part_path: str
+    part_path: str  # a path, or a URI (the part is then PUT there)
     source_name: str  # the source column: a name, not a path, so shards do not depend on where
     start: int = 0
     stop: int | None = None
@@ -51,14 +58,52 @@ class PartResult:
         return {"rows": self.rows, "drops": self.drops, "sha256": self.sha256}
 
 
-def part_meta_path(part_path: str | os.PathLike[str]) -> Path:
+def part_meta_path(part_path: str | os.PathLike[str]) -> str:
     """Where a part's :class:`PartResult` lies; written after the part, so its presence means
     the part is complete."""
-    return Path(part_path).with_suffix(".json")
+    text = os.fspath(part_path)
+    if _is_uri(text):
+        head, _, query = text.partition("?")
+        return f"{head.removesuffix('.parquet')}.json{'?' + query if query else ''}"
+    return str(Path(text).with_suffix(".json"))
+
+
+def _is_uri(location: str) -> bool:
+    from vla0_data.storage.uri import is_uri  # imports nothing beyond the standard library
+
+    return is_uri(location)
+
+
+@contextmanager
+def output_file(location: str) -> Iterator[Path]:
+    """``with output_file(location) as tmp:`` write the whole file to ``tmp``; when the block ends
+    it becomes ``location``: a local path by a durable rename, a URI by one PUT (whole or absent)
+    from a temporary folder of this machine. On failure nothing is left under either name."""
+    if not _is_uri(location):
+        Path(location).parent.mkdir(parents=True, exist_ok=True)
+        with written(location) as tmp:
+            yield tmp
+        return
+    from vla0_data.storage.commit import put_file
+
+    with tempfile.TemporaryDirectory(prefix="vla0-part-") as folder:
+        tmp = Path(folder) / Path(location.split("?", 1)[0]).name
+        yield tmp
+        put_file(tmp, location)
+
+
+def write_meta(location: str, doc: dict[str, Any]) -> None:
+    """A part's metadata: atomically, in the same bytes, on disk or as one object."""
+    if _is_uri(location):
+        from vla0_data.storage.commit import put_bytes
+
+        put_bytes(json_text(doc).encode(), location)
+    else:
+        write_json_atomic(location, doc)
 
 
 def write_episode(task: WriteTask) -> PartResult:
-    """Encode one episode's frames into rows and write them, atomically, to ``task.part_path``.
+    """Encode one episode's frames into rows and write them, whole, to ``task.part_path``.
 
     A part holds everything that does not depend on the stats, so it can be written while other
     sources are still being scanned; the action text (which does) is added at assembly."""
@@ -76,8 +121,7 @@ def write_episode(task: WriteTask) -> PartResult:
     system = system_prompt(out.horizon, actions.shape[1], out.bins)
     schema = part_schema(out.horizon, actions.shape[1])
     cams = list(ep.camera_names)
-    size = (out.image_width, out.image_height)
-    Path(task.part_path).parent.mkdir(parents=True, exist_ok=True)
+    size, fmt = (out.image_width, out.image_height), out.image_format
     rows = 0
     batch: list[tuple[int, Any, list[dict[str, Any]], int, int]] = []  # frame, state, images, stamp, tick
 
@@ -107,30 +151,33 @@ def write_episode(task: WriteTask) -> PartResult:
     # be fooled by a reused id.
     held: list[np.ndarray] = []
     encoded = b""
-    with written(task.part_path) as tmp, pq.ParquetWriter(tmp, schema) as writer, naming(ep.source):
-        for frame in ep.frames(task.start, task.stop):
-            i = frame.index
-            if not usable[i]:
-                not_usable += 1
-                continue
-            images = []
-            if cams:
-                arrays = [frame.images[c] for c in cams]
-                if len(arrays) != len(held) or any(a is not b for a, b in zip(arrays, held, strict=False)):
-                    encoded = encode(compose(frame.images, cams, size), out.image_format, out.jpeg_quality)
-                    held = arrays
-                images = [{"bytes": encoded, "path": None}]
-            batch.append((i, frame.state, images, frame.timestamp_ns, frame.tick))
-            if len(batch) == ROWS_PER_BATCH:
+    with output_file(task.part_path) as tmp:
+        with pq.ParquetWriter(tmp, schema) as writer, naming(ep.source):
+            for frame in ep.frames(task.start, task.stop):
+                i = frame.index
+                if not usable[i]:
+                    not_usable += 1
+                    continue
+                images = []
+                if cams:
+                    arrays = [frame.images[c] for c in cams]
+                    same = len(arrays) == len(held) and all(a is b for a, b in zip(arrays, held, strict=True))
+                    if not same:
+                        encoded = encode(compose(frame.images, cams, size), fmt, out.jpeg_quality)
+                        held = arrays
+                    images = [{"bytes": encoded, "path": None}]
+                batch.append((i, frame.state, images, frame.timestamp_ns, frame.tick))
+                if len(batch) == ROWS_PER_BATCH:
+                    flush()
+                    rows += len(batch)
+                    batch = []
+            if batch:
                 flush()
                 rows += len(batch)
-                batch = []
-        if batch:
-            flush()
-            rows += len(batch)
+        digest = sha256_of(tmp)  # of what is written, before it leaves this machine
     drops = (ep.drops if task.start == 0 else Drops(ep.drops.counts - before)).to_dict()
     if not_usable:
         drops.setdefault("chunk", {})["end_of_run"] = not_usable
-    result = PartResult(rows, drops, sha256_of(task.part_path))
-    write_json_atomic(part_meta_path(task.part_path), result.to_dict())
+    result = PartResult(rows, drops, digest)
+    write_meta(part_meta_path(task.part_path), result.to_dict())
     return result

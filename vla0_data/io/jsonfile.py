@@ -26,13 +26,18 @@ MAX_INT_DIGITS = 40  # an int64 has 19 digits; a seed or a byte count never need
 _BOM = "\ufeff"
 
 
+def json_text(doc: Any) -> str:
+    """A document as every JSON file of the toolkit holds it (indented, a final newline): the
+    same bytes whether written to a file or PUT as an object."""
+    return json.dumps(doc, indent=2, sort_keys=False, allow_nan=False) + "\n"
+
+
 def write_json_atomic(path: str | os.PathLike[str], doc: Any) -> Path:
     """Write via a temporary file and a durable rename, so a reader never sees half a file."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with written(path) as tmp, open(tmp, "w") as f:  # .NAME.PID.tmp, a name folder checks know
-        json.dump(doc, f, indent=2, sort_keys=False, allow_nan=False)
-        f.write("\n")
+        f.write(json_text(doc))
     return path
 
 

@@ -328,8 +328,9 @@ def _no_then(task: Any) -> None:
 
 def _chained_ray(first, tasks, follow, then, workers, on_first, on_then):
     ray = _ray(workers)
-    first_r = ray.remote(first).options(**TASK_OPTIONS)
-    then_r = ray.remote(then).options(**TASK_OPTIONS) if then else None
+    options = task_options()
+    first_r = ray.remote(first).options(**options)
+    then_r = ray.remote(then).options(**options) if then else None
     index = {first_r.remote(t): i for i, t in enumerate(tasks)}
     results: list[Any] = [None] * len(tasks)
     pending = list(index)
@@ -358,6 +359,15 @@ def _chained_ray(first, tasks, follow, then, workers, on_first, on_then):
 # exception of its own (a bad input fails the run, at once). A retry is safe because every task
 # writes whole files under temporary names and renames them, and writes the same bytes each time.
 TASK_OPTIONS: dict[str, Any] = {"max_retries": 3, "retry_exceptions": False, "num_cpus": 1}
+
+
+def task_options() -> dict[str, Any]:
+    """:data:`TASK_OPTIONS`, and the object-store variables this process has set (endpoint,
+    region, credentials) as the tasks' ``runtime_env``: a worker on another node starts with the
+    environment of that node's Ray, which need not name the store this run reads and writes.
+    Ray merges them into a job's own ``env_vars``."""
+    env = {var: value for var, value in _storage_environment() if value is not None}
+    return {**TASK_OPTIONS, "runtime_env": {"env_vars": env}} if env else dict(TASK_OPTIONS)
 
 
 def location(path: str | os.PathLike[str], engine: Engine) -> str:

@@ -1,18 +1,19 @@
 """Writing an output to object storage, where there is no atomic rename.
 
-An output (a conversion's shards, an export's dataset) is built in a local staging folder by
-the same code that writes local outputs, then published: every file is PUT under its final
-name (one PUT is atomic per object: an object is either absent or whole), the manifest last.
-The manifest is the commit point: readers refuse a prefix without one, so no reader sees a
-half-written output. Before the manifest goes up, objects under the prefix that the new output
-does not hold (shards of an interrupted run with another config) are deleted, and the lock is
-checked to still be this run's.
+One PUT is atomic per object: an object is either absent or whole. An output's manifest is
+its commit point: readers refuse a prefix without one, so no reader sees a half-written output.
+Before the manifest goes up, objects under the prefix that the new output does not hold (shards
+of an interrupted run with another config) are deleted, and the lock is checked to be still
+this run's.
 
-Resuming: the staging folder is kept when a run fails or is killed (``VLA0_STAGING_DIR``, by
-default ``~/.cache/vla0-data/staging``, one folder per output URI), so the rerun resumes the
-local build from its finished parts; objects already published are kept when their size and
-sha256 match the local file, so the rerun uploads only what is missing or different. The
-staging folder is removed once the manifest is published.
+A conversion writes its parts and shards into the prefix directly, each from the task that
+makes it (:func:`put_file`, :func:`put_bytes`; see :mod:`vla0_data.convert.remote`). An export
+is built in a local staging folder by the same code that writes local outputs, then published
+(:func:`staged`, :func:`publish`): every file PUT under its final name, the manifest last. The
+staging folder is kept when a run fails or is killed (``VLA0_STAGING_DIR``, by default
+``~/.cache/vla0-data/staging``, one folder per output URI), so the rerun resumes the local build;
+objects already published are kept when their size and sha256 match the local file. The staging
+folder is removed once the manifest is published.
 """
 
 from __future__ import annotations
@@ -145,6 +146,33 @@ def staged(location: str, what: str) -> Iterator[tuple[Path, PrefixLock]]:
         folder.mkdir(parents=True, exist_ok=True)
         yield folder, lock
     shutil.rmtree(folder, ignore_errors=True)
+
+
+def delete_objects(location: str, which: Callable[[str], bool]) -> int:
+    """Delete every object under the prefix whose relative name ``which`` accepts (never the
+    lock); how many."""
+    from vla0_data.storage.registry import filesystem
+
+    fs, _ = filesystem(location)
+    gone = 0
+    for rel, info in remote_files(location).items():
+        if rel != LOCK and which(rel):
+            with storage_errors(_uri.child(location, rel)):
+                fs.delete_file(info.path)
+            gone += 1
+    return gone
+
+
+def delete_prefix(location: str) -> None:
+    """Every object under the prefix, in as few requests as the store allows."""
+    from pyarrow.fs import FileType
+
+    from vla0_data.storage.registry import filesystem
+
+    fs, key = filesystem(location)
+    with storage_errors(location):
+        if fs.get_file_info(key).type == FileType.Directory:
+            fs.delete_dir(key)
 
 
 def delete_object(location: str) -> None:
