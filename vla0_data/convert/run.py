@@ -148,7 +148,8 @@ def convert(
     check_sources_exist(srcs)
     out = location(out_dir, engine)
     fmts = tuple(_resolve_format(spec, srcs))
-    pool = make_pool(engine, workers)  # new workers start while the sources are fingerprinted
+    # new workers start while the sources are fingerprinted; for a URI, once the prefix is ours
+    pool = None if is_uri(out) else make_pool(engine, workers)
     names, fingerprints, fingerprint = fingerprints_of(srcs, spec, stats)
     curation = Curation.of(spec.filter, spec.task_map, names, srcs)
     plan = _Plan(
@@ -166,7 +167,7 @@ def convert(
         allow_empty_task,
     )
     if is_uri(out):
-        return _convert_to_store(plan, progress, pool, overwrite, ray_address)
+        return _convert_to_store(plan, progress, overwrite, ray_address)
     existed = Path(out).exists()
     try:
         with ray_engine(engine, workers, ray_address), FolderLock(Path(out)):
@@ -186,10 +187,11 @@ def convert(
 
 
 def _convert_to_store(
-    plan: _Plan, progress: Progress | None, pool: Any, overwrite: bool, ray_address: str | None
+    plan: _Plan, progress: Progress | None, overwrite: bool, ray_address: str | None
 ) -> ConvertResult:
     """``convert`` into a URI prefix: locked by a lease object, ``PREFIX/.work`` as the work
-    folder, the manifest PUT last (see :mod:`vla0_data.convert.remote`)."""
+    folder, the manifest PUT last (see :mod:`vla0_data.convert.remote`). A prefix that is
+    refused (another run's, another conversion's) is refused before any worker starts."""
     from vla0_data.convert import remote
 
     with ray_engine(plan.engine, plan.workers, ray_address), remote.locked(plan.out) as lock:
@@ -197,7 +199,7 @@ def _convert_to_store(
         if resumed is None:
             return ConvertResult(plan.out, read_manifest(plan.out), 0, True)
         try:
-            return _convert(plan, progress, pool, lock)
+            return _convert(plan, progress, make_pool(plan.engine, plan.workers), lock)
         except CurationError:
             if not resumed:  # refused input: the prefix is left as it was
                 remote.discard_work(plan.out)
