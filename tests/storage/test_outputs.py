@@ -114,6 +114,28 @@ def test_a_rerun_keeps_the_shards_already_published_and_replaces_the_wrong_ones(
     assert _tree(s3.download(out, tmp_path / "back")) == _tree(local)
 
 
+def test_a_part_in_the_store_that_fails_its_checksum_is_written_again(s3, bags, local, tmp_path):
+    """A work folder of this conversion whose one part does not match its metadata (cut, or
+    replaced): the part is written again, counted as remade, and the work folder goes."""
+    from pyarrow.fs import FileType
+
+    from vla0_data.convert.run import fingerprints_of
+
+    out = f"{s3.bucket('outputs')}/damaged"
+    work = "outputs/damaged/.work"
+    for name, data in (
+        ("fingerprint", fingerprints_of(bags, ROS_SPEC, None)[2].encode()),
+        ("ep-00000-000000-00000.parquet", b"cut short"),
+        ("ep-00000-000000-00000.json", b'{"rows": 1, "drops": {}, "sha256": "%s"}' % (b"0" * 64)),
+    ):
+        with s3.fs.open_output_stream(f"{work}/{name}") as f:
+            f.write(data)
+    res = convert(bags, ROS_SPEC, out, workers=1)
+    assert (res.remade_parts, res.resumed_parts) == (1, 0)
+    assert _tree(s3.download(out, tmp_path / "back")) == _tree(local)
+    assert s3.fs.get_file_info(work).type == FileType.NotFound
+
+
 def test_a_second_writer_into_a_locked_prefix_is_refused_in_one_line(s3, bags, tmp_path):
     out = f"{s3.bucket('outputs')}/contended"
     spec_path = tmp_path / "spec.toml"
