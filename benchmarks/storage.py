@@ -1,7 +1,8 @@
 """Object storage against local disk, on a local S3 server (moto, loopback): conversion reading
 from and writing to it, shard streaming from it, and peak memory of a long recording read from
 it. Loopback HTTP costs little, so what these measure is the storage layer's own overhead:
-ranged reads of the recording, the upload and its verification, the streaming generator."""
+ranged reads of the recording, the parts and shards PUT by the tasks (and the parts read back by
+the shard tasks), the streaming generator."""
 
 from __future__ import annotations
 
@@ -68,7 +69,7 @@ def run(seconds: float = 20.0, long_s: float = 300.0, rounds: int = 3) -> list[R
 
     with tempfile.TemporaryDirectory() as tmp_s, _server() as endpoint:
         tmp = Path(tmp_s)
-        with environment(**ENV, VLA0_S3_ENDPOINT=endpoint, VLA0_STAGING_DIR=str(tmp / "staging")):
+        with environment(**ENV, VLA0_S3_ENDPOINT=endpoint):
             fs = S3FileSystem(endpoint_override=endpoint.removeprefix("http://"), scheme="http")
             bags = [
                 write_ros2_bag(tmp / f"ep{i}", SynthConfig(duration_s=seconds, image_size=SIZE, seed=i))
@@ -105,7 +106,7 @@ def run(seconds: float = 20.0, long_s: float = 300.0, rounds: int = 3) -> list[R
             n / t_local,
             "frames/s",
             0.8,
-            f"{note}; S3: {t_s3:.2f} s (staging build + upload + verification), local: {t_local:.2f} s",
+            f"{note}; S3: {t_s3:.2f} s (parts and shards PUT, parts read back), local: {t_local:.2f} s",
         ),
         Row(
             "shard streaming, S3 vs local",
