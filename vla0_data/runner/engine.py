@@ -357,7 +357,8 @@ def _chained_ray(first, tasks, follow, then, workers, on_first, on_then):
 
 # Every task is retried when its worker or node dies (Ray's system failures), never after an
 # exception of its own (a bad input fails the run, at once). A retry is safe because every task
-# writes whole files under temporary names and renames them, and writes the same bytes each time.
+# writes whole files under temporary names and renames them (or PUTs each whole, into object
+# storage), and writes the same bytes each time.
 TASK_OPTIONS: dict[str, Any] = {"max_retries": 3, "retry_exceptions": False, "num_cpus": 1}
 
 
