@@ -86,7 +86,7 @@ def output_file(location: str) -> Iterator[Path]:
         return
     from vla0_data.storage.commit import put_file
 
-    with tempfile.TemporaryDirectory(prefix="vla0-part-") as folder:
+    with tempfile.TemporaryDirectory(prefix="vla0-put-") as folder:
         tmp = Path(folder) / Path(location.split("?", 1)[0]).name
         yield tmp
         put_file(tmp, location)

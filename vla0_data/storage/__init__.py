@@ -6,9 +6,9 @@ One job per module: ``uri`` (what a location string is, and glob expansion), ``r
 compatibles: endpoint, region, credentials as the AWS tools take them), ``errors`` (a storage
 failure as one line naming the URI), ``rpath`` (a read-only ``pathlib``-like view of a remote
 object, for readers that take paths), ``lock`` (one writer per output prefix: a lease object)
-and ``commit`` (publishing a locally built output: objects under their final names, the
-manifest last). Nothing here is imported for a local path: the core install needs no storage
-library.
+and ``commit`` (writing an output where there is no rename: objects PUT whole, stale ones
+deleted, the manifest last; or a locally built output published so). Nothing here is
+imported for a local path: the core install needs no storage library.
 """
 
 from vla0_data.storage.uri import display, expand_sources, is_uri, with_endpoint
