@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
-EXTRAS ?= train,sim,ray,rl,dev
+EXTRAS ?= train,sim,ray,s3,rl,dev
 
 .PHONY: install test test-fast bench pictures lint demo schemas clean interop teacher-demo
 

@@ -121,6 +121,7 @@ def test_shell_block_runs_as_written(workdir, k):
             assert (made / rel).read_bytes() == (committed / rel).read_bytes(), rel
     elif "vla0_data.storage.local_server" in code:  # docs/storage.md: the sample from S3 into S3
         assert "s3://demo/shards" in r.stdout and "episode_0 0 " in r.stdout, r.stdout[-3000:]
+        assert "datasets: episode_0 0 " in r.stdout, r.stdout[-3000:]  # load_dataset + storage_options
     # Any other block: exiting 0 with no traceback (asserted above) is its check.
 
 
