@@ -174,6 +174,57 @@ def test_logits_for_the_labels_only_give_the_full_loss_and_gradients(tiny_datase
         torch.testing.assert_close(cut_grads[name], g, rtol=1e-4, atol=1e-6, msg=name)
 
 
+@pytest.mark.parametrize("family", FAMILIES)
+def test_decoding_projects_onto_the_allowed_tokens_only_and_chooses_the_same(tiny_dataset, family):
+    """Inside ``allowed_logits_only`` the output layer computes the allowed tokens' logits (the
+    full layer's, to float rounding) and -inf for the rest; constrained greedy generation picks
+    the same tokens as with the full layer; the layer is restored after, even on an error."""
+    import torch
+
+    from vla0_data.models.families import FAMILIES as ADAPTERS
+    from vla0_data.models.qwen import load_tokenizer
+    from vla0_data.train.policy import action_logits_processor, allowed_logits_only
+    from vla0_data.train.tokens import char_token_ids
+
+    adapter = ADAPTERS[family]
+    tok = load_tokenizer(family=adapter)
+    processor = adapter.build_processor(tok, 56 * 56, 56 * 56)
+    model = adapter.tiny_model(seed=3).eval()
+    chars = char_token_ids(tok)
+    allowed = [chars[c] for c in "0123456789 "] + [tok.convert_tokens_to_ids("<|im_end|>")]
+    rows = list(load_shards(tiny_dataset, masking=None))
+    texts = [
+        processor.apply_chat_template(list(r["prompt"]), tokenize=False, add_generation_prompt=True)
+        for r in rows
+    ]
+    tok.padding_side = "left"
+    inputs = processor(text=texts, images=[r["images"][0] for r in rows], return_tensors="pt", padding=True)
+    head = model.get_output_embeddings()
+
+    def generate() -> torch.Tensor:
+        return model.generate(
+            **inputs, max_new_tokens=12, do_sample=False, logits_processor=[action_logits_processor(allowed)]
+        )
+
+    with torch.no_grad():
+        full_logits = model(**inputs).logits[:, -1]
+        full = generate()
+        with allowed_logits_only(model, allowed):
+            assert model.get_output_embeddings() is not head
+            cut_logits = model(**inputs).logits[:, -1]
+            cut = generate()
+    assert model.get_output_embeddings() is head
+    assert cut_logits.shape == full_logits.shape
+    others = torch.ones(full_logits.shape[-1], dtype=torch.bool)
+    others[allowed] = False
+    assert torch.isinf(cut_logits[:, others]).all() and (cut_logits[:, others] < 0).all()
+    torch.testing.assert_close(cut_logits[:, allowed], full_logits[:, allowed], rtol=1e-5, atol=1e-5)
+    assert torch.equal(cut, full) and cut.shape[1] > inputs["input_ids"].shape[1]
+    with pytest.raises(RuntimeError, match="inside"), allowed_logits_only(model, allowed):
+        raise RuntimeError("inside")
+    assert model.get_output_embeddings() is head
+
+
 def test_refuses_a_tokenizer_that_merges_digits():
     from tokenizers import Tokenizer, models, pre_tokenizers
     from transformers import PreTrainedTokenizerFast

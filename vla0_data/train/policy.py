@@ -7,7 +7,8 @@ logits processor that allows only the ten digits, the space and end-of-sequence.
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -45,6 +46,43 @@ def action_logits_processor(allowed: Sequence[int]) -> Any:
             return scores + self.mask
 
     return ActionTokensOnly()
+
+
+@contextmanager
+def allowed_logits_only(model: Any, allowed: Sequence[int]) -> Iterator[None]:
+    """Within the block, ``model``'s output layer projects onto the ``allowed`` tokens only and
+    gives every other token -inf, which is what the logits processor leaves of them anyway.
+
+    At each generated token the output layer is a matrix of the whole vocabulary (151 k rows for
+    Qwen) times the hidden state: most of a small model's decoding time on a CPU, and a large
+    share of a 3B model's, for logits of which thirteen survive the processor. The allowed rows
+    are the same weights, so the greedy choice is the full layer's (up to float rounding). A
+    model whose output layer is not a plain ``Linear`` (quantised, adapted) keeps its own."""
+    import torch
+
+    head = model.get_output_embeddings() if hasattr(model, "get_output_embeddings") else None
+    if type(head) is not torch.nn.Linear:
+        yield
+        return
+    idx = torch.tensor(sorted(set(allowed)), dtype=torch.long, device=head.weight.device)
+
+    class AllowedRows(torch.nn.Module):
+        def __init__(self) -> None:
+            super().__init__()
+            self.weight = torch.nn.Parameter(head.weight.detach()[idx], requires_grad=False)
+            self.bias = None if head.bias is None else torch.nn.Parameter(head.bias.detach()[idx])
+
+        def forward(self, hidden: Any) -> Any:
+            kept = torch.nn.functional.linear(hidden, self.weight, self.bias)
+            out = kept.new_full((*kept.shape[:-1], head.out_features), float("-inf"))
+            out[..., idx] = kept
+            return out
+
+    model.set_output_embeddings(AllowedRows())
+    try:
+        yield
+    finally:
+        model.set_output_embeddings(head)
 
 
 @dataclass
@@ -104,7 +142,8 @@ class Vla0Policy:
         ends = {tok.convert_tokens_to_ids("<|im_end|>"), tok.eos_token_id, tok.pad_token_id}
         self.end_ids = sorted(i for i in ends if i is not None)
         chars = char_token_ids(tok)  # refuses a tokenizer that merges digits
-        self._processor = action_logits_processor((*(chars[c] for c in "0123456789 "), *self.end_ids))
+        self._allowed = (*(chars[c] for c in "0123456789 "), *self.end_ids)
+        self._processor = action_logits_processor(self._allowed)
         self.ensembler: TemporalEnsembler | None = None
         self._active: Head | None = None
 
@@ -232,7 +271,7 @@ class Vla0Policy:
         h = self.head(robot, member)
         codec = h.codec
         inputs = self._inputs(images, instructions, h)
-        with torch.no_grad():
+        with torch.no_grad(), allowed_logits_only(self.model, self._allowed):
             out = self.model.generate(
                 **inputs,
                 max_new_tokens=codec.max_chars + 1,
