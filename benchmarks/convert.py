@@ -246,9 +246,28 @@ def _whole(bag: Path, out: Path, *flags: str) -> float:
     return time.perf_counter() - t0
 
 
+# What the limit imports: a process that starts Python and imports these is what any converter
+# built on rosbags and PIL pays before its first frame (and what the limits, whose processes
+# are started before the clock, do not).
+LIMIT_MODULES = (
+    "PIL.Image",
+    "PIL.JpegImagePlugin",
+    "rosbags.highlevel",
+    "rosbags.typesys.stores.ros2_humble",
+)
+
+
+def startup_floor(modules: tuple[str, ...]) -> float:
+    """Seconds of a process that starts this Python, imports ``modules`` and exits."""
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-c", "import " + ", ".join(modules)], check=True)
+    return time.perf_counter() - t0
+
+
 def _whole_sides(bag: Path, base: Path, limit_all: AllCpuLimit) -> dict[str, Callable[[int], object]]:
     """The sides of the whole-command rows, each called with the round's number."""
     return {
+        "floor": lambda k: startup_floor(LIMIT_MODULES),
         "limit": lambda k: limit([bag]),
         "limit_all": lambda k: limit_all([bag]),
         "all": lambda k: _whole(bag, base.with_name(f"{base.name}-all-{k}")),
@@ -322,6 +341,7 @@ def whole_command(tmp: Path, rounds: int = 4) -> list[Row]:
         parallel = ph["parts"] + ph["assembly"]
         share = serial / (serial + parallel)
         amdahl = ", ".join(f"{c} CPUs {_amdahl(serial, parallel, c):.1f}x" for c in (2, 16, 64))
+        started = t["floor"] + t["limit_all"]  # the limit's processes as a command starts them
         rows += [
             Row(
                 f"whole command, {seconds} s recording vs all-CPU limit",
@@ -332,7 +352,18 @@ def whole_command(tmp: Path, rounds: int = 4) -> list[Row]:
                 f"`vla0-data convert` as a process at the default workers ({cpus} here) {t['all']:.2f} s, "
                 f"the limit in {cpus} processes {t['limit_all']:.2f} s (the limit's own {cpus}-process "
                 f"scaling: {t['limit'] / t['limit_all']:.2f}x); in-process {t['in_all']:.2f} s "
-                f"({t['limit_all'] / t['in_all']:.2f}x); {rounds} rounds",
+                f"({t['limit_all'] / t['in_all']:.2f}x); a process that only starts Python and imports "
+                f"the limit's libraries takes {t['floor']:.2f} s, so no command reaches more than "
+                f"{t['limit_all'] / started:.2f}x here; {rounds} rounds",
+            ),
+            Row(
+                f"whole command, {seconds} s recording vs all-CPU limit, start-up on both sides",
+                n / t["all"],
+                n / started,
+                "frames/s",
+                target_all,
+                f"the limit's processes started as a command starts them: {t['floor']:.2f} s of Python "
+                f"start-up and the limit's imports ({', '.join(LIMIT_MODULES)}) + {t['limit_all']:.2f} s",
             ),
             Row(
                 f"whole command at 1 worker, {seconds} s recording vs limit",

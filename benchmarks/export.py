@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from benchmarks.convert import ROOT, _command, _images, _ref_work, _spec
+from benchmarks.convert import LIMIT_MODULES, ROOT, _command, _images, _ref_work, _spec, startup_floor
 from benchmarks.timing import PRINT_PEAK_MB, Row
 from vla0_data.runner.engine import usable_cpus
 from vla0_data.testing.recordings import SynthConfig, write_ros2_bag
@@ -61,6 +61,9 @@ class AllCpuLimit:
         self.pool.shutdown()
 
 
+EXPORT_MODULES = (*LIMIT_MODULES, "av")  # the limit's encoder besides
+
+
 def ours(bags: list[Path], out: Path) -> int:
     from vla0_data.export import export
 
@@ -97,7 +100,7 @@ def run(seconds: float = 20.0, rounds: int = 3) -> list[Row]:
         ]
         ours(bags, tmp / "warm")  # imports, page cache
         limit_all = AllCpuLimit()
-        t_ours = t_limit = t_whole = t_all = float("inf")
+        t_ours = t_limit = t_whole = t_all = t_floor = float("inf")
         n_ours = n_limit = 0
         for k in range(rounds):  # in turn, so that all sides meet the same load
             t0 = time.perf_counter()
@@ -110,6 +113,7 @@ def run(seconds: float = 20.0, rounds: int = 3) -> list[Row]:
             n_ours = ours(bags, tmp / f"o{k}")
             t_ours = min(t_ours, time.perf_counter() - t0)
             t_whole = min(t_whole, _whole(bags, tmp / f"w{k}"))
+            t_floor = min(t_floor, startup_floor(EXPORT_MODULES))
         limit_all.close()
         short = write_ros2_bag(tmp / "short", SynthConfig(duration_s=30, image_size=SIZE))
         long = write_ros2_bag(tmp / "long", SynthConfig(duration_s=300, image_size=SIZE))
@@ -134,7 +138,18 @@ def run(seconds: float = 20.0, rounds: int = 3) -> list[Row]:
             f"`vla0-data export` of the same bags as a process, start-up included, default workers "
             f"({cpus} here): {t_whole:.2f} s; the limit in {cpus} processes, each with one encoder "
             f"thread as the command gives each worker: {t_all:.2f} s; in one process "
-            f"with every thread: {t_limit:.2f} s (the faster is the baseline)",
+            f"with every thread: {t_limit:.2f} s (the faster is the baseline); a process that only "
+            f"starts Python and imports the limit's libraries takes {t_floor:.2f} s, so no command "
+            f"reaches more than {t_best / (t_best + t_floor):.2f}x here",
+        ),
+        Row(
+            "export, whole command vs all-CPU limit, start-up on both sides",
+            n_ours / t_whole,
+            n_limit / (t_best + t_floor),
+            "frames/s",
+            0.8,
+            f"the limit's processes started as a command starts them: {t_floor:.2f} s of Python start-up "
+            f"and the limit's imports ({', '.join(EXPORT_MODULES)}) + {t_best:.2f} s",
         ),
         Row(
             "export peak memory, 30 s / 5 min recording",
