@@ -225,6 +225,42 @@ def test_decoding_projects_onto_the_allowed_tokens_only_and_chooses_the_same(tin
     assert model.get_output_embeddings() is head
 
 
+def test_the_policy_frames_images_as_its_training_did(tiny_dataset, processor, tmp_path):
+    """The policy's centre crop is that of the augmentation the run trained with: a model trained
+    without augmentation sees whole images, one trained with crops the centre crop; the run
+    folder's ``vla0_train_config.json`` says which."""
+    import json
+
+    import torch
+    from PIL import Image
+
+    from vla0_data.models.qwen import tiny_qwen25_vl
+    from vla0_data.shards.manifest import read_manifest
+    from vla0_data.train.policy import TRAIN_CONFIG, Vla0Policy, trained_augmentation
+
+    manifest = read_manifest(tiny_dataset)
+    ramp = np.tile(np.arange(56, dtype=np.uint8)[None, :, None] * 4, (56, 1, 3))
+    observation = {manifest.image.cameras[0]: ramp}
+    model = tiny_qwen25_vl()
+
+    def pixels(aug):
+        policy = Vla0Policy(model, processor, manifest, "cpu", augmentation=aug)
+        return policy._inputs([observation], ["pick the red cube"], policy.head())["pixel_values"]
+
+    def processed(img):
+        return processor.image_processor(images=[img], return_tensors="pt")["pixel_values"]
+
+    whole = Image.fromarray(ramp)
+    centre = augment(whole, 1, AugmentConfig(), rng=None)
+    assert not np.array_equal(np.asarray(centre), ramp)
+    torch.testing.assert_close(pixels(AugmentConfig(enabled=False)), processed(whole))
+    torch.testing.assert_close(pixels(None), processed(centre))  # no config: the default's crop
+
+    assert trained_augmentation(tmp_path) is None
+    (tmp_path / TRAIN_CONFIG).write_text(json.dumps({"augmentation": {"enabled": False, "hue": 0.1}}))
+    assert trained_augmentation(tmp_path) == AugmentConfig(enabled=False, hue=0.1)
+
+
 def test_refuses_a_tokenizer_that_merges_digits():
     from tokenizers import Tokenizer, models, pre_tokenizers
     from transformers import PreTrainedTokenizerFast

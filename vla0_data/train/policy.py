@@ -126,7 +126,12 @@ class Vla0Policy:
         manifest: Manifest | None,
         device: str | None = None,
         heads: Sequence[Head] = (),
+        augmentation: AugmentConfig | None = None,
     ) -> None:
+        """``augmentation``: what the model was trained with (``vla0_train_config.json``; the
+        default's when None): its centre crop is applied to every observation, so the model
+        sees images framed as in training: cropped where it trained on random crops, whole
+        where it trained without augmentation."""
         import torch
 
         self.model = model.eval()
@@ -144,6 +149,7 @@ class Vla0Policy:
         chars = char_token_ids(tok)  # refuses a tokenizer that merges digits
         self._allowed = (*(chars[c] for c in "0123456789 "), *self.end_ids)
         self._processor = action_logits_processor(self._allowed)
+        self.augmentation = augmentation if augmentation is not None else AugmentConfig()
         self.ensembler: TemporalEnsembler | None = None
         self._active: Head | None = None
 
@@ -233,7 +239,7 @@ class Vla0Policy:
         model = AutoModelForImageTextToText.from_pretrained(str(root))
         family = family_of(model)
         processor = family.build_processor(load_tokenizer(root, family), pixels, pixels)
-        return cls(model, processor, None, device, heads)
+        return cls(model, processor, None, device, heads, trained_augmentation(root))
 
     def _inputs(
         self, images: Sequence[Mapping[str, np.ndarray]], instructions: Sequence[str], h: Head
@@ -246,7 +252,7 @@ class Vla0Policy:
                 raise Vla0Error(f"observation lacks camera(s) {missing}; the policy was trained on {cameras}")
             if cameras:
                 tiled = compose(imgs, cameras, h.manifest.tile)
-                pil.append(augment(tiled, len(cameras), AugmentConfig(), rng=None))  # centre crop
+                pil.append(augment(tiled, len(cameras), self.augmentation, rng=None))  # centre crop
             messages = prompt_messages(h.system, h.task_prefix + instr, n_images=1 if cameras else 0)
             texts.append(
                 self.processor.apply_chat_template(messages, tokenize=False, add_generation_prompt=True)
@@ -322,6 +328,25 @@ class Vla0Policy:
             else None
         )
         return self.ensembler.step(chunk)
+
+
+TRAIN_CONFIG = "vla0_train_config.json"  # the training's config, as vla0-data train writes it
+
+
+def trained_augmentation(root: Path) -> AugmentConfig | None:
+    """The image augmentation a run folder's model was trained with; None where the folder does
+    not say (a model trained elsewhere: the default's centre crop applies)."""
+    from dataclasses import fields
+
+    from vla0_data.io.jsonfile import read_json
+
+    if not (root / TRAIN_CONFIG).is_file():
+        return None
+    doc = read_json(root / TRAIN_CONFIG).get("augmentation")
+    if not isinstance(doc, dict):
+        return None
+    names = {f.name for f in fields(AugmentConfig)}
+    return AugmentConfig(**{k: v for k, v in doc.items() if k in names})
 
 
 def run_heads(root: Path) -> list[Head]:

@@ -105,6 +105,7 @@ def train(shards: str | os.PathLike[str], output: str | os.PathLike[str], cfg: T
     from vla0_data.storage.rpath import path_of
     from vla0_data.train.arguments import shard_training_arguments
     from vla0_data.train.collator import Vla0Collator, epoch_callback
+    from vla0_data.train.policy import TRAIN_CONFIG
 
     location, shards, output = shards, path_of(shards), Path(output)
     mixture = read_mixture(shards) if is_mixture_folder(shards) else None
@@ -185,7 +186,7 @@ def train(shards: str | os.PathLike[str], output: str | os.PathLike[str], cfg: T
             manifest.write(output / RUN_MANIFEST)
         else:
             save_mixture(mixture, output)
-        (output / "vla0_train_config.json").write_text(json.dumps(cfg.to_dict(), indent=2, default=str))
+        (output / TRAIN_CONFIG).write_text(json.dumps(cfg.to_dict(), indent=2, default=str))
     return output
 
 
