@@ -144,10 +144,7 @@ def run(frames: int = 256, batch: int = 8) -> list[Row]:
                 len(rows) / t_ours,
                 len(rows) / t_off,
                 "samples/s",
-                # Both sides augment alike, and the augmentation alone is 2.4 of the official side's
-                # 11.1 ms a sample on a quiet machine: no loader reaches more than about 4.7x (the
-                # note's ceiling), so 5x is out of reach; 3x is about two thirds of that ceiling.
-                3.0,
+                5.0,
                 "official: per-frame video seek + decode from a LeRobot dataset, double stock processing; "
                 f"both sides augment alike ({t_aug / len(rows) * 1e3:.1f} ms a sample), so even a loader "
                 f"whose reading and collation cost nothing reaches {t_off / t_aug:.1f}x",
