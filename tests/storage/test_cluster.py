@@ -114,18 +114,23 @@ def _left_on_the_driver(root: Path) -> list[str]:
     return found + ([str(root / "staging")] if (root / "staging").exists() else [])
 
 
-def test_ray_workers_write_parts_and_shards_to_the_store_and_the_bytes_are_the_local_ones(
-    cluster, s3, sources, local, tmp_path
-):
-    out = "s3://cluster/shards"
-    env = _driver_env(cluster, s3, tmp_path)
-    res = procs.run(
+def _convert(sources, out: str, cluster, env: dict[str, str]):
+    """The conversion into ``out`` on the cluster, as a command of its own, to its end."""
+    return procs.run(
         [sys.executable, "-m", "vla0_data", *_cmd(sources, out, cluster)],
         env=env,
         capture_output=True,
         text=True,
         timeout=600,
     )
+
+
+def test_ray_workers_write_parts_and_shards_to_the_store_and_the_bytes_are_the_local_ones(
+    cluster, s3, sources, local, tmp_path
+):
+    out = "s3://cluster/shards"
+    env = _driver_env(cluster, s3, tmp_path)
+    res = _convert(sources, out, cluster, env)
     assert res.returncode == 0, res.stderr
     assert f"engine ray (the cluster at {cluster.address})" in res.stdout
     assert _tree(s3.download(out, tmp_path / "back")) == _tree(local)
@@ -164,13 +169,7 @@ def test_a_killed_driver_leaves_no_manifest_and_its_rerun_resumes_from_the_parts
     finally:
         procs.kill_group(proc.pid)
     assert "manifest.json" not in s3.keys(out)
-    res = procs.run(
-        [sys.executable, "-m", "vla0_data", *_cmd(sources, out, cluster)],
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
+    res = _convert(sources, out, cluster, env)
     assert res.returncode == 0, res.stderr
     assert "resumed:" in res.stdout, res.stdout
     assert _tree(s3.download(out, tmp_path / "back")) == _tree(local)

@@ -27,6 +27,7 @@ from vla0_data.core.prompt import completion_messages
 from vla0_data.core.stats import ActionStats
 from vla0_data.io.arrow import array, to_numpy
 from vla0_data.shards.manifest import ShardEntry, sha256_of
+from vla0_data.storage.uri import under
 
 # Shard counts that divide evenly among typical process x dataloader-worker counts.
 SHARD_COUNTS = (1, 2, 4, 8, 16, 48, 96, 192, 384, 768, 1536, 3072)
@@ -111,7 +112,7 @@ def write_shard(job: ShardJob) -> ShardEntry:
     codec = ActionCodec(ActionStats.from_dict(job.stats), job.horizon, job.bins)
     rows = 0
     pending: list[pa.Table] = []
-    with output_file(_at(job.out_dir, job.path)) as tmp:
+    with output_file(under(job.out_dir, job.path)) as tmp:
         with pq.ParquetWriter(tmp, job.schema, compression="snappy") as w:
             for piece in _pieces(job, codec):
                 pending.append(piece)
@@ -126,13 +127,6 @@ def write_shard(job: ShardJob) -> ShardEntry:
                 _write_group(w, pa.concat_tables(pending))
         entry = ShardEntry(job.path, rows, tmp.stat().st_size, sha256_of(tmp))
     return entry
-
-
-def _at(out_dir: str, rel: str) -> str:
-    """``rel`` under a folder or a URI prefix (whose options stay at its end)."""
-    from vla0_data.storage.uri import child, is_uri
-
-    return child(out_dir, rel) if is_uri(out_dir) else str(Path(out_dir) / rel)
 
 
 def _write_group(writer: pq.ParquetWriter, rows: pa.Table) -> None:

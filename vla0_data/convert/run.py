@@ -69,7 +69,7 @@ from vla0_data.shards.manifest import (
 )
 from vla0_data.sources import Episode, detect_format
 from vla0_data.sources.model import Drops
-from vla0_data.storage.uri import child, display, is_uri
+from vla0_data.storage.uri import display, is_uri, under
 
 
 @dataclass(frozen=True)
@@ -105,7 +105,7 @@ class _Plan:
 
     @property
     def work(self) -> str:
-        return _at(self.out, WORK)
+        return under(self.out, WORK)
 
     @property
     def locations(self) -> tuple[str, ...]:
@@ -325,7 +325,7 @@ def _found_parts(plan: _Plan, pool: Any) -> dict[str, str]:
     from vla0_data.storage.commit import remote_files
 
     metas = sorted(r for r in remote_files(plan.work) if r.startswith("ep-") and r.endswith(".json"))
-    parts = [_at(plan.work, f"{r.removesuffix('.json')}.parquet") for r in metas]
+    parts = [under(plan.work, f"{r.removesuffix('.json')}.parquet") for r in metas]
     return dict(zip(parts, run_tasks(_part_state, parts, plan.engine, plan.workers, pool=pool), strict=True))
 
 
@@ -511,13 +511,8 @@ def _repeated(infos: list[EpisodeInfo]) -> dict[str, int]:
     return out
 
 
-def _at(base: str, *names: str) -> str:
-    """``names`` under a folder or a URI prefix (whose options stay at its end)."""
-    return child(base, *names) if is_uri(base) else os.path.join(base, *names)
-
-
 def _part_path(work: str, source: int, episode: int, part: int) -> str:
-    return _at(work, f"ep-{source:05d}-{episode:06d}-{part:05d}.parquet")
+    return under(work, f"ep-{source:05d}-{episode:06d}-{part:05d}.parquet")
 
 
 def _part_state(part_path: str) -> str:

@@ -125,11 +125,7 @@ def publish(
                 continue
         put_file(p, target)
         done.uploaded += 1
-    for rel, info in there.items():
-        if rel not in names and rel != LOCK and not keep(rel):
-            with storage_errors(_uri.child(location, rel)):
-                fs.delete_file(info.path)
-            done.deleted += 1
+    done.deleted = delete_objects(location, lambda rel: rel not in names and not keep(rel), there)
     if lock is not None:
         lock.check()
     put_file(names[commit_name], _uri.child(location, commit_name))
@@ -148,14 +144,14 @@ def staged(location: str, what: str) -> Iterator[tuple[Path, PrefixLock]]:
     shutil.rmtree(folder, ignore_errors=True)
 
 
-def delete_objects(location: str, which: Callable[[str], bool]) -> int:
+def delete_objects(location: str, which: Callable[[str], bool], there: dict[str, Any] | None = None) -> int:
     """Delete every object under the prefix whose relative name ``which`` accepts (never the
-    lock); how many."""
+    lock); how many. ``there``: the prefix's listing (:func:`remote_files`), when the caller has it."""
     from vla0_data.storage.registry import filesystem
 
     fs, _ = filesystem(location)
     gone = 0
-    for rel, info in remote_files(location).items():
+    for rel, info in (remote_files(location) if there is None else there).items():
         if rel != LOCK and which(rel):
             with storage_errors(_uri.child(location, rel)):
                 fs.delete_file(info.path)

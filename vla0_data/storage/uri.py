@@ -46,6 +46,11 @@ def child(uri: str, *names: str) -> str:
     return join(s, "/".join([path, *(n.strip("/") for n in names if n)]), opts)
 
 
+def under(base: str, *names: str) -> str:
+    """``names`` under a local folder or a URI prefix (whose options stay at its end)."""
+    return child(base, *names) if is_uri(base) else os.path.join(base, *names)
+
+
 def display(location: str | os.PathLike[str]) -> str:
     """The location without its query options (endpoints are no part of a recording's name)."""
     text = str(location)
