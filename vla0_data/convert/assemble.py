@@ -152,14 +152,8 @@ def _pieces(job: ShardJob, codec: ActionCodec) -> Iterator[pa.Table]:
 
 @contextmanager
 def _opened(part: str) -> Iterator[pq.ParquetFile]:
-    """A part for reading: a local file, or an object read by ranged GETs, a row group's column
-    chunks coalesced into few requests (``pre_buffer``)."""
-    from vla0_data.storage.rpath import arrow_source
+    """A part for reading, on disk or in object storage (``open_parquet``: few requests)."""
+    from vla0_data.storage.rpath import open_parquet
 
-    source, fs = arrow_source(part)
-    if fs is None:
-        with pq.ParquetFile(source) as f:
-            yield f
-        return
-    with fs.open_input_file(source) as raw, pq.ParquetFile(raw, pre_buffer=True) as f:
+    with open_parquet(part) as f:
         yield f

@@ -232,15 +232,19 @@ def write_card(path: Path, text: str) -> None:
 def _convert(plan: _Plan, progress: Progress | None, pool: Any, lock: Any = None) -> ConvertResult:
     """Scan and write parts (steps 1 and 2), stats, assemble (3), manifest (4). ``lock``: the
     prefix's :class:`~vla0_data.storage.lock.PrefixLock`, for an output URI."""
+    from vla0_data.storage.commit import puts_behind
+
     found = _found_parts(plan, pool) if is_uri(plan.out) else None
-    scan = _scan_and_write(plan, progress, pool, found)
+    with puts_behind():  # this process's PUTs of parts (an output URI); all made at its end
+        scan = _scan_and_write(plan, progress, pool, found)
     spec = plan.spec
     train, val = split_episodes(len(scan.infos), spec.output.val_fraction, spec.output.split_seed)
     ids = {"train": train, "val": val}
     stats, stats_source = _stats(plan, scan.infos, train)
     parts = _Parts.read(plan, scan)
     decoding = _decoding(spec, stats, scan.infos[0])
-    splits = _assemble(plan, parts, decoding, ids, progress, pool)
+    with puts_behind():
+        splits = _assemble(plan, parts, decoding, ids, progress, pool)
     manifest = _manifest(plan, scan, parts, _Outcome(decoding, stats, stats_source, ids, splits))
     if lock is not None:
         from vla0_data.convert.remote import commit

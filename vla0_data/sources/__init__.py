@@ -22,7 +22,7 @@ from vla0_data.errors import Vla0Error
 from vla0_data.io.folders import MANIFEST, WORK
 from vla0_data.io.paths import check_recording_path
 from vla0_data.sources import registry
-from vla0_data.storage.rpath import path_of
+from vla0_data.storage.rpath import one_look, path_of
 
 if TYPE_CHECKING:
     from vla0_data.sources.backend import RecordingError
@@ -83,7 +83,13 @@ def open_recording(
     path: str | os.PathLike[str], fmt: str = "auto", msg_files: Sequence[str] = ()
 ) -> Recording:
     """The recording at ``path``, read by the format ``fmt`` names (detected when ``auto``); a
-    format that cannot read what the path is, is refused naming both."""
+    format that cannot read what the path is, is refused naming both. In object storage, every
+    object is looked up once for the whole opening (``one_look``)."""
+    with one_look():
+        return _open_recording(path, fmt, msg_files)
+
+
+def _open_recording(path: str | os.PathLike[str], fmt: str, msg_files: Sequence[str]) -> Recording:
     check_recording_path(path)
     if fmt == registry.AUTO:
         return registry.get(detect_format(path)).open(path, tuple(msg_files))

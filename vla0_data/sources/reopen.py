@@ -39,8 +39,9 @@ def _remote_identity(uri: str) -> _Identity | None:
 
     try:
         p = RemotePath(uri)
-        entries = p.rglob("*") if p.is_dir() else [p]  # one request: a HEAD, or one listing
-        return tuple((str(e), *_stamp(e.stat())) for e in entries if not e.is_dir())
+        # a folder (a ROS 2 bag) is one listing; an object, that empty listing and a HEAD
+        entries = [e for e in p.rglob("*") if not e.is_dir()] or [p]
+        return tuple((str(e), *_stamp(e.stat())) for e in entries)
     except (OSError, Vla0Error):
         return None
 

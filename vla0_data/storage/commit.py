@@ -20,14 +20,18 @@ from __future__ import annotations
 
 import hashlib
 import os
+import queue
 import shutil
+import threading
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
+from contextvars import ContextVar
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from vla0_data.storage import uri as _uri
+from vla0_data.storage import written
 from vla0_data.storage.errors import storage_errors
 from vla0_data.storage.lock import LOCK, PrefixLock
 
@@ -67,23 +71,101 @@ def _sha256_remote(fs: Any, key: str) -> str:
 
 
 def put_file(local: Path, location: str) -> None:
-    """One file as one object (whole or absent)."""
+    """One file as one object (whole or absent); a small one kept for reading back."""
     from pyarrow.fs import LocalFileSystem, copy_files
 
     from vla0_data.storage.registry import filesystem
 
+    if local.stat().st_size <= written.LARGEST:
+        put_bytes(local.read_bytes(), location)
+        return
     fs, key = filesystem(location)
+    written.forget(location)
     with storage_errors(location):
         copy_files(str(local), key, source_filesystem=LocalFileSystem(), destination_filesystem=fs)
 
 
 def put_bytes(data: bytes, location: str) -> None:
-    """A small object, written whole."""
+    """A small object, written whole, and kept for reading back (``storage.written``); inside
+    :func:`puts_behind`, written by its thread while the caller goes on."""
+    behind = _BEHIND.get()
+    written.forget(location)
+    if behind is None or len(data) > written.LARGEST:
+        _put(data, location)
+        written.wrote(location, data)
+        return
+    written.pending(location, data)  # readable here at once, as if it were in the store
+    behind.submit(data, location)
+
+
+def _put(data: bytes, location: str) -> None:
     from vla0_data.storage.registry import filesystem
 
     fs, key = filesystem(location)
     with storage_errors(location), fs.open_output_stream(key) as f:
         f.write(data)
+
+
+class _Behind:
+    """One thread making the PUTs in the order they were asked for (a part before the metadata
+    that says it is complete), at most ``depth`` waiting (memory: that many small objects).
+    After a failure the rest are not made; the first failure is raised at :meth:`close`."""
+
+    def __init__(self, depth: int) -> None:
+        self._queue: queue.Queue[tuple[bytes, str] | None] = queue.Queue(maxsize=depth)
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, name="vla0-put-behind", daemon=True)
+        self._thread.start()
+
+    def submit(self, data: bytes, location: str) -> None:
+        if self._error is not None:
+            raise self._error
+        self._queue.put((data, location))
+
+    def _run(self) -> None:
+        while (item := self._queue.get()) is not None:
+            data, location = item
+            if self._error is None:
+                try:
+                    _put(data, location)
+                    written.made(location, data)
+                    continue
+                except BaseException as e:  # raised in the caller's thread, at close
+                    self._error = e
+            written.forget(location)  # not in the store: not to be read back either
+
+    def close(self) -> None:
+        self._queue.put(None)
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
+
+
+_BEHIND: ContextVar[_Behind | None] = ContextVar("vla0_data_puts_behind", default=None)
+
+
+@contextmanager
+def puts_behind(depth: int = 4) -> Iterator[None]:
+    """Within the block, this thread's small PUTs (:func:`put_bytes`, :func:`put_file`) are made
+    by a thread of their own, in order, while this one goes on encoding: on one worker, each
+    PUT's round trip would otherwise wait in line with the work. Every PUT is made (or has
+    failed, and the first failure is raised) when the block ends, so what follows (the parts'
+    metadata read back, the manifest) finds them in the store. A killed process loses the PUTs
+    still waiting, never their order: a part's metadata is never there without the part."""
+    if _BEHIND.get() is not None:
+        yield
+        return
+    behind = _Behind(depth)
+    token = _BEHIND.set(behind)
+    try:
+        yield
+    except BaseException:
+        with suppress(BaseException):  # what was made before the failure stays made
+            behind.close()
+        raise
+    finally:
+        _BEHIND.reset(token)
+    behind.close()
 
 
 def remote_files(location: str) -> dict[str, Any]:
@@ -153,6 +235,7 @@ def delete_objects(location: str, which: Callable[[str], bool], there: dict[str,
     gone = 0
     for rel, info in (remote_files(location) if there is None else there).items():
         if rel != LOCK and which(rel):
+            written.forget(_uri.child(location, rel))
             with storage_errors(_uri.child(location, rel)):
                 fs.delete_file(info.path)
             gone += 1
@@ -166,6 +249,7 @@ def delete_prefix(location: str) -> None:
     from vla0_data.storage.registry import filesystem
 
     fs, key = filesystem(location)
+    written.forget(location)
     with storage_errors(location):
         if fs.get_file_info(key).type == FileType.Directory:
             fs.delete_dir(key)
@@ -177,6 +261,7 @@ def delete_object(location: str) -> None:
     from vla0_data.storage.registry import filesystem
 
     fs, key = filesystem(location)
+    written.forget(location)
     with storage_errors(location):
         if fs.get_file_info(key).type == FileType.File:
             fs.delete_file(key)

@@ -40,24 +40,38 @@ class Conflict(Exception):
     """A conditional write found the object not as expected."""
 
 
+_CLIENTS: dict[tuple[Any, ...], Any] = {}
+
+
+def _client(endpoint: str | None, region: str) -> Any:
+    """A boto3 S3 client, one per endpoint, region and AWS environment for the process: making
+    one (its service model loaded, its methods built) takes about a tenth of a second."""
+    from vla0_data.storage.registry import ENVIRONMENT
+
+    key = (endpoint, region, tuple(os.environ.get(v) for v in ENVIRONMENT))
+    if key not in _CLIENTS:
+        import boto3
+        from botocore.config import Config
+
+        _CLIENTS[key] = boto3.client(
+            "s3",
+            endpoint_url=endpoint,
+            region_name=region,
+            config=Config(retries={"max_attempts": 3}, connect_timeout=5),
+        )
+    return _CLIENTS[key]
+
+
 class _Conditional:
     """Lock object I/O with S3 conditional writes (boto3)."""
 
     def __init__(self, location: str) -> None:
-        import boto3
-        from botocore.config import Config
-
         from vla0_data.storage.s3 import endpoint
 
         _, path, opts = _uri.split(location)
         self.bucket, _, self.key = path.partition("/")
         region = opts.get("region") or os.environ.get("AWS_REGION") or os.environ.get("AWS_DEFAULT_REGION")
-        self.client = boto3.client(
-            "s3",
-            endpoint_url=endpoint(opts),
-            region_name=region or "us-east-1",
-            config=Config(retries={"max_attempts": 3}, connect_timeout=5),
-        )
+        self.client = _client(endpoint(opts), region or "us-east-1")
 
     def read(self) -> tuple[dict[str, Any], str] | None:
         from botocore.exceptions import ClientError

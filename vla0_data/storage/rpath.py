@@ -3,8 +3,8 @@
 Readers written against paths take it where they would take a ``Path``: rosbags' readers
 (whose ``RPath`` protocol it implements: ROS 1 bags, ROS 2 MCAP storage, and ROS 2 sqlite3
 storage through its apsw VFS), the MCAP reader, the LeRobot reader's metadata, parquet and
-video access. ``open()`` gives a buffered, seekable file whose reads are ranged GETs: nothing
-is downloaded whole.
+video access. ``open()`` gives a buffered, seekable file whose reads are ranged GETs of whole
+blocks, kept in the process's block cache (``storage.blocks``): nothing is downloaded whole.
 """
 
 from __future__ import annotations
@@ -13,6 +13,8 @@ import fnmatch
 import io
 import posixpath
 from collections.abc import Iterator
+from contextlib import contextmanager
+from contextvars import ContextVar
 from dataclasses import dataclass
 from pathlib import PurePosixPath
 from typing import Any
@@ -20,7 +22,7 @@ from typing import Any
 from vla0_data.storage import uri as _uri
 from vla0_data.storage.errors import storage_errors
 
-READ_BUFFER = 1 << 20  # one ranged GET fetches this much at least: small reads cost no request each
+READ_BUFFER = 64 << 10  # small reads are served from this much, copied out of a cached block
 
 
 @dataclass(frozen=True)
@@ -115,9 +117,14 @@ class RemotePath:
 
     def _info(self) -> Any:
         if self._listed is None:
-            fs, path = self.arrow()
-            with storage_errors(self.uri):
-                self._listed = fs.get_file_info(path)
+            memo = _LOOK.get()
+            self._listed = None if memo is None else memo.get(self.uri)
+            if self._listed is None:
+                fs, path = self.arrow()
+                with storage_errors(self.uri):
+                    self._listed = fs.get_file_info(path)
+                if memo is not None:
+                    memo[self.uri] = self._listed
         return self._listed
 
     def exists(self) -> bool:
@@ -144,12 +151,21 @@ class RemotePath:
         return Stat(int(info.size or 0), int(info.mtime_ns or 0))
 
     def open(self, mode: str = "rb", *args: Any, **kwargs: Any) -> io.BufferedReader:
+        from vla0_data.storage import written
+        from vla0_data.storage.blocks import BlockFile
+
         if mode not in ("r", "rb"):
             raise PermissionError(f"{self}: opened read-only")
-        fs, path = self.arrow()
+        kept = written.written(self.uri)
+        if kept is not None:
+            buffered = io.BufferedReader(io.BytesIO(kept))  # type: ignore[arg-type]
+            return io.TextIOWrapper(buffered) if mode == "r" else buffered  # type: ignore[return-value]
         with storage_errors(self.uri):
-            raw = fs.open_input_file(path)
-        buffered = io.BufferedReader(raw, READ_BUFFER)
+            st = self.stat()
+        fs, path = self.arrow()
+        name = _uri.display(self.uri)
+        blocks = BlockFile(lambda: fs.open_input_file(path), name, st.st_size, st.st_mtime_ns)
+        buffered = io.BufferedReader(blocks, READ_BUFFER)
         return io.TextIOWrapper(buffered) if mode == "r" else buffered  # type: ignore[return-value]
 
     def read_bytes(self) -> bytes:
@@ -192,6 +208,23 @@ class RemotePath:
         )
 
 
+_LOOK: ContextVar[dict[str, Any] | None] = ContextVar("vla0_data_one_look", default=None)
+
+
+@contextmanager
+def one_look() -> Iterator[None]:
+    """Within the block, the paths of one URI share one lookup: opening a recording asks after
+    the same objects through fresh paths (the format's sniff, the reader's checks, the reader
+    itself), and each would be a request. For a short, read-only look only: what changes in the
+    store meanwhile is not seen."""
+    token = _LOOK.set({}) if _LOOK.get() is None else None
+    try:
+        yield
+    finally:
+        if token is not None:
+            _LOOK.reset(token)
+
+
 def path_of(location: Any) -> Any:
     """A ``Path`` for a local location, a :class:`RemotePath` for a URI (one already is as it is)."""
     from pathlib import Path
@@ -210,6 +243,33 @@ def arrow_source(path: Any) -> tuple[Any, Any]:
         fs, key = path.arrow()
         return key, fs
     return path, None
+
+
+WHOLE = 16 << 20  # a parquet object up to this size is read in one request
+
+
+def open_parquet(path: Any) -> Any:
+    """A ``pyarrow.parquet.ParquetFile`` on a local path, or on an object: one up to ``WHOLE``
+    bytes fetched in one request (its footer and column chunks would each cost one), a larger
+    one read with its row groups' column chunks coalesced into few requests (``pre_buffer``)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from vla0_data.storage import written
+
+    source, fs = arrow_source(path)
+    if fs is None:
+        return pq.ParquetFile(source)
+    uri = path.uri if isinstance(path, RemotePath) else str(path)
+    kept = written.written(uri)
+    if kept is not None:
+        return pq.ParquetFile(pa.BufferReader(kept))
+    with storage_errors(uri):
+        raw = fs.open_input_file(source)
+        if raw.size() <= WHOLE:
+            with raw:
+                return pq.ParquetFile(pa.BufferReader(raw.readall()))
+        return pq.ParquetFile(raw, pre_buffer=True)
 
 
 def binary_source(path: Any) -> Any:

@@ -30,6 +30,9 @@ def make(bucket: str, options: dict[str, str]) -> Any:
         "connect_timeout": float(options.get("connect_timeout", 5)),
         "request_timeout": float(options.get("request_timeout", 60)),
         "retry_strategy": _retries(int(options.get("retries", 3))),
+        # an object written whole is one PUT, not a multipart upload's three requests; a failure
+        # (no such bucket) is then reported when the object is closed, where it is still caught
+        "allow_delayed_open": True,
     }
     url = endpoint(options)
     if url:

@@ -1,0 +1,72 @@
+"""Objects this process wrote, kept to be read back without a request.
+
+A conversion's shard task reads the parts its part tasks PUT moments before, often in the same
+process; a part is read once for each shard it feeds. Each object PUT whole (up to ``LARGEST``
+bytes) is kept here, within ``CAPACITY`` (least recently used dropped first; one whose PUT is
+still being made is never dropped), and forgotten when it is deleted or rewritten by a copy that
+is not kept. Only this process's own writes are here, so what it serves is what the store
+holds: an output prefix has one writer at a time (its lock).
+"""
+
+from __future__ import annotations
+
+import threading
+
+from vla0_data.storage.blocks import BlockCache
+from vla0_data.storage.uri import display
+
+CAPACITY = 8 << 20
+LARGEST = 4 << 20
+_KEPT = BlockCache(CAPACITY)
+_PENDING: dict[str, bytes] = {}  # PUTs still being made (``commit.puts_behind``): never dropped
+_LOCK = threading.Lock()
+
+
+def wrote(location: str, data: bytes) -> None:
+    if len(data) <= LARGEST:
+        _KEPT.put((display(location),), data, replace=True)
+    else:
+        forget(location)
+
+
+def pending(location: str, data: bytes) -> None:
+    """``data`` is being PUT to ``location``: read back from here until it is in the store."""
+    name = display(location)
+    with _LOCK:
+        _KEPT.drop(lambda key: key[0] == name)
+        _PENDING[name] = data
+
+
+def made(location: str, data: bytes) -> None:
+    """The PUT of ``data`` is done: kept as any other write, unless a later one replaced it."""
+    name = display(location)
+    with _LOCK:
+        if _PENDING.get(name) is data:
+            del _PENDING[name]
+            _KEPT.put((name,), data, replace=True)
+
+
+def written(location: str) -> bytes | None:
+    name = display(location)
+    with _LOCK:
+        data = _PENDING.get(name)
+    return data if data is not None else _KEPT.get((name,))
+
+
+def forget(location: str) -> None:
+    """``location`` and, for a prefix, every object under it."""
+    name = display(location)
+
+    def under(key: str) -> bool:
+        return key == name or key.startswith(name + "/")
+
+    with _LOCK:
+        for key in [k for k in _PENDING if under(k)]:
+            del _PENDING[key]
+        _KEPT.drop(lambda key: under(key[0]))
+
+
+def clear() -> None:
+    with _LOCK:
+        _PENDING.clear()
+        _KEPT.clear()
