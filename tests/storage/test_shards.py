@@ -124,3 +124,50 @@ def test_shards_rewritten_under_the_same_uri_are_never_read_from_a_stale_cache(s
         s3.upload(Path(local.out_dir), uri)
         rows = list(load_shards(uri, streaming=False, masking=None))
         assert rows and {r["task"] for r in rows} == {task}
+
+
+def test_a_missing_or_foreign_shard_in_s3_is_refused_by_name(s3, shards, tmp_path):
+    local, _ = shards
+    first, second = sorted((local / "data").glob("train-*.parquet"))[:2]
+    gone = s3.upload(local, f"{s3.bucket('shards')}/gone")
+    s3.fs.delete_file(f"shards/gone/data/{first.name}")
+    for verify in (True, False):
+        with pytest.raises(
+            Vla0Error, match=rf"s3://shards/gone/data/{first.name}: shard listed in the manifest is missing"
+        ):
+            load_shards(gone, verify=verify)
+    # another shard of the same conversion under this one's name: its hash, then its rows tell
+    swapped = s3.upload(local, f"{s3.bucket('shards')}/swapped")
+    s3.upload(second, f"s3://shards/swapped/data/{first.name}")
+    with pytest.raises(Vla0Error, match=rf"s3://shards/swapped/data/{first.name}: sha256 does not match"):
+        load_shards(swapped)
+
+
+def test_the_stream_reads_the_bytes_that_were_verified(s3, shards, monkeypatch):
+    """A shard replaced after the checks (a valid shard of the same conversion) is not what the
+    stream reads: the verified bytes are kept for it. Without keeping, it reads the store."""
+    from vla0_data.shards import remote
+
+    local, _ = shards
+    first, second = sorted((local / "data").glob("train-*.parquet"))[:2]
+    expected = [r["frame"] for r in load_shards(local, masking=None)]
+    for keep, bucket in ((remote.KEEP, "kept"), (0, "refetched")):
+        monkeypatch.setattr(remote, "KEEP", keep)
+        remote.forget_kept()
+        uri = s3.upload(local, f"{s3.bucket('shards')}/{bucket}")
+        ds = load_shards(uri, masking=None)  # verified here
+        assert len(remote._KEPT) == (len(shard_paths(local)) if keep else 0)
+        s3.upload(second, f"s3://shards/{bucket}/data/{first.name}")
+        frames = [r["frame"] for r in ds]
+        assert (frames == expected) is bool(keep)
+
+
+def test_kept_shards_stay_within_their_bound(monkeypatch):
+    from vla0_data.shards import remote
+
+    monkeypatch.setattr(remote, "KEEP", 10)
+    monkeypatch.setattr(remote, "_KEPT", remote.OrderedDict())
+    monkeypatch.setattr(remote, "_kept", 0)
+    for name, size in (("a", 4), ("b", 4), ("c", 4), ("big", 11)):
+        remote._keep(name, b"x" * size)
+    assert list(remote._KEPT) == ["b", "c"] and remote._kept == 8

@@ -8,7 +8,7 @@ same row masks the same way whatever the worker layout. The clean ``action_text`
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from importlib import import_module
 from typing import Any
 
@@ -18,8 +18,9 @@ from vla0_data.core.codec import ActionCodec
 from vla0_data.core.masking import MaskingConfig, mask_positions, masking_rng
 from vla0_data.core.stats import ActionStats
 from vla0_data.errors import Vla0Error
+from vla0_data.shards import remote
 from vla0_data.shards.manifest import Manifest, read_manifest, sha256_of
-from vla0_data.storage.rpath import RemotePath, arrow_source, path_of
+from vla0_data.storage.rpath import RemotePath, path_of
 from vla0_data.storage.uri import is_uri
 
 DEFAULT_MASKING = MaskingConfig()
@@ -40,12 +41,20 @@ def shard_paths(path: str | os.PathLike[str], split: str = "train", verify: bool
     (binding, rows) on reading; ``verify`` also hashes every shard against its sha256 and checks
     its rows (``shards.verify``: action text, episodes, order). For a URI
     (``s3://bucket/shards``) the shards are URIs too."""
-    return _split_files(path_of(path), read_manifest(path), split, verify)
+    return _split_files(path_of(path), _manifest(path, verify), split, verify)
+
+
+def _manifest(path: str | os.PathLike[str], verify: bool) -> Manifest:
+    """The manifest, checked; in object storage, a verifying read checks the shards' footers
+    in the same fetch as their hashes and rows."""
+    return read_manifest(path, check_shards=not (verify and is_uri(str(path))))
 
 
 def _split_files(root: Any, m: Manifest, split: str, verify: bool) -> list[str]:
     from vla0_data.shards.verify import verify_rows
 
+    if verify and isinstance(root, RemotePath):
+        return remote.verified_split(root, m, split)
     out = []
     for sh in m.split(split, root).shards:
         p = root / sh.path
@@ -93,13 +102,13 @@ def load_shards(
         # the mixture layer sits above the shard format: named here, imported when asked for
         load_mixture = import_module("vla0_data.mixture.stream").load_mixture
         return load_mixture(path, masking, seed, epoch, verify=verify)
-    m = read_manifest(path)
+    m = _manifest(path, verify)
     if stats is not None and not _stats_equal(stats, m.action_stats()):
         raise Vla0Error(f"{path}: the shards were encoded with other stats than the ones given")
     files = _split_files(path_of(path), m, split, verify)
     if is_uri(str(path)):
         shas = [sh.sha256 for sh in m.split(split, path_of(path)).shards]
-        ds = _remote_dataset(files, streaming, shas)
+        ds = remote.dataset(files, streaming, shas)
     else:
         ds = datasets.load_dataset("parquet", data_files=files, split="train", streaming=streaming)
 
@@ -121,32 +130,6 @@ def load_shards(
 
     ds.set_transform(transform)
     return ds
-
-
-def _shard_rows(files: list[str], sha256: list[str]) -> Iterator[dict[str, Any]]:
-    """The rows of these shards in order, read in row groups with ranged reads. ``sha256`` (the
-    manifest's hashes of the files) is what the rows are: ``datasets`` keys its cache on these
-    arguments, so a shard rewritten under the same name is never read from a stale cache."""
-    import pyarrow.parquet as pq
-
-    for f in files:
-        src, fs = arrow_source(RemotePath(f))
-        with pq.ParquetFile(src, filesystem=fs) as pf:
-            for batch in pf.iter_batches(batch_size=256):
-                yield from batch.to_pylist()
-
-
-def _remote_dataset(files: list[str], streaming: bool, sha256: list[str]) -> Any:
-    """The shards in object storage as ``load_dataset("parquet", ...)`` gives local ones: the
-    same features (from the shards' own metadata) and rows, one generator shard per file (so a
-    streaming dataset splits across ranks and DataLoader workers by file, as it does locally)."""
-    import datasets
-    import pyarrow.parquet as pq
-
-    src, fs = arrow_source(RemotePath(files[0]))
-    features = datasets.Features.from_arrow_schema(pq.read_schema(src, filesystem=fs))
-    cls = datasets.IterableDataset if streaming else datasets.Dataset
-    return cls.from_generator(_shard_rows, features=features, gen_kwargs={"files": files, "sha256": sha256})
 
 
 def _streamed(ds: Any, positions: Callable[[list[str], list[int], list[int]], list[list[int]]] | None) -> Any:

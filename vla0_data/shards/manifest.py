@@ -414,29 +414,39 @@ class Manifest:
         return write_json_atomic(path, doc)
 
     def _check_shards(self, root: Any) -> None:
-        import pyarrow.parquet as pq
+        from vla0_data.shards.remote import concurrently
 
-        from vla0_data.storage.rpath import arrow_source
+        entries = [sh for info in self.splits.values() for sh in info.shards]
+        paths = [root / sh.path for sh in entries]
+        # in object storage each footer is a request or two: several in flight at once
+        for p, sh, meta in zip(paths, entries, concurrently(_footer, paths), strict=True):
+            self.check_footer(p, sh, meta, root)
 
-        for info in self.splits.values():
-            for sh in info.shards:
-                p = root / sh.path
-                if not p.is_file():
-                    raise Vla0Error(f"{p}: shard listed in the manifest is missing")
-                try:
-                    src, fs = arrow_source(p)
-                    meta = pq.read_metadata(src, filesystem=fs)
-                except (OSError, ValueError) as e:
-                    raise Vla0Error(f"{p}: not a readable parquet shard: {e}") from None
-                kv = meta.metadata or {}
-                if kv.get(BINDING_KEY, b"").decode() != self.binding_sha256:
-                    raise Vla0Error(
-                        f"{p}: was written for other decoder settings than {root / MANIFEST} states "
-                        "(stats, H, D, B, names, prompt or image); the manifest was edited or the shard "
-                        "comes from another conversion"
-                    )
-                if meta.num_rows != sh.rows:
-                    raise Vla0Error(f"{p}: holds {meta.num_rows} rows, {root / MANIFEST} says {sh.rows}")
+    def check_footer(self, shard: Any, entry: ShardEntry, meta: Any, root: Any) -> None:
+        """``shard``'s parquet metadata against its entry here: the binding and the row count."""
+        kv = meta.metadata or {}
+        if kv.get(BINDING_KEY, b"").decode() != self.binding_sha256:
+            raise Vla0Error(
+                f"{shard}: was written for other decoder settings than {root / MANIFEST} states "
+                "(stats, H, D, B, names, prompt or image); the manifest was edited or the shard "
+                "comes from another conversion"
+            )
+        if meta.num_rows != entry.rows:
+            raise Vla0Error(f"{shard}: holds {meta.num_rows} rows, {root / MANIFEST} says {entry.rows}")
+
+
+def _footer(p: Any) -> Any:
+    import pyarrow.parquet as pq
+
+    from vla0_data.storage.rpath import arrow_source
+
+    if not p.is_file():
+        raise Vla0Error(f"{p}: shard listed in the manifest is missing")
+    try:
+        src, fs = arrow_source(p)
+        return pq.read_metadata(src, filesystem=fs)
+    except (OSError, ValueError) as e:
+        raise Vla0Error(f"{p}: not a readable parquet shard: {e}") from None
 
 
 def read_manifest(out_dir: str | os.PathLike[str], check_shards: bool = True) -> Manifest:

@@ -25,55 +25,71 @@ def verify_rows(root: Any, m: Manifest, splits: list[str] | None = None) -> int:
     ``root``: the conversion's folder, a local path or a remote one (``storage.rpath``)."""
     import pyarrow.parquet as pq
 
-    from vla0_data.io.arrow import to_numpy
     from vla0_data.storage.rpath import arrow_source
 
-    codec = m.codec()
-    h, d = m.action.horizon, m.action.dims
     checked = 0
     for name in splits if splits is not None else list(m.splits):
-        split = m.split(name, root)
-        order = {e: i for i, e in enumerate(split.episodes)}
-        last = -1
-        for sh in split.shards:
+        check = RowCheck(root, m, name)
+        for sh in m.split(name, root).shards:
             p = root / sh.path
             src, fs = arrow_source(p)
-            f = pq.ParquetFile(src, filesystem=fs)
-            row = 0
-            for g in range(f.num_row_groups):
-                t = f.read_row_group(g, columns=COLUMNS)
-                n = t.num_rows
-                episodes, frames = to_numpy(t.column("episode")), to_numpy(t.column("frame"))
-                unknown = [int(e) for e in np.unique(episodes) if int(e) not in order]
-                if unknown:
-                    raise _refused(p, root, f"holds episode {unknown[0]}, which split {name!r} does not list")
-                # one rising key per row: the episode's place in the split, then the frame
-                keys = np.array([order[int(e)] for e in episodes], dtype=np.int64) * (1 << 32) + frames
-                behind = np.flatnonzero(np.diff(np.concatenate([[last], keys])) <= 0)
-                if len(behind):
-                    k = int(behind[0])
-                    raise _refused(
-                        p,
-                        root,
-                        f"row {row + k} (episode {int(episodes[k])}, frame {int(frames[k])}) is out of "
-                        "order: the shards were swapped or reordered",
-                    )
-                last = int(keys[-1]) if n else last
-                actions = to_numpy(t.column("actions")).reshape(n, h, d)
-                texts = t.column("action_text").to_pylist()
-                want = codec.encode_batch(actions)
-                wrong = next((k for k in range(n) if texts[k] != want[k]), None)
-                if wrong is not None:
-                    raise _refused(
-                        p,
-                        root,
-                        f"row {row + wrong} (episode {int(episodes[wrong])}, frame "
-                        f"{int(frames[wrong])}): its action_text is not its actions encoded with the "
-                        "manifest's stats, H and B",
-                    )
-                row += n
-            checked += row
+            checked += check.shard(p, pq.ParquetFile(src, filesystem=fs))
     return checked
+
+
+class RowCheck:
+    """One split's rows, shard after shard in the split's order (``shard`` is called in turn:
+    the order check runs across shard boundaries)."""
+
+    def __init__(self, root: Any, m: Manifest, split: str) -> None:
+        self.root, self.split = root, split
+        self.codec = m.codec()
+        self.h, self.d = m.action.horizon, m.action.dims
+        self.order = {e: i for i, e in enumerate(m.split(split, root).episodes)}
+        self.last = -1
+
+    def shard(self, p: Any, f: Any) -> int:
+        """The rows of shard ``p`` (an open ``pyarrow.parquet.ParquetFile``) checked; raises on
+        the first that does not belong."""
+        from vla0_data.io.arrow import to_numpy
+
+        row = 0
+        for g in range(f.num_row_groups):
+            t = f.read_row_group(g, columns=COLUMNS)
+            n = t.num_rows
+            episodes, frames = to_numpy(t.column("episode")), to_numpy(t.column("frame"))
+            unknown = [int(e) for e in np.unique(episodes) if int(e) not in self.order]
+            if unknown:
+                raise self._refused(
+                    p, f"holds episode {unknown[0]}, which split {self.split!r} does not list"
+                )
+            # one rising key per row: the episode's place in the split, then the frame
+            keys = np.array([self.order[int(e)] for e in episodes], dtype=np.int64) * (1 << 32) + frames
+            behind = np.flatnonzero(np.diff(np.concatenate([[self.last], keys])) <= 0)
+            if len(behind):
+                k = int(behind[0])
+                raise self._refused(
+                    p,
+                    f"row {row + k} (episode {int(episodes[k])}, frame {int(frames[k])}) is out of "
+                    "order: the shards were swapped or reordered",
+                )
+            self.last = int(keys[-1]) if n else self.last
+            actions = to_numpy(t.column("actions")).reshape(n, self.h, self.d)
+            texts = t.column("action_text").to_pylist()
+            want = self.codec.encode_batch(actions)
+            wrong = next((k for k in range(n) if texts[k] != want[k]), None)
+            if wrong is not None:
+                raise self._refused(
+                    p,
+                    f"row {row + wrong} (episode {int(episodes[wrong])}, frame "
+                    f"{int(frames[wrong])}): its action_text is not its actions encoded with the "
+                    "manifest's stats, H and B",
+                )
+            row += n
+        return row
+
+    def _refused(self, shard: Any, why: str) -> Vla0Error:
+        return _refused(shard, self.root, why)
 
 
 def _refused(shard: Any, root: Any, why: str) -> Vla0Error:

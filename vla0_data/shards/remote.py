@@ -1,0 +1,151 @@
+"""Shards in object storage, read as object storage is cheap to read.
+
+Every request waits on the server for about as long as a small shard takes to decode, so the
+checks fetch each shard whole in one request, several in flight at once, and check its sha256,
+its footer and its rows on the bytes. The rows then reach ``datasets`` as Arrow tables, row
+group by row group, as its own Parquet reader hands local files over: a per-row generator
+would turn every row into Python objects and ``datasets`` would encode them back.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections import OrderedDict, deque
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
+from typing import Any, TypeVar
+
+from vla0_data.errors import Vla0Error
+from vla0_data.shards.manifest import Manifest
+from vla0_data.storage.errors import refused, storage_errors
+from vla0_data.storage.rpath import RemotePath, arrow_source, open_parquet
+
+IN_FLIGHT = 8  # requests at once: each mostly waits on the server; memory holds this many shards
+KEEP = 32 << 20  # verified shards' bytes kept for the stream (sha256 -> bytes), oldest dropped first
+_KEPT: OrderedDict[str, bytes] = OrderedDict()
+_kept = 0
+T = TypeVar("T")
+R = TypeVar("R")
+
+
+def concurrently(fn: Callable[[T], R], items: Iterable[T], in_flight: int = IN_FLIGHT) -> Iterator[R]:
+    """``map(fn, items)`` in order, ``in_flight`` calls at a time (threads: ``fn`` waits on I/O).
+    Local paths are mapped in this thread: a disk answers faster than a thread starts."""
+    items = list(items)
+    if not any(isinstance(i, RemotePath) for i in items):
+        yield from map(fn, items)
+        return
+    with ThreadPoolExecutor(in_flight, thread_name_prefix="vla0-fetch") as pool:
+        pending: deque[Future[R]] = deque()
+        todo = iter(items)
+        try:
+            for item in todo:
+                pending.append(pool.submit(fn, item))
+                if len(pending) >= in_flight:
+                    yield pending.popleft().result()
+            while pending:
+                yield pending.popleft().result()
+        finally:
+            for f in pending:
+                f.cancel()
+
+
+def fetch(p: RemotePath) -> bytes:
+    """The whole object, in one request after its lookup."""
+    fs, key = p.arrow()
+    try:
+        with fs.open_input_stream(key) as f:
+            return f.readall()
+    except FileNotFoundError:
+        raise Vla0Error(f"{p}: shard listed in the manifest is missing") from None
+    except (OSError, ValueError) as e:
+        raise refused(p.uri, e) from None
+
+
+def verified_split(root: RemotePath, m: Manifest, split: str) -> list[str]:
+    """The split's shard URIs, each shard fetched once and checked on its bytes: sha256, footer
+    (binding, rows) and rows (``shards.verify``), as the local checks do in three reads."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from vla0_data.shards.verify import RowCheck
+
+    entries = m.split(split, root).shards
+    paths = [root / sh.path for sh in entries]
+    rows = RowCheck(root, m, split)
+    for p, sh, data in zip(paths, entries, concurrently(fetch, paths), strict=True):
+        if hashlib.sha256(data).hexdigest() != sh.sha256:
+            raise Vla0Error(f"{p}: sha256 does not match the manifest (the shard was changed or is corrupt)")
+        f = pq.ParquetFile(pa.BufferReader(data))
+        m.check_footer(p, sh, f.metadata, root)
+        rows.shard(p, f)
+        _keep(sh.sha256, data)
+    return [p.uri for p in paths]
+
+
+def tables(files: list[str], sha256: list[str]) -> Iterator[tuple[tuple[int, int], Any]]:
+    """((file, row group), Arrow table) of each shard in turn, the next shard opened (and, when
+    small, fetched whole: ``open_parquet``) while this one's rows are used. ``sha256`` (the
+    manifest's hashes of the files) is what the rows are: a shard verified in this process is
+    read from the bytes that were verified, and ``datasets`` keys a map-style dataset's cache on
+    these arguments, so a shard rewritten under the same name is never read from a stale cache."""
+    shards = [(RemotePath(u), h) for u, h in zip(files, sha256, strict=True)]
+    for i, f in enumerate(concurrently(_opened, shards, in_flight=2)):
+        for g in range(f.num_row_groups):
+            yield (i, g), f.read_row_group(g)
+
+
+def _opened(shard: tuple[RemotePath, str]) -> Any:
+    """A shard as a ``ParquetFile``: its verified bytes when kept, else from the store."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    p, sha = shard
+    data = _KEPT.get(sha)
+    return open_parquet(p) if data is None else pq.ParquetFile(pa.BufferReader(data))
+
+
+def forget_kept() -> None:
+    global _kept
+    _KEPT.clear()
+    _kept = 0
+
+
+def _keep(sha: str, data: bytes) -> None:
+    """Keep a verified shard's bytes for the stream that follows, within ``KEEP``: the bytes
+    read are then the bytes checked, and a small split costs one request per shard, not two."""
+    global _kept
+    if sha in _KEPT or len(data) > KEEP:
+        return
+    while _KEPT and _kept + len(data) > KEEP:
+        _kept -= len(_KEPT.popitem(last=False)[1])
+    _KEPT[sha] = data
+    _kept += len(data)
+
+
+def _rows(files: list[str], sha256: list[str]) -> Iterator[dict[str, Any]]:
+    for _, t in tables(files, sha256):
+        yield from t.to_pylist()
+
+
+def dataset(files: list[str], streaming: bool, sha256: list[str]) -> Any:
+    """The shards as ``load_dataset("parquet", ...)`` gives local ones: the same features (from
+    the shards' own metadata) and rows, one source shard per file (so a streaming dataset splits
+    across ranks and DataLoader workers by file, as it does locally).
+
+    Streaming, the tables pass through ``datasets``' Arrow iterable, as the Parquet builder's
+    do; a map-style dataset is written to ``datasets``' cache row by row, once."""
+    import datasets
+    import pyarrow.parquet as pq
+    from datasets.iterable_dataset import ArrowExamplesIterable
+
+    src, fs = arrow_source(RemotePath(files[0]))
+    with storage_errors(files[0]):
+        features = datasets.Features.from_arrow_schema(pq.read_schema(src, filesystem=fs))
+    kwargs = {"files": files, "sha256": sha256}
+    if not streaming:
+        return datasets.Dataset.from_generator(_rows, features=features, gen_kwargs=kwargs)
+    info = datasets.DatasetInfo(features=features)
+    return datasets.IterableDataset(
+        ArrowExamplesIterable(tables, kwargs), info=info, split=datasets.Split.TRAIN
+    )
