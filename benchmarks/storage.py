@@ -18,6 +18,7 @@ from pathlib import Path
 
 from benchmarks.convert import _peak_convert_mb, _spec
 from benchmarks.timing import Row
+from vla0_data.storage.blocks import SETTLED_S
 from vla0_data.storage.local_server import environment
 from vla0_data.testing.recordings import SynthConfig, write_ros2_bag
 
@@ -43,6 +44,16 @@ def _stream(shards: str) -> int:
     from vla0_data.shards import load_shards
 
     return sum(1 for _ in load_shards(shards, masking=None))
+
+
+def fresh_process() -> None:
+    """What this process keeps of object storage dropped, as a new command starts without it."""
+    from vla0_data.shards import remote
+    from vla0_data.storage import blocks, written
+
+    blocks.CACHE.clear()
+    written.clear()
+    remote.forget_kept()
 
 
 @contextmanager
@@ -76,7 +87,14 @@ def run(seconds: float = 20.0, long_s: float = 300.0, rounds: int = 3) -> list[R
                 for i in range(2)
             ]
             uris = [_upload(fs, b, f"bench/rec/{b.name}") for b in bags]
+            uploaded = time.perf_counter()
             local = [str(b) for b in bags]
+            # the long recording written and uploaded first: the short ones have been in the
+            # bucket a while when the rounds start, as a user's recordings have (settled objects
+            # are read through the block cache, storage.blocks)
+            long = write_ros2_bag(tmp / "long", SynthConfig(duration_s=long_s, image_size=SIZE))
+            long_uri = _upload(fs, long, "bench/rec/long")
+            time.sleep(max(0.0, SETTLED_S - (time.perf_counter() - uploaded)))
             _convert(local, str(tmp / "warm"))
             t_local = t_s3 = float("inf")
             n = 0
@@ -84,19 +102,19 @@ def run(seconds: float = 20.0, long_s: float = 300.0, rounds: int = 3) -> list[R
                 t0 = time.perf_counter()
                 n = _convert(local, str(tmp / f"local{k}"))
                 t_local = min(t_local, time.perf_counter() - t0)
+                fresh_process()
                 t0 = time.perf_counter()
                 _convert(uris, f"s3://bench/out{k}")
                 t_s3 = min(t_s3, time.perf_counter() - t0)
             s_local = s_s3 = float("inf")
-            for _ in range(rounds):
+            for _ in range(2 * rounds):
                 t0 = time.perf_counter()
                 rows = _stream(str(tmp / "local0"))
                 s_local = min(s_local, time.perf_counter() - t0)
+                fresh_process()
                 t0 = time.perf_counter()
                 _stream("s3://bench/out0")
                 s_s3 = min(s_s3, time.perf_counter() - t0)
-            long = write_ros2_bag(tmp / "long", SynthConfig(duration_s=long_s, image_size=SIZE))
-            long_uri = _upload(fs, long, "bench/rec/long")
             m_local, m_s3 = _peak_convert_mb(long, tmp / "ml"), _peak_convert_mb(long_uri, tmp / "ms")
     note = f"2 x {seconds:.0f} s ROS 2 bags, {SIZE[0]}x{SIZE[1]} JPEG 30 Hz, 1 worker, moto S3 on loopback"
     return [
@@ -106,7 +124,8 @@ def run(seconds: float = 20.0, long_s: float = 300.0, rounds: int = 3) -> list[R
             n / t_local,
             "frames/s",
             0.8,
-            f"{note}; S3: {t_s3:.2f} s (parts and shards PUT, parts read back), local: {t_local:.2f} s",
+            f"{note}, the recordings in the bucket {SETTLED_S:.0f} s or more before the rounds; S3: "
+            f"{t_s3:.2f} s (every part, part metadata and shard one PUT), local: {t_local:.2f} s",
         ),
         Row(
             "shard streaming, S3 vs local",
