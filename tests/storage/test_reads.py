@@ -160,6 +160,7 @@ def test_a_put_behind_that_fails_is_raised_when_the_block_ends_naming_the_uri(s3
         commit.puts_behind(),
     ):
         commit.put_bytes(b"a", "s3://no-such-bucket-here/a")
+    assert written.written("s3://no-such-bucket-here/a") is None  # not in the store: not read back
     # the caller's own error comes first
     with pytest.raises(RuntimeError, match="the caller's own"), commit.puts_behind():
         commit.put_bytes(b"a", "s3://no-such-bucket-here/b")

@@ -94,7 +94,6 @@ def put_bytes(data: bytes, location: str) -> None:
         _put(data, location)
         written.wrote(location, data)
         return
-    written.pending(location, data)  # readable here at once, as if it were in the store
     behind.submit(data, location)
 
 
@@ -120,6 +119,7 @@ class _Behind:
     def submit(self, data: bytes, location: str) -> None:
         if self._error is not None:
             raise self._error
+        written.pending(location, data)  # readable here at once, as if it were in the store
         self._queue.put((data, location))
 
     def _run(self) -> None:
