@@ -171,3 +171,25 @@ def test_kept_shards_stay_within_their_bound(monkeypatch):
     for name, size in (("a", 4), ("b", 4), ("c", 4), ("big", 11)):
         remote._keep(name, b"x" * size)
     assert list(remote._KEPT) == ["b", "c"] and remote._kept == 8
+
+
+def test_large_shards_are_hashed_as_they_stream_and_read_in_ranges(s3, shards, tmp_path, monkeypatch):
+    """Shards above the size fetched whole (256 MB by default in a real conversion) are never
+    held in memory whole: hashed in blocks, then read in ranged requests; the checks hold."""
+    from vla0_data.shards import remote
+    from vla0_data.storage import rpath
+
+    monkeypatch.setattr(remote, "WHOLE", 1000)
+    monkeypatch.setattr(rpath, "WHOLE", 1000)
+    remote.forget_kept()
+    local, uri = shards
+    assert list(load_shards(uri, seed=3)) == list(load_shards(local, seed=3))
+    assert not remote._KEPT  # nothing held whole
+    first = sorted((local / "data").glob("train-*.parquet"))[0]
+    data = bytearray(first.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    (tmp_path / first.name).write_bytes(bytes(data))
+    bad = s3.upload(local, f"{s3.bucket('shards')}/large-tampered")
+    s3.upload(tmp_path / first.name, f"{bad}/data/{first.name}")
+    with pytest.raises(Vla0Error, match=rf"{bad}/data/{first.name}: sha256 does not match"):
+        load_shards(bad)

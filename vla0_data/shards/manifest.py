@@ -414,12 +414,14 @@ class Manifest:
         return write_json_atomic(path, doc)
 
     def _check_shards(self, root: Any) -> None:
-        from vla0_data.shards.remote import concurrently
+        from vla0_data.shards.remote import IN_FLIGHT, concurrently
+        from vla0_data.storage.rpath import RemotePath
 
         entries = [sh for info in self.splits.values() for sh in info.shards]
         paths = [root / sh.path for sh in entries]
         # in object storage each footer is a request or two: several in flight at once
-        for p, sh, meta in zip(paths, entries, concurrently(_footer, paths), strict=True):
+        in_flight = IN_FLIGHT if isinstance(root, RemotePath) else 1
+        for p, sh, meta in zip(paths, entries, concurrently(_footer, paths, in_flight), strict=True):
             self.check_footer(p, sh, meta, root)
 
     def check_footer(self, shard: Any, entry: ShardEntry, meta: Any, root: Any) -> None:

@@ -1,8 +1,9 @@
 """Shards in object storage, read as object storage is cheap to read.
 
 Every request waits on the server for about as long as a small shard takes to decode, so the
-checks fetch each shard whole in one request, several in flight at once, and check its sha256,
-its footer and its rows on the bytes. The rows then reach ``datasets`` as Arrow tables, row
+checks fetch each small shard whole in one request, several in flight at once, and check its
+sha256, its footer and its rows on the bytes (a large one streams through its hash, then is read
+in ranged requests). The rows then reach ``datasets`` as Arrow tables, row
 group by row group, as its own Parquet reader hands local files over: a per-row generator
 would turn every row into Python objects and ``datasets`` would encode them back.
 """
@@ -16,11 +17,11 @@ from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any, TypeVar
 
 from vla0_data.errors import Vla0Error
-from vla0_data.shards.manifest import Manifest
+from vla0_data.shards.manifest import Manifest, ShardEntry
 from vla0_data.storage.errors import refused, storage_errors
-from vla0_data.storage.rpath import RemotePath, arrow_source, open_parquet
+from vla0_data.storage.rpath import WHOLE, RemotePath, arrow_source, open_parquet
 
-IN_FLIGHT = 8  # requests at once: each mostly waits on the server; memory holds this many shards
+IN_FLIGHT = 4  # requests at once: each mostly waits on the server; memory: this many x WHOLE
 KEEP = 32 << 20  # verified shards' bytes kept for the stream (sha256 -> bytes), oldest dropped first
 _KEPT: OrderedDict[str, bytes] = OrderedDict()
 _kept = 0
@@ -29,17 +30,15 @@ R = TypeVar("R")
 
 
 def concurrently(fn: Callable[[T], R], items: Iterable[T], in_flight: int = IN_FLIGHT) -> Iterator[R]:
-    """``map(fn, items)`` in order, ``in_flight`` calls at a time (threads: ``fn`` waits on I/O).
-    Local paths are mapped in this thread: a disk answers faster than a thread starts."""
-    items = list(items)
-    if not any(isinstance(i, RemotePath) for i in items):
+    """``map(fn, items)`` in order, ``in_flight`` calls at a time (threads: ``fn`` waits on I/O);
+    ``in_flight`` 1 maps in this thread (for local files: a disk answers before a thread starts)."""
+    if in_flight <= 1:
         yield from map(fn, items)
         return
     with ThreadPoolExecutor(in_flight, thread_name_prefix="vla0-fetch") as pool:
         pending: deque[Future[R]] = deque()
-        todo = iter(items)
         try:
-            for item in todo:
+            for item in items:
                 pending.append(pool.submit(fn, item))
                 if len(pending) >= in_flight:
                     yield pending.popleft().result()
@@ -62,24 +61,50 @@ def fetch(p: RemotePath) -> bytes:
         raise refused(p.uri, e) from None
 
 
-def verified_split(root: RemotePath, m: Manifest, split: str) -> list[str]:
-    """The split's shard URIs, each shard fetched once and checked on its bytes: sha256, footer
-    (binding, rows) and rows (``shards.verify``), as the local checks do in three reads."""
+def _streamed_sha256(p: RemotePath) -> str:
+    h = hashlib.sha256()
+    fs, key = p.arrow()
+    try:
+        with fs.open_input_stream(key) as f:
+            while block := f.read(1 << 20):
+                h.update(block)
+    except FileNotFoundError:
+        raise Vla0Error(f"{p}: shard listed in the manifest is missing") from None
+    except (OSError, ValueError) as e:
+        raise refused(p.uri, e) from None
+    return h.hexdigest()
+
+
+def _hashed(shard: tuple[RemotePath, ShardEntry]) -> tuple[Any, bytes | None]:
+    """(``ParquetFile``, its bytes) of a shard whose sha256 is the manifest's: one up to
+    ``WHOLE`` bytes fetched in one request and opened in memory, a larger one hashed as it
+    streams and then opened for ranged reads (memory holds a block of it, not the shard)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
+    p, sh = shard
+    data = fetch(p) if sh.bytes <= WHOLE else None
+    digest = _streamed_sha256(p) if data is None else hashlib.sha256(data).hexdigest()
+    if digest != sh.sha256:
+        raise Vla0Error(f"{p}: sha256 does not match the manifest (the shard was changed or is corrupt)")
+    return (open_parquet(p) if data is None else pq.ParquetFile(pa.BufferReader(data))), data
+
+
+def verified_split(root: RemotePath, m: Manifest, split: str) -> list[str]:
+    """The split's shard URIs, each shard checked as the local checks do (sha256, footer's
+    binding and rows, the rows themselves: ``shards.verify``), a small one on the bytes of one
+    request, ``IN_FLIGHT`` shards at a time."""
     from vla0_data.shards.verify import RowCheck
 
     entries = m.split(split, root).shards
     paths = [root / sh.path for sh in entries]
     rows = RowCheck(root, m, split)
-    for p, sh, data in zip(paths, entries, concurrently(fetch, paths), strict=True):
-        if hashlib.sha256(data).hexdigest() != sh.sha256:
-            raise Vla0Error(f"{p}: sha256 does not match the manifest (the shard was changed or is corrupt)")
-        f = pq.ParquetFile(pa.BufferReader(data))
+    checked = concurrently(_hashed, list(zip(paths, entries, strict=True)))
+    for p, sh, (f, data) in zip(paths, entries, checked, strict=True):
         m.check_footer(p, sh, f.metadata, root)
         rows.shard(p, f)
-        _keep(sh.sha256, data)
+        if data is not None:
+            _keep(sh.sha256, data)
     return [p.uri for p in paths]
 
 
