@@ -101,25 +101,40 @@ def test_an_object_written_moments_ago_is_read_afresh_after_a_rewrite(s3, fresh_
 
 def test_an_object_this_process_wrote_is_read_back_without_a_request(s3, fresh_caches, counted, tmp_path):
     s3.bucket("reads")
-    commit.put_bytes(b"part bytes", "s3://reads/kept/a.json")
-    assert RemotePath("s3://reads/kept/a.json").read_bytes() == b"part bytes"
-    assert counted("get_file_info") == counted("open_input_file") == 0
-    commit.delete_object("s3://reads/kept/a.json")
-    with pytest.raises(Vla0Error, match=r"s3://reads/kept/a\.json: no such object"):
-        RemotePath("s3://reads/kept/a.json").read_bytes()
-    commit.put_bytes(b"old", "s3://reads/kept/b/c.json")
-    commit.delete_prefix("s3://reads/kept")
-    assert written.written("s3://reads/kept/b/c.json") is None
+    with written.session():
+        commit.put_bytes(b"part bytes", "s3://reads/kept/a.json")
+        assert RemotePath("s3://reads/kept/a.json").read_bytes() == b"part bytes"
+        assert counted("get_file_info") == counted("open_input_file") == 0
+        commit.delete_object("s3://reads/kept/a.json")
+        with pytest.raises(Vla0Error, match=r"s3://reads/kept/a\.json: no such object"):
+            RemotePath("s3://reads/kept/a.json").read_bytes()
+        commit.put_bytes(b"old", "s3://reads/kept/b/c.json")
+        commit.delete_prefix("s3://reads/kept")
+        assert written.written("s3://reads/kept/b/c.json") is None
+        commit.put_bytes(b"kept until the session ends", "s3://reads/kept/d.json")
+    assert written.written("s3://reads/kept/d.json") is None
+
+
+def test_outside_a_session_nothing_written_is_kept(s3, fresh_caches):
+    """A worker that lives on between runs (a pool's, a Ray cluster's) reads what the store
+    holds now, not what it wrote itself in an earlier run."""
+    s3.bucket("reads")
+    commit.put_bytes(b"run 1", "s3://reads/later/part")
+    with s3.fs.open_output_stream("reads/later/part") as f:  # another process, another run
+        f.write(b"run 2")
+    assert RemotePath("s3://reads/later/part").read_bytes() == b"run 2"
 
 
 def test_a_file_too_large_to_keep_is_put_and_forgotten(s3, fresh_caches, tmp_path, monkeypatch):
     s3.bucket("reads")
-    commit.put_bytes(b"small", "s3://reads/big.bin")
     monkeypatch.setattr(written, "LARGEST", 10)
     big = tmp_path / "big.bin"
     big.write_bytes(b"x" * 100)
-    commit.put_file(big, "s3://reads/big.bin")
-    assert written.written("s3://reads/big.bin") is None
+    with written.session():
+        commit.put_bytes(b"small", "s3://reads/big.bin")
+        assert written.written("s3://reads/big.bin") == b"small"
+        commit.put_file(big, "s3://reads/big.bin")
+        assert written.written("s3://reads/big.bin") is None
     assert RemotePath("s3://reads/big.bin").read_bytes() == b"x" * 100
 
 
@@ -146,7 +161,7 @@ def test_the_block_cache_stays_within_its_capacity():
 
 def test_puts_behind_are_made_in_order_and_all_made_when_the_block_ends(s3, fresh_caches):
     s3.bucket("reads")
-    with commit.puts_behind(depth=2):
+    with written.session(), commit.puts_behind(depth=2):
         for i in range(12):
             commit.put_bytes(str(i).encode(), "s3://reads/behind/x")
         assert RemotePath("s3://reads/behind/x").read_bytes() == b"11"  # readable here at once
@@ -170,7 +185,7 @@ def test_a_put_behind_that_fails_is_raised_when_the_block_ends_naming_the_uri(s3
 def test_an_object_whose_put_is_still_being_made_is_never_dropped(s3, fresh_caches, monkeypatch):
     s3.bucket("reads")
     monkeypatch.setattr(written, "_KEPT", blocks.BlockCache(10))  # room for one object
-    with commit.puts_behind(depth=8):
+    with written.session(), commit.puts_behind(depth=8):
         for i in range(6):
             commit.put_bytes(f"object {i}".encode(), f"s3://reads/pending/{i}")
         assert [RemotePath(f"s3://reads/pending/{i}").read_bytes() for i in range(6)] == [

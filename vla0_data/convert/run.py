@@ -232,6 +232,13 @@ def write_card(path: Path, text: str) -> None:
 def _convert(plan: _Plan, progress: Progress | None, pool: Any, lock: Any = None) -> ConvertResult:
     """Scan and write parts (steps 1 and 2), stats, assemble (3), manifest (4). ``lock``: the
     prefix's :class:`~vla0_data.storage.lock.PrefixLock`, for an output URI."""
+    from vla0_data.storage import written
+
+    with written.session():  # what this process PUTs is read back from memory, for this run only
+        return _convert_in_session(plan, progress, pool, lock)
+
+
+def _convert_in_session(plan: _Plan, progress: Progress | None, pool: Any, lock: Any) -> ConvertResult:
     from vla0_data.storage.commit import puts_behind
 
     found = _found_parts(plan, pool) if is_uri(plan.out) else None
