@@ -145,7 +145,7 @@ _BEHIND: ContextVar[_Behind | None] = ContextVar("vla0_data_puts_behind", defaul
 
 
 @contextmanager
-def puts_behind(depth: int = 4) -> Iterator[None]:
+def puts_behind(depth: int = 2) -> Iterator[None]:
     """Within the block, this thread's small PUTs (:func:`put_bytes`, :func:`put_file`) are made
     by a thread of their own, in order, while this one goes on encoding: on one worker, each
     PUT's round trip would otherwise wait in line with the work. Every PUT is made (or has
