@@ -379,12 +379,17 @@ class _Parts:
         if is_uri(plan.out):  # small GETs, many at once; the sizes from one listing
             from concurrent.futures import ThreadPoolExecutor
 
+            from vla0_data.storage import written
             from vla0_data.storage.commit import remote_files
 
             with ThreadPoolExecutor(16) as threads:
                 metas = iter(list(threads.map(lambda p: read_json(part_meta_path(p)), flat)))
-            listed = remote_files(plan.work)
-            sizes = iter([listed[p.split("?", 1)[0].rsplit("/", 1)[-1]].size for p in flat])
+            kept = [written.written(p) for p in flat]  # parts this process PUT: their sizes known
+            if any(k is None for k in kept):
+                listed = remote_files(plan.work)
+                sizes = iter([listed[p.split("?", 1)[0].rsplit("/", 1)[-1]].size for p in flat])
+            else:
+                sizes = iter([len(k) for k in kept if k is not None])
         else:
             metas = (read_json(part_meta_path(p)) for p in flat)
             sizes = (os.path.getsize(p) for p in flat)

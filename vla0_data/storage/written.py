@@ -19,7 +19,7 @@ from contextlib import contextmanager
 from vla0_data.storage.blocks import BlockCache
 from vla0_data.storage.uri import display
 
-CAPACITY = 8 << 20
+CAPACITY = 4 << 20
 LARGEST = 4 << 20
 _KEPT = BlockCache(CAPACITY)
 _PENDING: dict[str, bytes] = {}  # PUTs still being made (``commit.puts_behind``): never dropped
