@@ -4,9 +4,8 @@
 (the row schema), ``tiling`` (the model's input image: the cameras tiled), ``load``
 (``load_shards``: a ``datasets`` dataset with masking applied on the fly), ``remote`` (the
 same reads in object storage: few requests, Arrow tables), ``verify`` (the rows checked against
-the manifest), ``inspect`` and
-``preview`` (looking at a conversion). Names load on first use, so writing shards does not
-import ``datasets``.
+the manifest), ``inspect`` and ``preview`` (looking at a conversion). Names load on first use,
+so writing shards does not import ``datasets``.
 """
 
 from __future__ import annotations

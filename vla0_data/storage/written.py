@@ -24,9 +24,7 @@ LARGEST = 4 << 20
 _KEPT = BlockCache(CAPACITY)
 _PENDING: dict[str, bytes] = {}  # PUTs still being made (``commit.puts_behind``): never dropped
 _LOCK = threading.Lock()
-
-
-_sessions = 0
+_sessions = 0  # sessions open in this process: writes are kept while there is one
 
 
 @contextmanager
