@@ -17,7 +17,7 @@ SPEC = PipelineSpec.load(ROOT / "pipelines/so100_ros2.toml").with_overrides(fps=
 
 
 def test_sigterm_shuts_the_pool_down_as_sigint_does(tmp_path):
-    bag = write_ros2_bag(tmp_path / "long", SynthConfig(duration_s=20.0, image_size=(320, 240)))
+    bag = write_ros2_bag(tmp_path / "long", SynthConfig(duration_s=60.0, image_size=(320, 240)))
     spec_path = tmp_path / "spec.toml"
     SPEC.save(spec_path)
     out = tmp_path / "out"
@@ -31,7 +31,8 @@ def test_sigterm_shuts_the_pool_down_as_sigint_does(tmp_path):
         while time.time() < deadline and not list((out / ".work").glob("ep-*")):
             time.sleep(0.05)
         assert list((out / ".work").glob("ep-*")), "the run never started writing"
-        time.sleep(0.3)  # inside the write phase, the pool busy
+        time.sleep(0.1)  # inside the write phase, the pool busy
+        assert proc.poll() is None, "the run ended before the signal: it needs more work to stop"
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=60)  # to end-of-file: the resource tracker's stderr too
         deadline = time.time() + 30

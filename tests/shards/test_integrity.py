@@ -350,7 +350,7 @@ def test_temporary_names_are_unique_to_the_process(tmp_path):
 def test_kill_9_of_a_parallel_conversion_leaves_no_process_behind(tmp_path, engine):
     if engine == "ray":
         pytest.importorskip("ray")
-    bag = write_ros2_bag(tmp_path / "long", SynthConfig(duration_s=20.0, image_size=(320, 240)))
+    bag = write_ros2_bag(tmp_path / "long", SynthConfig(duration_s=60.0, image_size=(320, 240)))
     spec_path = tmp_path / "spec.toml"
     SPEC.save(spec_path)
     out = tmp_path / "out"
@@ -366,7 +366,8 @@ def test_kill_9_of_a_parallel_conversion_leaves_no_process_behind(tmp_path, engi
         assert len(procs.session_members(proc.pid)) >= 4, "the pool never started"
         while time.time() < deadline and not list((out / ".work").glob("ep-*")):
             time.sleep(0.05)
-        time.sleep(0.3)  # inside the write phase
+        time.sleep(0.1)  # inside the write phase
+        assert proc.poll() is None, "the run ended before the kill: it needs more work to stop"
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait()
         deadline = time.time() + 30
