@@ -13,6 +13,7 @@ from vla0_data.convert.run import convert
 from vla0_data.errors import Vla0Error
 from vla0_data.shards import load_shards
 from vla0_data.shards.load import shard_paths
+from vla0_data.storage.blocks import BlockCache
 from vla0_data.testing.recordings import SynthConfig, write_ros1_bag
 
 
@@ -152,25 +153,13 @@ def test_the_stream_reads_the_bytes_that_were_verified(s3, shards, monkeypatch):
     first, second = sorted((local / "data").glob("train-*.parquet"))[:2]
     expected = [r["frame"] for r in load_shards(local, masking=None)]
     for keep, bucket in ((remote.KEEP, "kept"), (0, "refetched")):
-        monkeypatch.setattr(remote, "KEEP", keep)
-        remote.forget_kept()
+        monkeypatch.setattr(remote, "_KEPT", BlockCache(keep))
         uri = s3.upload(local, f"{s3.bucket('shards')}/{bucket}")
         ds = load_shards(uri, masking=None)  # verified here
         assert len(remote._KEPT) == (len(shard_paths(local)) if keep else 0)
         s3.upload(second, f"s3://shards/{bucket}/data/{first.name}")
         frames = [r["frame"] for r in ds]
         assert (frames == expected) is bool(keep)
-
-
-def test_kept_shards_stay_within_their_bound(monkeypatch):
-    from vla0_data.shards import remote
-
-    monkeypatch.setattr(remote, "KEEP", 10)
-    monkeypatch.setattr(remote, "_KEPT", remote.OrderedDict())
-    monkeypatch.setattr(remote, "_kept", 0)
-    for name, size in (("a", 4), ("b", 4), ("c", 4), ("big", 11)):
-        remote._keep(name, b"x" * size)
-    assert list(remote._KEPT) == ["b", "c"] and remote._kept == 8
 
 
 def test_large_shards_are_hashed_as_they_stream_and_read_in_ranges(s3, shards, tmp_path, monkeypatch):

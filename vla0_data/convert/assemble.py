@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -27,6 +26,7 @@ from vla0_data.core.prompt import completion_messages
 from vla0_data.core.stats import ActionStats
 from vla0_data.io.arrow import array, to_numpy
 from vla0_data.shards.manifest import ShardEntry, sha256_of
+from vla0_data.storage.rpath import open_parquet
 from vla0_data.storage.uri import under
 
 # Shard counts that divide evenly among typical process x dataloader-worker counts.
@@ -138,7 +138,7 @@ def _write_group(writer: pq.ParquetWriter, rows: pa.Table) -> None:
 def _pieces(job: ShardJob, codec: ActionCodec) -> Iterator[pa.Table]:
     """The shard's rows, completed, one part row group (or less) at a time."""
     for part, first, count, episode in job.pieces:
-        with _opened(part) as f:
+        with open_parquet(part) as f:  # on disk or in object storage, in few requests
             group_start = 0
             for g in range(f.num_row_groups):
                 g_rows = f.metadata.row_group(g).num_rows
@@ -148,12 +148,3 @@ def _pieces(job: ShardJob, codec: ActionCodec) -> Iterator[pa.Table]:
                         f.read_row_group(g).slice(a - group_start, b - a), episode, codec, job.schema
                     )
                 group_start += g_rows
-
-
-@contextmanager
-def _opened(part: str) -> Iterator[pq.ParquetFile]:
-    """A part for reading, on disk or in object storage (``open_parquet``: few requests)."""
-    from vla0_data.storage.rpath import open_parquet
-
-    with open_parquet(part) as f:
-        yield f

@@ -11,20 +11,22 @@ would turn every row into Python objects and ``datasets`` would encode them back
 from __future__ import annotations
 
 import hashlib
-from collections import OrderedDict, deque
+from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
+from contextlib import contextmanager
 from typing import Any, TypeVar
 
 from vla0_data.errors import Vla0Error
 from vla0_data.shards.manifest import Manifest, ShardEntry
+from vla0_data.storage.blocks import BlockCache
+from vla0_data.storage.commit import sha256_of_object
 from vla0_data.storage.errors import refused, storage_errors
 from vla0_data.storage.rpath import WHOLE, RemotePath, arrow_source, open_parquet
 
 IN_FLIGHT = 4  # requests at once: each mostly waits on the server; memory: this many x WHOLE
-KEEP = 32 << 20  # verified shards' bytes kept for the stream (sha256 -> bytes), oldest dropped first
-_KEPT: OrderedDict[str, bytes] = OrderedDict()
-_kept = 0
+KEEP = 32 << 20  # verified shards' bytes kept for the stream, least recently used dropped first
+_KEPT = BlockCache(KEEP)  # (sha256,) -> the shard's bytes
 T = TypeVar("T")
 R = TypeVar("R")
 
@@ -49,30 +51,27 @@ def concurrently(fn: Callable[[T], R], items: Iterable[T], in_flight: int = IN_F
                 f.cancel()
 
 
-def fetch(p: RemotePath) -> bytes:
-    """The whole object, in one request after its lookup."""
+@contextmanager
+def _reading(p: RemotePath) -> Iterator[tuple[Any, str]]:
+    """(filesystem, key) of a listed shard, its absence or any storage failure as one line."""
     fs, key = p.arrow()
     try:
-        with fs.open_input_stream(key) as f:
-            return f.readall()
+        yield fs, key
     except FileNotFoundError:
         raise Vla0Error(f"{p}: shard listed in the manifest is missing") from None
     except (OSError, ValueError) as e:
         raise refused(p.uri, e) from None
+
+
+def fetch(p: RemotePath) -> bytes:
+    """The whole object, in one request after its lookup."""
+    with _reading(p) as (fs, key), fs.open_input_stream(key) as f:
+        return f.readall()
 
 
 def _streamed_sha256(p: RemotePath) -> str:
-    h = hashlib.sha256()
-    fs, key = p.arrow()
-    try:
-        with fs.open_input_stream(key) as f:
-            while block := f.read(1 << 20):
-                h.update(block)
-    except FileNotFoundError:
-        raise Vla0Error(f"{p}: shard listed in the manifest is missing") from None
-    except (OSError, ValueError) as e:
-        raise refused(p.uri, e) from None
-    return h.hexdigest()
+    with _reading(p) as (fs, key):
+        return sha256_of_object(fs, key)
 
 
 def _hashed(shard: tuple[RemotePath, ShardEntry]) -> tuple[Any, bytes | None]:
@@ -103,8 +102,8 @@ def verified_split(root: RemotePath, m: Manifest, split: str) -> list[str]:
     for p, sh, (f, data) in zip(paths, entries, checked, strict=True):
         m.check_footer(p, sh, f.metadata, root)
         rows.shard(p, f)
-        if data is not None:
-            _keep(sh.sha256, data)
+        if data is not None:  # the stream reads the bytes checked; a small split costs one request
+            _KEPT.put((sh.sha256,), data)
     return [p.uri for p in paths]
 
 
@@ -126,26 +125,12 @@ def _opened(shard: tuple[RemotePath, str]) -> Any:
     import pyarrow.parquet as pq
 
     p, sha = shard
-    data = _KEPT.get(sha)
+    data = _KEPT.get((sha,))
     return open_parquet(p) if data is None else pq.ParquetFile(pa.BufferReader(data))
 
 
 def forget_kept() -> None:
-    global _kept
     _KEPT.clear()
-    _kept = 0
-
-
-def _keep(sha: str, data: bytes) -> None:
-    """Keep a verified shard's bytes for the stream that follows, within ``KEEP``: the bytes
-    read are then the bytes checked, and a small split costs one request per shard, not two."""
-    global _kept
-    if sha in _KEPT or len(data) > KEEP:
-        return
-    while _KEPT and _kept + len(data) > KEEP:
-        _kept -= len(_KEPT.popitem(last=False)[1])
-    _KEPT[sha] = data
-    _kept += len(data)
 
 
 def _rows(files: list[str], sha256: list[str]) -> Iterator[dict[str, Any]]:

@@ -31,6 +31,9 @@ class BlockCache:
         self._size = 0
         self._lock = threading.Lock()
 
+    def __len__(self) -> int:
+        return len(self._blocks)
+
     def get(self, key: tuple[Any, ...]) -> bytes | None:
         with self._lock:
             data = self._blocks.get(key)

@@ -62,7 +62,8 @@ def _sha256_local(path: Path) -> str:
     return h.hexdigest()
 
 
-def _sha256_remote(fs: Any, key: str) -> str:
+def sha256_of_object(fs: Any, key: str) -> str:
+    """An object's sha256, read as a stream in blocks (memory holds one block)."""
     h = hashlib.sha256()
     with fs.open_input_stream(key) as f:
         while block := f.read(BLOCK):
@@ -201,7 +202,7 @@ def publish(
             if (
                 info is not None
                 and info.size == p.stat().st_size
-                and _sha256_remote(fs, info.path) == _sha256_local(p)
+                and sha256_of_object(fs, info.path) == _sha256_local(p)
             ):
                 done.kept += 1
                 continue
