@@ -305,6 +305,29 @@ def test_the_refusal_names_the_holder_not_the_refused_command(bags, tmp_path):
     assert "another export" not in message
 
 
+def test_a_run_that_loses_the_race_by_microseconds_still_names_the_holder(tmp_path):
+    """The holder takes the flock and only then writes who it is: the loser must wait for that
+    name, not report 'another process'."""
+    import fcntl
+
+    out = tmp_path / "out"
+    out.mkdir()
+    fd = os.open(out / ".lock", os.O_RDWR | os.O_CREAT, 0o644)
+    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)  # locked, file still empty
+    who = {"pid": 4242, "what": "conversion", "host": "h", "started": "2026-01-01 00:00:00 UTC"}
+    late_name = (json.dumps({**who, "command": "vla0-data convert x"}) + "\n").encode()
+    late = threading.Timer(0.2, lambda: os.pwrite(fd, late_name, 0))
+    late.start()
+    try:
+        with pytest.raises(Vla0Error) as refused:
+            FolderLock(out).__enter__()
+    finally:
+        late.join()
+        os.close(fd)
+    assert "a conversion (pid 4242, host h" in str(refused.value)
+    assert ": vla0-data convert x) is writing into this folder" in str(refused.value)
+
+
 def test_two_conversions_at_once_into_one_folder(bags, tmp_path):
     spec_path = tmp_path / "spec.toml"
     SPEC.save(spec_path)

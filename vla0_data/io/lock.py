@@ -84,7 +84,7 @@ class FolderLock:
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
-                holder = _read_holder(fd)
+                holder = _wait_for_holder(fd)
                 os.close(fd)
                 who = holder.describe() if holder else "another process"
                 raise Vla0Error(
@@ -100,8 +100,9 @@ class FolderLock:
             os.close(fd)
         previous = _read_holder(fd)
         self.stale_pid = previous.pid if previous and previous.pid != os.getpid() else None
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, f"{Holder.me(self.what).to_json()}\n".encode(), 0)
+        mine = f"{Holder.me(self.what).to_json()}\n".encode()
+        os.pwrite(fd, mine, 0)  # written before truncating, so a reader never sees it empty
+        os.ftruncate(fd, len(mine))
         self._fd = fd
         return self
 
@@ -119,3 +120,12 @@ class FolderLock:
 
 def _read_holder(fd: int) -> Holder | None:
     return Holder.parse(os.pread(fd, 4096, 0).decode(errors="replace"))
+
+
+def _wait_for_holder(fd: int, patience_s: float = 1.0) -> Holder | None:
+    """The holder writes who it is just after taking the lock, so a run that loses the race by
+    microseconds may find the file still empty: it waits a moment for the name."""
+    deadline = time.monotonic() + patience_s
+    while (holder := _read_holder(fd)) is None and time.monotonic() < deadline:
+        time.sleep(0.01)
+    return holder
