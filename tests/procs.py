@@ -14,7 +14,7 @@ import os
 import signal
 import subprocess
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 DEFAULT_TIMEOUT = 600.0
@@ -90,3 +90,55 @@ def imported_after(code: str, modules: Sequence[str], timeout: float = 300.0, **
     res = run([sys.executable, "-c", code + probe], capture_output=True, text=True, timeout=timeout, **popen)
     assert res.returncode == 0, res.stderr
     return ast.literal_eval(res.stdout.strip().splitlines()[-1])
+
+
+# ``python -c`` this with the CLI's arguments after it: the command runs as ``vla0-data`` would,
+# except that once the first part of a conversion is written it says so and waits, so a test
+# can kill it at that point, not after a guessed delay a fast machine may outrun.
+_STOP_AFTER_FIRST_PART = """
+import runpy, sys, time
+from vla0_data.runner.progress import ChainProgress
+real = ChainProgress.did_one
+def did_one(self):
+    real(self)
+    print("first part written", flush=True)
+    time.sleep(600)
+ChainProgress.did_one = did_one
+sys.argv = ["vla0-data", *sys.argv[1:]]
+runpy.run_module("vla0_data", run_name="__main__")
+"""
+
+
+def paused_after_first_part(args: Sequence[str | os.PathLike[str]]) -> list[str]:
+    """The command line of ``vla0-data ARGS`` that prints ``first part written`` and waits there."""
+    return [sys.executable, "-c", _STOP_AFTER_FIRST_PART, *map(str, args)]
+
+
+def kill_9_after_first_part(
+    args: Sequence[str | os.PathLike[str]], at_the_mark: Callable[[], None] | None = None, **popen: Any
+) -> None:
+    """Run ``vla0-data ARGS`` until its first part is written, call ``at_the_mark`` (the run is
+    paused there), then ``kill -9`` it (the driver, as a user's kill would) and the rest of its
+    process group."""
+    proc = subprocess.Popen(
+        paused_after_first_part(args), stdout=subprocess.PIPE, text=True, start_new_session=True, **popen
+    )
+    try:
+        wait_for_the_mark(proc)
+        if at_the_mark is not None:
+            at_the_mark()
+        os.kill(proc.pid, signal.SIGKILL)
+    finally:
+        kill_group(proc.pid)
+        proc.wait()
+
+
+def wait_for_the_mark(proc: subprocess.Popen) -> None:
+    """Read the stdout of a :func:`paused_after_first_part` command up to its mark."""
+    assert proc.stdout is not None
+    said = []
+    for line in proc.stdout:  # ends at the mark, or when the command exits without one
+        said.append(line.strip())
+        if said[-1] == "first part written":
+            return
+    raise AssertionError(f"the command ended before its first part: {said}")

@@ -239,14 +239,10 @@ def test_a_driver_killed_mid_run_leaves_the_cluster_running_and_the_rerun_resume
     """The reaper that ends a local Ray with its driver is never started for a joined cluster:
     it would kill every process of the cluster's session, which on this machine is all of it."""
     out = tmp_path / "killed"
-    proc = _start(_convert_cmd(sources, out, "--ray-address", cluster.address), cluster.env)
-    try:
-        _wait_for_a_part(out, proc)
-        os.kill(proc.pid, signal.SIGKILL)
-        proc.wait(timeout=60)
-    finally:
-        procs.kill_group(proc.pid)
-    assert not (out / "manifest.json").exists()
+    procs.kill_9_after_first_part(
+        _convert_cmd(sources, out, "--ray-address", cluster.address), env=cluster.env
+    )
+    assert list((out / ".work").glob("ep-*.json")) and not (out / "manifest.json").exists()
     time.sleep(1)  # what a reaper would have killed by now
     assert cluster.cluster.remaining_processes_alive()
     _nothing_left(cluster)  # the dead driver's job is ended by the cluster, its tasks with it
@@ -281,12 +277,19 @@ def test_a_local_ray_the_driver_started_ends_with_it(cluster, sources, tmp_path)
     out = tmp_path / "own"
     env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
     env["RAY_raylet_start_wait_time_s"] = "300"  # Ray's 60 s is short on a loaded 2-core machine
-    proc = _start(_convert_cmd(sources, out, "-w", "2"), env)
+    proc = subprocess.Popen(  # paused after its first part, so its Ray is running when it is killed
+        procs.paused_after_first_part(_convert_cmd(sources, out, "-w", "2")),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        start_new_session=True,
+    )
     session = None
     try:
         reaper, session = _reaper_of(proc)
         assert session != cluster.session
-        _wait_for_a_part(out, proc)
+        procs.wait_for_the_mark(proc)
         assert holders(session), "the local Ray runs"
         os.kill(proc.pid, signal.SIGKILL)  # the driver alone: its Ray is the reaper's to end
         proc.wait(timeout=60)

@@ -2,10 +2,7 @@
 
 import json
 import os
-import signal
-import subprocess
 import sys
-import time
 from dataclasses import replace
 
 import datasets
@@ -122,16 +119,7 @@ def test_resume_after_kill_loses_and_duplicates_nothing(bags, tmp_path, converte
     spec_path = tmp_path / "spec.toml"
     SPEC.save(spec_path)
     out = tmp_path / "killed"
-    cmd = [sys.executable, "-m", "vla0_data", "convert", *bags, "-p", str(spec_path), "--out", str(out)]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
-    try:
-        deadline = time.time() + 120
-        while time.time() < deadline and not list((out / ".work").glob("ep-*.json")):
-            time.sleep(0.05)
-        os.kill(proc.pid, signal.SIGKILL)
-        proc.wait()
-    finally:
-        procs.kill_group(proc.pid)
+    procs.kill_9_after_first_part(["convert", *bags, "-p", spec_path, "--out", out])
     assert not (out / "manifest.json").exists()
     assert list((out / ".work").glob("ep-*.json")), "the run was killed after writing at least one episode"
     res = convert(bags, SPEC, out)

@@ -11,8 +11,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-import signal
-import subprocess
 import sys
 import time
 from collections.abc import Iterator
@@ -146,28 +144,17 @@ def test_a_killed_driver_leaves_no_manifest_and_its_rerun_resumes_from_the_parts
 ):
     out = "s3://cluster/killed"
     env = _driver_env(cluster, s3, tmp_path)
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "vla0_data", *_cmd(sources, out, cluster)],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
-        env=env,
-        start_new_session=True,
-    )
-    try:
-        deadline = time.monotonic() + 300
+
+    def half_done() -> None:  # parts in the store, no manifest, and a reader is refused
+        deadline = time.monotonic() + 60
         while not [k for k in s3.keys(out) if k.startswith(".work/ep-") and k.endswith(".json")]:
-            assert proc.poll() is None, proc.stderr.read() if proc.stderr else proc.returncode
             assert time.monotonic() < deadline, "no part written"
             time.sleep(0.05)
-        # half done: parts in the store, no manifest, and a reader is refused
         assert "manifest.json" not in s3.keys(out)
         with pytest.raises(Vla0Error, match="conversion not finished"):
             read_manifest(out)
-        os.kill(proc.pid, signal.SIGKILL)
-        proc.wait(timeout=60)
-    finally:
-        procs.kill_group(proc.pid)
+
+    procs.kill_9_after_first_part(_cmd(sources, out, cluster), at_the_mark=half_done, env=env)
     assert "manifest.json" not in s3.keys(out)
     res = _convert(sources, out, cluster, env)
     assert res.returncode == 0, res.stderr

@@ -3,9 +3,6 @@
 from __future__ import annotations
 
 import os
-import signal
-import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -75,22 +72,15 @@ def test_a_killed_run_resumes_and_ends_with_the_local_bytes(s3, bags, local, tmp
     spec_path = tmp_path / "spec.toml"
     ROS_SPEC.save(spec_path)
     staging = Path(os.environ["VLA0_STAGING_DIR"])
-    cmd = [sys.executable, "-m", "vla0_data", "convert", *bags, "-p", spec_path, "--out", out, "-w", "1"]
-    proc = subprocess.Popen(
-        list(map(str, cmd)),
-        env=s3.env(),
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        start_new_session=True,
-    )
-    try:
-        deadline = time.time() + 120
-        while time.time() < deadline and not _parts_in(s3, out):
+
+    def uploaded() -> None:  # the run is paused; its part goes up behind it
+        deadline = time.monotonic() + 60
+        while not _parts_in(s3, out) and time.monotonic() < deadline:
             time.sleep(0.05)
-        os.kill(proc.pid, signal.SIGKILL)
-        proc.wait()
-    finally:
-        procs.kill_group(proc.pid)
+
+    procs.kill_9_after_first_part(
+        ["convert", *bags, "-p", spec_path, "--out", out, "-w", "1"], at_the_mark=uploaded, env=s3.env()
+    )
     assert _parts_in(s3, out), "killed after it had finished a part"
     assert "manifest.json" not in s3.keys(out)
     assert ".lock" in s3.keys(out), "the killed run's lock is still there"
