@@ -9,6 +9,7 @@ import os
 import socket
 import threading
 import weakref
+from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from typing import Any, Literal
@@ -33,7 +34,6 @@ PRELOAD = [
     "rosbags.rosbag2",
     "rosbags.rosbag2.storage_mcap",
     "ruamel.yaml",
-    "rosbags.typesys.stores.ros2_humble",  # for bags without definitions (see rosbags_backend)
     "mcap.reader",
     "PIL.JpegImagePlugin",
     "PIL.PngImagePlugin",
@@ -289,16 +289,24 @@ def run_chained(
     results: list[Any] = [None] * len(tasks)
     try:
         # While the pool's workers are still starting (the fork server's preload takes most of a
-        # second), the first task runs here and the others queue for the workers; the second stage
-        # of the first task follows as soon as it is done. Once a worker is up, the first task
-        # goes to the pool too: a warm worker has every module it needs imported.
+        # second), the first task runs here and the others queue for the workers. Its second
+        # stage follows at once: two tasks a worker go to the pool, so that each has work the
+        # moment it is up, and this process works through the rest until a worker is up. Once
+        # one is, everything goes to the pool: a warm worker has every module it needs imported.
         here = not _worker_up(pool)
         pending = {pool.submit(first, t): i for i, t in enumerate(tasks) if i > 0 or not here}
         if here:
             results[0] = first(tasks[0])
             if on_first:
                 on_first(0)
-            for t in follow(0, results[0]):
+            held = deque(follow(0, results[0]))
+            for _ in range(min(2 * workers, len(held))):
+                pending[pool.submit(then, held.popleft())] = -1
+            while held and not _worker_up(pool):
+                then(held.popleft())
+                if on_then:
+                    on_then()
+            for t in held:
                 pending[pool.submit(then, t)] = -1
         if meanwhile:
             meanwhile()
