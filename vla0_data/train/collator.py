@@ -79,10 +79,10 @@ class Vla0Collator:
         grid = int(getattr(ip, "patch_size", 14)) * int(getattr(ip, "merge_size", 2))
         if images and all(im.size[0] % grid == 0 and im.size[1] % grid == 0 for im in images):
             kwargs["do_resize"] = False  # already on the patch grid (the manifest's fixed size)
-        batch = self.processor(text=texts, images=images or None, return_tensors="pt", padding=True, **kwargs)
-        ids = batch["input_ids"]
-        labels = np.full(tuple(ids.shape), IGNORE, dtype=np.int64)
-        ids_np = ids.numpy().copy()
+        # numpy out, torch after: the tokenizer's own "pt" makes its tensors from Python lists
+        batch = self.processor(text=texts, images=images or None, return_tensors="np", padding=True, **kwargs)
+        ids_np = np.array(batch["input_ids"], dtype=np.int64)
+        labels = np.full(ids_np.shape, IGNORE, dtype=np.int64)
         for b, row in enumerate(rows):
             text = row["action_text"]
             start = _after_last(ids_np[b], self._assistant)
@@ -107,13 +107,14 @@ class Vla0Collator:
                 labels[b, start + pos] = IGNORE
         import torch
 
-        batch["input_ids"] = torch.from_numpy(ids_np)
-        batch["labels"] = torch.from_numpy(labels)
+        out = {k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in batch.items()}
+        out["input_ids"] = torch.from_numpy(ids_np)
+        out["labels"] = torch.from_numpy(labels)
         if self.logits_for_labels_only:
             keep, shifted = _loss_positions(labels)
-            batch["logits_to_keep"] = torch.from_numpy(keep)
-            batch["shift_labels"] = torch.from_numpy(shifted)
-        return dict(batch)
+            out["logits_to_keep"] = torch.from_numpy(keep)
+            out["shift_labels"] = torch.from_numpy(shifted)
+        return out
 
     def _render(self, row: dict[str, Any]) -> str:
         """The chat template's text for a row, rendered once per distinct prompt.
