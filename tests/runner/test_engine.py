@@ -127,3 +127,39 @@ def test_workers_use_the_object_store_environment_of_their_caller(monkeypatch):
         monkeypatch.setenv("VLA0_S3_ENDPOINT", endpoint)
         seen = run_tasks(_endpoint_seen, [0, 1, 2, 3], "local", 2, pool=make_pool("local", 2))
         assert seen == [endpoint] * 4
+
+
+def record_pid(path_and_value: tuple[str, int]) -> int:
+    """A second-stage task: leaves its value and the pid that ran it."""
+    path, value = path_and_value
+    with open(path, "a") as f:
+        f.write(f"{value} {os.getpid()}\n")
+    return value
+
+
+def test_until_a_worker_is_up_this_process_works_through_the_second_stage(tmp_path, monkeypatch):
+    """While the pool is starting, two tasks a worker wait in its queue and this process runs
+    the rest itself, in order; every task runs once."""
+    import vla0_data.runner.engine as engine
+
+    log = tmp_path / "log.txt"
+    pool = new_pool(2)
+    try:
+        monkeypatch.setattr(engine, "_worker_up", lambda p: False)  # the workers never report up
+        done = []
+        run_chained(
+            square,
+            [3],
+            lambda i, r: [(str(log), v) for v in range(10)],
+            record_pid,
+            "local",
+            2,
+            pool=pool,
+            on_then=lambda: done.append(1),
+        )
+    finally:
+        pool.shutdown()
+    runs = [tuple(map(int, line.split())) for line in log.read_text().splitlines()]
+    assert sorted(v for v, _ in runs) == list(range(10)) and len(done) == 10
+    here = [v for v, pid in runs if pid == os.getpid()]
+    assert here == list(range(4, 10))  # the first 2 x 2 went to the pool
