@@ -136,8 +136,32 @@ def run(frames: int = 256, batch: int = 8) -> list[Row]:
             for j, img in enumerate(decoded):
                 augment(img.resize((224, 224), Image.BILINEAR), 1, aug, np.random.default_rng(j))
 
+        import io
+
+        import pyarrow.parquet as pq
+
+        stored = [  # each sample's image as the shards hold it, and its text as the collator renders it
+            cells[0]["bytes"]
+            for p in sorted((tmp / "shards" / "data").rglob("*.parquet"))
+            for cells in pq.read_table(p, columns=["images"]).column("images").to_pylist()
+        ]
+        texts = [full._render(row) for row in rows]
+
+        def unavoidable():
+            """What any loader of these samples does: decode each image (PIL), augment it, make
+            the model's pixel values of each batch's images and tokenize its texts; no reading,
+            no masking, no labels."""
+            for i in range(0, len(stored), batch):
+                images = [
+                    augment(Image.open(io.BytesIO(data)).convert("RGB"), 1, aug, np.random.default_rng(j))
+                    for j, data in enumerate(stored[i : i + batch], start=i)
+                ]
+                processor.image_processor(images=images, do_resize=False, return_tensors="np")
+                processor.tokenizer(texts[i : i + batch], padding=True)
+
         t_ours, t_off = best_of_pair(our_loader, official_loader, 2)
         t_aug = best_of(augment_alone, 2)
+        t_need = best_of(unavoidable, 2)
         rows_out.append(
             Row(
                 "loader: shards -> augmented, masked, collated batch",
@@ -147,7 +171,9 @@ def run(frames: int = 256, batch: int = 8) -> list[Row]:
                 5.0,
                 "official: per-frame video seek + decode from a LeRobot dataset, double stock processing; "
                 f"both sides augment alike ({t_aug / len(rows) * 1e3:.1f} ms a sample), so even a loader "
-                f"whose reading and collation cost nothing reaches {t_off / t_aug:.1f}x",
+                f"whose reading and collation cost nothing reaches {t_off / t_aug:.1f}x; one that only "
+                f"decodes each image (PIL), augments it, makes the pixel values and tokenizes the texts "
+                f"({t_need / len(rows) * 1e3:.1f} ms a sample) reaches {t_off / t_need:.1f}x",
             )
         )
         rate = len(rows) / t_ours
