@@ -9,7 +9,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -174,6 +174,16 @@ def _lerobot_style(video: Path, n: int, fps: int) -> int:
     return got
 
 
+def stored_images(shards: Path) -> Iterator[bytes]:
+    """Each row's first image as a conversion's shards hold it (encoded), read with pyarrow alone,
+    one shard at a time."""
+    import pyarrow.parquet as pq
+
+    for p in sorted((shards / "data").rglob("*.parquet")):
+        for cells in pq.read_table(p, columns=["images"]).column("images").to_pylist():
+            yield cells[0]["bytes"]
+
+
 def reading(tmp: Path) -> Row:
     from vla0_data.convert.run import convert
     from vla0_data.shards import load_shards
@@ -199,13 +209,10 @@ def reading(tmp: Path) -> Row:
 
     def bare_decode() -> int:
         """The ceiling of any reader of these shards: pyarrow read + one PIL decode per image."""
-        import pyarrow.parquet as pq
-
         k = 0
-        for p in sorted((tmp / "lr-shards" / "data").rglob("*.parquet")):
-            for cells in pq.read_table(p, columns=["images"]).column("images").to_pylist():
-                np.asarray(Image.open(io.BytesIO(cells[0]["bytes"])).convert("RGB"))
-                k += 1
+        for data in stored_images(tmp / "lr-shards"):
+            np.asarray(Image.open(io.BytesIO(data)).convert("RGB"))
+            k += 1
         return k
 
     video = root / "videos/observation.images.front/chunk-000/file-000.mp4"

@@ -138,14 +138,10 @@ def run(frames: int = 256, batch: int = 8) -> list[Row]:
 
         import io
 
-        import pyarrow.parquet as pq
+        from benchmarks.convert import stored_images
 
-        stored = [  # each sample's image as the shards hold it, and its text as the collator renders it
-            cells[0]["bytes"]
-            for p in sorted((tmp / "shards" / "data").rglob("*.parquet"))
-            for cells in pq.read_table(p, columns=["images"]).column("images").to_pylist()
-        ]
-        texts = [full._render(row) for row in rows]
+        stored = list(stored_images(tmp / "shards"))  # each sample's image as the shards hold it
+        texts = [full._render(row) for row in rows]  # and its text as the collator renders it
 
         def unavoidable():
             """What any loader of these samples does: decode each image (PIL), augment it, make

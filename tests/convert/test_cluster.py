@@ -107,10 +107,12 @@ def _nothing_left(cluster, timeout: float = 60) -> None:
     assert state.placement_group_table() == {}
 
 
-def _start(cmd: list[str], env: dict[str, str]) -> subprocess.Popen:
+def _start(cmd: list[str], env: dict[str, str], paused: bool = False) -> subprocess.Popen:
+    """``vla0-data CMD`` in a session of its own; ``paused``: it stops after its first part, which
+    it says on its stdout (:func:`tests.procs.wait_for_the_mark`)."""
     return subprocess.Popen(
-        [sys.executable, "-m", "vla0_data", *cmd],
-        stdout=subprocess.DEVNULL,
+        procs.paused_after_first_part(cmd) if paused else [sys.executable, "-m", "vla0_data", *cmd],
+        stdout=subprocess.PIPE if paused else subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,
         env=env,
@@ -277,14 +279,8 @@ def test_a_local_ray_the_driver_started_ends_with_it(cluster, sources, tmp_path)
     out = tmp_path / "own"
     env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
     env["RAY_raylet_start_wait_time_s"] = "300"  # Ray's 60 s is short on a loaded 2-core machine
-    proc = subprocess.Popen(  # paused after its first part, so its Ray is running when it is killed
-        procs.paused_after_first_part(_convert_cmd(sources, out, "-w", "2")),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        env=env,
-        start_new_session=True,
-    )
+    # paused after its first part, so its Ray is running when it is killed
+    proc = _start(_convert_cmd(sources, out, "-w", "2"), env, paused=True)
     session = None
     try:
         reaper, session = _reaper_of(proc)
