@@ -13,7 +13,8 @@ def reference_encode(chunk, lo, hi, bins):
     for row in np.asarray(chunk).tolist():
         for d, a in enumerate(row):
             span = hi[d] - lo[d]
-            out.append(str(0 if span == 0 else round((a - lo[d]) / span * bins)))
+            flat = span <= 1e-9 * max(1.0, abs(lo[d]), abs(hi[d]))  # rounding noise is no range
+            out.append(str(0 if flat else round((a - lo[d]) / span * bins)))
     return " ".join(out)
 
 
@@ -91,6 +92,23 @@ def test_degenerate_dimension():
     assert text == "500 0 1000 0"
     assert np.array_equal(codec.decode(text).actions[:, 1], [2.5, 2.5])
     assert codec.bound[1] == 0
+
+
+def test_a_dimension_of_rounding_noise_encodes_as_flat():
+    # A joint held at 0 but computed by IK: values of 1e-17 around 0. Scaled to 0..B they would be
+    # digits of noise; they encode as a flat dimension, in the per-chunk and the batched paths.
+    roll = np.array([-8.4e-18, -1.1e-17, -1.9e-17, -2.5e-17, 1.0e-17])
+    pan = np.linspace(-0.5, 0.5, 5)
+    actions = np.stack([pan, roll, 1e6 + roll * 1e13], axis=1)  # a big constant, noise of 1e-4
+    codec = ActionCodec(ActionStats.from_array(actions), horizon=1, bins=100)
+    texts = codec.encode_batch(actions[:, None, :])
+    assert [t.split()[1:] for t in texts] == [["0", "0"]] * 5
+    assert [t.split()[0] for t in texts] == ["0", "25", "50", "75", "100"]
+    assert texts == [codec.encode(a[None]) for a in actions]
+    assert np.abs(codec.decode(texts[2]).actions[0, 1]).max() <= 3e-17
+    # A narrow dimension that is not noise keeps its range: 1e-6 rad spans 0..B.
+    narrow = ActionCodec(make_stats([0.0], [1e-6]), horizon=1, bins=100)
+    assert narrow.encode(np.array([[5e-7]])) == "50"
 
 
 def test_out_of_range_clip_counts_and_error_mode():

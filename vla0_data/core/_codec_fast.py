@@ -13,6 +13,7 @@ import functools
 
 import numpy as np
 
+from vla0_data.core.stats import flat_dims
 from vla0_data.errors import CodecError
 
 # Chunks per vectorised step: small enough that a block's temporaries stay in cache.
@@ -123,9 +124,10 @@ class FastCodec:
         self.out_of_range = out_of_range
         span = hi - lo
         self._lo, self._hi, self._span = lo, hi, span
-        # A dimension with max == min has span 0: it normalises to 0 and decodes to its value.
-        self._safe_span = np.where(span > 0, span, 1.0)
-        self._bins_or_zero = np.where(span > 0, float(bins), 0.0)
+        # A flat dimension (stats.flat_dims) normalises to 0 and decodes to its value.
+        live = ~flat_dims(lo, hi)
+        self._safe_span = np.where(live, span, 1.0)
+        self._bins_or_zero = np.where(live, float(bins), 0.0)
         self._step = span / bins
         k = horizon * self.dims
         self._lo_k = np.tile(lo, horizon)

@@ -22,7 +22,7 @@ from typing import Literal
 import numpy as np
 
 from vla0_data.core import _codec_fast as fast
-from vla0_data.core.stats import ActionStats, check_magnitudes
+from vla0_data.core.stats import ActionStats, check_magnitudes, flat_dims
 from vla0_data.errors import CodecError, StatsError
 
 DEFAULT_BINS = 1000
@@ -80,10 +80,12 @@ class Quantized:
 
 def encode_reference(chunk: np.ndarray, stats: ActionStats, bins: int = DEFAULT_BINS) -> str:
     """One (H, D) chunk as the official code writes it: ``round((a - min) / (max - min) * B)``,
-    clipped to 0..B (a dimension with max == min writes 0), timestep-major, single spaces."""
+    clipped to 0..B (a flat dimension, see :func:`flat_dims`, writes 0), timestep-major, single
+    spaces."""
     span = stats.max - stats.min
-    scaled = (np.asarray(chunk, dtype=np.float64) - stats.min) / np.where(span > 0, span, 1.0)
-    scaled = scaled * np.where(span > 0, float(bins), 0.0)
+    live = ~flat_dims(stats.min, stats.max)
+    scaled = (np.asarray(chunk, dtype=np.float64) - stats.min) / np.where(live, span, 1.0)
+    scaled = scaled * np.where(live, float(bins), 0.0)
     return " ".join(str(int(v)) for v in np.rint(np.clip(scaled, 0, bins)).ravel())
 
 

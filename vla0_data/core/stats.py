@@ -33,6 +33,21 @@ DEFAULT_ZERO_BAND = 1e-6
 MAX_ACTION_MAGNITUDE = 1e12
 _WHY_BOUND = "the action range and its spread would overflow (a wrong unit, or damaged data?)"
 
+# A dimension whose range is at most this, relative to its values' magnitude (at least 1), is
+# flat (:func:`flat_dims`): 1e-9 rad, m or mm is far below any sensor's resolution.
+FLAT_TOLERANCE = 1e-9
+
+
+def flat_dims(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """(D,) bool: the dimensions that hold one value up to float rounding, which encode to 0.
+
+    A joint held at 0 but computed (IK, a unit conversion) records values like 1e-17; scaling
+    that range to 0..B would write the rounding noise as digits the model is asked to learn.
+    A range within ``FLAT_TOLERANCE`` of the values' magnitude (at least 1) is no range."""
+    lo, hi = np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)
+    scale = np.maximum(1.0, np.maximum(np.abs(lo), np.abs(hi)))
+    return (hi - lo) <= FLAT_TOLERANCE * scale
+
 
 def _as_2d(x: np.ndarray | Sequence[Sequence[float]], where: str) -> np.ndarray:
     arr = np.asarray(x, dtype=np.float64)
