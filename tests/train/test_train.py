@@ -529,3 +529,39 @@ def test_train_cli_checkpoints_resumes_and_lora(tiny_dataset, tmp_path):
     )
     assert lora.returncode == 0, lora.stderr[-2000:]
     assert (tmp_path / "lora/adapter_config.json").exists()
+
+
+@pytest.mark.parametrize(
+    ("family", "size", "warned"),
+    [
+        (
+            "qwen3_vl",
+            112,
+            "resizes the shards' 112x112 images to 96x96 (its sides are multiples of 32 px); "
+            "convert with --image-size 128x128",
+        ),
+        ("qwen3_vl", 128, None),
+        ("qwen2_5_vl", 112, None),
+    ],
+)
+def test_train_warns_where_the_processor_would_resize_the_shards_images(family, size, warned):
+    import warnings
+    from types import SimpleNamespace
+
+    from vla0_data.errors import Vla0Warning
+    from vla0_data.models.families import FAMILIES as ADAPTERS
+    from vla0_data.models.qwen import load_tokenizer
+    from vla0_data.train.recipe import warn_if_resized
+
+    fam = ADAPTERS[family]
+    processor = fam.build_processor(load_tokenizer(family=fam), size * size, size * size)
+    manifest = SimpleNamespace(image=SimpleNamespace(width=size, height=size), tile=(size, size))
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        warn_if_resized(processor, fam, manifest, "shards/")
+    ours = [str(w.message) for w in seen if issubclass(w.category, Vla0Warning)]
+    assert ours == (
+        []
+        if warned is None
+        else [f"shards/: {fam.name}'s processor {warned} (a camera's tile) to give the model every pixel"]
+    )

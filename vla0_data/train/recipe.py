@@ -94,6 +94,34 @@ def plan_steps(cfg: TrainConfig, rows: int) -> tuple[int, int]:
     return accum, max(1, math.ceil(cfg.epochs * rows / (per_step * accum)))
 
 
+def warn_if_resized(processor: Any, family: Any, manifest: Any, where: str) -> None:
+    """Warn where the model's processor resizes the shards' images: its sides are multiples of
+    the patch times the merge, so a 112 px tile reaches Qwen3-VL (32) as 96 px, a fifth of the
+    pixels the recording gave it lost before the model sees them."""
+    import warnings
+
+    import numpy as np
+
+    from vla0_data.errors import Vla0Warning
+
+    w, h = manifest.image.width, manifest.image.height
+    grid = processor.image_processor(images=[np.zeros((h, w, 3), np.uint8)], return_tensors="np")
+    gh, gw = (int(v) * family.patch_size for v in grid["image_grid_thw"][0][1:])
+    if (gw, gh) == (w, h):
+        return
+    step = 2 * family.patch_size
+    tw, th = manifest.tile
+    fit = f"{-(-tw // step) * step}x{-(-th // step) * step}"
+    warnings.warn(
+        Vla0Warning(
+            f"{where}: {family.name}'s processor resizes the shards' {w}x{h} images to {gw}x{gh} "
+            f"(its sides are multiples of {step} px); convert with --image-size {fit} (a camera's "
+            "tile) to give the model every pixel"
+        ),
+        stacklevel=2,
+    )
+
+
 def train(shards: str | os.PathLike[str], output: str | os.PathLike[str], cfg: TrainConfig) -> Path:
     import torch
     from transformers import AutoModelForImageTextToText, Trainer, TrainingArguments
@@ -122,6 +150,7 @@ def train(shards: str | os.PathLike[str], output: str | os.PathLike[str], cfg: T
     except OSError as e:
         raise Vla0Error(f"cannot load model {cfg.model!r}: {e}") from None
     processor = family.build_processor(tokenizer, pixels, pixels)
+    warn_if_resized(processor, family, manifest, str(shards))
     if cfg.lora:
         from peft import LoraConfig, get_peft_model
 
