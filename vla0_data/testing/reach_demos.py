@@ -118,15 +118,16 @@ def write_demos(out: str | os.PathLike[str], cfg: DemoConfig = DemoConfig()) -> 
 
 
 def main(argv: list[str] | None = None) -> None:
-    """``python -m vla0_data.testing.reach_demos OUT [--episodes N] [--seed S]``."""
+    """``python -m vla0_data.testing.reach_demos OUT [--episodes N] [--seed S] [--image-size PX]``."""
     import argparse
 
     ap = argparse.ArgumentParser(prog="python -m vla0_data.testing.reach_demos", description=__doc__)
     ap.add_argument("out")
     ap.add_argument("--episodes", type=int, default=DemoConfig.episodes)
     ap.add_argument("--seed", type=int, default=DemoConfig.seed)
+    ap.add_argument("--image-size", type=int, default=DemoConfig.image_size, help="the camera's side, px")
     args = ap.parse_args(argv)
-    s = write_demos(args.out, DemoConfig(episodes=args.episodes, seed=args.seed))
+    s = write_demos(args.out, DemoConfig(episodes=args.episodes, seed=args.seed, image_size=args.image_size))
     frames = s["frames"]
     assert isinstance(frames, list)
     print(
