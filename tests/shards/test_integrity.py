@@ -144,6 +144,54 @@ def _rewrite_action_text(folder: Path) -> None:
     (folder / "manifest.json").write_text(json.dumps(doc))
 
 
+def test_a_flat_dimensions_noise_digits_still_verify_and_a_live_ones_do_not(tmp_path):
+    """Shards whose flat dimension (a joint held at 0, recorded as 1e-17) holds digits other than
+    0, as a writer that scaled its rounding noise to 0..B wrote them, load; the same edit in a
+    dimension with a range is refused."""
+    import numpy as np
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from vla0_data.sources import open_recording
+    from vla0_data.testing.lerobot_datasets import EpisodeData, write_lerobot_v3
+
+    rng = np.random.default_rng(0)
+    eps = []
+    for e in range(2):
+        n = 12
+        actions = np.stack([np.linspace(-1, 1, n) * (e + 1), rng.normal(0, 1e-17, n)], axis=1)
+        img = np.full((n, 32, 32, 3), 40 * e, np.uint8)
+        eps.append(EpisodeData(actions, actions.copy(), {"observation.images.front": img}, "reach"))
+    ds = write_lerobot_v3(tmp_path / "lerobot", eps, fps=10, image_mode="image")
+    spec = (
+        open_recording(ds).default_spec().with_overrides(horizon=2, bins=100, image_width=32, image_height=32)
+    )
+    out = convert([ds], spec, tmp_path / "shards").out_dir
+    rows = list(load_shards(out, masking=None))
+    assert all(r["action_text"].split()[1::2] == ["0", "0"] for r in rows)  # the flat dimension
+
+    def rewritten(dim: int) -> Path:
+        bad = _copy(out, tmp_path / f"bad{dim}")
+        doc = json.loads((bad / "manifest.json").read_text())
+        entry = doc["splits"]["train"]["shards"][0]
+        path = bad / entry["path"]
+        t = pq.read_table(path)
+        texts = [
+            " ".join("47" if i % 2 == dim else v for i, v in enumerate(x.split()))
+            for x in t.column("action_text").to_pylist()
+        ]
+        t = t.set_column(t.schema.get_field_index("action_text"), "action_text", pa.array(texts))
+        pq.write_table(t, path)
+        entry.update(sha256=sha256_of(path), bytes=path.stat().st_size)
+        _rehash(doc)
+        (bad / "manifest.json").write_text(json.dumps(doc))
+        return bad
+
+    assert len(list(load_shards(rewritten(1), masking=None))) == len(rows)
+    with pytest.raises(Vla0Error, match="action_text is not its actions encoded"):
+        list(load_shards(rewritten(0), masking=None))
+
+
 def _swap_shards(folder: Path) -> None:
     """Two shards' files swapped and their entries with them: each listed path holds the file
     its sha256, size and rows describe, in the other's place."""

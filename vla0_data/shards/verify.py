@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from vla0_data.core.stats import flat_dims
 from vla0_data.errors import Vla0Error
 from vla0_data.shards.manifest import MANIFEST, Manifest
 
@@ -47,6 +48,8 @@ class RowCheck:
         self.h, self.d = m.action.horizon, m.action.dims
         self.order = {e: i for i, e in enumerate(m.split(split, root).episodes)}
         self.last = -1
+        flat = flat_dims(self.codec.stats.min, self.codec.stats.max)
+        self._flat = np.tile(flat, self.h).tolist() if flat.any() else None
 
     def shard(self, p: Any, f: Any) -> int:
         """The rows of shard ``p`` (an open ``pyarrow.parquet.ParquetFile``) checked; raises on
@@ -77,7 +80,9 @@ class RowCheck:
             actions = to_numpy(t.column("actions")).reshape(n, self.h, self.d)
             texts = t.column("action_text").to_pylist()
             want = self.codec.encode_batch(actions)
-            wrong = next((k for k in range(n) if texts[k] != want[k]), None)
+            wrong = next(
+                (k for k in range(n) if texts[k] != want[k] and not self._flat_only(texts[k], want[k])), None
+            )
             if wrong is not None:
                 raise self._refused(
                     p,
@@ -87,6 +92,15 @@ class RowCheck:
                 )
             row += n
         return row
+
+    def _flat_only(self, text: str, want: str) -> bool:
+        """Whether two action texts differ in flat dimensions' values alone: a writer that scaled
+        a flat dimension's rounding noise to 0..B wrote other digits there, and they decode to
+        the same value (within 1e-9 of it)."""
+        if self._flat is None:
+            return False
+        a, b = text.split(" "), want.split(" ")
+        return len(a) == len(b) and all(x == y or f for x, y, f in zip(a, b, self._flat, strict=True))
 
     def _refused(self, shard: Any, why: str) -> Vla0Error:
         return _refused(shard, self.root, why)
