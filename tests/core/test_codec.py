@@ -106,6 +106,7 @@ def test_a_dimension_of_rounding_noise_encodes_as_flat():
     assert [t.split()[0] for t in texts] == ["0", "25", "50", "75", "100"]
     assert texts == [codec.encode(a[None]) for a in actions]
     assert np.abs(codec.decode(texts[2]).actions[0, 1]).max() <= 3e-17
+    assert codec.bound[1] == roll.max() - roll.min()  # a flat dimension decodes to its min
     # A narrow dimension that is not noise keeps its range: 1e-6 rad spans 0..B.
     narrow = ActionCodec(make_stats([0.0], [1e-6]), horizon=1, bins=100)
     assert narrow.encode(np.array([[5e-7]])) == "50"

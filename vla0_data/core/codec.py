@@ -168,8 +168,10 @@ class ActionCodec:
 
     @property
     def bound(self) -> np.ndarray:
-        """Worst-case round-trip error per dimension for in-range values: range / (2B)."""
-        return self.stats.range / (2 * self.bins)
+        """Worst-case round-trip error per dimension for in-range values: range / (2B), and for a
+        flat dimension (every value decodes to its min) its whole range, at most 1e-9 of it."""
+        r = self.stats.range
+        return np.where(flat_dims(self.stats.min, self.stats.max), r, r / (2 * self.bins))
 
     # -- encode ---------------------------------------------------------------------------------
 
