@@ -104,12 +104,13 @@ def warn_if_resized(processor: Any, family: Any, manifest: Any, where: str) -> N
 
     from vla0_data.errors import Vla0Warning
 
+    ip = processor.image_processor
     w, h = manifest.image.width, manifest.image.height
-    grid = processor.image_processor(images=[np.zeros((h, w, 3), np.uint8)], return_tensors="np")
-    gh, gw = (int(v) * family.patch_size for v in grid["image_grid_thw"][0][1:])
+    grid = ip(images=[np.zeros((h, w, 3), np.uint8)], return_tensors="np")["image_grid_thw"][0]
+    gh, gw = (int(v) * ip.patch_size for v in grid[1:])
     if (gw, gh) == (w, h):
         return
-    step = 2 * family.patch_size
+    step = ip.patch_size * ip.merge_size
     tw, th = manifest.tile
     fit = f"{-(-tw // step) * step}x{-(-th // step) * step}"
     warnings.warn(
