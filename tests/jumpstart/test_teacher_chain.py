@@ -100,6 +100,17 @@ def test_demos_inspect_and_convert_with_one_row_per_step(demos, tmp_path):
     )
 
 
+def test_a_camera_of_no_pixels_is_refused_in_one_line(tmp_path):
+    r = procs.run(
+        [sys.executable, "-m", "vla0_data.testing.reach_demos", tmp_path / "d", "--image-size", "0"],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    assert "--image-size: the camera's side must be at least 1 px, got 0" in r.stderr.splitlines()[-1]
+    assert not (tmp_path / "d").exists()
+
+
 def test_the_target_is_visible_in_the_teachers_image():
     from vla0_data.jumpstart.env import ReachEnv
 

@@ -127,6 +127,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--seed", type=int, default=DemoConfig.seed)
     ap.add_argument("--image-size", type=int, default=DemoConfig.image_size, help="the camera's side, px")
     args = ap.parse_args(argv)
+    if args.image_size < 1:
+        ap.error(f"argument --image-size: the camera's side must be at least 1 px, got {args.image_size}")
     s = write_demos(args.out, DemoConfig(episodes=args.episodes, seed=args.seed, image_size=args.image_size))
     frames = s["frames"]
     assert isinstance(frames, list)
