@@ -113,6 +113,31 @@ def test_once_a_worker_is_up_the_first_task_goes_to_the_pool_too_and_meanwhile_r
         pool.shutdown()
 
 
+def test_while_no_worker_is_up_this_process_does_its_meanwhile_first_then_hands_over(monkeypatch):
+    """What this process needs later is done while the pool starts; a worker up by its end
+    takes the first task too (warm), instead of this process importing that task's readers."""
+    import vla0_data.runner.engine as engine
+
+    pool = new_pool(2)
+    up: list[int] = []
+    try:
+        monkeypatch.setattr(engine, "_worker_up", lambda p: bool(up))  # up once meanwhile ends
+        states = run_chained(
+            worker_state,
+            list(range(3)),
+            lambda i, r: [],
+            None,
+            "local",
+            2,
+            pool=pool,
+            meanwhile=lambda: up.append(1),
+        )
+    finally:
+        pool.shutdown()
+    assert up == [1]
+    assert all(pid != os.getpid() for pid, _ in states)
+
+
 def _endpoint_seen(_: int) -> str | None:
     return os.environ.get("VLA0_S3_ENDPOINT")
 

@@ -262,8 +262,8 @@ def run_chained(
     soon as that result is in, so the second stage of early tasks overlaps the first stage of
     later ones (no worker waits for the slowest first-stage task). Returns the first-stage
     results in task order; ``then``'s results are not kept (it writes its own output). Without
-    ``then``, ``follow`` must return no tasks. ``meanwhile`` runs here once the pool has work, so
-    what this process needs later (imports) is done while it would otherwise wait.
+    ``then``, ``follow`` must return no tasks. ``meanwhile`` runs here once: what this process
+    needs later (imports), done while the pool's workers start, or once the pool has work.
 
     In one process the first stage runs to the end before any ``then``: a bad input among the
     first tasks is reported before any long second-stage work starts."""
@@ -289,11 +289,17 @@ def run_chained(
     results: list[Any] = [None] * len(tasks)
     try:
         # While the pool's workers are still starting (the fork server's preload takes most of a
-        # second), the first task runs here and the others queue for the workers. Its second
-        # stage follows at once: two tasks a worker go to the pool, so that each has work the
-        # moment it is up, and this process works through the rest until a worker is up. Once
-        # one is, everything goes to the pool: a warm worker has every module it needs imported.
+        # second), this process first does ``meanwhile`` (work it needs later: a worker may come
+        # up during it), then, if none has, runs the first task here while the others queue for
+        # the workers. Its second stage follows at once: two tasks a worker go to the pool, so
+        # that each has work the moment it is up, and this process works through the rest until
+        # a worker is up. Once one is, everything goes to the pool: a warm worker has every
+        # module it needs imported, where this process would import the first task's readers.
         here = not _worker_up(pool)
+        if here and meanwhile:
+            meanwhile()
+            meanwhile = None
+            here = not _worker_up(pool)
         pending = {pool.submit(first, t): i for i, t in enumerate(tasks) if i > 0 or not here}
         if here:
             results[0] = first(tasks[0])
