@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import compileall
 import datetime
 import platform
 import sys
@@ -38,6 +39,18 @@ SECTIONS = {
 }
 
 
+PACKAGE = Path(__file__).resolve().parents[1] / "vla0_data"
+
+
+def byte_compile(package: Path = PACKAGE) -> None:
+    """Write the package's bytecode, as pip does when it installs a wheel, so the whole-command
+    rows time the command a user runs. From an editable install with ``PYTHONDONTWRITEBYTECODE``
+    set (as on this project's machines) every start compiles each imported module from source,
+    in the command and in its fork server: about 0.05 s of a 30 s conversion's 1.1 s."""
+    if not compileall.compile_dir(package, quiet=1):
+        raise SystemExit(f"{package}: a module does not compile")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks")
     ap.add_argument("--out", type=Path, help="also write the table to this markdown file")
@@ -46,6 +59,7 @@ def main(argv: list[str] | None = None) -> int:
         "--doc", type=Path, help="refresh the measured rows of this file's table (docs/benchmarks.md)"
     )
     args = ap.parse_args(argv)
+    byte_compile()
     rows = []
     for name, fn in SECTIONS.items():
         if args.only and name not in args.only:

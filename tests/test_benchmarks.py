@@ -62,3 +62,20 @@ def test_a_run_refreshes_its_own_rows_of_the_documented_table(tmp_path):
     doc.write_text("# no table here\n")
     with pytest.raises(SystemExit, match="no generated table"):
         report.refresh(doc, rows, "make bench", "2027-01-01", 4)
+
+
+def test_the_benchmarks_time_the_package_byte_compiled_as_pip_installs_it(tmp_path):
+    import importlib.util
+
+    from benchmarks.__main__ import byte_compile
+
+    pkg = tmp_path / "pkg"
+    (pkg / "sub").mkdir(parents=True)
+    for f in ("__init__.py", "a.py", "sub/__init__.py", "sub/b.py"):
+        (pkg / f).write_text("X = 1\n")
+    byte_compile(pkg)
+    for f in ("__init__.py", "a.py", "sub/__init__.py", "sub/b.py"):
+        assert (pkg / importlib.util.cache_from_source(f)).is_file(), f
+    (pkg / "bad.py").write_text("def (\n")
+    with pytest.raises(SystemExit, match="pkg: a module does not compile"):
+        byte_compile(pkg)
