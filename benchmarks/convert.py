@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from benchmarks.timing import PRINT_PEAK_MB, Row
+from benchmarks.timing import PRINT_PEAK_MB, Row, best_in_turn
 from vla0_data.config.pipeline import PipelineSpec
 from vla0_data.testing.recordings import SynthConfig, camera_image, write_ros2_bag
 
@@ -284,17 +284,6 @@ def _whole_sides(bag: Path, base: Path, limit_all: AllCpuLimit) -> dict[str, Cal
     }
 
 
-def _best_in_turn(sides: dict[str, Callable[[int], object]], rounds: int) -> dict[str, float]:
-    """Each side's fastest wall time over ``rounds`` rounds, every side timed in turn in each."""
-    best = dict.fromkeys(sides, float("inf"))
-    for k in range(rounds):
-        for name, fn in sides.items():
-            t0 = time.perf_counter()
-            fn(k)
-            best[name] = min(best[name], time.perf_counter() - t0)
-    return best
-
-
 def _phases(bag: Path, out: Path) -> dict[str, float]:
     """CPU seconds of each phase of an in-process conversion at one worker (everything in this
     process, so the figures count work, not the machine's other load): the scan (with the
@@ -338,7 +327,7 @@ def whole_command(tmp: Path, rounds: int = 4) -> list[Row]:
         bag = write_ros2_bag(tmp / f"whole{seconds}", SynthConfig(duration_s=seconds, image_size=(640, 480)))
         n = limit([bag])  # the page cache
         ours([bag], tmp / f"whole{seconds}-warm", None)  # the in-process pool's imports
-        t = _best_in_turn(_whole_sides(bag, tmp / f"whole{seconds}", limit_all), rounds)
+        t = best_in_turn(_whole_sides(bag, tmp / f"whole{seconds}", limit_all), rounds)
         runs = [_phases(bag, tmp / f"whole{seconds}-phases-{k}") for k in range(2)]
         ph = min(runs, key=lambda d: sum(d.values()))
         # Serial on any CPU count: start-up (the whole command at one worker less the same work

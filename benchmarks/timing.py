@@ -61,6 +61,18 @@ def best_of_pair(
     return best[0], best[1]
 
 
+def best_in_turn(sides: dict[str, Callable[[int], object]], rounds: int) -> dict[str, float]:
+    """Each side's fastest wall time over ``rounds`` rounds, every side timed in turn in each
+    (and called with the round's number), so that all meet the same disturbances."""
+    best = dict.fromkeys(sides, float("inf"))
+    for k in range(rounds):
+        for name, fn in sides.items():
+            t0 = time.perf_counter()
+            fn(k)
+            best[name] = min(best[name], time.perf_counter() - t0)
+    return best
+
+
 def markdown(rows: list[Row]) -> str:
     lines = [
         "| benchmark | ours | baseline | unit | ratio | target | met | note |",
