@@ -46,7 +46,7 @@ def byte_compile(package: Path = PACKAGE) -> None:
     """Write the package's bytecode, as pip does when it installs a wheel, so the whole-command
     rows time the command a user runs. From an editable install with ``PYTHONDONTWRITEBYTECODE``
     set (as on this project's machines) every start compiles each imported module from source,
-    in the command and in its fork server: about 0.05 s of a 30 s conversion's 1.1 s."""
+    in the command and in its fork server: 0.05-0.1 s of a 30 s conversion's 1.1-1.3 s."""
     if not compileall.compile_dir(package, quiet=1):
         raise SystemExit(f"{package}: a module does not compile")
 

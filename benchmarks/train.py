@@ -199,7 +199,7 @@ def run(frames: int = 256, batch: int = 8) -> list[Row]:
 
 
 # The loader's target, as a share of the ceiling measured in the same run (the work no loader of
-# these samples can skip), which lies below 5x on the 2-CPU machine (3.7x when it was measured).
+# these samples can skip), which lies below the 5x first asked for (docs/benchmarks.md).
 LOADER_SHARE = 0.8
 
 # Samples a second one H100 consumes fine-tuning Qwen2.5-VL-3B the VLA-0 way: the public TRL
