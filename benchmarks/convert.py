@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from benchmarks.timing import PRINT_PEAK_MB, Row, best_in_turn
+from benchmarks.timing import PRINT_PEAK_MB, Row, best_in_turn, reachable_target
 from vla0_data.config.pipeline import PipelineSpec
 from vla0_data.testing.recordings import SynthConfig, camera_image, write_ros2_bag
 
@@ -338,19 +338,20 @@ def whole_command(tmp: Path, rounds: int = 4) -> list[Row]:
         share = serial / (serial + parallel)
         amdahl = ", ".join(f"{c} CPUs {_amdahl(serial, parallel, c):.1f}x" for c in (2, 16, 64))
         started = t["floor"] + t["limit_all"]  # the limit's processes as a command starts them
+        target, why = reachable_target(target_all, t["limit_all"] / started)
         rows += [
             Row(
                 f"whole command, {seconds} s recording vs all-CPU limit",
                 n / t["all"],
                 n / t["limit_all"],
                 "frames/s",
-                target_all,
+                target,
                 f"`vla0-data convert` as a process at the default workers ({cpus} here) {t['all']:.2f} s, "
                 f"the limit in {cpus} processes {t['limit_all']:.2f} s (the limit's own {cpus}-process "
                 f"scaling: {t['limit'] / t['limit_all']:.2f}x); in-process {t['in_all']:.2f} s "
                 f"({t['limit_all'] / t['in_all']:.2f}x); a process that only starts Python and imports "
                 f"the limit's libraries takes {t['floor']:.2f} s, so no command reaches more than "
-                f"{t['limit_all'] / started:.2f}x here; {rounds} rounds",
+                f"{t['limit_all'] / started:.2f}x here{'; ' + why if why else ''}; {rounds} rounds",
             ),
             Row(
                 f"whole command, {seconds} s recording vs all-CPU limit, start-up on both sides",

@@ -15,6 +15,21 @@ PRINT_PEAK_MB = (
 )
 
 
+# Where a target lies above a ceiling measured in the same run (what the interpreter and the
+# libraries allow), the row asks this share of that ceiling instead: the share the conversion
+# rows ask of their limit.
+CEILING_SHARE = 0.8
+
+
+def reachable_target(target: float, ceiling: float) -> tuple[float, str]:
+    """``target``, or ``CEILING_SHARE`` of ``ceiling`` where ``target`` lies above it; and a note
+    saying which."""
+    if target <= ceiling:
+        return target, ""
+    why = f"the {target:g}x asked lies above it, so the target is {CEILING_SHARE:g} of it"
+    return round(CEILING_SHARE * ceiling, 2), why
+
+
 @dataclass(frozen=True)
 class Row:
     """One benchmark line: ours against a baseline on the same work, higher ratio is better."""

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.timing import Row, best_in_turn, best_of
+from benchmarks.timing import Row, best_in_turn, best_of, reachable_target
 
 
 def _official_collate(processor, rows, masking, mask_id: int):
@@ -163,23 +163,24 @@ def run(frames: int = 256, batch: int = 8) -> list[Row]:
 
         # the ceiling in turn with both loaders: the target is measured against it
         sides = {"ours": our_loader, "official": official_loader, "need": unavoidable}
-        t = best_in_turn({name: lambda k, fn=fn: fn() for name, fn in sides.items()}, 3)
+        t = best_in_turn({name: lambda k, fn=fn: fn() for name, fn in sides.items()}, 5)
         t_ours, t_off, t_need = t["ours"], t["official"], t["need"]
         t_aug = best_of(augment_alone, 2)
         ceiling = t_off / t_need
+        target, why = reachable_target(LOADER_TARGET, ceiling)
         rows_out.append(
             Row(
                 "loader: shards -> augmented, masked, collated batch",
                 len(rows) / t_ours,
                 len(rows) / t_off,
                 "samples/s",
-                round(LOADER_SHARE * ceiling, 2),
+                target,
                 "official: per-frame video seek + decode from a LeRobot dataset, double stock processing; "
                 f"both sides augment alike ({t_aug / len(rows) * 1e3:.1f} ms a sample), so even a loader "
                 f"whose reading and collation cost nothing reaches {t_off / t_aug:.1f}x; one that only "
                 f"decodes each image (PIL), augments it and makes the model's inputs in one processor call "
-                f"({t_need / len(rows) * 1e3:.1f} ms a sample) reaches {ceiling:.2f}x, and the target is "
-                f"{LOADER_SHARE:g} of that ceiling; ours is at {t_need / t_ours:.2f} of it",
+                f"({t_need / len(rows) * 1e3:.1f} ms a sample) reaches {ceiling:.2f}x"
+                f"{'; ' + why if why else ''}; ours is at {t_need / t_ours:.2f} of it",
             )
         )
         rate = len(rows) / t_ours
@@ -198,9 +199,9 @@ def run(frames: int = 256, batch: int = 8) -> list[Row]:
         return rows_out
 
 
-# The loader's target, as a share of the ceiling measured in the same run (the work no loader of
-# these samples can skip), which lies below the 5x first asked for (docs/benchmarks.md).
-LOADER_SHARE = 0.8
+# Asked of the loader against the official pipeline; the work no loader of these samples can
+# skip caps it lower (docs/benchmarks.md), and the row then asks a share of that ceiling.
+LOADER_TARGET = 5.0
 
 # Samples a second one H100 consumes fine-tuning Qwen2.5-VL-3B the VLA-0 way: the public TRL
 # reimplementation trains 80,000 steps of 64 samples in about 18 hours on 8 H100s.

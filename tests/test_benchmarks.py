@@ -79,3 +79,12 @@ def test_the_benchmarks_time_the_package_byte_compiled_as_pip_installs_it(tmp_pa
     (pkg / "bad.py").write_text("def (\n")
     with pytest.raises(SystemExit, match="pkg: a module does not compile"):
         byte_compile(pkg)
+
+
+def test_a_target_above_the_ceiling_measured_beside_it_asks_a_share_of_that_ceiling():
+    from benchmarks.timing import CEILING_SHARE, reachable_target
+
+    assert reachable_target(0.9, 0.93) == (0.9, "")  # reachable: kept as asked
+    target, why = reachable_target(5.0, 2.88)
+    assert target == round(CEILING_SHARE * 2.88, 2) and target < 2.88
+    assert "5x asked lies above it" in why
