@@ -89,6 +89,13 @@ def test_workers_freeze_what_they_inherit_out_of_the_collector():
     assert all(frozen > 1000 for frozen in in_workers)  # the preloaded modules' objects
 
 
+def _three_first_tasks(pool, meanwhile) -> list[tuple[int, int]]:
+    """Three first-stage tasks and no second stage on ``pool``: each one's (pid, gc freeze count)."""
+    return run_chained(
+        worker_state, list(range(3)), lambda i, r: [], None, "local", 2, pool=pool, meanwhile=meanwhile
+    )
+
+
 def test_once_a_worker_is_up_the_first_task_goes_to_the_pool_too_and_meanwhile_runs_once():
     pool = new_pool(2)
     try:
@@ -97,16 +104,7 @@ def test_once_a_worker_is_up_the_first_task_goes_to_the_pool_too_and_meanwhile_r
             assert time.monotonic() < deadline, "no worker started in a minute"
             time.sleep(0.01)
         calls = []
-        states = run_chained(
-            worker_state,
-            list(range(3)),
-            lambda i, r: [],
-            None,
-            "local",
-            2,
-            pool=pool,
-            meanwhile=lambda: calls.append(len(calls)),
-        )
+        states = _three_first_tasks(pool, meanwhile=lambda: calls.append(len(calls)))
         assert all(pid != os.getpid() for pid, _ in states)
         assert calls == [0]
     finally:
@@ -122,16 +120,7 @@ def test_while_no_worker_is_up_this_process_does_its_meanwhile_first_then_hands_
     up: list[int] = []
     try:
         monkeypatch.setattr(engine, "_worker_up", lambda p: bool(up))  # up once meanwhile ends
-        states = run_chained(
-            worker_state,
-            list(range(3)),
-            lambda i, r: [],
-            None,
-            "local",
-            2,
-            pool=pool,
-            meanwhile=lambda: up.append(1),
-        )
+        states = _three_first_tasks(pool, meanwhile=lambda: up.append(1))
     finally:
         pool.shutdown()
     assert up == [1]
