@@ -15,7 +15,8 @@ import numpy as np
 from PIL import Image
 
 from benchmarks.convert import LIMIT_MODULES, ROOT, _command, _images, _ref_work, _spec, startup_floor
-from benchmarks.timing import PRINT_PEAK_MB, Row
+from benchmarks.timing import PRINT_PEAK_MB, Row, best_in_turn
+from vla0_data.export.run import encoder_threads
 from vla0_data.runner.engine import usable_cpus
 from vla0_data.testing.recordings import SynthConfig, write_ros2_bag
 
@@ -44,18 +45,19 @@ def limit(bags: list[Path], tmp: Path, threads: int | None = None) -> int:
 
 class AllCpuLimit:
     """The limit on every usable CPU as ``export`` shares them: N processes, each encoding every
-    N-th bag with one encoder thread: ``usable_cpus() // workers`` at the default worker count."""
+    N-th bag with the encoder threads the command gives each of its N workers."""
 
     def __init__(self) -> None:
         from vla0_data.runner.engine import new_pool
 
         self.n = usable_cpus()
+        self.threads = encoder_threads(self.n, self.n)
         self.pool = new_pool(self.n)
         list(self.pool.map(_ref_work, [1] * self.n))
 
     def __call__(self, bags: list[Path], tmp: Path) -> int:
         shares = [bags[k :: self.n] for k in range(self.n)]
-        return sum(self.pool.map(limit, shares, [tmp] * self.n, [1] * self.n))
+        return sum(self.pool.map(limit, shares, [tmp] * self.n, [self.threads] * self.n))
 
     def close(self) -> None:
         self.pool.shutdown()
@@ -68,6 +70,48 @@ def ours(bags: list[Path], out: Path) -> int:
     from vla0_data.export import export
 
     return export([str(b) for b in bags], _spec(), out, workers=1).frames
+
+
+def _export_with(bags: list[Path], out: Path, threads: int | None) -> int:
+    """``export`` in-process at the default workers, every encoder with ``threads`` threads
+    (None: as the command gives them)."""
+    import vla0_data.export.run as export_run
+
+    given = export_run.encoder_threads
+    if threads is not None:
+        export_run.encoder_threads = lambda cpus, workers: threads
+    try:
+        return export_run.export([str(b) for b in bags], _spec(), out).frames
+    finally:
+        export_run.encoder_threads = given
+
+
+def tail(tmp: Path, seconds: float, rounds: int) -> Row:
+    """One episode more than workers, so that the last one encodes alone: the encoders' threads
+    as the command gives them (twice each worker's share of the CPUs) against each worker's
+    share, timed in turn."""
+    cpus = usable_cpus()
+    bags = [
+        write_ros2_bag(tmp / f"tail{i}", SynthConfig(duration_s=seconds, image_size=SIZE, seed=i))
+        for i in range(cpus + 1)
+    ]
+    share = 1  # usable_cpus() // workers at the default workers
+    sides = {
+        "given": lambda k: _export_with(bags, tmp / f"tail-given-{k}", None),
+        "share": lambda k: _export_with(bags, tmp / f"tail-share-{k}", share),
+    }
+    n = _export_with(bags, tmp / "tail-warm", None)
+    t = best_in_turn(sides, rounds)
+    return Row(
+        f"export, {cpus + 1} episodes on {cpus} workers: encoders at twice their CPU share vs at their share",
+        n / t["given"],
+        n / t["share"],
+        "frames/s",
+        1.05,
+        f"{cpus + 1} x {seconds:.0f} s bags, {SIZE[0]}x{SIZE[1]}, in-process at the default workers: "
+        f"{encoder_threads(cpus, cpus)} SVT-AV1 threads each {t['given']:.2f} s, {share} each "
+        f"{t['share']:.2f} s; the last episode encodes alone; {rounds} rounds",
+    )
 
 
 def _whole(bags: list[Path], out: Path) -> float:
@@ -115,6 +159,7 @@ def run(seconds: float = 20.0, rounds: int = 3) -> list[Row]:
             t_whole = min(t_whole, _whole(bags, tmp / f"w{k}"))
             t_floor = min(t_floor, startup_floor(EXPORT_MODULES))
         limit_all.close()
+        tail_row = tail(tmp, seconds, rounds)
         short = write_ros2_bag(tmp / "short", SynthConfig(duration_s=30, image_size=SIZE))
         long = write_ros2_bag(tmp / "long", SynthConfig(duration_s=300, image_size=SIZE))
         m_short, m_long = _peak_mb(short, tmp / "ms"), _peak_mb(long, tmp / "ml")
@@ -136,11 +181,11 @@ def run(seconds: float = 20.0, rounds: int = 3) -> list[Row]:
             "frames/s",
             0.8,
             f"`vla0-data export` of the same bags as a process, start-up included, default workers "
-            f"({cpus} here): {t_whole:.2f} s; the limit in {cpus} processes, each with one encoder "
-            f"thread as the command gives each worker: {t_all:.2f} s; in one process "
-            f"with every thread: {t_limit:.2f} s (the faster is the baseline); a process that only "
-            f"starts Python and imports the limit's libraries takes {t_floor:.2f} s, so no command "
-            f"reaches more than {t_best / (t_best + t_floor):.2f}x here",
+            f"({cpus} here): {t_whole:.2f} s; the limit in {cpus} processes, each with "
+            f"{encoder_threads(cpus, cpus)} encoder threads as the command gives each worker: "
+            f"{t_all:.2f} s; in one process with every thread: {t_limit:.2f} s (the faster is the "
+            f"baseline); a process that only starts Python and imports the limit's libraries takes "
+            f"{t_floor:.2f} s, so no command reaches more than {t_best / (t_best + t_floor):.2f}x here",
         ),
         Row(
             "export, whole command vs all-CPU limit, start-up on both sides",
@@ -151,6 +196,7 @@ def run(seconds: float = 20.0, rounds: int = 3) -> list[Row]:
             f"the limit's processes started as a command starts them: {t_floor:.2f} s of Python start-up "
             f"and the limit's imports ({', '.join(EXPORT_MODULES)}) + {t_best:.2f} s",
         ),
+        tail_row,
         Row(
             "export peak memory, 30 s / 5 min recording",
             m_short,

@@ -147,8 +147,8 @@ def test_output_is_byte_identical_whatever_the_worker_count(faulty, tmp_path):
 
 
 def test_av1_is_the_same_whatever_the_encoder_threads(tmp_path):
-    """Each worker's SVT-AV1 encoder gets its share of the CPUs, so the worker count changes its
-    thread count: the bitstream must not depend on it."""
+    """Each worker's SVT-AV1 encoder gets threads by the CPU and worker counts: the bitstream
+    must not depend on them."""
     from vla0_data.export.video import VideoEncoder, VideoSettings
 
     frames = [camera_image(i, (96, 64)) for i in range(40)]
@@ -161,6 +161,35 @@ def test_av1_is_the_same_whatever_the_encoder_threads(tmp_path):
         enc.close()
         out.append((tmp_path / f"t{threads}.mp4").read_bytes())
     assert out[0] == out[1] == out[2]
+
+
+@pytest.mark.parametrize(
+    ("cpus", "workers", "threads"),
+    [(2, 2, 2), (16, 16, 2), (64, 64, 2), (16, 4, 8), (16, 1, 16), (2, 1, 2), (2, 3, 2), (1, 1, 1)],
+)
+def test_each_encoder_gets_twice_its_share_of_the_cpus_at_most_all(cpus, workers, threads):
+    """Twice its share: when fewer episodes are left than workers, the encoders still running
+    take the finished workers' cores; never more threads than CPUs."""
+    from vla0_data.export.run import encoder_threads
+
+    assert encoder_threads(cpus, workers) == threads
+
+
+def test_export_hands_each_encoder_the_threads_it_chose(faulty, tmp_path, monkeypatch):
+    import vla0_data.export.run as export_run
+
+    seen = []
+    real = export_run.export_episode
+
+    def spy(task):
+        seen.append(task.video.threads)
+        return real(task)
+
+    monkeypatch.setattr(export_run, "usable_cpus", lambda: 8)
+    monkeypatch.setattr(export_run, "encoder_threads", lambda cpus, workers: cpus + workers)
+    monkeypatch.setattr(export_run, "export_episode", spy)
+    export(faulty[:1], SPEC, tmp_path / "ds", ExportOptions(video="libsvtav1"), workers=1)
+    assert seen == [9]
 
 
 def test_files_roll_over_by_size_and_still_read_back(faulty, tmp_path):

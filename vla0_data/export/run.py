@@ -106,10 +106,8 @@ def export(
     check_run(spec, workers)
     into.check(spec, options)
     video = into.video(options)
-    if video is not None and video.encoder == "libsvtav1":
-        # Each worker's encoder gets its share of the CPUs (SVT-AV1's output does not depend on
-        # its thread count, tested): 32 workers do not start 32 threads each.
-        video = replace(video, threads=max(1, usable_cpus() // workers))
+    if video is not None and video.encoder == "libsvtav1":  # its bitstream is the same for any count (tested)
+        video = replace(video, threads=encoder_threads(usable_cpus(), workers))
     if options.image_size is not None:
         w, h = options.image_size
         if video is not None:
@@ -157,6 +155,16 @@ def export(
             shutil.rmtree(out, ignore_errors=True)
         raise
     return replace(result, resumed=scanned.resumed)
+
+
+def encoder_threads(cpus: int, workers: int) -> int:
+    """SVT-AV1 threads for each worker's encoder: twice its share of the CPUs, at most all of them.
+
+    While every worker encodes, their threads share the cores. At the end of an export fewer
+    episodes are left than workers, and an encoder given only its share would leave the finished
+    workers' cores idle (`make bench` times both). Twice, not every CPU: the encoder's memory
+    grows with its threads (docs/export.md), and 32 workers must not start 32 threads each."""
+    return min(cpus, 2 * max(1, cpus // workers))
 
 
 def _export_to_store(
