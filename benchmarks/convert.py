@@ -17,6 +17,8 @@ from PIL import Image
 
 from benchmarks.timing import PRINT_PEAK_MB, Row, best_in_turn, reachable_target
 from vla0_data.config.pipeline import PipelineSpec
+from vla0_data.convert.tasks import FRAMES_PER_PART
+from vla0_data.runner.scan import windows_for
 from vla0_data.testing.recordings import SynthConfig, camera_image, write_ros2_bag
 
 ROOT = Path(__file__).resolve().parents[1]  # the checkout: benchmarks run from one
@@ -306,9 +308,23 @@ def _phases(bag: Path, out: Path) -> dict[str, float]:
     }
 
 
-def _amdahl(serial: float, parallel: float, cpus: int) -> float:
-    f = serial / (serial + parallel)
-    return 1 / (f + (1 - f) / cpus)
+def _phase_tasks(
+    bag: Path, ph: dict[str, float], frames: int, shards: int, cpus: int
+) -> dict[str, tuple[float, int]]:
+    """Each parallel phase of converting ``bag`` as (CPU seconds, tasks) on ``cpus`` CPUs."""
+    return {
+        "scan": (ph["scan"], windows_for(str(bag), "rosbag", cpus)),
+        "parts": (ph["parts"], -(-frames // FRAMES_PER_PART)),
+        "shards": (ph["assembly"], shards),
+    }
+
+
+def expected_speedup(serial: float, phases: dict[str, tuple[float, int]], cpus: int) -> float:
+    """The whole command's speed-up on ``cpus`` CPUs over one: ``serial`` seconds run alone, and
+    each phase's (seconds, tasks) shared by at most as many workers as it has tasks (Amdahl's
+    law with each parallel phase capped by its task count)."""
+    one = serial + sum(t for t, _ in phases.values())
+    return one / (serial + sum(t / min(cpus, n) for t, n in phases.values()))
 
 
 def whole_command(tmp: Path, rounds: int = 4) -> list[Row]:
@@ -331,12 +347,17 @@ def whole_command(tmp: Path, rounds: int = 4) -> list[Row]:
         runs = [_phases(bag, tmp / f"whole{seconds}-phases-{k}") for k in range(2)]
         ph = min(runs, key=lambda d: sum(d.values()))
         # Serial on any CPU count: start-up (the whole command at one worker less the same work
-        # in-process), the scan of the one recording, the card and manifest. Parallel: the parts
-        # and the shards (assembly is one task per shard).
-        serial = max(0.0, t["one"] - t["in_one"]) + ph["scan"] + ph["manifest"]
-        parallel = ph["parts"] + ph["assembly"]
-        share = serial / (serial + parallel)
-        amdahl = ", ".join(f"{c} CPUs {_amdahl(serial, parallel, c):.1f}x" for c in (2, 16, 64))
+        # in-process), the plan of the recording from its scan's windows (a few milliseconds, in
+        # the scan's figure), the card and manifest. Parallel: the scan in its windows, the parts,
+        # the shards (one task each); on N CPUs each phase has at most as many workers as tasks.
+        startup = max(0.0, t["one"] - t["in_one"])
+        serial = startup + ph["manifest"]
+        shards = len(list((tmp / f"whole{seconds}-phases-0" / "data").glob("*.parquet")))
+        share = serial / (serial + sum(ph[k] for k in ("scan", "parts", "assembly")))
+        expected = ", ".join(
+            f"{c} CPUs {expected_speedup(serial, _phase_tasks(bag, ph, n, shards, c), c):.1f}x"
+            for c in (2, 16, 64)
+        )
         started = t["floor"] + t["limit_all"]  # the limit's processes as a command starts them
         target, why = reachable_target(target_all, t["limit_all"] / started)
         rows += [
@@ -370,10 +391,12 @@ def whole_command(tmp: Path, rounds: int = 4) -> list[Row]:
                 target_one,
                 f"`vla0-data convert --workers 1` as a process {t['one']:.2f} s, the limit on one core "
                 f"{t['limit']:.2f} s; in-process {t['in_one']:.2f} s ({t['limit'] / t['in_one']:.2f}x); "
-                f"serial work (start-up {max(0.0, t['one'] - t['in_one']):.2f} s, scan {ph['scan']:.2f} s, "
-                f"manifest {ph['manifest']:.3f} s) {share:.1%} of the one-worker total, parallel (parts "
-                f"{ph['parts']:.2f} s, shards {ph['assembly']:.2f} s): Amdahl speed-up at the default "
-                f"workers on {amdahl}",
+                f"serial work (start-up {startup:.2f} s, manifest {ph['manifest']:.3f} s) {share:.1%} of the "
+                f"one-worker total; in parallel the scan {ph['scan']:.2f} s (in "
+                f"{windows_for(str(bag), 'rosbag', cpus)} windows here, "
+                f"{windows_for(str(bag), 'rosbag', 64)} on 64 CPUs), parts {ph['parts']:.2f} s "
+                f"({-(-n // FRAMES_PER_PART)}), shards {ph['assembly']:.2f} s ({shards}): expected speed-up "
+                f"at the default workers on {expected}",
             ),
         ]
     limit_all.close()

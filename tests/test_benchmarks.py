@@ -88,3 +88,12 @@ def test_a_target_above_the_ceiling_measured_beside_it_asks_a_share_of_that_ceil
     target, why = reachable_target(5.0, 2.88)
     assert target == round(CEILING_SHARE * 2.88, 2) and target < 2.88
     assert "5x asked lies above it" in why
+
+
+def test_the_expected_speedup_shares_each_phase_among_no_more_workers_than_it_has_tasks():
+    from benchmarks.convert import expected_speedup
+
+    phases = {"scan": (2.0, 8), "parts": (6.0, 3)}  # 9 s on one CPU, 1 of them serial
+    assert expected_speedup(1.0, phases, 1) == 1.0
+    assert expected_speedup(1.0, phases, 2) == 9.0 / (1.0 + 1.0 + 3.0)
+    assert expected_speedup(1.0, phases, 64) == 9.0 / (1.0 + 2.0 / 8 + 6.0 / 3)

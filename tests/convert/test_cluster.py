@@ -195,6 +195,20 @@ def test_a_joined_run_writes_the_local_bytes_and_leaves_the_cluster_running(
     _nothing_left(cluster)
 
 
+def test_recordings_scanned_in_windows_on_the_cluster_write_the_local_bytes(
+    cluster, sources, local, tmp_path, monkeypatch
+):
+    from vla0_data.runner import scan
+
+    monkeypatch.setattr(scan, "WINDOW_BYTES", 64 << 10)
+    assert scan.windows_for(sources[0][0], "rosbag", 2) > 1
+    out = convert(
+        sources[0], SPEC, tmp_path / "windows", workers=2, engine="ray", ray_address=cluster.address
+    )
+    assert _files(out.out_dir) == _files(local)
+    _nothing_left(cluster)
+
+
 def test_stats_and_export_join_by_ray_address_environment(cluster, sources, tmp_path):
     srcs, spec = sources
     env = {**cluster.env, "RAY_ADDRESS": cluster.address}

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import os
 import shutil
+from collections import defaultdict
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -47,7 +48,16 @@ from vla0_data.runner.engine import (
     run_tasks,
 )
 from vla0_data.runner.progress import ChainProgress, Progress
-from vla0_data.runner.scan import EpisodeInfo, scan_task, split_episodes
+from vla0_data.runner.scan import (
+    EpisodeInfo,
+    Window,
+    WindowTask,
+    scan_source,
+    scan_task,
+    scan_windows,
+    split_episodes,
+    windows_for,
+)
 from vla0_data.shards.card import CARD, shards_card
 from vla0_data.shards.manifest import (
     BINDING_KEY,
@@ -304,20 +314,48 @@ def _scan_and_write(
         count.plan(len(tasks), resumed=len(tasks) - len(todo))
         return todo
 
-    per_source = run_chained(
+    # A long recording is scanned in log-time windows by several workers, and planned here once
+    # its windows are in; any other source by one worker.
+    windows = [
+        1 if plan.curation.active else windows_for(s, f, plan.workers)
+        for s, f in zip(plan.locations, plan.formats, strict=True)
+    ]
+    units = [(k, w, n) for k, n in enumerate(windows) for w in range(n)]
+    per_source: list[list[tuple[EpisodeInfo, Episode]]] = [[] for _ in srcs]
+    read: dict[int, dict[int, Window | None]] = defaultdict(dict)
+
+    def scanned(i: int, result: Any) -> list[WriteTask]:
+        k, w, n = units[i]
+        if n > 1:
+            read[k][w] = result
+            if len(read[k]) < n:
+                return []
+            got = read.pop(k)
+            result = scan_windows(plan.locations[k], spec, [got[j] for j in range(n)])
+            if result is None:  # a window that could not be read alone: the whole, here, says why
+                result = scan_source(plan.locations[k], spec)
+        per_source[k] = result
+        count.scanned_one(k)
+        return parts_of(k, result)
+
+    run_chained(
         scan_task,
         [
-            (s, spec, False, plan.curation, k) if plan.curation.active else (s, spec)
-            for k, s in enumerate(plan.locations)
+            WindowTask(plan.locations[k], spec, plan.formats[k], w, n)
+            if n > 1
+            else (plan.locations[k], spec, False, plan.curation, k)
+            if plan.curation.active
+            else (plan.locations[k], spec)
+            for k, w, n in units
         ],
-        parts_of,
+        scanned,
         write_episode,
         plan.engine,
         plan.workers,
-        on_first=count.scanned_one,
         on_then=count.did_one,
         pool=pool,
-        meanwhile=_import_assembly,
+        meanwhile=_import_assembly if len(units) == len(srcs) else _import_assembly_and_planning,
+        first_here=units[0][2] == 1,
     )
     episodes = [(k, i, info, ep) for k, per in enumerate(per_source) for i, (info, ep) in enumerate(per)]
     if not episodes:
@@ -343,6 +381,12 @@ def _found_parts(plan: _Plan, pool: Any) -> dict[str, str]:
 def _import_assembly() -> None:
     """What step 3 imports (pyarrow with it), while the workers write."""
     import vla0_data.convert.assemble  # noqa: F401
+
+
+def _import_assembly_and_planning() -> None:
+    """Step 3's imports and the planning of a recording from its windows, while workers scan."""
+    _import_assembly()
+    import vla0_data.sources.messages.planning  # noqa: F401
 
 
 def _stats(plan: _Plan, infos: list[EpisodeInfo], train: list[int]) -> tuple[ActionStats, str]:

@@ -257,6 +257,7 @@ def run_chained(
     on_then: Callable[[], None] | None = None,
     pool: ProcessPoolExecutor | None = None,
     meanwhile: Callable[[], None] | None = None,
+    first_here: bool = True,
 ) -> list[Any]:
     """``first`` on every task, and ``then`` on every task of ``follow(i, first(tasks[i]))`` as
     soon as that result is in, so the second stage of early tasks overlaps the first stage of
@@ -264,6 +265,9 @@ def run_chained(
     results in task order; ``then``'s results are not kept (it writes its own output). Without
     ``then``, ``follow`` must return no tasks. ``meanwhile`` runs here once: what this process
     needs later (imports), done while the pool's workers start, or once the pool has work.
+    ``first_here``: whether this process may run the first task itself while no worker is up
+    (below); not where the first task is one of many small ones (a recording's scan windows),
+    which the workers take as they come up.
 
     In one process the first stage runs to the end before any ``then``: a bad input among the
     first tasks is reported before any long second-stage work starts."""
@@ -295,7 +299,7 @@ def run_chained(
         # that each has work the moment it is up, and this process works through the rest until
         # a worker is up. Once one is, everything goes to the pool: a warm worker has every
         # module it needs imported, where this process would import the first task's readers.
-        here = not _worker_up(pool)
+        here = first_here and not _worker_up(pool)
         if here and meanwhile:
             meanwhile()
             meanwhile = None

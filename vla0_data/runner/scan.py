@@ -17,6 +17,8 @@ from vla0_data.sources import Episode, naming, open_recording
 
 if TYPE_CHECKING:
     from vla0_data.curate.apply import Curation
+    from vla0_data.sources.messages.episode import RecordingRef
+    from vla0_data.sources.messages.planning import Streams
 
 
 @dataclass(frozen=True)
@@ -55,37 +57,8 @@ def _scan(
     path: str, spec: PipelineSpec, native: bool, curation: Curation | None, source: int
 ) -> list[tuple[EpisodeInfo, Episode]]:
     rec = open_recording(path, spec.format, spec.msg_files)
-    size = None if native else (spec.output.image_width, spec.output.image_height)
     try:
-        eps = list(rec.episodes(spec, size))
-        if curation is not None and curation.active:
-            from vla0_data.curate.apply import curate_source
-
-            eps = curate_source(eps, source, curation)
-        out = []
-        for i, ep in enumerate(eps):
-            actions = ep.actions()
-            names = ep.action_names or ActionStats.default_names(actions.shape[1])
-            stats = (
-                ActionStats.from_array(actions, names, where=f"{path} episode {ep.index}")
-                if len(actions)
-                else None
-            )
-            check_instruction(ep.task, f"{path} episode {ep.index}")
-            ep.ticks()  # computed now, so that it travels with the episode
-            info = EpisodeInfo(
-                source=path,
-                local_index=i,
-                n_frames=ep.n_frames,
-                task=ep.task,
-                state_names=tuple(ep.state_names),
-                action_names=tuple(names),
-                camera_names=tuple(ep.camera_names),
-                stats=stats.to_dict() if stats is not None else None,
-                drops=ep.drops.to_dict(),
-                repeated=dict(ep.repeated),
-            )
-            out.append((info, ep))
+        out = _describe(path, list(rec.episodes(spec, _size(spec, native))), curation, source)
     finally:
         rec.close()
     for _, ep in out:
@@ -95,9 +68,150 @@ def _scan(
     return out
 
 
-def scan_task(args: tuple[Any, ...]) -> list[tuple[EpisodeInfo, Episode]]:
+def _size(spec: PipelineSpec, native: bool) -> tuple[int, int] | None:
+    return None if native else (spec.output.image_width, spec.output.image_height)
+
+
+def _describe(
+    path: str, eps: list[Episode], curation: Curation | None, source: int
+) -> list[tuple[EpisodeInfo, Episode]]:
+    """The planned episodes of a source, curated, each with what its stats need."""
+    if curation is not None and curation.active:
+        from vla0_data.curate.apply import curate_source
+
+        eps = curate_source(eps, source, curation)
+    out = []
+    for i, ep in enumerate(eps):
+        actions = ep.actions()
+        names = ep.action_names or ActionStats.default_names(actions.shape[1])
+        where = f"{path} episode {ep.index}"
+        stats = ActionStats.from_array(actions, names, where=where) if len(actions) else None
+        check_instruction(ep.task, where)
+        ep.ticks()  # computed now, so that it travels with the episode
+        info = EpisodeInfo(
+            source=path,
+            local_index=i,
+            n_frames=ep.n_frames,
+            task=ep.task,
+            state_names=tuple(ep.state_names),
+            action_names=tuple(names),
+            camera_names=tuple(ep.camera_names),
+            stats=stats.to_dict() if stats is not None else None,
+            drops=ep.drops.to_dict(),
+            repeated=dict(ep.repeated),
+        )
+        out.append((info, ep))
+    return out
+
+
+@dataclass(frozen=True)
+class WindowTask:
+    """Pass 1 over window ``window`` of ``windows`` equal log-time windows of one message
+    recording (of format ``format``): a long recording's scan shared by several workers."""
+
+    path: str
+    spec: PipelineSpec
+    format: str
+    window: int
+    windows: int
+
+
+@dataclass(frozen=True)
+class Window:
+    """What pass 1 read of one window, and what planning needs of its recording."""
+
+    ref: RecordingRef
+    streams: Streams
+
+
+def scan_window(task: WindowTask) -> Window | None:
+    """Read one window of a message recording (no image decoded). None where the window cannot
+    be read alone (not a message recording, or an error): the recording is then scanned whole,
+    which reports the error in its own words."""
+    from vla0_data.sources.messages import MessageRecording
+    from vla0_data.sources.messages.planning import read_streams
+    from vla0_data.sources.reopen import reopen_recording
+
+    try:  # kept open for this process's next window, or part, of the same file
+        rec = reopen_recording(task.path, task.format, task.spec.msg_files)
+        if not isinstance(rec, MessageRecording):
+            return None
+        start, stop = window_bounds(rec.time_span(), task.window, task.windows)
+        return Window(rec.ref(), read_streams(rec, task.spec, start, stop))
+    except Vla0Error:
+        return None
+
+
+# A message recording is scanned in log-time windows of about this many bytes each, at most
+# WINDOWS_PER_WORKER a worker: the workers take them as they come up and finish (the first may be
+# read by the planning process, which has not yet imported the readers, at two thirds the speed),
+# so none waits for a slow one; a short recording's scan is not cut into windows that would
+# each cost more than they share.
+WINDOW_BYTES = 4 << 20
+WINDOWS_PER_WORKER = 4
+
+
+def windows_for(path: str, fmt: str, workers: int) -> int:
+    """How many windows the scan of the recording at ``path`` (format ``fmt``) is cut into."""
+    from pathlib import Path
+
+    from vla0_data.sources import registry
+    from vla0_data.storage.uri import is_uri
+
+    if workers <= 1 or is_uri(path) or fmt not in registry.FORMATS or not registry.get(fmt).scans_in_windows:
+        return 1
+    root = Path(path)
+    try:
+        size = (
+            sum(f.stat().st_size for f in root.rglob("*") if f.is_file())
+            if root.is_dir()
+            else root.stat().st_size
+        )
+    except OSError:  # opening it reports why
+        return 1
+    return max(1, min(WINDOWS_PER_WORKER * workers, size // WINDOW_BYTES))
+
+
+def window_bounds(span: tuple[int, int] | None, window: int, windows: int) -> tuple[int | None, int | None]:
+    """Log-time bounds [start, stop) of window ``window``: equal shares of ``span``, the first
+    open below and the last open above, so that the windows hold every message whatever the
+    index said. Without a span the first window holds everything."""
+    if span is None:
+        return (None, None) if window == 0 else (0, 0)
+    first, last = span
+    cuts = [None] + [first + (last - first) * k // windows for k in range(1, windows)] + [None]
+    return cuts[window], cuts[window + 1]
+
+
+def scan_windows(
+    path: str,
+    spec: PipelineSpec,
+    windows: list[Window | None],
+    native: bool = False,
+    curation: Curation | None = None,
+    source: int = 0,
+) -> list[tuple[EpisodeInfo, Episode]] | None:
+    """:func:`scan_source`'s result from the windows of one recording, planned here (no file is
+    opened: the plan is numpy work on the streams); the same episodes as one pass gives. None
+    where a window could not be read alone or the windows disagree: scan it whole."""
+    from vla0_data.sources.messages.planning import episodes_from_streams, merge_streams
+
+    if any(w is None for w in windows):
+        return None
+    merged = merge_streams([w.streams for w in windows if w is not None])
+    if merged is None:
+        return None
+    ref = windows[0].ref  # type: ignore[union-attr]
+    with naming(path):
+        eps = episodes_from_streams(ref, spec, _size(spec, native), merged)
+        return _describe(path, list(eps), curation, source)
+
+
+def scan_task(args: tuple[Any, ...] | WindowTask) -> list[tuple[EpisodeInfo, Episode]] | Window | None:
     """:func:`scan_source` on one (path, spec[, native[, curation, source]]) tuple, the form the
-    engines submit."""
+    engines submit; :func:`scan_window` on a :class:`WindowTask`."""
+    if isinstance(args, WindowTask):
+        return scan_window(args)
     return scan_source(*args)
 
 

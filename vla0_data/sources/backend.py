@@ -44,6 +44,12 @@ class Backend(Protocol):
 
     def decode(self, topic: str, raw: Any) -> Any: ...
 
+    def time_span(self) -> tuple[int, int] | None:
+        """(first, last) log time in ns as the file's index or metadata give them, without reading
+        the messages; None where it has neither. Only a hint: windows cut at it still see every
+        message (the first starts and the last ends unbounded)."""
+        return None
+
     def header_stamp(self, topic: str, raw: Any) -> int | None:
         """The message's header stamp in ns (read cheaply where possible), or None."""
         from vla0_data.sources.extract import stamp_ns

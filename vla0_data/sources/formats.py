@@ -67,6 +67,7 @@ register(
         ),
         suffixes=(".bag", ".db3", ".mcap"),
         folder="a ROS 2 bag (metadata.yaml)",
+        scans_in_windows=True,
     )
 )
 register(
@@ -76,5 +77,6 @@ register(
         _open_mcap,
         claims_file=lambda p: p.suffix.lower() == ".mcap",
         suffixes=(".mcap",),
+        scans_in_windows=True,
     )
 )

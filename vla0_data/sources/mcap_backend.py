@@ -96,6 +96,12 @@ class McapBackend(Backend):
             self._topics = {t: TopicInfo(t, types[t], counts.get(t, 0)) for t in sorted(types)}
         return self._topics
 
+    def time_span(self):
+        st = self._summary.statistics if self._seekable and self._summary is not None else None
+        if st is None or st.message_start_time >= st.message_end_time:
+            return None
+        return int(st.message_start_time), int(st.message_end_time)
+
     def _iter(self, topics, start_ns, stop_ns):
         from mcap.reader import NonSeekingReader
         from mcap.stream_reader import CRCValidationError

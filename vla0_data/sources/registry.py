@@ -43,6 +43,9 @@ class RecordingFormat:
     # Whether cameras decide which ticks survive (a bag's camera message times do): when not, the
     # stats scan reads its recordings without cameras, and a missing video does not stop it.
     cameras_decide_frames: bool = True
+    # Whether it opens into a message recording (planning.read_streams), whose scan several
+    # workers can share, each reading one log-time window.
+    scans_in_windows: bool = False
 
     def claims(self, p: Path) -> bool:
         """Whether this format reads ``p`` (an existing path)."""

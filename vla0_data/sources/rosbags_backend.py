@@ -164,6 +164,13 @@ class RosbagsBackend(Backend):
             for t, cs in sorted(self._by_topic.items())
         }
 
+    def time_span(self):
+        try:
+            first, last = int(self._reader.start_time), int(self._reader.end_time)
+        except Exception:  # rosbags raises where the bag has no messages or no index
+            return None
+        return (first, last) if first < last else None
+
     def iter_raw(self, topics, start_ns=None, stop_ns=None):
         conns = [c for t in topics for c in self._by_topic.get(t, [])]
         if not conns:

@@ -40,13 +40,32 @@ class EpisodePlan:
     repeated: dict[str, int]
 
 
+@dataclass(frozen=True)
+class RecordingRef:
+    """A message recording as a plan made in another process than the one that read it needs it:
+    where it lies and how to open it, and its topics' types; no open file."""
+
+    path: str
+    format: str
+    msg_files: tuple[str, ...]
+    types: dict[str, str]  # topic -> message type
+
+    def msgtype(self, topic: str) -> str:
+        return self.types[topic]
+
+
 class MessageEpisode(Episode):
     absolute_clock = True  # log or header time
 
     def __init__(
-        self, recording: MessageRecording, plan: EpisodePlan, drops: Drops, decode_size: Size | None
+        self,
+        recording: MessageRecording | RecordingRef,
+        plan: EpisodePlan,
+        drops: Drops,
+        decode_size: Size | None,
     ) -> None:
-        self.recording: MessageRecording | None = recording
+        # a RecordingRef is opened on demand, as an open recording is after pickling
+        self.recording: MessageRecording | None = None if isinstance(recording, RecordingRef) else recording
         self._reopen = (recording.path, recording.format, recording.msg_files)
         self.source = recording.path
         self.index = plan.index
@@ -60,8 +79,7 @@ class MessageEpisode(Episode):
         self.reordered: dict[str, int] = {}  # per stream: timestamps that ran backwards (sorted, kept)
         self.repeated = dict(plan.repeated)
         self._decode_size = decode_size
-        types = recording.backend.topics()
-        self._video = any(CameraDecoder(types[t].msgtype).is_video for t in plan.cam_topics.values())
+        self._video = any(CameraDecoder(recording.msgtype(t)).is_video for t in plan.cam_topics.values())
 
     @property
     def n_frames(self) -> int:

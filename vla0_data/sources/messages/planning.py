@@ -1,6 +1,10 @@
 """Pass 1 over a message recording, the plan: read the numeric topics (decoded to small vectors)
 and only the timestamps of the camera topics; split episodes, build the tick timeline, align
-every stream and decide which ticks survive, counting every drop by stream and reason."""
+every stream and decide which ticks survive, counting every drop by stream and reason.
+
+The reading (:func:`read_streams`) is apart from the planning (:func:`episodes_from_streams`):
+a long recording can be read in log-time windows by several processes, and the windows'
+:class:`Streams`, joined in order (:func:`merge_streams`), are what one pass over it reads."""
 
 from __future__ import annotations
 
@@ -18,11 +22,13 @@ from vla0_data.core.segments import split_on_gaps, split_on_markers
 from vla0_data.errors import Vla0Error
 from vla0_data.sources.extract import detect_kind, is_image_type, make_extractor
 from vla0_data.sources.images import Size
-from vla0_data.sources.messages.episode import EpisodePlan, MessageEpisode
+from vla0_data.sources.messages.episode import EpisodePlan, MessageEpisode, RecordingRef
 from vla0_data.sources.model import Drops
 
 if TYPE_CHECKING:
     from vla0_data.sources.messages.recording import MessageRecording
+
+    RecordingLike = MessageRecording | RecordingRef  # what a plan is made for: open, or read before
 
 JOINT_BATCH = 4096  # JointState messages held raw at a time (bounded memory)
 
@@ -72,9 +78,27 @@ def require_topics(rec: MessageRecording, topics: list[str]) -> None:
         raise Vla0Error(f"{rec.path}: topic(s) {', '.join(missing)} not in the recording; it has: {listing}")
 
 
+@dataclass
+class Streams:
+    """What pass 1 reads from a recording, or from one log-time window of it: picklable (the
+    streams' extractors are dropped), so a window read in one process is planned in another."""
+
+    numeric: dict[str, _Numeric]  # role (state, action) -> its stream
+    cams: dict[str, _Camera]  # camera name -> its message times
+    markers: list[int]  # the marker topic's times (episodes split = "marker")
+    drops: Drops
+
+
 def plan_episodes(
     rec: MessageRecording, spec: PipelineSpec, decode_size: Size | None
 ) -> list[MessageEpisode]:
+    return episodes_from_streams(rec, spec, decode_size, read_streams(rec, spec))
+
+
+def read_streams(
+    rec: MessageRecording, spec: PipelineSpec, start_ns: int | None = None, stop_ns: int | None = None
+) -> Streams:
+    """Pass 1 over the messages logged at ``start_ns <= t < stop_ns`` (None: no bound)."""
     if spec.state is None and spec.action.source != "topic":
         raise Vla0Error(
             f"{rec.path}: the pipeline names no state topic, "
@@ -118,7 +142,7 @@ def plan_episodes(
         for topic, roles in by_topic_num.items()
         if all(_kind(rec, n) == "joint_state" for _, n in roles)
     }
-    for topic, t_log, raw in rec.backend.iter_raw(topics):
+    for topic, t_log, raw in rec.backend.iter_raw(topics, start_ns, stop_ns):
         if topic == marker:
             markers.append(t_log if not header else (rec.backend.header_stamp(topic, raw) or t_log))
         for c in by_topic_cam.get(topic, ()):
@@ -139,11 +163,48 @@ def plan_episodes(
                 fp.take_numeric(role, n, msg, t_log)
     for topic, pending in batched.items():
         fp.take_joint_states(by_topic_num[topic], topic, pending)
+    for n in numeric.values():
+        n.extractor = None  # built from the first message; a closure, not picklable
+    return Streams(numeric, cams, markers, drops)
 
-    for role, n in numeric.items():
+
+def merge_streams(windows: list[Streams]) -> Streams | None:
+    """The windows of one recording, in log-time order, joined into what one pass over the whole
+    reads; None where they disagree on a stream's dimensions (each window names them from its
+    own first message, one pass from the recording's): that recording is read in one pass."""
+    numeric = {}
+    for role, first in windows[0].numeric.items():
+        parts = [w.numeric[role] for w in windows]
+        named = [n.names for n in parts if n.names]  # the windows that saw a message of it
+        if any(names != named[0] for names in named):
+            return None
+        joined = _Numeric(first.spec, names=list(named[0]) if named else [])
+        for n in parts:
+            joined.times.extend(n.times)
+            joined.values.extend(n.values)
+        numeric[role] = joined
+    cams = {}
+    for name, first in windows[0].cams.items():
+        joined_cam = _Camera(first.name, first.topic)
+        for w in windows:
+            joined_cam.times.extend(w.cams[name].times)
+            joined_cam.log.extend(w.cams[name].log)
+        cams[name] = joined_cam
+    drops = Drops()
+    for w in windows:
+        drops.update(w.drops)
+    return Streams(numeric, cams, [t for w in windows for t in w.markers], drops)
+
+
+def episodes_from_streams(
+    rec: RecordingLike, spec: PipelineSpec, decode_size: Size | None, streams: Streams
+) -> list[MessageEpisode]:
+    """Split, align and plan the episodes of a recording from what pass 1 read of it."""
+    for role, n in streams.numeric.items():
         if not n.times:
             raise Vla0Error(f"{rec.path}: {role} topic {n.spec.topic!r} has no usable messages")
-    return _episodes_from_streams(_Timeline.of(rec, spec, decode_size, numeric, cams), markers, drops)
+    timeline = _Timeline.of(rec, spec, decode_size, streams.numeric, streams.cams)
+    return _episodes_from_streams(timeline, streams.markers, streams.drops)
 
 
 def _kind(rec: MessageRecording, n: _Numeric) -> str:
@@ -255,7 +316,7 @@ class _Timeline:
     """A recording's streams after the first pass, as sorted arrays: what every episode's
     segment is aligned from."""
 
-    rec: MessageRecording
+    rec: RecordingLike
     spec: PipelineSpec
     decode_size: Size | None
     arrays: dict[str, tuple[np.ndarray, np.ndarray]]  # role -> (times, values)
@@ -266,7 +327,7 @@ class _Timeline:
     @classmethod
     def of(
         cls,
-        rec: MessageRecording,
+        rec: RecordingLike,
         spec: PipelineSpec,
         decode_size: Size | None,
         numeric: dict[str, _Numeric],

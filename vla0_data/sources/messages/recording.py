@@ -14,7 +14,7 @@ from vla0_data.errors import Vla0Error
 from vla0_data.sources.backend import Backend
 from vla0_data.sources.extract import detect_kind, is_image_type, numeric_leaves
 from vla0_data.sources.images import Size
-from vla0_data.sources.messages.episode import MessageEpisode
+from vla0_data.sources.messages.episode import MessageEpisode, RecordingRef
 from vla0_data.sources.messages.planning import plan_episodes
 from vla0_data.sources.model import StreamInfo, rate_of
 
@@ -67,6 +67,18 @@ class MessageRecording:
 
     def episodes(self, spec: PipelineSpec, decode_size: Size | None = None) -> list[MessageEpisode]:
         return plan_episodes(self, spec, decode_size)
+
+    def msgtype(self, topic: str) -> str:
+        return self.backend.topics()[topic].msgtype
+
+    def ref(self) -> RecordingRef:
+        """What a plan made in another process needs of this recording (see read_streams)."""
+        types = {t: info.msgtype for t, info in self.backend.topics().items()}
+        return RecordingRef(self.path, self.format, self.msg_files, types)
+
+    def time_span(self) -> tuple[int, int] | None:
+        """(first, last) log time in ns, from the recording's index; None where it has none."""
+        return self.backend.time_span()
 
     def describe(self) -> dict[str, Any]:
         return {"episodes": 1}  # split only under a spec (gaps, markers)
