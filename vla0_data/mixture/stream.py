@@ -256,14 +256,13 @@ def load_mixture(
     """The ``datasets.IterableDataset`` of a mixture folder's epochs ``epoch .. epoch + epochs - 1``
     (``seed`` seeds the masking; the interleave's seed is the mixture's)."""
     import datasets
+    from datasets.iterable_dataset import ArrowExamplesIterable
 
     from vla0_data.mixture.manifest import read_mixture
-    from vla0_data.shards.load import shard_paths
+    from vla0_data.shards.load import decoded_once, shard_paths
 
     mix = read_mixture(path, verify=False)
-    files = tuple(tuple(shard_paths(m.spec.shards, m.spec.split, verify)) for m in mix.members)
-
-    from datasets.iterable_dataset import ArrowExamplesIterable
+    files = tuple(tuple(shard_paths(m.spec.shards, m.spec.split, verify, m.manifest)) for m in mix.members)
 
     kwargs = {
         # the one list: datasets divides it among ranks and workers
@@ -275,4 +274,5 @@ def load_mixture(
         "mask_seed": seed,
     }
     info = datasets.DatasetInfo(features=features(masking is not None))
-    return datasets.IterableDataset(ArrowExamplesIterable(mixture_tables, kwargs), info=info)
+    # as a shard folder's rows: datasets alone would decode each row's image twice
+    return decoded_once(datasets.IterableDataset(ArrowExamplesIterable(mixture_tables, kwargs), info=info))

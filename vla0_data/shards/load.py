@@ -36,12 +36,15 @@ def _stats_equal(a: ActionStats, b: ActionStats) -> bool:
     return a.names == b.names and np.array_equal(a.min, b.min) and np.array_equal(a.max, b.max)
 
 
-def shard_paths(path: str | os.PathLike[str], split: str = "train", verify: bool = True) -> list[str]:
+def shard_paths(
+    path: str | os.PathLike[str], split: str = "train", verify: bool = True, manifest: Manifest | None = None
+) -> list[str]:
     """The split's shard files. The manifest is checked against itself and the shards' footers
     (binding, rows) on reading; ``verify`` also hashes every shard against its sha256 and checks
     its rows (``shards.verify``: action text, episodes, order). For a URI
-    (``s3://bucket/shards``) the shards are URIs too."""
-    return _split_files(path_of(path), _manifest(path, verify), split, verify)
+    (``s3://bucket/shards``) the shards are URIs too. ``manifest``: the folder's, read so already
+    (a mixture's member), not read again."""
+    return _split_files(path_of(path), manifest or _manifest(path, verify), split, verify)
 
 
 def _manifest(path: str | os.PathLike[str], verify: bool) -> Manifest:
@@ -120,7 +123,7 @@ def load_shards(
         ]
 
     if streaming:
-        return _streamed(ds, None if masking is None else positions)
+        return decoded_once(ds, None if masking is None else positions)
     if masking is None:
         return ds
 
@@ -132,9 +135,12 @@ def load_shards(
     return ds
 
 
-def _streamed(ds: Any, positions: Callable[[list[str], list[int], list[int]], list[list[int]]] | None) -> Any:
-    """``ds`` with each row's images decoded once, by the dataset's own image feature, and its
-    ``mask_positions`` when ``positions`` is given, in one batched map.
+def decoded_once(
+    ds: Any, positions: Callable[[list[str], list[int], list[int]], list[list[int]]] | None = None
+) -> Any:
+    """A streaming ``ds`` (shards, or a mixture) with each row's images decoded once, by the
+    dataset's own image feature, and its ``mask_positions`` when ``positions`` is given, in one
+    batched map.
 
     datasets 5.2 decodes a list of images twice: it decodes the first element to learn whether
     decoding changes it, then every element (``decode_nested_example``), so a row of one image
