@@ -62,8 +62,10 @@ def run() -> list[Row]:
         frozen = replace(spec, filter=FilterSpec(frozen_camera="drop"))
         runs = iter(range(1000))
         frames = _doctor(bag, spec)
-        t_doctor = _best(lambda: _doctor(bag, spec))
-        t_read = _best(lambda: _read(bag, spec))
+        t_doctor, t_read = float("inf"), float("inf")
+        for _ in range(3):  # alternately, so that both meet the same disturbances
+            t_doctor = min(t_doctor, _best(lambda: _doctor(bag, spec), 1))
+            t_read = min(t_read, _best(lambda: _read(bag, spec), 1))
         t_plain, t_idle = float("inf"), float("inf")
         for _ in range(2):  # alternately, so that both meet the same disturbances
             t_plain = min(t_plain, _best(lambda: _convert(bag, spec, t / f"c{next(runs)}"), 1))

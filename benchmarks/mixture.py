@@ -65,7 +65,7 @@ def run(batch: int = 8) -> list[Row]:
             assert sum(1 for _ in load_shards(tmp / "mix", masking=MaskingConfig(), verify=False)) == rows
 
         mixed()  # warm: imports, page cache
-        t_mix, t_one = best_of_pair(mixed, single, 3)
+        t_mix, t_one = best_of_pair(mixed, single, 5)
         out = [
             Row(
                 "mixture: 3 members streamed vs the largest member alone",
