@@ -143,10 +143,9 @@ def scan_window(task: WindowTask) -> Window | None:
 
 
 # A message recording is scanned in log-time windows of about this many bytes each, at most
-# WINDOWS_PER_WORKER a worker: the workers take them as they come up and finish (the first may be
-# read by the planning process, which has not yet imported the readers, at two thirds the speed),
-# so none waits for a slow one; a short recording's scan is not cut into windows that would
-# each cost more than they share.
+# WINDOWS_PER_WORKER a worker: the workers take them as they come up and finish, so none waits
+# for a slow one; a short recording's scan is not cut into windows that would each cost more
+# than they share.
 WINDOW_BYTES = 4 << 20
 WINDOWS_PER_WORKER = 4
 
