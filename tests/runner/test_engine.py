@@ -5,6 +5,8 @@ from __future__ import annotations
 import gc
 import importlib.util
 import os
+import subprocess
+import sys
 import time
 
 import pytest
@@ -177,3 +179,36 @@ def test_until_a_worker_is_up_this_process_works_through_the_second_stage(tmp_pa
     assert sorted(v for v, _ in runs) == list(range(10)) and len(done) == 10
     here = [v for v, pid in runs if pid == os.getpid()]
     assert here == list(range(4, 10))  # the first 2 x 2 went to the pool
+
+
+# Python 3.11's exit wakes every pool's manager thread without the pool's lock: its wakeup checks
+# that the pipe is open, then writes. A manager closing the pipe in between (a pool discarded just
+# before the exit, still shutting down) makes the exit print a traceback (EBADF) under a refused
+# command's one-line error. Here the wakeup sleeps between its check and its write, so the race is
+# lost every time unless the discarded pool is down before the exit.
+_WIDENED_WAKEUP = """
+import time
+import concurrent.futures.process as process
+
+def wakeup(self):
+    if not self._closed:
+        time.sleep(0.3)
+        self._writer.send_bytes(b"")
+
+process._ThreadWakeup.wakeup = wakeup
+
+from vla0_data.runner.engine import discard_pool, make_pool
+
+if __name__ == "__main__":
+    pool = make_pool("local", 2)
+    assert pool.submit(abs, -1).result() == 1
+    discard_pool(pool)
+"""
+
+
+def test_a_discarded_pool_is_down_before_the_process_exits():
+    proc = subprocess.run(
+        [sys.executable, "-c", _WIDENED_WAKEUP], capture_output=True, text=True, timeout=120
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "Traceback" not in proc.stderr, proc.stderr

@@ -150,7 +150,19 @@ def discard_pool(pool: ProcessPoolExecutor | None) -> None:
     for key in [k for k, p in _POOLS.items() if p is pool]:
         del _POOLS[key]
     _started_fully(pool)
+    manager = getattr(pool, "_executor_manager_thread", None)  # gone after shutdown: kept here
     pool.shutdown(wait=False, cancel_futures=True)
+    if manager is not None:
+        # Python 3.11's exit wakes every pool's manager thread without the pool's lock (it checks
+        # that the wakeup pipe is open, then writes): a manager that closes the pipe in between
+        # makes the exit print a traceback under a refused command's error. An idle pool's manager
+        # is done in milliseconds; one still waiting for a running task is left to it after
+        # DISCARD_WAIT_S (the workers end with this process).
+        manager.join(DISCARD_WAIT_S)
+
+
+# How long discard_pool waits for a pool's manager thread to finish shutting it down.
+DISCARD_WAIT_S = 1.0
 
 
 def shutdown_pools() -> None:
