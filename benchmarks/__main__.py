@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import compileall
 import datetime
+import gc
 import platform
 import sys
 from pathlib import Path
@@ -51,6 +52,15 @@ def byte_compile(package: Path = PACKAGE) -> None:
         raise SystemExit(f"{package}: a module does not compile")
 
 
+def settle_heap() -> None:
+    """Collect what the sections before left, and freeze the rest out of the collector: each
+    section's collections then scan its own objects only, as in a process of its own (the
+    mixture row read 0.71x after the convert and doctor sections, 0.87-0.98x alone, 0.91x after
+    them with this)."""
+    gc.collect()
+    gc.freeze()
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks")
     ap.add_argument("--out", type=Path, help="also write the table to this markdown file")
@@ -65,6 +75,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.only and name not in args.only:
             continue
         print(f"running {name} ...", file=sys.stderr, flush=True)
+        settle_heap()
         rows += fn()
     table = markdown(rows)
     cpus = usable_cpus()

@@ -97,3 +97,25 @@ def test_the_expected_speedup_shares_each_phase_among_no_more_workers_than_it_ha
     assert expected_speedup(1.0, phases, 1) == 1.0
     assert expected_speedup(1.0, phases, 2) == 9.0 / (1.0 + 1.0 + 3.0)
     assert expected_speedup(1.0, phases, 64) == 9.0 / (1.0 + 2.0 / 8 + 6.0 / 3)
+
+
+def test_each_section_starts_with_the_garbage_before_it_collected_and_the_rest_frozen():
+    import gc
+    import weakref
+
+    from benchmarks.__main__ import settle_heap
+
+    class Node:
+        pass
+
+    cycle = Node()
+    cycle.me = cycle
+    gone = weakref.ref(cycle)
+    del cycle
+    frozen = gc.get_freeze_count()
+    try:
+        settle_heap()
+        assert gone() is None  # the cycle a section before left was collected
+        assert gc.get_freeze_count() > frozen
+    finally:
+        gc.unfreeze()
