@@ -41,3 +41,20 @@ def shared_real() -> Path:
     """The real recordings beside the project (tests using it are marked ``real``)."""
     assert SHARED_REAL.is_dir(), REAL_MISSING
     return SHARED_REAL
+
+
+@pytest.fixture
+def image_opens(monkeypatch) -> list[int]:
+    """``[n]``: how many times ``PIL.Image.open`` was called (every image decode opens one) since
+    the test began."""
+    from PIL import Image
+
+    opened = [0]
+    real = Image.open
+
+    def counting(*args, **kwargs):
+        opened[0] += 1
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(Image, "open", counting)
+    return opened

@@ -221,18 +221,8 @@ def test_inspect_and_preview_a_mixture_folder(mixture, tmp_path):
     assert Image.open(png).size[0] >= 56 * 4
 
 
-def test_a_mixture_streams_each_image_decoded_once(mixture, monkeypatch):
+def test_a_mixture_streams_each_image_decoded_once(mixture, image_opens):
     """As a shard folder's rows are (datasets alone decodes a list of images twice)."""
-    from PIL import Image
-
-    opened = [0]
-    real = Image.open
-
-    def counting(*args, **kwargs):
-        opened[0] += 1
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(Image, "open", counting)
     rows = [[np.asarray(im) for im in row["images"]] for row in load_shards(mixture, masking=None)]
     assert rows and all(len(r) == 1 for r in rows)
-    assert opened[0] == len(rows)
+    assert image_opens[0] == len(rows)

@@ -27,25 +27,12 @@ def shards(tmp_path_factory) -> Path:
     return convert([str(bag)], SPEC, tmp_path_factory.mktemp("conv") / "out").out_dir
 
 
-def _counting_opens(monkeypatch) -> list[int]:
-    opened = [0]
-    real = Image.open
-
-    def open_(*args, **kwargs):
-        opened[0] += 1
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(Image, "open", open_)
-    return opened
-
-
 @pytest.mark.parametrize("masking", ["default", None])
-def test_each_image_is_decoded_once(shards, monkeypatch, masking):
-    opened = _counting_opens(monkeypatch)
+def test_each_image_is_decoded_once(shards, image_opens, masking):
     kwargs = {} if masking == "default" else {"masking": None}
     rows = [np.asarray(row["images"][0]) for row in load_shards(shards, **kwargs)]
     assert rows
-    assert opened[0] == len(rows)
+    assert image_opens[0] == len(rows)
 
 
 def test_rows_and_features_are_datasets_own(shards):
