@@ -137,6 +137,7 @@ class VideoEncoder:
         self._stream.width, self._stream.height = size
         self._stream.pix_fmt = settings.pix_fmt
         self._stream.codec_context.time_base = 1 / self._rate
+        self._opened = False
 
     def add(self, tick: int, image: np.ndarray) -> None:
         import av
@@ -145,11 +146,42 @@ class VideoEncoder:
         frame.pts, frame.time_base = int(tick), 1 / self._rate
         for packet in self._stream.encode(frame):
             self._out.mux(packet)
+        if not self._opened:  # the first frame opened the encoder, which started its threads
+            self._opened = True
+            ordinary_scheduling()
 
     def close(self) -> None:
         for packet in self._stream.encode(None):
             self._out.mux(packet)
         self._out.close()
+
+
+def ordinary_scheduling() -> int:
+    """Every thread of this process back to the ordinary time-sharing policy; how many had a
+    real-time one.
+
+    Run as root (a container's usual user), SVT-AV1 gives the threads it starts, and the one that
+    opens it, the real-time policy SCHED_FIFO at priority 99. They then run before every ordinary
+    thread of the machine until they block: left so, another worker of the same export starting
+    beside an encoder takes 0.8 s to import PyAV instead of 0.09 s, the episodes encode one after
+    the other, and the process handing out the tasks and whatever else the machine runs wait too.
+    Lowering its own threads' policy needs no privilege; the bitstream does not depend on it."""
+    if not hasattr(os, "sched_setscheduler"):  # not Linux: no such policies to undo
+        return 0
+    real_time = (os.SCHED_FIFO, os.SCHED_RR)
+    lowered = 0
+    try:
+        threads = os.listdir("/proc/self/task")
+    except OSError:
+        return 0
+    for name in threads:
+        try:
+            if os.sched_getscheduler(int(name)) in real_time:
+                os.sched_setscheduler(int(name), os.SCHED_OTHER, os.sched_param(0))
+                lowered += 1
+        except OSError:  # a thread that ended since the listing
+            continue
+    return lowered
 
 
 class VideoAppender:
