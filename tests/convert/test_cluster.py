@@ -390,3 +390,47 @@ def test_what_a_lost_shard_attempt_left_is_removed(sources, local, tmp_path, mon
     monkeypatch.setattr(run, "run_tasks", losing_one)
     out = convert(sources[0], SPEC, tmp_path / "out", workers=1).out_dir
     assert _files(out) == _files(local)
+
+
+def _gcs_address(_: int) -> str:
+    import ray
+
+    return str(ray.get_runtime_context().gcs_address)
+
+
+def test_a_process_on_a_local_ray_of_its_own_joins_the_address_it_is_given_next(
+    cluster, sources, local, tmp_path
+):
+    """A Python caller that ran on a Ray of its own (no address), then names a cluster: that
+    Ray is ended and the run joins the cluster, rather than running where it was."""
+    from vla0_data.runner.engine import ray_engine, run_tasks
+
+    own = run_tasks(_gcs_address, [0], "ray", 2)[0]
+    with ray_engine("ray", 2, cluster.address):
+        joined = run_tasks(_gcs_address, [0], "ray", 2)[0]
+    assert own != joined == cluster.address
+    run_tasks(_gcs_address, [0], "ray", 2)  # a Ray of its own again
+    out = convert(sources[0], SPEC, tmp_path / "o", workers=2, engine="ray", ray_address=cluster.address)
+    assert _files(out.out_dir) == _files(local)
+
+
+def test_an_address_beside_the_callers_own_ray_elsewhere_is_refused(cluster):
+    """A Ray the caller initialised is used as it is; naming another cluster beside it is a
+    one-line refusal, not a run on the wrong cluster."""
+    import ray
+
+    from vla0_data.errors import Vla0Error
+    from vla0_data.runner.engine import ray_engine, run_tasks
+
+    ray.shutdown()
+    ray.init(address="local", num_cpus=1, include_dashboard=False, log_to_driver=False)
+    try:
+        mine = str(ray.get_runtime_context().gcs_address)
+        refused = pytest.raises(Vla0Error, match=f"already connected to the Ray cluster at {mine}")
+        with refused, ray_engine("ray", 1, cluster.address):
+            pass
+        with ray_engine("ray", 1, mine):
+            assert run_tasks(_gcs_address, [0], "ray", 1) == [mine]
+        assert ray.is_initialized()  # the caller's, left as it is
+    finally:
+        ray.shutdown()

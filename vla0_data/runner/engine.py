@@ -423,8 +423,10 @@ def ray_engine(engine: Engine, workers: int, address: str | None = None) -> Iter
     a joined cluster ends this driver's job (and with it anything the run left there) and stops
     no process of the cluster. Without one, it starts a Ray of its own with ``workers`` CPUs,
     kept for later runs of this process and ended, with every process of it, when this process
-    ends however it ends (:mod:`vla0_data.runner._reaper`). A Ray this process had already
-    initialised (a notebook's ``ray.init``) is used as it is and left as it is."""
+    ends however it ends (:mod:`vla0_data.runner._reaper`). Given an address while that Ray of
+    its own is up (an earlier run of this process), it ends that Ray and joins the address. A Ray
+    this process had already initialised (a notebook's ``ray.init``) is used as it is and left as
+    it is; an address given beside it is refused unless it names that same cluster."""
     if engine != "ray":
         if address is not None:
             raise Vla0Error(f"--ray-address {address} needs --engine ray (the engine is {engine!r})")
@@ -432,7 +434,11 @@ def ray_engine(engine: Engine, workers: int, address: str | None = None) -> Iter
         return
     ray = _import_ray()
     target = ray_address(address)
+    if ray.is_initialized() and target is not None and _gcs_address(ray) in _OWN_RAY:
+        ray.shutdown()  # the local Ray an earlier run started here: the address is asked for now
     if ray.is_initialized() or target is None:
+        if target is not None:
+            _check_joined(ray, target)
         _ray(workers)
         yield
         return
@@ -485,8 +491,35 @@ def _ray(workers: int):
                 log_to_driver=False,
                 include_dashboard=False,
             )
+            own = _gcs_address(ray)
+            if own is not None:
+                _OWN_RAY.add(own)
             _watch_local_ray()
     return ray
+
+
+# The GCS addresses of the local Rays this process started itself (not a joined cluster, not
+# the caller's own ``ray.init``): only such a one may be ended for another address.
+_OWN_RAY: set[str] = set()
+
+
+def _gcs_address(ray: Any) -> str | None:
+    try:
+        return str(ray.get_runtime_context().gcs_address)
+    except Exception:  # a Ray too old or too new to say
+        return None
+
+
+def _check_joined(ray: Any, address: str) -> None:
+    """Refuse ``address`` where the caller's own Ray is connected to another cluster."""
+    current = _gcs_address(ray)
+    if current is None or address == "auto" or "://" in address:  # nothing to compare
+        return
+    if address != current:
+        raise Vla0Error(
+            f"ray address {address}: this process is already connected to the Ray cluster at "
+            f"{current}; call ray.shutdown() first, or leave the address out to use that one"
+        )
 
 
 def _watch_local_ray() -> None:
