@@ -346,3 +346,22 @@ def test_an_export_imports_neither_pandas_nor_pyarrow_dataset(tmp_path):
         f"export([{SAMPLE[0]!r}], spec, {str(tmp_path / 'o')!r})\n"
     )
     assert procs.imported_after(code, ("pandas", "pyarrow.dataset", "datasets")) == []
+
+
+def test_the_scans_are_handed_out_before_pyarrow_and_pyav_are_imported(tmp_path):
+    """The planning process's start-up is the command's serial part: what only the encoding
+    (PyAV) and the assembly (pyarrow) need is imported once the workers have the scans."""
+    code = (
+        "import sys\n"
+        "import vla0_data.export.run as run\n"
+        "from vla0_data.config.pipeline import PipelineSpec\n"
+        "real, seen = run.run_chained, []\n"
+        "def spy(*args, **kwargs):\n"
+        "    seen.extend(m for m in ('pyarrow', 'av') if m in sys.modules)\n"
+        "    return real(*args, **kwargs)\n"
+        "run.run_chained = spy\n"
+        f"spec = PipelineSpec.load({str(ROOT / 'pipelines/so100_ros2.toml')!r})\n"
+        f"run.export([{SAMPLE[0]!r}], spec, {str(tmp_path / 'o')!r})\n"
+        "assert seen == [], seen\n"
+    )
+    assert procs.imported_after(code, ("pyarrow", "av"))  # the export itself did import them

@@ -65,7 +65,7 @@ if phase == "encode":
         return doc
     run.export_episode = export_episode
 elif phase == "assemble":
-    from vla0_data.export.lerobot_v3 import DatasetWriter
+    from vla0_data.export.lerobot_v3_writer import DatasetWriter
     real = DatasetWriter.add
     def add(self, *args, **kwargs):
         real(self, *args, **kwargs)
@@ -139,7 +139,7 @@ def test_an_unfinished_export_of_other_options_is_not_resumed(bags, tmp_path):
 _FULL_AT_ASSEMBLY = """
 import resource, sys
 from pathlib import Path
-from vla0_data.export.lerobot_v3 import DatasetWriter
+from vla0_data.export.lerobot_v3_writer import DatasetWriter
 real = DatasetWriter.__post_init__
 def full(self):
     work = Path(sys.argv[2]) / ".work"

@@ -129,6 +129,51 @@ def test_while_no_worker_is_up_this_process_does_its_meanwhile_first_then_hands_
     assert all(pid != os.getpid() for pid, _ in states)
 
 
+def touch(path: str) -> str:
+    with open(path, "w"):
+        return path
+
+
+def test_while_this_process_does_its_meanwhile_the_workers_take_the_later_tasks(tmp_path, monkeypatch):
+    """With no worker up yet, this process keeps the first task for itself, but the others are
+    the pool's from the start: a worker that comes up during ``meanwhile`` has work at once."""
+    import vla0_data.runner.engine as engine
+
+    marks = [str(tmp_path / f"m{i}") for i in range(3)]
+    first_done_before: list[bool] = []
+
+    def meanwhile() -> None:
+        deadline = time.monotonic() + 30
+        while not all(os.path.exists(m) for m in marks[1:]):
+            assert time.monotonic() < deadline, "no later task ran while this process did its meanwhile"
+            time.sleep(0.01)
+        first_done_before.append(os.path.exists(marks[0]))
+
+    pool = new_pool(2)
+    try:
+        monkeypatch.setattr(engine, "_worker_up", lambda p: False)  # this process keeps the first task
+        out = run_chained(touch, marks, lambda i, r: [], None, "local", 2, pool=pool, meanwhile=meanwhile)
+    finally:
+        pool.shutdown()
+    assert out == marks
+    assert first_done_before == [False]
+
+
+@pytest.mark.parametrize("engine,workers", ENGINES)
+def test_meanwhile_runs_once_before_the_first_follow_on_every_engine(engine, workers):
+    """What ``follow`` relies on (export's output folder, made ready in its meanwhile) is done
+    before any first-stage result is followed, in one process, in a pool and on Ray."""
+    events: list[str] = []
+
+    def follow(i: int, r: int) -> list[int]:
+        events.append("follow")
+        return []
+
+    mark = lambda: events.append("meanwhile")  # noqa: E731
+    run_chained(square, [1, 2, 3], follow, None, engine, workers, meanwhile=mark)
+    assert events == ["meanwhile", "follow", "follow", "follow"]
+
+
 def _endpoint_seen(_: int) -> str | None:
     return os.environ.get("VLA0_S3_ENDPOINT")
 

@@ -1,7 +1,10 @@
 """One episode's share of an export, as a plain function of picklable arguments (any worker,
 process pool or Ray): its rows' ticks and vectors to a part file, each camera to its own mp4
 (or PNG cells), and the pixel histograms its image stats come from. Where the rows land in the
-dataset is decided later, in order."""
+dataset is decided later, in order.
+
+pyarrow is imported where a part is written, in the worker: the planning process imports this
+module for :class:`EpisodeTask` before its scan, and pyarrow is a tenth of a second of import."""
 
 from __future__ import annotations
 
@@ -11,20 +14,20 @@ import io
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pyarrow as pa
-import pyarrow.parquet as pq
 
 from vla0_data.core import feature_stats as fs
 from vla0_data.export.video import VideoEncoder, VideoSettings, check_video_size
-from vla0_data.io.arrow import table
 from vla0_data.io.durable import replace_durably, temp_path, written
 from vla0_data.io.jsonfile import write_json_atomic
 from vla0_data.shards.manifest import sha256_of
 from vla0_data.sources import Episode, naming
 from vla0_data.sources.model import Drops
+
+if TYPE_CHECKING:
+    import pyarrow as pa
 
 Size = tuple[int, int]  # (width, height)
 
@@ -53,6 +56,8 @@ class EpisodeTask:
 
 
 def part_schema(dims: int, state_dims: int | None, image_cameras: int) -> pa.Schema:
+    import pyarrow as pa
+
     cols = [
         pa.field("tick", pa.int64()),
         pa.field("action", pa.list_(pa.float32(), dims)),
@@ -119,8 +124,7 @@ def export_episode(task: EpisodeTask) -> dict[str, Any]:
     schema = part_schema(
         actions.shape[1], None if states is None else states.shape[1], 0 if task.video else len(cams)
     )
-    with written(task.part) as tmp:
-        pq.write_table(table(columns, schema), tmp)
+    _write_part(task.part, columns, schema)
     outputs = [task.part] + [task.video_path(c) for c in range(len(encoders))]
     doc = {
         "rows": len(rows),
@@ -132,6 +136,15 @@ def export_episode(task: EpisodeTask) -> dict[str, Any]:
     write_json_atomic(task.meta, doc)
     trim_heap()
     return doc
+
+
+def _write_part(path: Path, columns: dict[str, Any], schema: pa.Schema) -> None:
+    import pyarrow.parquet as pq
+
+    from vla0_data.io.arrow import table
+
+    with written(path) as tmp:
+        pq.write_table(table(columns, schema), tmp)
 
 
 def trim_heap() -> None:

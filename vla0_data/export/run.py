@@ -10,15 +10,15 @@ on the worker count or engine.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pyarrow.parquet as pq
 
 from vla0_data._version import __version__
 from vla0_data.config.pipeline import PipelineSpec
@@ -28,7 +28,6 @@ from vla0_data.export.episode import EpisodeTask, export_episode, png, trim_heap
 from vla0_data.export.lerobot_v3 import LEROBOT_V3
 from vla0_data.export.target import DatasetShape, ExportedEpisode, ExportTarget, TargetWriter
 from vla0_data.export.video import VideoSettings, check_video_size, transcode
-from vla0_data.io.arrow import array, to_numpy
 from vla0_data.io.durable import remove_temps, written
 from vla0_data.io.jsonfile import read_json, write_json_atomic
 from vla0_data.io.lock import LOCK, FolderLock
@@ -105,13 +104,8 @@ def export(
     workers = resolve_workers(workers)
     check_run(spec, workers)
     into.check(spec, options)
-    video = into.video(options)
-    if video is not None and video.encoder == "libsvtav1":  # its bitstream is the same for any count (tested)
-        video = replace(video, threads=encoder_threads(usable_cpus(), workers))
     if options.image_size is not None:
         w, h = options.image_size
-        if video is not None:
-            check_video_size((w, h), video.encoder, "--image-size")
         spec = spec.with_overrides(image_width=w, image_height=h)
     srcs = tuple(str(s) for s in sources)
     check_sources_exist(srcs)
@@ -132,15 +126,22 @@ def export(
     out = Path(location(out_dir, engine))
     curation = Curation.of(spec.filter, spec.task_map, tuple(source_names(srcs)), srcs)
     pool = make_pool(engine, workers)
-    fingerprint = _fingerprint(srcs, spec, options, video)
     existed = out.exists()
     try:
-        with ray_engine(engine, workers, ray_address), FolderLock(out, "export"):
-            _prepare(out, overwrite, into, fingerprint)
+        with ray_engine(engine, workers, ray_address), contextlib.ExitStack() as held:
+
+            def prepare() -> VideoSettings | None:
+                """The encoder, the folder locked and made ready (or resumed): done while the
+                workers scan, since it imports PyAV to find the encoder."""
+                video = _video(into, options, workers)
+                held.enter_context(FolderLock(out, "export"))
+                _prepare(out, overwrite, into, _fingerprint(srcs, spec, options, video))
+                return video
+
             work = out / WORK
             try:
                 scanned = _scan_and_encode(
-                    srcs, spec, options, video, work, engine, workers, pool, progress, curation
+                    srcs, spec, options, prepare, work, engine, workers, pool, progress, curation
                 )
                 if not allow_empty_task:
                     check_instructions([info for info, _ in scanned.episodes])
@@ -148,13 +149,24 @@ def export(
                 shutil.rmtree(work, ignore_errors=True)  # refused input: nothing of this run is kept
                 raise
             trim_heap()
-            result = _assemble(out, srcs, spec, options, video, scanned, workers, progress, into)
+            result = _assemble(out, srcs, spec, options, scanned, workers, progress, into)
             shutil.rmtree(work, ignore_errors=True)
     except CurationError:
         if not existed:
             shutil.rmtree(out, ignore_errors=True)
         raise
     return replace(result, resumed=scanned.resumed)
+
+
+def _video(into: ExportTarget, options: ExportOptions, workers: int) -> VideoSettings | None:
+    """The target's encoder settings, each worker's SVT-AV1 with :func:`encoder_threads` (its
+    bitstream is the same for any count: tested); None for images."""
+    video = into.video(options)
+    if video is not None and video.encoder == "libsvtav1":
+        video = replace(video, threads=encoder_threads(usable_cpus(), workers))
+    if options.image_size is not None and video is not None:
+        check_video_size(options.image_size, video.encoder, "--image-size")
+    return video
 
 
 def encoder_threads(cpus: int, workers: int) -> int:
@@ -279,13 +291,14 @@ def _refusal(out: Path, into: ExportTarget, done: bool, unfinished: bool) -> str
 class _Scanned:
     episodes: list[tuple[EpisodeInfo, EpisodeTask]]  # in source order
     resumed: int  # episodes a previous run had encoded, their files checked
+    video: VideoSettings | None  # as prepared; None: images as PNG
 
 
 def _scan_and_encode(
     srcs: tuple[str, ...],
     spec: PipelineSpec,
     options: ExportOptions,
-    video: VideoSettings | None,
+    prepare: Callable[[], VideoSettings | None],
     work: Path,
     engine: Engine,
     workers: int,
@@ -293,9 +306,16 @@ def _scan_and_encode(
     progress: Progress | None,
     curation: Curation,
 ) -> _Scanned:
+    """Every source scanned, and each of its episodes encoded as soon as its scan is in.
+    ``prepare`` runs once the scans are under way, before the first episode is handed out."""
     native = options.image_size is None
     count = ChainProgress(progress, len(srcs), "encode")
     tasks: dict[int, list[EpisodeTask]] = {}
+    video: VideoSettings | None = None
+
+    def ready() -> None:
+        nonlocal video
+        video = prepare()
 
     def tasks_of(k: int, scanned: list[tuple[EpisodeInfo, Episode]]) -> list[EpisodeTask]:
         tasks[k] = [
@@ -321,11 +341,12 @@ def _scan_and_encode(
         on_first=count.scanned_one,
         on_then=count.did_one,
         pool=pool,
+        meanwhile=ready,
     )
     episodes = [(info, tasks[k][i]) for k, per in enumerate(per_source) for i, (info, _) in enumerate(per)]
     if not episodes:
         raise Vla0Error(f"no episodes in {', '.join(srcs)}")
-    return _Scanned(episodes, count.resumed)
+    return _Scanned(episodes, count.resumed, video)
 
 
 def _encoded(task: EpisodeTask) -> bool:
@@ -346,13 +367,13 @@ def _assemble(
     srcs: tuple[str, ...],
     spec: PipelineSpec,
     options: ExportOptions,
-    video: VideoSettings | None,
     scanned: _Scanned,
     workers: int,
     progress: Progress | None,
     into: ExportTarget,
 ) -> ExportResult:
     """Every episode's part and videos into the target's writer, in order, then the report."""
+    video = scanned.video
     docs = [read_json(task.meta) for _, task in scanned.episodes]
     drops = Drops.merged([info.drops for info, _ in scanned.episodes] + [d["read_drops"] for d in docs])
     kept = [
@@ -421,6 +442,10 @@ def _add_episodes(
     progress: Progress | None,
 ) -> dict[str, int]:
     """Every kept episode's rows and videos to ``writer``, in order; how many were resized, by camera."""
+    import pyarrow.parquet as pq
+
+    from vla0_data.io.arrow import to_numpy
+
     video = shape.video
     resized: dict[str, int] = {}
     for n, (info, task, doc) in enumerate(kept):
@@ -473,6 +498,8 @@ def _robot_type(srcs: tuple[str, ...], given: str) -> str:
 
 
 def _has_state(task: EpisodeTask) -> bool:
+    import pyarrow.parquet as pq
+
     return "state" in pq.read_schema(task.part).names
 
 
@@ -480,6 +507,8 @@ def _resize_cells(table: Any, c: int, size: tuple[int, int]) -> Any:
     import io
 
     from PIL import Image
+
+    from vla0_data.io.arrow import array
 
     cells = []
     for cell in table.column(f"image{c}").to_pylist():

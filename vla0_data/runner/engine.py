@@ -275,8 +275,9 @@ def run_chained(
     soon as that result is in, so the second stage of early tasks overlaps the first stage of
     later ones (no worker waits for the slowest first-stage task). Returns the first-stage
     results in task order; ``then``'s results are not kept (it writes its own output). Without
-    ``then``, ``follow`` must return no tasks. ``meanwhile`` runs here once: what this process
-    needs later (imports), done while the pool's workers start, or once the pool has work.
+    ``then``, ``follow`` must return no tasks. ``meanwhile`` runs here once, before the first
+    ``follow``: what this process needs later (imports, its output folder made ready), done
+    while the pool's workers start, or once they have the first tasks.
     ``first_here``: whether this process may run the first task itself while no worker is up
     (below); not where the first task is one of many small ones (a recording's scan windows),
     which the workers take as they come up.
@@ -284,11 +285,13 @@ def run_chained(
     In one process the first stage runs to the end before any ``then``: a bad input among the
     first tasks is reported before any long second-stage work starts."""
     if engine == "ray":
-        return _chained_ray(first, tasks, follow, then, workers, on_first, on_then)
+        return _chained_ray(first, tasks, follow, then, workers, on_first, on_then, meanwhile)
     then = then or _no_then
     if engine != "local":
         raise Vla0Error(f"unknown engine {engine!r}; use 'local' or 'ray'")
     if workers <= 1:
+        if meanwhile:
+            meanwhile()
         firsts = []
         for i, t in enumerate(tasks):
             firsts.append(first(t))
@@ -305,18 +308,21 @@ def run_chained(
     results: list[Any] = [None] * len(tasks)
     try:
         # While the pool's workers are still starting (the fork server's preload takes most of a
-        # second), this process first does ``meanwhile`` (work it needs later: a worker may come
-        # up during it), then, if none has, runs the first task here while the others queue for
-        # the workers. Its second stage follows at once: two tasks a worker go to the pool, so
-        # that each has work the moment it is up, and this process works through the rest until
-        # a worker is up. Once one is, everything goes to the pool: a warm worker has every
-        # module it needs imported, where this process would import the first task's readers.
+        # second), the tasks but the first queue for them and this process does ``meanwhile``
+        # (work it needs later: a worker may come up during it and take a task), then, if none
+        # has, runs the first task here. Its second stage follows at once: two tasks a worker go
+        # to the pool, so that each has work the moment it is up, and this process works
+        # through the rest until a worker is up. Once one is, everything goes to the pool: a
+        # warm worker has every module it needs imported, where this process would import the
+        # first task's readers.
         here = first_here and not _worker_up(pool)
+        pending = {pool.submit(first, t): i for i, t in enumerate(tasks) if i > 0 or not here}
         if here and meanwhile:
             meanwhile()
             meanwhile = None
             here = not _worker_up(pool)
-        pending = {pool.submit(first, t): i for i, t in enumerate(tasks) if i > 0 or not here}
+            if not here:
+                pending[pool.submit(first, tasks[0])] = 0
         if here:
             results[0] = first(tasks[0])
             if on_first:
@@ -356,7 +362,7 @@ def _no_then(task: Any) -> None:
     raise AssertionError(f"run_chained: follow gave {task!r} but no second-stage function")
 
 
-def _chained_ray(first, tasks, follow, then, workers, on_first, on_then):
+def _chained_ray(first, tasks, follow, then, workers, on_first, on_then, meanwhile=None):
     ray = _ray(workers)
     options = task_options()
     first_r = ray.remote(first).options(**options)
@@ -365,6 +371,8 @@ def _chained_ray(first, tasks, follow, then, workers, on_first, on_then):
     results: list[Any] = [None] * len(tasks)
     pending = list(index)
     try:
+        if meanwhile:
+            meanwhile()
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
             for ref in done:

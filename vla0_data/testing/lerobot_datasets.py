@@ -13,7 +13,7 @@ import numpy as np
 import pyarrow.parquet as pq
 
 from vla0_data.export.episode import EpisodeTask, export_episode
-from vla0_data.export.lerobot_v3 import DatasetWriter, Layout
+from vla0_data.export.lerobot_v3_writer import DatasetWriter, Layout
 from vla0_data.export.video import VideoSettings
 from vla0_data.io.arrow import to_numpy
 from vla0_data.sources.model import Drops, Frame
