@@ -129,34 +129,31 @@ def test_while_no_worker_is_up_this_process_does_its_meanwhile_first_then_hands_
     assert all(pid != os.getpid() for pid, _ in states)
 
 
-def touch(path: str) -> str:
-    with open(path, "w"):
-        return path
-
-
-def test_while_this_process_does_its_meanwhile_the_workers_take_the_later_tasks(tmp_path, monkeypatch):
-    """With no worker up yet, this process keeps the first task for itself, but the others are
-    the pool's from the start: a worker that comes up during ``meanwhile`` has work at once."""
+def test_once_the_workers_are_forked_the_first_task_goes_to_the_pool_too(monkeypatch):
+    """Queuing the later tasks waits for the workers' processes to be forked; they are up
+    moments later with their imports done, so this process does not run the first task cold."""
     import vla0_data.runner.engine as engine
-
-    marks = [str(tmp_path / f"m{i}") for i in range(3)]
-    first_done_before: list[bool] = []
-
-    def meanwhile() -> None:
-        deadline = time.monotonic() + 30
-        while not all(os.path.exists(m) for m in marks[1:]):
-            assert time.monotonic() < deadline, "no later task ran while this process did its meanwhile"
-            time.sleep(0.01)
-        first_done_before.append(os.path.exists(marks[0]))
 
     pool = new_pool(2)
     try:
-        monkeypatch.setattr(engine, "_worker_up", lambda p: False)  # this process keeps the first task
-        out = run_chained(touch, marks, lambda i, r: [], None, "local", 2, pool=pool, meanwhile=meanwhile)
+        monkeypatch.setattr(engine, "_worker_up", lambda p: False)  # none up when asked
+        states = _three_first_tasks(pool, meanwhile=None)
     finally:
         pool.shutdown()
-    assert out == marks
-    assert first_done_before == [False]
+    assert all(pid != os.getpid() for pid, _ in states)
+
+
+def test_with_one_task_and_no_worker_on_its_way_this_process_runs_it(monkeypatch):
+    import vla0_data.runner.engine as engine
+
+    pool = new_pool(2)
+    try:
+        monkeypatch.setattr(engine, "_worker_up", lambda p: False)
+        monkeypatch.setattr(engine, "_forked", lambda p: False)
+        states = run_chained(worker_state, [0], lambda i, r: [], None, "local", 2, pool=pool)
+    finally:
+        pool.shutdown()
+    assert [pid for pid, _ in states] == [os.getpid()]
 
 
 @pytest.mark.parametrize("engine,workers", ENGINES)

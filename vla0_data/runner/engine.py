@@ -136,6 +136,12 @@ def _worker_up(pool: ProcessPoolExecutor) -> bool:
     return any(f.done() for f in _STARTS.get(pool, ()))
 
 
+def _forked(pool: ProcessPoolExecutor) -> bool:
+    """Whether every worker process of ``pool`` has been forked (they are up moments later)."""
+    starter = _STARTERS.get(pool)
+    return starter is None or not starter.is_alive()
+
+
 def _started_fully(pool: ProcessPoolExecutor) -> None:
     starter = _STARTERS.pop(pool, None)
     if starter is not None:
@@ -308,21 +314,22 @@ def run_chained(
     results: list[Any] = [None] * len(tasks)
     try:
         # While the pool's workers are still starting (the fork server's preload takes most of a
-        # second), the tasks but the first queue for them and this process does ``meanwhile``
-        # (work it needs later: a worker may come up during it and take a task), then, if none
-        # has, runs the first task here. Its second stage follows at once: two tasks a worker go
-        # to the pool, so that each has work the moment it is up, and this process works
-        # through the rest until a worker is up. Once one is, everything goes to the pool: a
-        # warm worker has every module it needs imported, where this process would import the
-        # first task's readers.
+        # second), this process first does ``meanwhile`` (work it needs later), then queues the
+        # tasks but the first. Submitting waits for the workers' processes to be forked (the
+        # preload's end): once they are, they are up in moments, with every module they need
+        # imported, so the first task goes to the pool too rather than be run here with its
+        # readers imported cold. Only where nothing was queued and no worker is on its way does
+        # this process run the first task itself. Its second stage follows at once: two tasks a
+        # worker go to the pool, so that each has work the moment it is up, and this process
+        # works through the rest until a worker is up.
         here = first_here and not _worker_up(pool)
-        pending = {pool.submit(first, t): i for i, t in enumerate(tasks) if i > 0 or not here}
         if here and meanwhile:
             meanwhile()
             meanwhile = None
-            here = not _worker_up(pool)
-            if not here:
-                pending[pool.submit(first, tasks[0])] = 0
+        pending = {pool.submit(first, t): i for i, t in enumerate(tasks) if i > 0 or not here}
+        if here and (_worker_up(pool) or _forked(pool)):
+            here = False
+            pending[pool.submit(first, tasks[0])] = 0
         if here:
             results[0] = first(tasks[0])
             if on_first:
