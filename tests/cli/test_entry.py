@@ -44,6 +44,25 @@ def test_the_pool_started_before_parsing_is_the_one_the_command_will_ask_for(arg
     assert pool_size(argv) == expected
 
 
+@pytest.mark.parametrize("command,preloaded", [("export", True), ("convert", False)])
+def test_exports_workers_start_with_pyav_imported_and_converts_without(command, preloaded):
+    """Export's workers encode with PyAV: imported once in the fork server, not in each worker's
+    first episode; convert's workers never need it."""
+    proc = py(
+        "from vla0_data.cli.entry import start_server_for\n"
+        "from vla0_data.runner.engine import new_pool\n"
+        "if __name__ == '__main__':\n"
+        f"    start_server_for([{command!r}, 'bag', '--workers', '2'])\n"
+        "    pool = new_pool(1)\n"
+        "    print(pool.submit(eval, \"sorted(m for m in ('av', 'vla0_data.export.episode') "
+        "if m in __import__('sys').modules)\").result())\n"
+        "    pool.shutdown()\n"
+    )
+    assert proc.returncode == 0, proc.stderr
+    expected = "['av', 'vla0_data.export.episode']" if preloaded else "[]"
+    assert proc.stdout.strip().splitlines()[-1] == expected
+
+
 def test_the_exit_keeps_the_code_and_the_output_and_runs_every_later_handler():
     proc = py(
         "import atexit\n"

@@ -40,6 +40,11 @@ def show_warnings_as_ours() -> None:
 show_warnings_as_ours()
 
 
+# What a command's workers import besides the fork server's PRELOAD: export's encode episodes
+# with PyAV (50 ms to import), which convert's never load.
+WORKER_IMPORTS = {"export": ("vla0_data.export.episode", "av")}
+
+
 def pool_size(argv: list[str]) -> int:
     """How many workers this command line's local process pool will have, or 0 where it will
     run none (and needs no fork server): ``convert`` and ``export`` pool all usable CPUs unless
@@ -59,16 +64,21 @@ def pool_size(argv: list[str]) -> int:
     return n if n > 1 else 0
 
 
+def start_server_for(argv: list[str]) -> None:
+    """The fork server, with what this command's workers import, if the command will pool.
+    The server only: a pool started here would make a command refused at parsing wait for its
+    workers to start before it exits."""
+    if pool_size(argv):
+        from vla0_data.runner.engine import start_fork_server
+
+        start_fork_server(WORKER_IMPORTS.get(argv[0], ()))
+
+
 def main() -> None:
     """``vla0-data``: the fork server if the command will pool, then the command line."""
     fast_exit = _exit_after_handlers()
     signal.signal(signal.SIGTERM, _terminate)
-    if pool_size(sys.argv[1:]):
-        from vla0_data.runner.engine import start_fork_server
-
-        # The server only: a pool started here would make a command refused at parsing wait
-        # for its workers to start before it exits.
-        start_fork_server()
+    start_server_for(sys.argv[1:])
     from vla0_data.cli.app import main as run
 
     code = 1  # what Python exits with after an uncaught exception

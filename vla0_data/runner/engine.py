@@ -89,13 +89,14 @@ def _storage_environment() -> tuple[tuple[str, str | None], ...]:
     return tuple((v, os.environ.get(v)) for v in ENVIRONMENT)
 
 
-def start_fork_server() -> None:
+def start_fork_server(also: Sequence[str] = ()) -> None:
     """Start the fork server now, without waiting for it: it spends most of a second importing
-    PRELOAD, on another core while this process goes on (importing its command line, reading
-    the spec). Every pool of this process forks its workers from it."""
+    PRELOAD and ``also`` (what this command's workers need besides), on another core while this
+    process goes on (importing its command line, reading the spec). Every pool of this process
+    forks its workers from it."""
     from multiprocessing import forkserver
 
-    multiprocessing.get_context("forkserver").set_forkserver_preload(PRELOAD)
+    multiprocessing.get_context("forkserver").set_forkserver_preload([*PRELOAD, *also])
     forkserver.ensure_running()
 
 
