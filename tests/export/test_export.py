@@ -348,20 +348,25 @@ def test_an_export_imports_neither_pandas_nor_pyarrow_dataset(tmp_path):
     assert procs.imported_after(code, ("pandas", "pyarrow.dataset", "datasets")) == []
 
 
-def test_the_scans_are_handed_out_before_pyarrow_and_pyav_are_imported(tmp_path):
-    """The planning process's start-up is the command's serial part: what only the encoding
-    (PyAV) and the assembly (pyarrow) need is imported once the workers have the scans."""
+@pytest.mark.parametrize("workers", [1, 2])
+def test_the_scans_are_handed_out_before_pyarrow_and_pyav_are_imported(tmp_path, workers):
+    """The planning process's start-up and the assembly are the command's serial parts: what
+    only the encoding (PyAV) and the assembly (pyarrow) need is imported once the workers have
+    the scans, and the assembly's imports are done while they encode."""
     code = (
         "import sys\n"
         "import vla0_data.export.run as run\n"
         "from vla0_data.config.pipeline import PipelineSpec\n"
-        "real, seen = run.run_chained, []\n"
-        "def spy(*args, **kwargs):\n"
+        "chained, assemble, seen, missing = run.run_chained, run._assemble, [], []\n"
+        "def at_scan(*args, **kwargs):\n"
         "    seen.extend(m for m in ('pyarrow', 'av') if m in sys.modules)\n"
-        "    return real(*args, **kwargs)\n"
-        "run.run_chained = spy\n"
+        "    return chained(*args, **kwargs)\n"
+        "def at_assembly(*args, **kwargs):\n"
+        "    missing.extend(m for m in ('pyarrow.parquet', 'numpy.ma') if m not in sys.modules)\n"
+        "    return assemble(*args, **kwargs)\n"
+        "run.run_chained, run._assemble = at_scan, at_assembly\n"
         f"spec = PipelineSpec.load({str(ROOT / 'pipelines/so100_ros2.toml')!r})\n"
-        f"run.export([{SAMPLE[0]!r}], spec, {str(tmp_path / 'o')!r})\n"
-        "assert seen == [], seen\n"
+        f"run.export([{SAMPLE[0]!r}], spec, {str(tmp_path / 'o')!r}, workers={workers})\n"
+        "assert seen == [] and missing == [], (seen, missing)\n"
     )
     assert procs.imported_after(code, ("pyarrow", "av"))  # the export itself did import them
