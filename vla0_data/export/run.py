@@ -132,8 +132,9 @@ def export(
         with ray_engine(engine, workers, ray_address), contextlib.ExitStack() as held:
 
             def prepare() -> VideoSettings | None:
-                """The encoder, the folder locked and made ready (or resumed): done while the
-                workers scan, since it imports PyAV to find the encoder."""
+                """The encoder, the folder locked and made ready (or resumed): run_chained's
+                meanwhile, done while the workers start or scan, since it imports PyAV to find
+                the encoder."""
                 video = _video(into, options, workers)
                 held.enter_context(FolderLock(out, "export"))
                 _prepare(out, overwrite, into, _fingerprint(srcs, spec, options, video))
@@ -308,7 +309,7 @@ def _scan_and_encode(
     curation: Curation,
 ) -> _Scanned:
     """Every source scanned, and each of its episodes encoded as soon as its scan is in.
-    ``prepare`` runs once the scans are under way, before the first episode is handed out."""
+    ``prepare`` runs while the workers start or scan, before the first episode is handed out."""
     native = options.image_size is None
     count = ChainProgress(progress, len(srcs), "encode")
     tasks: dict[int, list[EpisodeTask]] = {}
