@@ -14,6 +14,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -62,6 +63,23 @@ def kill_group(pgid: int) -> None:
             os.kill(pid, signal.SIGKILL)
 
 
+def dump_and_kill(proc: subprocess.Popen) -> str:
+    """What a command that is stuck was doing: each Python process of its session prints every
+    thread's stack (SIGABRT, with the command started under ``PYTHONFAULTHANDLER=1``), then the
+    session is killed; the command's stderr, read to its end."""
+    for pid in sorted(session_members(proc.pid), reverse=True):  # one at a time, workers first
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.kill(pid, signal.SIGABRT)
+        end = time.monotonic() + 2
+        while time.monotonic() < end and pid in session_members(proc.pid):
+            time.sleep(0.05)
+    try:
+        _, err = proc.communicate(timeout=30)
+    finally:
+        kill_group(proc.pid)
+    return err if isinstance(err, str) else (err or b"").decode(errors="replace")
+
+
 def session_members(sid: int) -> list[int]:
     """Pids of the live (not zombie) processes of session ``sid``."""
     pids = []
@@ -90,6 +108,37 @@ def imported_after(code: str, modules: Sequence[str], timeout: float = 300.0, **
     res = run([sys.executable, "-c", code + probe], capture_output=True, text=True, timeout=timeout, **popen)
     assert res.returncode == 0, res.stderr
     return ast.literal_eval(res.stdout.strip().splitlines()[-1])
+
+
+# ``python -c`` this, then a log path and the CLI's arguments: the command runs as ``vla0-data``
+# does, and every module its own process imports off its main thread is logged (an audit hook).
+_AUDITED = """
+import sys, threading
+log = open(sys.argv[1], "w", buffering=1)
+def hook(event, args):
+    if event == "import" and threading.current_thread() is not threading.main_thread():
+        log.write(f"{threading.current_thread().name}: {args[0]}\\n")
+sys.addaudithook(hook)
+import runpy
+sys.argv = ["vla0-data", *sys.argv[2:]]
+runpy.run_module("vla0_data", run_name="__main__")
+"""
+
+
+def imported_off_the_main_thread(
+    args: Sequence[str | os.PathLike[str]], timeout: float = 300.0, **popen: Any
+) -> str:
+    """Run ``vla0-data ARGS`` (it must succeed); what its own process imported on a thread other
+    than its main one, a ``thread: module`` line each."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        log = os.path.join(tmp, "imports.txt")
+        cmd = [sys.executable, "-c", _AUDITED, log, *map(str, args)]
+        res = run(cmd, capture_output=True, text=True, timeout=timeout, stdin=subprocess.DEVNULL, **popen)
+        assert res.returncode == 0, res.stderr
+        with open(log) as f:
+            return f.read()
 
 
 # ``python -c`` this with the CLI's arguments after it: the command runs as ``vla0-data`` would,

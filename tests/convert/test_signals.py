@@ -3,6 +3,7 @@ tracker, which would warn of it), no process left, one line saying why, exit 143
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import sys
@@ -23,14 +24,24 @@ def test_sigterm_shuts_the_pool_down_as_sigint_does(tmp_path):
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "vla0_data", "convert", bag, bag, "-p", spec_path, "--out", out]
     cmd += ["--workers", "2"]
+    env = {**os.environ, "PYTHONFAULTHANDLER": "1"}  # a stuck run shows its stacks (procs.dump_and_kill)
     proc = subprocess.Popen(
-        list(map(str, cmd)), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True
+        list(map(str, cmd)),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+        env=env,
     )
     try:
         deadline = time.time() + 120
-        while time.time() < deadline and not list((out / ".work").glob("ep-*")):
+        while time.time() < deadline and proc.poll() is None and not list((out / ".work").glob("ep-*")):
             time.sleep(0.05)
-        assert list((out / ".work").glob("ep-*")), "the run never started writing"
+        if proc.poll() is not None:
+            _, err = proc.communicate()
+            raise AssertionError(f"the run ended (exit {proc.returncode}) before it wrote a part: {err}")
+        if not list((out / ".work").glob("ep-*")):
+            raise AssertionError(f"no part written in 120 s; the run's stacks:\n{procs.dump_and_kill(proc)}")
         time.sleep(0.1)  # inside the write phase, the pool busy
         assert proc.poll() is None, "the run ended before the signal: it needs more work to stop"
         proc.send_signal(signal.SIGTERM)

@@ -171,6 +171,23 @@ def test_meanwhile_runs_once_before_the_first_follow_on_every_engine(engine, wor
     assert events == ["meanwhile", "follow", "follow", "follow"]
 
 
+@pytest.mark.parametrize("engine,workers", ENGINES)
+@pytest.mark.parametrize("n", [1, 3])
+def test_idle_runs_once_after_the_last_follow_on_every_engine(engine, workers, n, tmp_path):
+    """Export imports what its assembly needs once every episode is handed out: after the last
+    first-stage result is followed, before the run returns, once, on every engine."""
+    log = tmp_path / "log.txt"
+    events: list[str] = []
+
+    def follow(i: int, r: int) -> list[tuple[str, int]]:
+        events.append("follow")
+        return [(str(log), i)]
+
+    run_chained(square, list(range(n)), follow, record, engine, workers, idle=lambda: events.append("idle"))
+    assert events == ["follow"] * n + ["idle"]
+    assert sorted(log.read_text().split()) == [str(i) for i in range(n)]
+
+
 def _endpoint_seen(_: int) -> str | None:
     return os.environ.get("VLA0_S3_ENDPOINT")
 

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from tests import procs
 from tests.storage.recordings import ROS_SPEC, write
 from vla0_data.convert.run import convert
 from vla0_data.errors import Vla0Error
@@ -182,3 +183,18 @@ def test_large_shards_are_hashed_as_they_stream_and_read_in_ranges(s3, shards, t
     s3.upload(tmp_path / first.name, f"{bad}/data/{first.name}")
     with pytest.raises(Vla0Error, match=rf"{bad}/data/{first.name}: sha256 does not match"):
         load_shards(bad)
+
+
+def test_commands_on_s3_import_on_their_main_thread_only(s3, shards, tmp_path):
+    """Threads waiting on the store (fetches, PUTs behind, the lease) import nothing: beside the
+    main thread's imports they could find a package half-initialised (tests/runner/test_threads)."""
+    _, uri = shards
+    bag = s3.upload(write("ros2-mcap", tmp_path), f"{s3.bucket('threads')}/in/bag")
+    spec = tmp_path / "spec.toml"
+    ROS_SPEC.save(spec)
+    for args in (
+        ["inspect", uri],
+        ["preview", uri, "--out", tmp_path / "p.png", "--n", "4"],
+        ["convert", bag, bag, "-p", spec, "--out", f"{s3.bucket('threads')}/out", "--workers", "2"],
+    ):
+        assert procs.imported_off_the_main_thread(args, env=s3.env()) == "", args

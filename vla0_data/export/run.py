@@ -13,7 +13,6 @@ from __future__ import annotations
 import contextlib
 import os
 import shutil
-import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -314,7 +313,6 @@ def _scan_and_encode(
     count = ChainProgress(progress, len(srcs), "encode")
     tasks: dict[int, list[EpisodeTask]] = {}
     video: VideoSettings | None = None
-    imports = threading.Thread(target=_import_assembly, name="vla0-assembly-imports")
 
     def ready() -> None:
         nonlocal video
@@ -327,8 +325,6 @@ def _scan_and_encode(
         ]
         todo = [t for t in tasks[k] if not _encoded(t)]  # a resumed run keeps what is whole
         count.plan(len(tasks[k]), resumed=len(tasks[k]) - len(todo))
-        if len(tasks) == len(srcs):  # every episode handed out: this process waits for encoders
-            imports.start()
         return todo
 
     per_source = run_chained(
@@ -347,9 +343,8 @@ def _scan_and_encode(
         on_then=count.did_one,
         pool=pool,
         meanwhile=ready,
+        idle=_import_assembly,
     )
-    if imports.ident is not None:
-        imports.join()
     episodes = [(info, tasks[k][i]) for k, per in enumerate(per_source) for i, (info, _) in enumerate(per)]
     if not episodes:
         raise Vla0Error(f"no episodes in {', '.join(srcs)}")
@@ -358,8 +353,8 @@ def _scan_and_encode(
 
 def _import_assembly() -> None:
     """The assembly's pyarrow and numpy.ma (the stats' ``np.unique`` imports it on first use),
-    70 ms, imported on a thread of its own while the workers encode: this process has nothing
-    else to do then, and the assembly runs alone after them."""
+    70 ms, imported once every episode is handed out, while the workers encode: this process has
+    nothing else to do then, and the assembly runs alone after them."""
     import numpy.ma  # noqa: F401
     import pyarrow.parquet  # noqa: F401
 

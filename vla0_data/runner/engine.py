@@ -6,13 +6,15 @@ from __future__ import annotations
 import contextlib
 import multiprocessing
 import os
+import pickle
 import socket
 import threading
+import traceback
 import weakref
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-from typing import Any, Literal
+from typing import Any, Literal, NamedTuple
 
 from vla0_data.errors import Vla0Error
 
@@ -102,6 +104,9 @@ def start_fork_server(also: Sequence[str] = ()) -> None:
 
 def new_pool(workers: int) -> ProcessPoolExecutor:
     """A pool like :func:`make_pool`'s that the caller owns (and shuts down)."""
+    # What starting a worker imports, imported here rather than on the starting thread below.
+    import multiprocessing.popen_forkserver
+
     ctx = multiprocessing.get_context("forkserver")
     ctx.set_forkserver_preload(PRELOAD)
     pool = ProcessPoolExecutor(
@@ -227,17 +232,16 @@ def exit_with(owner: int) -> None:
     except (AttributeError, OSError):  # no pidfds: not Linux, or a kernel older than 5.3
         fd = None
 
+    import select  # here, not on the thread: see _submit
+    import time
+
     def watch() -> None:
         if fd is not None:
-            import select
-
             poller = select.poll()
             poller.register(fd, select.POLLIN)
             while not poller.poll():
                 pass
         else:
-            import time
-
             while True:
                 try:
                     os.kill(owner, 0)
@@ -277,6 +281,7 @@ def run_chained(
     pool: ProcessPoolExecutor | None = None,
     meanwhile: Callable[[], None] | None = None,
     first_here: bool = True,
+    idle: Callable[[], None] | None = None,
 ) -> list[Any]:
     """``first`` on every task, and ``then`` on every task of ``follow(i, first(tasks[i]))`` as
     soon as that result is in, so the second stage of early tasks overlaps the first stage of
@@ -284,7 +289,9 @@ def run_chained(
     results in task order; ``then``'s results are not kept (it writes its own output). Without
     ``then``, ``follow`` must return no tasks. ``meanwhile`` runs here once, before the first
     ``follow``: what this process needs later (imports, its output folder made ready), done
-    while the pool's workers start, or once they have the first tasks.
+    while the pool's workers start, or once they have the first tasks. ``idle`` runs here once,
+    when the last first-stage result has been followed: what this process needs after the run,
+    done while the workers finish it.
     ``first_here``: whether this process may run the first task itself while no worker is up
     (below); not where the first task is one of many small ones (a recording's scan windows),
     which the workers take as they come up.
@@ -292,7 +299,7 @@ def run_chained(
     In one process the first stage runs to the end before any ``then``: a bad input among the
     first tasks is reported before any long second-stage work starts."""
     if engine == "ray":
-        return _chained_ray(first, tasks, follow, then, workers, on_first, on_then, meanwhile)
+        return _chained_ray(first, tasks, follow, then, workers, on_first, on_then, meanwhile, idle)
     then = then or _no_then
     if engine != "local":
         raise Vla0Error(f"unknown engine {engine!r}; use 'local' or 'ray'")
@@ -305,7 +312,10 @@ def run_chained(
             if on_first:
                 on_first(i)
         for i, r in enumerate(firsts):
-            for t in follow(i, r):
+            todo = follow(i, r)
+            if idle and i == len(firsts) - 1:
+                idle()
+            for t in todo:
                 then(t)
                 if on_then:
                     on_then()
@@ -313,6 +323,7 @@ def run_chained(
     pool = pool or make_pool(engine, workers)
     assert pool is not None
     results: list[Any] = [None] * len(tasks)
+    followed = 0
     try:
         # While the pool's workers are still starting (the fork server's preload takes most of a
         # second), this process first does ``meanwhile`` (work it needs later), then queues the
@@ -327,23 +338,26 @@ def run_chained(
         if here and meanwhile:
             meanwhile()
             meanwhile = None
-        pending = {pool.submit(first, t): i for i, t in enumerate(tasks) if i > 0 or not here}
+        pending = {_submit(pool, first, t): i for i, t in enumerate(tasks) if i > 0 or not here}
         if here and (_worker_up(pool) or _forked(pool)):
             here = False
-            pending[pool.submit(first, tasks[0])] = 0
+            pending[_submit(pool, first, tasks[0])] = 0
         if here:
             results[0] = first(tasks[0])
             if on_first:
                 on_first(0)
             held = deque(follow(0, results[0]))
+            followed = 1
             for _ in range(min(2 * workers, len(held))):
-                pending[pool.submit(then, held.popleft())] = -1
+                pending[_submit(pool, then, held.popleft())] = -1
+            if idle and followed == len(tasks):
+                idle()
             while held and not _worker_up(pool):
                 then(held.popleft())
                 if on_then:
                     on_then()
             for t in held:
-                pending[pool.submit(then, t)] = -1
+                pending[_submit(pool, then, t)] = -1
         if meanwhile:
             meanwhile()
         while pending:
@@ -351,26 +365,70 @@ def run_chained(
             for fut in done:
                 i = pending.pop(fut)
                 if i < 0:  # a second-stage task
-                    fut.result()
+                    _outcome(fut)
                     if on_then:
                         on_then()
                     continue
-                results[i] = fut.result()
+                results[i] = _outcome(fut)
                 if on_first:
                     on_first(i)
                 for t in follow(i, results[i]):
-                    pending[pool.submit(then, t)] = -1
+                    pending[_submit(pool, then, t)] = -1
+                followed += 1
+                if idle and followed == len(tasks):
+                    idle()
     except BaseException:
         discard_pool(pool)
         raise
     return results
 
 
+def _submit(pool: ProcessPoolExecutor, fn: Callable[[Any], Any], task: Any) -> Future[bytes]:
+    """``fn(task)`` on ``pool``; :func:`_outcome` gives its result or raises its error.
+
+    Both travel pickled inside bytes and are unpickled by :func:`_outcome` on the thread that
+    waits for them. Left to the pool, its manager thread would unpickle them, importing the
+    modules of their classes beside this thread's own imports; two threads importing modules of
+    one package at once can find it half-initialised (``KeyError`` from importlib)."""
+    return pool.submit(_pickled_call, fn, task)
+
+
+class _Raised(NamedTuple):
+    error: Exception
+    trace: str  # as the worker formatted it
+
+
+class _RemoteTraceback(Exception):
+    """The worker's traceback, as the ``__cause__`` of the error it raised."""
+
+    def __str__(self) -> str:
+        return str(self.args[0])
+
+
+def _pickled_call(fn: Callable[[Any], Any], task: Any) -> bytes:
+    try:
+        value = fn(task)
+    except Exception as e:
+        try:
+            return pickle.dumps(_Raised(e, "".join(traceback.format_exception(e))), pickle.HIGHEST_PROTOCOL)
+        except Exception:  # an error that cannot be pickled: the pool reports it as it can
+            raise e from None
+    return pickle.dumps(value, pickle.HIGHEST_PROTOCOL)
+
+
+def _outcome(fut: Future[bytes]) -> Any:
+    got = pickle.loads(fut.result())
+    if isinstance(got, _Raised):
+        got.error.__cause__ = _RemoteTraceback(got.trace)
+        raise got.error
+    return got
+
+
 def _no_then(task: Any) -> None:
     raise AssertionError(f"run_chained: follow gave {task!r} but no second-stage function")
 
 
-def _chained_ray(first, tasks, follow, then, workers, on_first, on_then, meanwhile=None):
+def _chained_ray(first, tasks, follow, then, workers, on_first, on_then, meanwhile=None, idle=None):
     ray = _ray(workers)
     options = task_options()
     first_r = ray.remote(first).options(**options)
@@ -378,6 +436,7 @@ def _chained_ray(first, tasks, follow, then, workers, on_first, on_then, meanwhi
     index = {first_r.remote(t): i for i, t in enumerate(tasks)}
     results: list[Any] = [None] * len(tasks)
     pending = list(index)
+    followed = 0
     try:
         if meanwhile:
             meanwhile()
@@ -394,6 +453,9 @@ def _chained_ray(first, tasks, follow, then, workers, on_first, on_then, meanwhi
                 if on_first:
                     on_first(i)
                 pending += [then_r.remote(t) for t in follow(i, value)]
+                followed += 1
+                if idle and followed == len(tasks):
+                    idle()
     except BaseException:
         for ref in pending:
             ray.cancel(ref)

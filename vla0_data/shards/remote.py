@@ -15,6 +15,7 @@ from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 from contextlib import contextmanager
+from itertools import islice
 from typing import Any, TypeVar
 
 from vla0_data.errors import Vla0Error
@@ -29,17 +30,28 @@ KEEP = 32 << 20  # verified shards' bytes kept for the stream, least recently us
 _KEPT = BlockCache(KEEP)  # (sha256,) -> the shard's bytes
 T = TypeVar("T")
 R = TypeVar("R")
+_NONE = object()
 
 
 def concurrently(fn: Callable[[T], R], items: Iterable[T], in_flight: int = IN_FLIGHT) -> Iterator[R]:
     """``map(fn, items)`` in order, ``in_flight`` calls at a time (threads: ``fn`` waits on I/O);
-    ``in_flight`` 1 maps in this thread (for local files: a disk answers before a thread starts)."""
+    ``in_flight`` 1 maps in this thread (for local files: a disk answers before a thread starts).
+
+    The first call is made on this thread, so that what ``fn`` imports on first use is imported
+    here: threads importing modules of one package at once can find it half-initialised."""
+    items = iter(items)
+    first = next(items, _NONE)
+    if first is _NONE:
+        return
+    head = fn(first)  # type: ignore[arg-type]
     if in_flight <= 1:
+        yield head
         yield from map(fn, items)
         return
     with ThreadPoolExecutor(in_flight, thread_name_prefix="vla0-fetch") as pool:
-        pending: deque[Future[R]] = deque()
+        pending: deque[Future[R]] = deque(pool.submit(fn, item) for item in islice(items, in_flight - 1))
         try:
+            yield head
             for item in items:
                 pending.append(pool.submit(fn, item))
                 if len(pending) >= in_flight:
