@@ -8,9 +8,11 @@ import random
 
 import pytest
 
+from tests.storage.recordings import write
 from vla0_data.errors import Vla0Error
+from vla0_data.sources import detect_format
 from vla0_data.storage import blocks, commit, written
-from vla0_data.storage.rpath import RemotePath, one_look
+from vla0_data.storage.rpath import RemotePath, list_in_look, one_look
 
 
 class Counting:
@@ -191,3 +193,52 @@ def test_an_object_whose_put_is_still_being_made_is_never_dropped(s3, fresh_cach
         assert [RemotePath(f"s3://reads/pending/{i}").read_bytes() for i in range(6)] == [
             f"object {i}".encode() for i in range(6)
         ]
+
+
+def test_a_folder_listed_in_a_look_answers_for_what_is_in_it(s3, fresh_caches, counted):
+    for name in ("folder/a.bin", "folder/sub/b.bin"):
+        _object(s3, name, 10)
+    asked = [
+        "folder/a.bin",
+        "folder/missing.txt",
+        "folder/missing/deeper.txt",
+        "folder/a.bin/under-a-file",
+        "folder/sub",
+        "folder/sub/b.bin",
+    ]
+
+    def state(key: str) -> tuple[bool, bool]:
+        p = RemotePath(f"s3://reads/{key}")
+        return p.exists(), p.is_dir()
+
+    truth = [state(k) for k in asked]
+    assert truth == [
+        (True, False),
+        (False, False),
+        (False, False),
+        (False, False),
+        (True, True),
+        (True, False),
+    ]
+    before = counted("get_file_info")
+    with one_look():
+        list_in_look(RemotePath("s3://reads/folder"))
+        assert counted("get_file_info") == before + 1
+        seen = [state(k) for k in asked]
+        assert seen == truth
+        assert counted("get_file_info") == before + 2  # folder/sub/b.bin: in a folder not listed
+        files = sorted(p.name for p in RemotePath("s3://reads/folder").rglob("*") if p.is_file())
+        assert files == ["a.bin", "b.bin"]
+        assert counted("get_file_info") == before + 3  # a folder in it: the tree is listed whole
+        list_in_look(RemotePath("s3://reads/folder/sub"))
+        assert sorted(p.name for p in RemotePath("s3://reads/folder/sub").rglob("*")) == ["b.bin"]
+        assert counted("get_file_info") == before + 4  # no folder in it: its listing is its tree
+
+
+def test_detecting_a_format_in_s3_takes_a_lookup_and_a_listing(s3, fresh_caches, counted, tmp_path):
+    bag = s3.upload(write("ros2-mcap", tmp_path), f"{s3.bucket('reads')}/detect/bag")
+    mcap = s3.upload(write("mcap", tmp_path), f"{s3.bucket('reads')}/detect/plain.mcap")
+    assert detect_format(bag) == "rosbag"
+    assert counted("get_file_info") == 2  # the folder, then what is in it (manifest, .work, ...)
+    assert detect_format(mcap) == "mcap"
+    assert counted("get_file_info") == 3

@@ -79,6 +79,7 @@ from vla0_data.shards.manifest import (
 )
 from vla0_data.sources import Episode, detect_format
 from vla0_data.sources.model import Drops
+from vla0_data.storage.rpath import one_look
 from vla0_data.storage.uri import display, is_uri, under
 
 
@@ -155,12 +156,13 @@ def convert(
             "[[cameras]] in the pipeline spec (vla0-data inspect lists the streams)"
         )
     srcs = tuple(str(s) for s in sources)
-    check_sources_exist(srcs)
     out = location(out_dir, engine)
-    fmts = tuple(_resolve_format(spec, srcs))
-    # new workers start while the sources are fingerprinted; for a URI, once the prefix is ours
-    pool = None if is_uri(out) else make_pool(engine, workers)
-    names, fingerprints, fingerprint = fingerprints_of(srcs, spec, stats)
+    with one_look():  # in storage, each source's objects are looked up once for all three
+        check_sources_exist(srcs)
+        fmts = tuple(_resolve_format(spec, srcs))
+        # new workers start while the sources are fingerprinted; for a URI, once the prefix is ours
+        pool = None if is_uri(out) else make_pool(engine, workers)
+        names, fingerprints, fingerprint = fingerprints_of(srcs, spec, stats)
     curation = Curation.of(spec.filter, spec.task_map, names, srcs)
     plan = _Plan(
         srcs,

@@ -73,10 +73,11 @@ def source_fingerprint(path: str | os.PathLike[str]) -> str:
     """sha256 over every file's relative path, size and first and last MiB: cheap on big bags,
     and it changes when a recording is replaced, extended or cut. Where the recording lies does
     not enter it: a recording in object storage has the fingerprint of its local copy."""
-    from vla0_data.storage.rpath import path_of
+    from vla0_data.storage.rpath import one_look, path_of
 
     root = path_of(path)
-    files = sorted(p for p in root.rglob("*") if p.is_file()) if root.is_dir() else [root]
+    with one_look():  # in storage: each object looked up once, by the listing that finds it
+        files = sorted(p for p in root.rglob("*") if p.is_file()) if root.is_dir() else [root]
     h = hashlib.sha256()
     for f in files:
         size = f.stat().st_size

@@ -22,7 +22,7 @@ from vla0_data.errors import Vla0Error
 from vla0_data.io.folders import MANIFEST, WORK
 from vla0_data.io.paths import check_recording_path
 from vla0_data.sources import registry
-from vla0_data.storage.rpath import one_look, path_of
+from vla0_data.storage.rpath import list_in_look, one_look, path_of
 
 if TYPE_CHECKING:
     from vla0_data.sources.backend import RecordingError
@@ -66,17 +66,19 @@ def naming(path: str | os.PathLike[str]) -> Iterator[None]:
 def detect_format(path: str | os.PathLike[str]) -> str:
     """The registered format that claims ``path`` (``lerobot``, ``rosbag``, ``mcap`` (non-ROS
     MCAP), ...), from the path and file header; a shards folder is refused by name. A URI
-    (``s3://...``) is looked at in its storage."""
+    (``s3://...``) is looked at in its storage: one lookup of the path, one listing of a folder."""
     p = path_of(path)
-    check_recording_path(p)  # present, and no FIFO, NUL byte or symlink loop (a URI: in its storage)
-    if p.is_dir():
-        if (p / MANIFEST).exists():
-            raise Vla0Error(f"{p}: a vla0-data shards folder ({MANIFEST}), not a recording")
-        if (p / WORK).is_dir():
-            raise Vla0Error(f"{p}: conversion not finished: no {MANIFEST}; rerun convert (it resumes)")
-    elif p.stat().st_size == 0:
-        raise Vla0Error(f"{p}: empty file")
-    return registry.detect(p)
+    with one_look():
+        check_recording_path(p)  # present, and no FIFO, NUL byte or symlink loop (a URI: in its storage)
+        if p.is_dir():
+            list_in_look(p)  # in storage: it answers the lookups below, and the formats' own
+            if (p / MANIFEST).exists():
+                raise Vla0Error(f"{p}: a vla0-data shards folder ({MANIFEST}), not a recording")
+            if (p / WORK).is_dir():
+                raise Vla0Error(f"{p}: conversion not finished: no {MANIFEST}; rerun convert (it resumes)")
+        elif p.stat().st_size == 0:
+            raise Vla0Error(f"{p}: empty file")
+        return registry.detect(p)
 
 
 def open_recording(

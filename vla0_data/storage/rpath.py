@@ -118,7 +118,7 @@ class RemotePath:
     def _info(self) -> Any:
         if self._listed is None:
             memo = _LOOK.get()
-            self._listed = None if memo is None else memo.get(self.uri)
+            self._listed = None if memo is None else self._looked_up(memo)
             if self._listed is None:
                 fs, path = self.arrow()
                 with storage_errors(self.uri):
@@ -175,12 +175,51 @@ class RemotePath:
     def read_text(self, encoding: str | None = None) -> str:
         return self.read_bytes().decode(encoding or "utf-8")
 
-    def _list(self, recursive: bool) -> list[Any]:
-        from pyarrow.fs import FileSelector
+    def _looked_up(self, memo: dict[Any, Any]) -> Any:
+        """This path's FileInfo as the current look knows it, or None: its own lookup, or a
+        listing of a folder above it (what a listing does not hold is not there)."""
+        from pyarrow.fs import FileInfo, FileType
 
+        hit = memo.get(self.uri)
+        if hit is not None:
+            return hit
+        child = self
+        for folder in self.parents:  # the nearest first
+            listing = memo.get(("ls", folder.uri))
+            if listing is not None:
+                entry = listing.get(child.name)
+                if entry is not None and child is self:
+                    return entry
+                if entry is not None and entry.type == FileType.Directory:
+                    return None  # in a folder this look has not listed
+                return FileInfo(self.arrow()[1], FileType.NotFound)
+            known = memo.get(folder.uri)
+            if known is not None and known.type in (FileType.NotFound, FileType.File):
+                return FileInfo(self.arrow()[1], FileType.NotFound)
+            child = folder
+        return None
+
+    def _list(self, recursive: bool) -> list[Any]:
+        from pyarrow.fs import FileSelector, FileType
+
+        memo = _LOOK.get()
+        if memo is not None:
+            flat = memo.get(("ls", self.uri))
+            nested = flat is not None and any(i.type == FileType.Directory for i in flat.values())
+            if flat is not None and not (recursive and nested):
+                return list(flat.values())  # a folder with no folders in it: its listing is its tree
+            if recursive and ("tree", self.uri) in memo:
+                return memo[("tree", self.uri)]
         fs, path = self.arrow()
         with storage_errors(self.uri):
-            return fs.get_file_info(FileSelector(path, recursive=recursive, allow_not_found=True))
+            infos = fs.get_file_info(FileSelector(path, recursive=recursive, allow_not_found=True))
+        if memo is not None:
+            memo[("tree", self.uri) if recursive else ("ls", self.uri)] = (
+                infos if recursive else {i.base_name: i for i in infos}
+            )
+            for info in infos:
+                memo.setdefault(self._at(info.path).uri, info)
+        return infos
 
     def _found(self, info: Any) -> RemotePath:
         p = self._at(info.path)
@@ -215,14 +254,23 @@ _LOOK: ContextVar[dict[str, Any] | None] = ContextVar("vla0_data_one_look", defa
 def one_look() -> Iterator[None]:
     """Within the block, the paths of one URI share one lookup: opening a recording asks after
     the same objects through fresh paths (the format's sniff, the reader's checks, the reader
-    itself), and each would be a request. For a short, read-only look only: what changes in the
-    store meanwhile is not seen."""
+    itself), and each would be a request. A folder listed in the block answers for what is in it
+    (anything its listing does not hold is not there), so a listing replaces the lookups of the
+    objects in it (two requests each for one that is missing). For a short, read-only look only:
+    what changes in the store meanwhile is not seen."""
     token = _LOOK.set({}) if _LOOK.get() is None else None
     try:
         yield
     finally:
         if token is not None:
             _LOOK.reset(token)
+
+
+def list_in_look(path: Any) -> None:
+    """Within :func:`one_look`, list the folder ``path`` in storage now: one request answers the
+    lookups of every object in it that follow. Elsewhere (a local path, no look), nothing."""
+    if isinstance(path, RemotePath) and _LOOK.get() is not None:
+        path._list(False)
 
 
 def path_of(location: Any) -> Any:
