@@ -1,4 +1,5 @@
 import json
+import re
 import sys
 
 import numpy as np
@@ -8,6 +9,7 @@ import pytest
 
 from tests import procs
 from tests.conftest import ROOT
+from vla0_data.errors import Vla0Error
 
 
 def run(*args, cwd=None):
@@ -28,8 +30,68 @@ def assert_one_line_error(proc, *fragments):
 def test_help_lists_commands():
     proc = run("--help")
     assert proc.returncode == 0
-    for cmd in ("stats", "encode", "prompt"):
-        assert cmd in proc.stdout
+    listed = proc.stdout.split("Commands:")[1].split()
+    for cmd in ("stats", "convert", "mix", "export", "train", "predict", "validate", "jumpstart"):
+        assert cmd in listed
+    for cmd in ("encode", "inspect", "doctor", "preview", "prompt"):
+        assert cmd in listed
+
+
+def test_every_command_module_is_in_the_group():
+    """A module in cli/ with a command function of its name is registered (COMMANDS), so that
+    neither --help nor a run of that command misses it."""
+    from vla0_data.cli.app import COMMANDS
+
+    helpers = {"__init__", "_shared", "app", "entry", "examples", "extras"}
+    modules = {p.stem for p in (ROOT / "vla0_data/cli").glob("*.py")} - helpers
+    assert set(COMMANDS) == modules
+
+
+def test_a_command_imports_no_other_commands_module():
+    """main() builds the group with the one command it is asked for: building every command's
+    options costs 50-80 ms of every start-up."""
+    code = (
+        "import sys\n"
+        "from vla0_data.cli.app import main\n"
+        "sys.argv = ['vla0-data', 'prompt', '--help']\n"
+        "try:\n"
+        "    main()\n"
+        "except SystemExit:\n"
+        "    pass\n"
+    )
+    imported = procs.imported_after(code, ("vla0_data.cli",), cwd=ROOT)
+    assert "vla0_data.cli.prompt" in imported
+    others = {"vla0_data.cli.convert", "vla0_data.cli.export", "vla0_data.cli.train", "vla0_data.cli.stats"}
+    assert others.isdisjoint(imported), imported
+
+
+def test_a_misspelt_command_is_refused_naming_the_help():
+    proc = run("convret", "bag")
+    assert_one_line_error(proc, "No such command 'convret'", "Did you mean 'convert'?", "--help")
+
+
+def test_a_local_run_reads_the_pipeline_spec_once(tmp_path):
+    """The spec's [storage] is read only where a location is a URI: for local paths the spec is
+    loaded (and checked against its schema) once, by the command itself."""
+    from vla0_data.cli import _shared
+
+    missing = tmp_path / "gone.toml"
+    sources, qualify = _shared.locations(["a.bag", "b.mcap"], None, missing)
+    assert sources == ["a.bag", "b.mcap"] and qualify("out") == "out"
+    with pytest.raises(Vla0Error, match=re.escape(str(missing))):
+        qualify("s3://bucket/out")  # a URI needs the spec's [storage], so it is read
+
+
+def test_a_uri_takes_the_pipeline_specs_storage_endpoint(tmp_path):
+    from vla0_data.cli import _shared
+
+    spec = tmp_path / "p.toml"
+    spec.write_text(
+        (ROOT / "pipelines/so100_ros2.toml").read_text() + '\n[storage]\nendpoint = "http://127.0.0.1:9"\n'
+    )
+    (src,), qualify = _shared.locations(["s3://bucket/a.mcap"], None, spec)
+    assert "127.0.0.1" in src and "127.0.0.1" in qualify("s3://bucket/out")
+    assert qualify(str(tmp_path)) == str(tmp_path)
 
 
 def test_stats_on_npy_and_parquet_and_merge(tmp_path):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import functools
 import os
 import sys
 import time
@@ -161,11 +162,18 @@ def locations(
     sources: list[str], endpoint: str | None = None, pipeline: str | Path | None = None
 ) -> tuple[list[str], Callable[[str], str]]:
     """The sources with their URI globs expanded, and how to qualify any other URI the command
-    is given (its ``--out``), both with the endpoint and region applied."""
-    from vla0_data.storage.uri import expand_sources, with_endpoint
+    is given (its ``--out``), both with the endpoint and region applied. The pipeline spec is
+    read for its ``[storage]`` only where a location is a URI: the command reads it again anyway."""
+    from vla0_data.storage.uri import expand_sources, is_uri, with_endpoint
 
-    ep, region = storage_of(endpoint, pipeline)
-    return expand_sources(sources, ep, region), lambda loc: with_endpoint(str(loc), ep, region)
+    storage = functools.cache(lambda: storage_of(endpoint, pipeline))
+
+    def qualify(loc: str) -> str:
+        return with_endpoint(str(loc), *storage()) if is_uri(str(loc)) else str(loc)
+
+    if not any(is_uri(str(s)) for s in sources):
+        return [str(s) for s in sources], qualify
+    return expand_sources(sources, *storage()), qualify
 
 
 # The folder or file a command is writing, for OS errors that name no path (a failed write()).

@@ -7,6 +7,7 @@ see one).
 
 from __future__ import annotations
 
+import functools
 import os
 import sys
 from typing import Annotated, Any
@@ -15,52 +16,51 @@ import typer
 from rich.console import Console
 
 from vla0_data._version import __version__
-from vla0_data.cli import (
-    convert,
-    doctor,
-    encode,
-    export,
-    inspect,
-    jumpstart,
-    mix,
-    predict,
-    preview,
-    prompt,
-    stats,
-    train,
-    validate,
-)
 from vla0_data.cli._shared import WRITING, out
 from vla0_data.cli.entry import show_warnings_as_ours
 from vla0_data.cli.examples import epilog
 from vla0_data.cli.extras import missing_extra_message
 from vla0_data.errors import Terminated, Vla0Error
 
-app = typer.Typer(
-    name="vla0-data",
-    help="Turn robot recordings into VLA-0 training data, train on it, and check it.",
-    no_args_is_help=True,
-    pretty_exceptions_enable=False,
-    # plain click help: rich-rendered help imports rich.markdown and typer.rich_utils, a third
-    # of `--help`'s time
-    rich_markup_mode=None,
+# Every command, in the order --help lists them; each is the function of that name in the
+# module of that name, vla0_data/cli/<command>.py.
+COMMANDS = (
+    "stats",
+    "convert",
+    "mix",
+    "export",
+    "train",
+    "predict",
+    "validate",
+    "jumpstart",
+    "encode",
+    "inspect",
+    "doctor",
+    "preview",
+    "prompt",
 )
-for _command in (
-    stats.stats,
-    convert.convert,
-    mix.mix,
-    export.export,
-    train.train,
-    predict.predict,
-    validate.validate,
-    jumpstart.jumpstart,
-    encode.encode,
-    inspect.inspect,
-    doctor.doctor,
-    preview.preview,
-    prompt.prompt,
-):
-    app.command(epilog=epilog(_command.__name__))(_command)
+
+
+def build(commands: tuple[str, ...] = COMMANDS) -> typer.Typer:
+    """The command group with ``commands``. :func:`main` builds it with the one command it is
+    asked for: building every command's options from its signature is 50-80 ms of each start-up,
+    and importing every command module a few tens more."""
+    import importlib
+
+    group = typer.Typer(
+        name="vla0-data",
+        help="Turn robot recordings into VLA-0 training data, train on it, and check it.",
+        no_args_is_help=True,
+        pretty_exceptions_enable=False,
+        # plain click help: rich-rendered help imports rich.markdown and typer.rich_utils, a third
+        # of `--help`'s time
+        rich_markup_mode=None,
+    )
+    for name in commands:
+        function = getattr(importlib.import_module(f"vla0_data.cli.{name}"), name)
+        group.command(epilog=epilog(name))(function)
+    group.callback()(_root)
+    return group
 
 
 show_warnings_as_ours()  # for callers of main() in this process (tests)
@@ -72,7 +72,6 @@ def _version(value: bool) -> None:
         raise typer.Exit()
 
 
-@app.callback()
 def _root(
     version: Annotated[
         bool, typer.Option("--version", callback=_version, is_eager=True, help="Print the version.")
@@ -81,10 +80,29 @@ def _root(
     pass
 
 
+@functools.cache
+def _every_command() -> typer.Typer:
+    return build()
+
+
+def __getattr__(name: str) -> Any:
+    """``app``: the group with every command, built on first use (PEP 562)."""
+    if name == "app":
+        return _every_command()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def _group_for(argv: list[str]) -> typer.Typer:
+    """The group with just the command ``argv`` names first; with every command for anything
+    else (``--help``, ``--version``, a misspelt command, whose error lists them all)."""
+    return build((argv[0],)) if argv and argv[0] in COMMANDS else _every_command()
+
+
 def main() -> None:
     """The command line, parsed and run (the console script enters at :mod:`vla0_data.cli.entry`)."""
     try:
-        rc = app(standalone_mode=False)  # click returns, not raises, an Exit's code in this mode
+        # click returns, not raises, an Exit's code in this mode
+        rc = _group_for(sys.argv[1:])(standalone_mode=False)
         if isinstance(rc, int) and rc:
             sys.exit(rc)
     except Vla0Error as e:
