@@ -235,6 +235,49 @@ def test_task_map_relabels_and_an_empty_instruction_is_refused_unless_asked(bag,
     assert json.loads(stdout)["episodes"][0]["task_problem"] is None
 
 
+def test_doctor_reads_a_recording_once(bag, monkeypatch):
+    """The streams' clocks and the cameras' thumbnails are gathered by the plan's own pass over
+    the recording, with the same findings as the other doctor tests check."""
+    from vla0_data.sources import open_recording
+
+    rec = open_recording(bag)
+    backend = type(rec.backend)
+    rec.close()
+    passes: list[tuple[str, ...]] = []
+    read = backend.iter_raw
+
+    def counted(self, topics, *args, **kwargs):
+        passes.append(tuple(sorted(topics)))
+        return read(self, topics, *args, **kwargs)
+
+    monkeypatch.setattr(backend, "iter_raw", counted)
+    r = doctor([bag], replace(SPEC, filter=FILTER))
+    cam = "/camera/front/image/compressed"
+    numeric = ("/follower/joint_states", "/leader/joint_states")
+    assert passes == [tuple(sorted((cam, *numeric)))]
+    streams = {s["topic"]: s for s in r.to_dict()["streams"]}
+    assert streams[cam]["messages"] == T and streams[cam]["drift_ms"] == pytest.approx(DRIFT_MS, abs=0.5)
+    assert streams["/follower/joint_states"]["backwards"] == len(BACKWARDS)
+    (ep,) = r.to_dict()["episodes"]
+    assert ep["frozen"] == {"front": {"frames": 10, "spans": [list(FROZEN)]}}
+
+
+def test_the_plans_pass_shows_every_message_it_reads_to_its_observer(bag):
+    from vla0_data.sources import open_recording
+    from vla0_data.sources.messages.planning import read_streams
+
+    rec = open_recording(bag)
+    try:
+        seen: list[tuple[str, int]] = []
+        streams = read_streams(rec, SPEC, observe=lambda topic, t_log, raw: seen.append((topic, t_log)))
+        every = [(topic, t) for topic, t, _ in rec.backend.iter_raw(sorted({topic for topic, _ in seen}))]
+    finally:
+        rec.close()
+    assert seen == every
+    cams = [t for topic, t in seen if topic == "/camera/front/image/compressed"]
+    assert cams == list(streams.cams["front"].log)
+
+
 def test_doctor_cli_table_json_and_plot(bag, tmp_path):
     spec = _spec_file(tmp_path, SPEC)
     png = tmp_path / "d.png"

@@ -21,11 +21,11 @@ from vla0_data.curate.ids import episode_id
 from vla0_data.curate.measure import (
     SMALL,
     CameraTrace,
+    Clocks,
     StreamClock,
+    Thumbnails,
     camera_traces,
     frame_index_clock,
-    message_clocks,
-    message_pass,
     plan_traces,
 )
 from vla0_data.curate.report import DimReport, DoctorReport, EpisodeReport, StreamReport
@@ -106,7 +106,7 @@ def _source(
     spec = _spec_for(path, given, adjust)
     rec = open_recording(path, spec.format, spec.msg_files)
     try:
-        eps = list(rec.episodes(spec, SMALL))
+        eps, clocks, thumbs = _scan(rec, spec)
         if not eps:
             raise Vla0Error(f"{path}: no episodes under this pipeline")
         if given is None:
@@ -120,7 +120,7 @@ def _source(
                 text = cur.task_map.lookup(cur.names, cur.paths, k, i)
                 if text is not None:
                     ep.task = text
-        traces, streams = _read_streams(rec, spec, eps, cur.names[k])
+        traces, streams = _traces_and_streams(spec, eps, cur.names[k], clocks, thumbs)
         frame_clocks = [frame_index_clock(ep) for ep in eps]
     finally:
         rec.close()
@@ -198,29 +198,51 @@ def _dims(vector: str, names: Sequence[str], values: np.ndarray, thr: np.ndarray
 
 
 def _roles(spec: PipelineSpec) -> dict[str, str]:
+    """The topics a conversion under ``spec`` reads, by role."""
     roles = {c.topic: "camera" for c in spec.cameras}
     if spec.state is not None:
         roles.setdefault(spec.state.topic, "state")
-    if spec.action.vector is not None:
+    if spec.action.source == "topic" and spec.action.vector is not None:
         roles.setdefault(spec.action.vector.topic, "action")
     return roles
 
 
-def _read_streams(
-    rec: object, spec: PipelineSpec, eps: list, source: str
-) -> tuple[list[dict[str, CameraTrace]], list[StreamReport]]:
-    """Every episode's camera traces and the clocks of the streams the spec reads: for a message
-    recording of still images in one pass over it; otherwise frame by frame (video, LeRobot,
-    whose clock is per episode: its timestamps against frame_index / fps)."""
+def _scan(rec: object, spec: PipelineSpec) -> tuple[list, Clocks | None, Thumbnails | None]:
+    """The episodes under ``spec``. For a message recording, the same pass (the plan reads every
+    message of the streams the spec reads) also gathers their clocks and, where the cameras send
+    still images, every camera message's thumbnail."""
     if not hasattr(rec, "backend"):
-        return [camera_traces(ep) for ep in eps], []
-    roles = _roles(spec)
-    types = rec.backend.topics()  # type: ignore[attr-defined]
-    cams = {c.topic: types[c.topic].msgtype for c in spec.cameras}
-    if any(CameraDecoder(m).is_video for m in cams.values()) or not all(hasattr(e, "plan") for e in eps):
-        return [camera_traces(ep) for ep in eps], _streams(message_clocks(rec, sorted(roles)), roles, source)
-    clocks, per_topic = message_pass(rec, sorted(roles), cams)
-    return [plan_traces(ep, per_topic) for ep in eps], _streams(clocks, roles, source)
+        return list(rec.episodes(spec, SMALL)), None, None  # type: ignore[attr-defined]
+    from vla0_data.sources.extract import is_image_type
+    from vla0_data.sources.messages.planning import plan_episodes
+
+    backend = rec.backend  # type: ignore[attr-defined]
+    types = backend.topics()
+    # a missing or non-image camera topic is the plan's to refuse, naming it
+    cams = {c.topic: types[c.topic].msgtype for c in spec.cameras if c.topic in types}
+    still = all(is_image_type(m) and not CameraDecoder(m).is_video for m in cams.values())
+    clocks = Clocks(backend, sorted(_roles(spec)))
+    thumbs = Thumbnails(backend, cams) if still else None
+
+    def observe(topic: str, t_log: int, raw: object) -> None:
+        clocks.take(topic, t_log, raw)
+        if thumbs is not None:
+            thumbs.take(topic, t_log, raw)
+
+    return plan_episodes(rec, spec, SMALL, observe=observe), clocks, thumbs  # type: ignore[arg-type]
+
+
+def _traces_and_streams(
+    spec: PipelineSpec, eps: list, source: str, clocks: Clocks | None, thumbs: Thumbnails | None
+) -> tuple[list[dict[str, CameraTrace]], list[StreamReport]]:
+    """Every episode's camera traces, from the scan's thumbnails where it took them, else frame
+    by frame (video; LeRobot, whose clock is per episode: its timestamps against
+    frame_index / fps); and the clocks of the streams the spec reads, where the scan took them."""
+    streams = _streams(clocks.result(), _roles(spec), source) if clocks is not None else []
+    if thumbs is None or not all(hasattr(e, "plan") for e in eps):
+        return [camera_traces(ep) for ep in eps], streams
+    per_topic = thumbs.result()
+    return [plan_traces(ep, per_topic) for ep in eps], streams
 
 
 def _streams(clocks: dict[str, StreamClock], roles: dict[str, str], source: str) -> list[StreamReport]:

@@ -58,43 +58,46 @@ def camera_traces(ep: Episode) -> dict[str, CameraTrace]:
     return {c: CameraTrace(thumbs[c], new[c], read) for c in cams}
 
 
-def message_pass(
-    rec: object, topics: Sequence[str], cameras: dict[str, str]
-) -> tuple[dict[str, StreamClock], dict[str, tuple[np.ndarray, np.ndarray]]]:
-    """One pass over a message recording's ``topics``: every stream's clock, and for each camera
-    topic (``cameras``: topic -> message type, still images only) every message's thumbnail in
-    log order with whether it decoded. What :func:`camera_traces` gives, per message."""
-    from vla0_data.sources.camera import CameraDecoder
-    from vla0_data.sources.images import ImageDecodeError
+class Thumbnails:
+    """For each still-image camera topic (``cameras``: topic -> message type), every message's
+    thumbnail in log order and whether it decoded, gathered message by message (``take`` is a
+    pass 1 observer: messages of other topics are passed over). What :func:`camera_traces`
+    gives, per message."""
 
-    backend = rec.backend  # type: ignore[attr-defined]
-    decoders = {t: CameraDecoder(m, SMALL) for t, m in cameras.items()}
-    thumbs: dict[str, list[np.ndarray]] = {t: [] for t in cameras}
-    ok: dict[str, list[bool]] = {t: [] for t in cameras}
-    blank = np.zeros((THUMB, THUMB), dtype=np.uint8)
-    clocks = _Clocks(topics)
-    for topic, t_log, raw in backend.iter_raw(list(topics)):
-        clocks.take(backend, topic, t_log, raw)
-        dec = decoders.get(topic)
-        if dec is not None:
-            try:
-                thumbs[topic].append(thumbnail(dec.decode(backend.decode(topic, raw))))
-                ok[topic].append(True)
-            except ImageDecodeError:
-                thumbs[topic].append(blank)
-                ok[topic].append(False)
-    per_topic = {
-        t: (
-            np.stack(thumbs[t]) if thumbs[t] else np.zeros((0, THUMB, THUMB), np.uint8),
-            np.array(ok[t], bool),
-        )
-        for t in cameras
-    }
-    return clocks.result(), per_topic
+    def __init__(self, backend: Any, cameras: dict[str, str]) -> None:
+        from vla0_data.sources.camera import CameraDecoder
+
+        self.backend = backend
+        self.decoders = {t: CameraDecoder(m, SMALL) for t, m in cameras.items()}
+        self.thumbs: dict[str, list[np.ndarray]] = {t: [] for t in cameras}
+        self.ok: dict[str, list[bool]] = {t: [] for t in cameras}
+        self.blank = np.zeros((THUMB, THUMB), dtype=np.uint8)
+
+    def take(self, topic: str, t_log: int, raw: Any) -> None:
+        from vla0_data.sources.images import ImageDecodeError
+
+        dec = self.decoders.get(topic)
+        if dec is None:
+            return
+        try:
+            self.thumbs[topic].append(thumbnail(dec.decode(self.backend.decode(topic, raw))))
+            self.ok[topic].append(True)
+        except ImageDecodeError:
+            self.thumbs[topic].append(self.blank)
+            self.ok[topic].append(False)
+
+    def result(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        return {
+            t: (
+                np.stack(self.thumbs[t]) if self.thumbs[t] else np.zeros((0, THUMB, THUMB), np.uint8),
+                np.array(self.ok[t], bool),
+            )
+            for t in self.thumbs
+        }
 
 
 def plan_traces(ep: Episode, per_topic: dict[str, tuple[np.ndarray, np.ndarray]]) -> dict[str, CameraTrace]:
-    """:func:`camera_traces` of a message episode from :func:`message_pass`'s thumbnails: the
+    """:func:`camera_traces` of a message episode from :class:`Thumbnails`'s thumbnails: the
     same arrays, without reading the recording again."""
     plan = ep.plan  # type: ignore[attr-defined]
     out = {}
@@ -130,20 +133,25 @@ class StreamClock:
     stamp_ns: np.ndarray | None  # (m,) header stamps; None: the stream has none
 
 
-class _Clocks:
-    """Log times and header stamps per topic, gathered message by message."""
+class Clocks:
+    """Log times and header stamps of ``topics``, gathered message by message (``take`` is a
+    pass 1 observer: messages of other topics are passed over)."""
 
-    def __init__(self, topics: Sequence[str]) -> None:
+    def __init__(self, backend: Any, topics: Sequence[str]) -> None:
+        self.backend = backend
         self.topics = list(topics)
         self.logs: dict[str, list[int]] = {t: [] for t in topics}
         self.stamps: dict[str, list[int]] = {t: [] for t in topics}
         self.stamped = dict.fromkeys(topics, True)
 
-    def take(self, backend: Any, topic: str, t_log: int, raw: Any) -> None:
-        self.logs[topic].append(t_log)
+    def take(self, topic: str, t_log: int, raw: Any) -> None:
+        logs = self.logs.get(topic)
+        if logs is None:
+            return
+        logs.append(t_log)
         if self.stamped[topic]:
             try:
-                s = backend.header_stamp(topic, raw)
+                s = self.backend.header_stamp(topic, raw)
             except Vla0Error:
                 s = None
             if s is None:
@@ -161,16 +169,6 @@ class _Clocks:
             else:
                 out[t] = StreamClock(clock_report(log), log, None)
         return out
-
-
-def message_clocks(rec: object, topics: Sequence[str]) -> dict[str, StreamClock]:
-    """Per topic of a message recording: its header stamps against its log times (a topic
-    without header stamps: its log times alone), from one pass over the raw messages."""
-    backend = rec.backend  # type: ignore[attr-defined]
-    clocks = _Clocks(topics)
-    for topic, t_log, raw in backend.iter_raw(list(topics)):
-        clocks.take(backend, topic, t_log, raw)
-    return clocks.result()
 
 
 def frame_index_clock(ep: Episode) -> ClockReport | None:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from array import array
 from collections import defaultdict
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -89,16 +90,26 @@ class Streams:
     drops: Drops
 
 
+# Shown every message pass 1 reads, as (topic, log time, raw message): what else a caller
+# gathers in the same pass (the doctor's clocks).
+Observer = Callable[[str, int, Any], None]
+
+
 def plan_episodes(
-    rec: MessageRecording, spec: PipelineSpec, decode_size: Size | None
+    rec: MessageRecording, spec: PipelineSpec, decode_size: Size | None, observe: Observer | None = None
 ) -> list[MessageEpisode]:
-    return episodes_from_streams(rec, spec, decode_size, read_streams(rec, spec))
+    return episodes_from_streams(rec, spec, decode_size, read_streams(rec, spec, observe=observe))
 
 
 def read_streams(
-    rec: MessageRecording, spec: PipelineSpec, start_ns: int | None = None, stop_ns: int | None = None
+    rec: MessageRecording,
+    spec: PipelineSpec,
+    start_ns: int | None = None,
+    stop_ns: int | None = None,
+    observe: Observer | None = None,
 ) -> Streams:
-    """Pass 1 over the messages logged at ``start_ns <= t < stop_ns`` (None: no bound)."""
+    """Pass 1 over the messages logged at ``start_ns <= t < stop_ns`` (None: no bound), each
+    also shown to ``observe``."""
     if spec.state is None and spec.action.source != "topic":
         raise Vla0Error(
             f"{rec.path}: the pipeline names no state topic, "
@@ -143,6 +154,8 @@ def read_streams(
         if all(_kind(rec, n) == "joint_state" for _, n in roles)
     }
     for topic, t_log, raw in rec.backend.iter_raw(topics, start_ns, stop_ns):
+        if observe is not None:
+            observe(topic, t_log, raw)
         if topic == marker:
             markers.append(t_log if not header else (rec.backend.header_stamp(topic, raw) or t_log))
         for c in by_topic_cam.get(topic, ()):
