@@ -37,17 +37,16 @@ def concurrently(fn: Callable[[T], R], items: Iterable[T], in_flight: int = IN_F
     """``map(fn, items)`` in order, ``in_flight`` calls at a time (threads: ``fn`` waits on I/O);
     ``in_flight`` 1 maps in this thread (for local files: a disk answers before a thread starts).
 
-    The first call is made on this thread, so that what ``fn`` imports on first use is imported
+    With threads, the first call is made on this thread, so that what ``fn`` imports on first use is imported
     here: threads importing modules of one package at once can find it half-initialised."""
+    if in_flight <= 1:
+        yield from map(fn, items)
+        return
     items = iter(items)
     first = next(items, _NONE)
     if first is _NONE:
         return
     head = fn(first)  # type: ignore[arg-type]
-    if in_flight <= 1:
-        yield head
-        yield from map(fn, items)
-        return
     with ThreadPoolExecutor(in_flight, thread_name_prefix="vla0-fetch") as pool:
         pending: deque[Future[R]] = deque(pool.submit(fn, item) for item in islice(items, in_flight - 1))
         try:
