@@ -103,3 +103,19 @@ def test_column_decoding_matches_the_message_decoder(bag):
     assert (
         backend.joint_state_columns("/follower/joint_states", [(conn, d) for _, d in raws[590:610]]) is None
     )
+
+
+@pytest.mark.parametrize("columns", [True, False])
+def test_a_spec_without_joints_finds_the_first_messages_joints_by_name(bag, columns, monkeypatch):
+    """The leader lists its joints in reverse for a while: a spec that names no joints reads them
+    as one that names the first message's, not by their place in each message."""
+    unnamed = replace(
+        SPEC,
+        state=replace(SPEC.state, joints=()),
+        action=ActionSpec("topic", VectorSpec("/leader/joint_states")),
+    )
+    named = replace(SPEC, action=ActionSpec("topic", VectorSpec("/leader/joint_states", joints=JOINTS)))
+    a, _ = _episodes(bag, unnamed, columns, monkeypatch)
+    b, _ = _episodes(bag, named, columns, monkeypatch)
+    assert a.action_names == a.state_names == JOINTS
+    assert np.array_equal(a.actions(), b.actions()) and np.array_equal(a.states(), b.states())

@@ -142,10 +142,14 @@ def make_extractor(kind: str, first: Any, topic: str, **opt: Any) -> tuple[Extra
 def _joint_state(first: Any, where: str, joints: Sequence[str], field: str) -> tuple[Extractor, list[str]]:
     names = [str(n) for n in resolve_path(first, "name")]
     values = _numeric(resolve_path(first, field), f"{where} field {field!r}")
+    if names and len(names) != len(values):
+        raise Vla0Error(f"{where}: {len(names)} joint names but {len(values)} {field} values")
+    if not joints and names:
+        # The first message's joints, found by name in every message: a publisher may list its
+        # joints in another order later (a driver restarted, two publishers on one topic).
+        joints = names
     if not joints:
-        if names and len(names) != len(values):
-            raise Vla0Error(f"{where}: {len(names)} joint names but {len(values)} {field} values")
-        out_names = names or [f"joint_{i}" for i in range(len(values))]
+        out_names = [f"joint_{i}" for i in range(len(values))]
         count = len(values)
 
         def by_order(m: Any) -> np.ndarray:
@@ -174,7 +178,10 @@ def _joint_state(first: Any, where: str, joints: Sequence[str], field: str) -> t
             except KeyError as e:
                 raise Vla0Error(f"{where}: a message lacks joint {e.args[0]!r}; it has {list(key)}") from None
             cache[key] = order
-        return _numeric(resolve_path(m, field), where)[order]
+        v = _numeric(resolve_path(m, field), where)
+        if len(v) != len(key):
+            raise Vla0Error(f"{where}: a message has {len(key)} joint names but {len(v)} {field} values")
+        return v[order]
 
     return by_name, list(joints)
 
