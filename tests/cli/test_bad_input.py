@@ -73,6 +73,21 @@ def test_corrupt_images_are_dropped_and_counted(tmp_path):
     assert all(camera_index(f.images["front"]) % 4 != 3 for f in fr)  # no frame from a broken image
 
 
+def test_an_undecodable_camera_says_why_once(tmp_path):
+    """Every image of the camera fails alike: the count says how many frames were dropped, and one
+    warning says why, naming the recording, the camera and its topic."""
+    from vla0_data.errors import Vla0Warning
+
+    bag = write_ros2_bag(tmp_path / "bag", replace(CFG, faults=("corrupt_image:1",)))
+    with pytest.warns(Vla0Warning) as told:
+        (ep,), (fr,) = read_all(bag)
+    said = [str(w.message) for w in told if "decode_error" in str(w.message)]
+    assert fr == [] and ep.drops.to_dict()["camera:front"]["decode_error"] == ep.n_frames
+    assert len(said) == 1
+    assert str(bag) in said[0] and "camera 'front'" in said[0] and "/camera/front" in said[0]
+    assert "corrupt or unsupported compressed image" in said[0]
+
+
 def test_nan_joint_messages_are_dropped_and_counted(tmp_path):
     bag = write_ros2_bag(tmp_path / "bag", replace(CFG, faults=("nan_joint:5",)))
     (ep,), _ = read_all(bag)

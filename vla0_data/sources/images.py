@@ -26,6 +26,22 @@ class ImageDecodeError(Vla0Error):
     """One image could not be decoded; readers count these as dropped frames."""
 
 
+def warn_undecodable(source: str, camera: str, where: str, error: ImageDecodeError) -> None:
+    """Say why a camera's images are dropped: the count alone (``decode_error``) does not tell an
+    unsupported encoding from a few corrupt frames. Readers call it on a camera's first
+    undecodable image of a pass."""
+    import warnings
+
+    from vla0_data.errors import Vla0Warning
+
+    warnings.warn(
+        f"{source}: camera {camera!r} ({where}): {error}; the frames that show such an image are "
+        "dropped (counted as decode_error)",
+        Vla0Warning,
+        stacklevel=2,
+    )
+
+
 def _to_rgb(img: Image.Image) -> np.ndarray:
     if img.mode in ("I;16", "I;16B", "I;16L", "I"):
         a = np.asarray(img, dtype=np.uint32)

@@ -14,7 +14,7 @@ from vla0_data.config.pipeline import PipelineSpec
 from vla0_data.core import align as al
 from vla0_data.core.actions import derive_actions, derived_names, has_next
 from vla0_data.errors import Vla0Error, Vla0Warning
-from vla0_data.sources.images import ImageDecodeError, Size, decode_compressed
+from vla0_data.sources.images import ImageDecodeError, Size, decode_compressed, warn_undecodable
 from vla0_data.sources.lerobot.meta import EpisodeMeta, flat_names
 from vla0_data.sources.lerobot.parquet import read_schema, read_table
 from vla0_data.sources.model import Drops, Episode, Frame
@@ -223,6 +223,7 @@ class LeRobotEpisode(Episode):
                 image_cols[c.name] = self._read().column(c.topic).to_pylist()
         planned = np.cumsum(keep) - 1  # position among the kept ticks, as actions() and ticks() count
         stop = len(ts) if stop is None else stop
+        undecodable: set[str] = set()  # cameras whose first undecodable image was told
         for i in range(len(ts)):
             if not start <= planned[i] < stop:
                 if keep[i] and planned[i] >= stop:
@@ -243,8 +244,11 @@ class LeRobotEpisode(Episode):
                 cell = col[rows[i]]
                 try:
                     images[name] = decode_compressed(image_bytes(cell), "png", self._decode_size)
-                except ImageDecodeError:
+                except ImageDecodeError as e:
                     bad.append((name, "decode_error"))
+                    if name not in undecodable:
+                        undecodable.add(name)
+                        warn_undecodable(self.source, name, f"feature {name!r}", e)
             if not keep[i]:
                 continue
             if bad:

@@ -13,7 +13,7 @@ import numpy as np
 
 from vla0_data.sources.backend import Backend
 from vla0_data.sources.camera import CameraDecoder
-from vla0_data.sources.images import ImageDecodeError, Size
+from vla0_data.sources.images import ImageDecodeError, Size, warn_undecodable
 from vla0_data.sources.model import Drops, Episode, Frame
 
 if TYPE_CHECKING:
@@ -137,6 +137,7 @@ class MessageEpisode(Episode):
             by_topic[self.plan.cam_topics[c]].append(c)
         seen: dict[str, dict[int, int]] = {c: defaultdict(int) for c in cams}
         images: dict[str, dict[tuple[int, int], np.ndarray | None]] = {c: {} for c in cams}
+        undecodable: set[str] = set()  # cameras whose first undecodable image was told
         nxt = start
         for topic, t, raw in backend.iter_raw(list(by_topic), lo, hi + 1):
             msg = None
@@ -150,8 +151,11 @@ class MessageEpisode(Episode):
                 msg = msg if msg is not None else backend.decode(topic, raw)
                 try:
                     img = dec.feed(msg, want) if dec.is_video else dec.decode(msg)
-                except ImageDecodeError:
+                except ImageDecodeError as e:
                     img = None  # the frames using it are dropped and counted below
+                    if c not in undecodable:
+                        undecodable.add(c)
+                        warn_undecodable(self.source, c, f"topic {topic!r}", e)
                 if want:
                     images[c][key] = img
             while nxt < stop and all(keys[c][nxt] in images[c] for c in cams):
