@@ -289,3 +289,38 @@ def test_doctor_cli_table_json_and_plot(bag, tmp_path):
     assert code == 0, err
     doc = json.loads(stdout)
     assert doc["summary"]["frozen_frames"] == 10 and doc["summary"]["would_drop"] == {"idle": 55}
+
+
+def _unstamped_joints(ts):
+    """A 100 Hz JointState stream whose publisher never fills the header: every stamp is 0."""
+    T = ts.types
+    for i in range(200):
+        h = T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=0, nanosec=0), frame_id="")
+        msg = T["sensor_msgs/msg/JointState"](
+            header=h,
+            name=["a", "b"],
+            position=np.array([i, -i], float),
+            velocity=np.zeros(0),
+            effort=np.zeros(0),
+        )
+        yield "/joints", "sensor_msgs/msg/JointState", 10**18 + i * 10**7, msg
+
+
+def test_unset_header_stamps_are_a_clock_problem_and_refused_as_a_timeline(tmp_path):
+    from vla0_data.errors import Vla0Error
+    from vla0_data.sources import open_recording
+    from vla0_data.testing.recordings import write_ros2_messages
+
+    bag = write_ros2_messages(tmp_path / "bag", _unstamped_joints)
+    spec = PipelineSpec(fps=10.0, task="hold", state=VectorSpec("/joints"))
+    report = doctor([bag], spec)
+    (stream,) = report.streams
+    assert stream.clock.unset and stream.to_dict()["unset_stamps"] is True
+    assert report.summary()["clock_problems"] == 1
+    with pytest.raises(
+        Vla0Error, match=r"topic '/joints': all 200 header stamps are 0\.0+ s.*timeline = \"log\""
+    ):
+        doctor([bag], replace(spec, timeline="header"))
+    # On log times the same stream is read whole.
+    (ep,) = open_recording(bag).episodes(spec)
+    assert ep.n_frames >= 19 and ep.states()[:, 0].tolist() == sorted(ep.states()[:, 0].tolist())

@@ -112,7 +112,7 @@ def _tables(doc: dict) -> None:  # type: ignore[type-arg]
                 r["role"],
                 str(r["messages"]),
                 f"{r['rate_hz']:.1f}",
-                str(r["backwards"]),
+                str(r["backwards"]) + (" (stamps unset)" if r["unset_stamps"] else ""),
                 str(r["gaps"]),
                 f"{r['longest_gap_s']:.3f}",
                 f"{r['offset_ms']:.1f}",

@@ -20,6 +20,7 @@ class ClockReport:
     offset_ms: float  # median of stamp - reference
     drift_ms: float  # change of stamp - reference over the stream, from a least-squares line
     rate_hz: float
+    unset: bool = False  # every header stamp one value (0, most often): the publisher leaves it unset
 
     def to_dict(self) -> dict[str, float | int]:
         return {
@@ -31,7 +32,12 @@ class ClockReport:
             "offset_ms": round(self.offset_ms, 3),
             "drift_ms": round(self.drift_ms, 3),
             "rate_hz": round(self.rate_hz, 3),
+            "unset_stamps": self.unset,
         }
+
+    @property
+    def problem(self) -> bool:
+        return bool(self.backwards or self.gaps or self.unset)
 
 
 def clock_report(stamps_ns: np.ndarray, reference_ns: np.ndarray | None = None) -> ClockReport:
@@ -64,6 +70,7 @@ def clock_report(stamps_ns: np.ndarray, reference_ns: np.ndarray | None = None) 
         offset_ms=float(np.median(offset)) if n else 0.0,
         drift_ms=drift,
         rate_hz=(n - 1) / span if span > 0 else 0.0,
+        unset=reference_ns is not None and n > 1 and span == 0,
     )
 
 

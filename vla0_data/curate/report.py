@@ -114,7 +114,7 @@ class DoctorReport:
             "frozen_frames": sum(int(m.sum()) for e in eps for m in e.frozen.values()),
             "would_drop": _sum_dicts(e.would_drop for e in eps),
             "task_problems": sum(1 for e in eps if e.task_problem),
-            "clock_problems": sum(1 for s in self.streams if s.clock.backwards or s.clock.gaps),
+            "clock_problems": sum(1 for s in self.streams if s.clock.problem),
             "flat_dims": sum(len(d.flat) + len(d.nearly_flat) for d in self.dims),
             "counter_dims": sum(len(d.counters) for d in self.dims),
         }

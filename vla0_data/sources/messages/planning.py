@@ -216,6 +216,8 @@ def episodes_from_streams(
     for role, n in streams.numeric.items():
         if not n.times:
             raise Vla0Error(f"{rec.path}: {role} topic {n.spec.topic!r} has no usable messages")
+    if spec.timeline == "header":
+        _check_stamped(rec, streams)
     timeline = _Timeline.of(rec, spec, decode_size, streams.numeric, streams.cams)
     return _episodes_from_streams(timeline, streams.markers, streams.drops)
 
@@ -322,6 +324,21 @@ def _take_numeric(fp: _FirstPass, role: str, n: _Numeric, msg: Any, t_log: int) 
         t = st
     n.times.append(t)
     n.values.extend(vec.tolist())
+
+
+def _check_stamped(rec: RecordingLike, streams: Streams) -> None:
+    """Refuse a header timeline on a stream whose stamps are all one value (most often 0: its
+    publisher leaves the header unset). Aligned on it, every message would fall on one instant,
+    and the conversion would fail later saying only that no frame was usable."""
+    times = [(n.spec.topic, n.times) for n in streams.numeric.values()]
+    times += [(c.topic, c.times) for c in streams.cams.values()]
+    for topic, stamps in times:
+        t = np.frombuffer(stamps, dtype=np.int64)
+        if len(t) > 1 and t.min() == t.max():
+            raise Vla0Error(
+                f"{rec.path}: topic {topic!r}: all {len(t)} header stamps are {t[0] / 1e9:.9f} s, so "
+                'its messages cannot be placed in time by them; use timeline = "log"'
+            )
 
 
 @dataclass(frozen=True)
