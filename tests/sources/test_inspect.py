@@ -61,3 +61,42 @@ def test_inspect_json_and_suggested_pipeline(bag, tmp_path):
     assert spec.state.topic == "/follower/joint_states" and spec.fps == 30.0
     (ep,) = open_recording(bag).episodes(spec)
     assert ep.n_frames > 50 and len(next(ep.frames()).images) == 1
+
+
+def _stalled_and_doubled(ts):
+    """A 30 Hz camera that stalls for 4 s, and a 100 Hz joint stream whose every message was
+    logged twice at one instant (a second recorder on the same topic)."""
+    import io
+
+    import numpy as np
+    from PIL import Image
+
+    from vla0_data.testing.recordings import compressed_image_msg, joint_state_msg
+
+    buf = io.BytesIO()
+    Image.new("RGB", (32, 24), (200, 0, 0)).save(buf, "JPEG")
+    out = []
+    for i in range(300):  # 10 s at 30 Hz, none from 3 s to 7 s
+        t = i / 30
+        if not 3 <= t < 7:
+            msg = compressed_image_msg(ts, t, "cam", buf.getvalue(), "jpeg", False)
+            out.append(("/cam", "sensor_msgs/msg/CompressedImage", round(t * 1e9), msg))
+    for i in range(1000):
+        msg = joint_state_msg(ts, i / 100, ("a", "b"), np.array([i, -i], float), False)
+        out += [("/joints", "sensor_msgs/msg/JointState", round(i * 1e7) + 1, msg)] * 2
+    return sorted(out, key=lambda m: m[2])
+
+
+def test_rates_leave_out_a_dropout_and_count_a_doubled_instant_once(tmp_path):
+    from vla0_data.sources.inspect import inspect_recording
+    from vla0_data.sources.suggest import suggest_spec
+    from vla0_data.testing.recordings import write_ros2_messages
+
+    bag = write_ros2_messages(tmp_path / "bag", _stalled_and_doubled)
+    info = inspect_recording(bag)
+    rate = {s["name"]: s["rate_hz"] for s in info["streams"]}
+    assert rate["/cam"] == pytest.approx(30, rel=1e-3) and rate["/joints"] == pytest.approx(100, rel=1e-3)
+    (problem,) = info["problems"]
+    assert "'/joints': 1000 message(s) logged at the same instant" in problem
+    spec = suggest_spec(bag).spec
+    assert spec.fps == 30 and spec.cameras[0].align.max_age_ms == 100  # the stall is a gap, not jitter

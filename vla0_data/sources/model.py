@@ -48,6 +48,26 @@ def rate_of(count: int, start_ns: int, end_ns: int) -> float:
     return (count - 1) / ((end_ns - start_ns) / 1e9) if count > 1 and end_ns > start_ns else 0.0
 
 
+# An interval this many times a stream's mean interval is a dropout, not its rate.
+DROPOUT_FACTOR = 10.0
+
+
+def steady_intervals(times_ns: np.ndarray) -> np.ndarray:
+    """The intervals (ns) a stream was recorded at, from its message times: between distinct
+    times only (a message logged twice at one instant, by a second recorder or a bridge, is one),
+    and without those of a dropout (``DROPOUT_FACTOR`` x the mean interval or more), so that a
+    camera that stalled for 4 s still reads as 30 Hz."""
+    d = np.diff(np.unique(np.asarray(times_ns, dtype=np.int64)))
+    return d[d < DROPOUT_FACTOR * d.mean()] if len(d) else d
+
+
+def steady_rate(times_ns: np.ndarray) -> float:
+    """The rate of :func:`steady_intervals`; with neither duplicates nor dropouts, ``rate_of`` of
+    the count and span."""
+    d = steady_intervals(times_ns)
+    return len(d) / (int(d.sum()) / 1e9) if len(d) and d.sum() > 0 else 0.0
+
+
 @dataclass
 class Drops:
     """Counts of what was dropped, keyed by (stream, reason)."""

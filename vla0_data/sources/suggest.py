@@ -14,7 +14,7 @@ from vla0_data.config.pipeline import ActionSpec, AlignSpec, CameraSpec, Pipelin
 from vla0_data.errors import Vla0Error
 from vla0_data.sources import naming, open_recording
 from vla0_data.sources.extract import numeric_leaves
-from vla0_data.sources.model import Recording, StreamInfo
+from vla0_data.sources.model import Recording, StreamInfo, steady_intervals
 from vla0_data.sources.resolve import camera_name
 
 COMMAND = re.compile(r"(command|cmd|leader|action|target|goal)", re.IGNORECASE)
@@ -255,10 +255,12 @@ def _hold(p99_ms: float | None) -> AlignSpec:
 
 
 def _periods_ms(rec: Recording, topics: list[str]) -> dict[str, float]:
-    """99th-percentile interval between consecutive messages of each topic (log time; no decode)."""
+    """99th-percentile interval between consecutive messages of each topic (log time; no decode),
+    a dropout's left out: what the stream's jitter asks of ``max_age_ms``; a dropout is a gap,
+    whose ticks are dropped as stale rather than held."""
     out = {}
     for topic, ts in rec.message_times(topics).items():
-        if len(ts) > 2:
-            gaps = np.diff(np.sort(ts))
-            out[topic] = float(np.percentile(gaps, 99)) / 1e6
+        steady = steady_intervals(ts)
+        if len(steady) > 1:
+            out[topic] = float(np.percentile(steady, 99)) / 1e6
     return out

@@ -3,6 +3,7 @@ episodes as :mod:`~vla0_data.sources.messages.planning` plans them."""
 
 from __future__ import annotations
 
+from array import array
 from collections import defaultdict
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
@@ -16,7 +17,7 @@ from vla0_data.sources.extract import detect_kind, is_image_type, numeric_leaves
 from vla0_data.sources.images import Size
 from vla0_data.sources.messages.episode import MessageEpisode, RecordingRef
 from vla0_data.sources.messages.planning import plan_episodes
-from vla0_data.sources.model import StreamInfo, rate_of
+from vla0_data.sources.model import StreamInfo, steady_rate
 
 if TYPE_CHECKING:
     from vla0_data.sources.suggest import Suggestion
@@ -30,13 +31,13 @@ class MessageRecording:
         self.path = backend.path
         self.format = fmt
         self.msg_files = tuple(msg_files)
+        self._twice: dict[str, int] = {}  # topic -> messages logged at an instant already seen
 
     def streams(self) -> list[StreamInfo]:
         """Every topic with type, count, rate and time span (one pass over timestamps)."""
         info = self.backend.topics()
         first: dict[str, int] = {}
-        last: dict[str, int] = {}
-        count: dict[str, int] = defaultdict(int)
+        times: dict[str, array] = defaultdict(lambda: array("q"))
         has_numbers: dict[str, bool] = {}
         for topic, t, raw in self.backend.iter_raw(list(info)):
             if topic not in first:
@@ -47,12 +48,15 @@ class MessageRecording:
                         has_numbers[topic] = bool(numeric_leaves(self.backend.decode(topic, raw)))
                     except Vla0Error:
                         has_numbers[topic] = False
-            last[topic] = t
-            count[topic] += 1
+            times[topic].append(t)
         out = []
+        self._twice.clear()
         for topic, ti in info.items():
-            n = count.get(topic, 0)
-            s, e = first.get(topic, 0), last.get(topic, 0)
+            t = np.frombuffer(times[topic], dtype=np.int64) if topic in times else np.zeros(0, np.int64)
+            n, s, e = len(t), (int(t.min()) if len(t) else 0), (int(t.max()) if len(t) else 0)
+            twice = n - len(np.unique(t))
+            if twice:
+                self._twice[topic] = twice
             kind = detect_kind(ti.msgtype)
             if is_image_type(ti.msgtype):
                 role = "camera"
@@ -62,7 +66,7 @@ class MessageRecording:
                 role = "numeric"
             else:
                 role = "other"
-            out.append(StreamInfo(topic, ti.msgtype, n, rate_of(n, s, e), s, e, role))
+            out.append(StreamInfo(topic, ti.msgtype, n, steady_rate(t), s, e, role))
         return out
 
     def episodes(self, spec: PipelineSpec, decode_size: Size | None = None) -> list[MessageEpisode]:
@@ -81,7 +85,14 @@ class MessageRecording:
         return self.backend.time_span()
 
     def describe(self) -> dict[str, Any]:
-        return {"episodes": 1}  # split only under a spec (gaps, markers)
+        """One episode (split only under a spec: gaps, markers); after :meth:`streams`, the
+        topics that hold messages logged twice at one instant, as problems."""
+        problems = [
+            f"topic {topic!r}: {n} message(s) logged at the same instant as another of the topic "
+            "(recorded twice, by a second recorder or a bridge?): the rate counts each instant once"
+            for topic, n in self._twice.items()
+        ]
+        return {"episodes": 1, **({"problems": problems} if problems else {})}
 
     def default_spec(self) -> PipelineSpec:
         raise Vla0Error(
