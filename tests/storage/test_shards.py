@@ -198,3 +198,30 @@ def test_commands_on_s3_import_on_their_main_thread_only(s3, shards, tmp_path):
         ["convert", bag, bag, "-p", spec, "--out", f"{s3.bucket('threads')}/out", "--workers", "2"],
     ):
         assert procs.imported_off_the_main_thread(args, env=s3.env()) == "", args
+
+
+def test_a_mixture_streams_a_member_in_s3_as_it_streams_it_from_disk(s3, shards, tmp_path):
+    """Members are read through the storage layer, as a shard folder is: the same rows, in the
+    same interleave, whether a member lies in the bucket or on disk."""
+    from vla0_data.mixture.manifest import build_mixture
+    from vla0_data.mixture.spec import MixtureSpec
+
+    local, uri = shards
+
+    def mixture(first: str, name: str) -> Path:
+        members = "".join(
+            f'\n[[members]]\nname = "{m}"\nshards = "{where}"\nweight = 1\n'
+            for m, where in (("a", first), ("b", local))
+        )
+        (tmp_path / f"{name}.toml").write_text(f'name = "{name}"\nseed = 3\nepoch = 40\n{members}')
+        build_mixture(MixtureSpec.load(tmp_path / f"{name}.toml")).write(tmp_path / name)
+        return tmp_path / name
+
+    here = list(load_shards(mixture(str(local), "disk"), seed=1))
+    there = list(load_shards(mixture(uri, "bucket"), seed=1))
+    assert len(there) == len(here) == 40 and {r["member"] for r in there} == {"a", "b"}
+    assert there == here
+    png = tmp_path / "preview.png"
+    done = s3.cli("preview", tmp_path / "bucket", "--out", png)
+    assert done.returncode == 0, done.stderr
+    assert png.stat().st_size > 0

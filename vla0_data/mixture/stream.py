@@ -43,38 +43,51 @@ COLUMNS = (
 IN_MEMORY = 64 << 20
 
 
+# A member's shard as the cycle reads it: (path or URI, bytes, sha256), from its manifest.
+Shard = tuple[str, int, str]
+
+
+def _parquet(shard: Shard) -> Any:
+    """A shard as a ``ParquetFile``, local or in object storage (a verified one from the bytes
+    its check fetched)."""
+    from vla0_data.storage.uri import is_uri
+
+    path, _, sha256 = shard
+    if not is_uri(path):
+        import pyarrow.parquet as pq
+
+        return pq.ParquetFile(path)
+    from vla0_data.shards.remote import opened
+    from vla0_data.storage.rpath import RemotePath
+
+    return opened((RemotePath(path), sha256))
+
+
 class MemberCycle:
     """A member's split as an endless cycle of rows in stored order, read by ordinal ranges."""
 
-    def __init__(self, files: Sequence[str], columns: Sequence[str] = COLUMNS) -> None:
-        import pyarrow.parquet as pq
-
+    def __init__(self, shards: Sequence[Shard], columns: Sequence[str] = COLUMNS) -> None:
         self.columns = list(columns)
-        self._groups: list[tuple[str, int]] = []  # (file, row group)
+        self._groups: list[tuple[int, int]] = []  # (shard, row group)
         self._starts: list[int] = []
+        self._files = [_parquet(s) for s in shards]
         n = 0
-        for f in files:
-            meta = pq.read_metadata(f)
-            for g in range(meta.num_row_groups):
-                self._groups.append((f, g))
+        for k, f in enumerate(self._files):
+            for g in range(f.metadata.num_row_groups):
+                self._groups.append((k, g))
                 self._starts.append(n)
-                n += meta.row_group(g).num_rows
+                n += f.metadata.row_group(g).num_rows
         self.rows = n
-        self._open: dict[str, Any] = {}
         self._last: tuple[int, Any] = (-1, None)  # the row group read last: blocks meet inside one
-        self._small = sum(os.path.getsize(f) for f in files) <= IN_MEMORY
+        self._small = sum(size for _, size, _ in shards) <= IN_MEMORY
         self._all: Any = None
 
     def _whole(self) -> Any:
         import pyarrow as pa
-        import pyarrow.parquet as pq
 
         if self._all is None:
-            self._all = pa.concat_tables([pq.read_table(f, columns=self.columns) for f in self._files()])
+            self._all = pa.concat_tables([f.read(columns=self.columns) for f in self._files])
         return self._all
-
-    def _files(self) -> list[str]:
-        return list(dict.fromkeys(f for f, _ in self._groups))
 
     def read(self, start: int, count: int) -> Any:
         """A table of ``count`` rows from ordinal ``start`` of the cycle (wrapping round as often
@@ -90,8 +103,6 @@ class MemberCycle:
         return pa.concat_tables(parts) if len(parts) != 1 else parts[0]
 
     def _linear(self, a: int, b: int) -> list[Any]:
-        import pyarrow.parquet as pq
-
         if self._small:  # read once, then sliced: a small member repeats many times an epoch
             return [self._whole().slice(a, b - a)]
         out = []
@@ -103,10 +114,7 @@ class MemberCycle:
             if self._last[0] == k:
                 t = self._last[1]
             else:
-                pf = self._open.get(f)
-                if pf is None:
-                    pf = self._open[f] = pq.ParquetFile(f)
-                t = pf.read_row_group(g, columns=self.columns)
+                t = self._files[f].read_row_group(g, columns=self.columns)
                 self._last = (k, t)
             end = min(b, g1)
             out.append(t.slice(a - g0, end - a))
@@ -116,8 +124,8 @@ class MemberCycle:
 
 # ``datasets`` calls the generator once per block: what every block of a reader shares is kept.
 @lru_cache(maxsize=16)
-def _cycle(files: tuple[str, ...]) -> MemberCycle:
-    return MemberCycle(files)
+def _cycle(shards: tuple[Shard, ...]) -> MemberCycle:
+    return MemberCycle(shards)
 
 
 @lru_cache(maxsize=2)
@@ -148,7 +156,7 @@ def _prefixed(t: Any, prefix: str) -> Any:
 def mixture_tables(
     blocks: list[int],
     mix: Mixture,
-    files: tuple[tuple[str, ...], ...],
+    files: tuple[tuple[Shard, ...], ...],
     epochs: tuple[int, ...],
     masking: MaskingConfig | None,
     mask_seed: int,
@@ -214,13 +222,25 @@ def _common_schema() -> Any:
     return pa.schema(fields)
 
 
+def member_shards(mix: Mixture, verify: bool) -> tuple[tuple[Shard, ...], ...]:
+    """Each member's split's shards, checked as ``load_shards`` checks a shard folder's."""
+    from vla0_data.shards.load import shard_paths
+    from vla0_data.storage.rpath import path_of
+
+    out = []
+    for m in mix.members:
+        files = shard_paths(m.spec.shards, m.spec.split, verify, m.manifest)
+        entries = m.manifest.split(m.spec.split, path_of(m.spec.shards)).shards
+        out.append(tuple((f, e.bytes, e.sha256) for f, e in zip(files, entries, strict=True)))
+    return tuple(out)
+
+
 def first_rows(path: str | os.PathLike[str], n: int) -> list[dict[str, Any]]:
     """The first ``n`` rows of a mixture's epoch 0 as stored (images as bytes), for a preview."""
     from vla0_data.mixture.manifest import read_mixture
-    from vla0_data.shards.load import shard_paths
 
     mix = read_mixture(path, verify=False)
-    files = tuple(tuple(shard_paths(m.spec.shards, m.spec.split)) for m in mix.members)
+    files = member_shards(mix, verify=True)
     rows: list[dict[str, Any]] = []
     for _, t in mixture_tables(list(range(block_count(mix.plan.total))), mix, files, (0,), None, 0):
         rows += t.slice(0, n - len(rows)).to_pylist()
@@ -259,10 +279,10 @@ def load_mixture(
     from datasets.iterable_dataset import ArrowExamplesIterable
 
     from vla0_data.mixture.manifest import read_mixture
-    from vla0_data.shards.load import decoded_once, shard_paths
+    from vla0_data.shards.load import decoded_once
 
     mix = read_mixture(path, verify=False)
-    files = tuple(tuple(shard_paths(m.spec.shards, m.spec.split, verify, m.manifest)) for m in mix.members)
+    files = member_shards(mix, verify)
 
     kwargs = {
         # the one list: datasets divides it among ranks and workers

@@ -125,12 +125,12 @@ def tables(files: list[str], sha256: list[str]) -> Iterator[tuple[tuple[int, int
     read from the bytes that were verified, and ``datasets`` keys a map-style dataset's cache on
     these arguments, so a shard rewritten under the same name is never read from a stale cache."""
     shards = [(RemotePath(u), h) for u, h in zip(files, sha256, strict=True)]
-    for i, f in enumerate(concurrently(_opened, shards, in_flight=2)):
+    for i, f in enumerate(concurrently(opened, shards, in_flight=2)):
         for g in range(f.num_row_groups):
             yield (i, g), f.read_row_group(g)
 
 
-def _opened(shard: tuple[RemotePath, str]) -> Any:
+def opened(shard: tuple[RemotePath, str]) -> Any:
     """A shard as a ``ParquetFile``: its verified bytes when kept, else from the store."""
     import pyarrow as pa
     import pyarrow.parquet as pq
