@@ -115,3 +115,42 @@ def test_an_output_prefix_of_something_else_is_refused_and_left_as_it_was(s3, re
     ), line
     assert s3.keys(prefix) == ["notes.txt"]
     assert Path(s3.download(f"{prefix}/notes.txt", tmp_path / "back.txt")).read_text() == "not a conversion"
+
+
+@pytest.mark.parametrize("command", ["convert", "export"])
+def test_what_the_output_lock_meets_first_is_named_as_any_storage_failure(
+    s3, recording, spec_path, tmp_path, command
+):
+    """The lock is an output's first request (through boto3, not pyarrow): no credentials, an
+    endpoint that refuses, an http:// server named without its scheme, and a lock object that
+    is not a lock's are each one line naming the lock and the cause."""
+    local, _ = recording
+    out = f"{s3.bucket('errors')}/{command}-locked"
+    extra = ("--video", "image") if command == "export" else ()
+    no_keys = {k: v for k, v in s3.env().items() if not k.startswith("AWS_")}
+    no_keys.update(HOME=str(tmp_path), AWS_EC2_METADATA_DISABLED="true", AWS_REGION="us-east-1")
+    host = s3.endpoint.removeprefix("http://")
+    cases = [
+        (
+            no_keys,
+            (),
+            "no credentials found: set AWS_ACCESS_KEY_ID and AWS_SECRET_ACCESS_KEY, or AWS_PROFILE",
+        ),
+        (
+            s3.env(),
+            ("--storage-endpoint", f"http://127.0.0.1:{_free_port()}"),
+            "cannot reach the storage endpoint",
+        ),
+        (s3.env(), ("--storage-endpoint", host), "an http:// server named without its scheme?"),
+    ]
+    for env, flags, said in cases:
+        line = _one_line(_cli(command, local, "-p", spec_path, *extra, "--out", out, *flags, env=env))
+        assert line.startswith(f"vla0-data: error: {out}/.lock: "), line
+        assert said in line, line
+    with s3.fs.open_output_stream(f"{out.removeprefix('s3://')}/.lock") as f:
+        f.write(b"{cut sh")
+    line = _one_line(_cli(command, local, "-p", spec_path, *extra, "--out", out, env=s3.env()))
+    assert line == (
+        f"vla0-data: error: {out}/.lock: not a lock object this tool wrote (unreadable); "
+        "if no run is writing this output, delete it and run again"
+    )

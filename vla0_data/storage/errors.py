@@ -23,6 +23,15 @@ _CAUSES = (
         "access denied: check the credentials (AWS_ACCESS_KEY_ID, AWS_PROFILE) and the bucket's policy",
     ),
     (
+        ("unable to locate credentials", "no credentials", "nocredentials"),
+        "no credentials found: set AWS_ACCESS_KEY_ID and AWS_SECRET_ACCESS_KEY, or AWS_PROFILE",
+    ),
+    (
+        ("ssl connect error", "wrong version number", "ssl routines"),
+        "the TLS handshake with the storage endpoint failed: an http:// server named without its "
+        "scheme? (an endpoint without one is taken as https://)",
+    ),
+    (
         ("couldn't connect", "could not connect", "connection refused", "curl error", "timed out", "resolve"),
         "cannot reach the storage endpoint (check --storage-endpoint / VLA0_S3_ENDPOINT)",
     ),

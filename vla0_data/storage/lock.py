@@ -24,6 +24,8 @@ import socket
 import threading
 import time
 import uuid
+from collections.abc import Iterator
+from contextlib import contextmanager
 from types import TracebackType
 from typing import Any
 
@@ -62,48 +64,84 @@ def _client(endpoint: str | None, region: str) -> Any:
     return _CLIENTS[key]
 
 
+@contextmanager
+def _boto_errors() -> Iterator[None]:
+    """botocore's failures (no credentials, an endpoint that refuses, an error response) as the
+    OSError that pyarrow raises for the same failure, so that both reach the user alike."""
+    from botocore.exceptions import BotoCoreError, ClientError
+
+    try:
+        yield
+    except (BotoCoreError, ClientError) as e:
+        raise OSError(str(e)) from None
+
+
 class _Conditional:
     """Lock object I/O with S3 conditional writes (boto3)."""
 
     def __init__(self, location: str) -> None:
         from vla0_data.storage.s3 import endpoint
 
+        self.location = location
         _, path, opts = _uri.split(location)
         self.bucket, _, self.key = path.partition("/")
         region = opts.get("region") or os.environ.get("AWS_REGION") or os.environ.get("AWS_DEFAULT_REGION")
-        self.client = _client(endpoint(opts), region or "us-east-1")
+        url = endpoint(opts)
+        if url and "://" not in url:  # as pyarrow takes an endpoint without a scheme
+            url = f"https://{url}"
+        with _boto_errors():
+            self.client = _client(url, region or "us-east-1")
 
     def read(self) -> tuple[dict[str, Any], str] | None:
         from botocore.exceptions import ClientError
 
-        try:
-            r = self.client.get_object(Bucket=self.bucket, Key=self.key)
-        except ClientError as e:
-            if e.response.get("Error", {}).get("Code") in ("NoSuchKey", "404"):
-                return None
-            raise OSError(str(e)) from None
-        return json.loads(r["Body"].read()), r["ETag"]
+        with _boto_errors():
+            try:
+                r = self.client.get_object(Bucket=self.bucket, Key=self.key)
+            except ClientError as e:
+                if e.response.get("Error", {}).get("Code") in ("NoSuchKey", "404"):
+                    return None
+                raise
+            body = r["Body"].read()
+        return _parsed(body, self.location), r["ETag"]
 
     def write(self, doc: dict[str, Any], etag: str | None) -> str:
         """Create (``etag`` None) or replace the object with that ETag; Conflict otherwise."""
         from botocore.exceptions import ClientError
 
         cond = {"IfMatch": etag} if etag else {"IfNoneMatch": "*"}
-        try:
-            r = self.client.put_object(
-                Bucket=self.bucket, Key=self.key, Body=json.dumps(doc).encode(), **cond
-            )
-        except ClientError as e:
-            code = e.response.get("Error", {}).get("Code")
-            if code in ("PreconditionFailed", "ConditionalRequestConflict", "412", "409"):
-                raise Conflict from None
-            if code in ("NotImplemented", "501"):
-                raise NotImplementedError from None
-            raise OSError(str(e)) from None
+        with _boto_errors():
+            try:
+                r = self.client.put_object(
+                    Bucket=self.bucket, Key=self.key, Body=json.dumps(doc).encode(), **cond
+                )
+            except ClientError as e:
+                code = e.response.get("Error", {}).get("Code")
+                if code in ("PreconditionFailed", "ConditionalRequestConflict", "412", "409"):
+                    raise Conflict from None
+                if code in ("NotImplemented", "501"):
+                    raise NotImplementedError from None
+                raise
         return r["ETag"]
 
     def delete(self) -> None:
-        self.client.delete_object(Bucket=self.bucket, Key=self.key)
+        with _boto_errors():
+            self.client.delete_object(Bucket=self.bucket, Key=self.key)
+
+
+def _parsed(body: bytes, location: str) -> dict[str, Any]:
+    """A lock object's document; one that is not a lock's (cut short, written by another tool) is
+    refused with the way out, since no run can take it over."""
+    try:
+        doc = json.loads(body)
+    except (ValueError, UnicodeDecodeError):
+        doc = None
+    if not isinstance(doc, dict):
+        raise Vla0Error(
+            f"{_uri.display(location)}: not a lock object this tool wrote (unreadable); if no run is "
+            "writing this output, delete it and run again"
+        )
+    return doc
 
 
 class _BestEffort:
@@ -112,6 +150,7 @@ class _BestEffort:
     def __init__(self, location: str) -> None:
         from vla0_data.storage.registry import filesystem
 
+        self.location = location
         self.fs, self.path = filesystem(location)
 
     def read(self) -> tuple[dict[str, Any], str] | None:
@@ -120,7 +159,7 @@ class _BestEffort:
         if self.fs.get_file_info(self.path).type == FileType.NotFound:
             return None
         with self.fs.open_input_stream(self.path) as f:
-            doc = json.loads(f.read())
+            doc = _parsed(f.read(), self.location)
         return doc, doc.get("token", "")
 
     def write(self, doc: dict[str, Any], etag: str | None) -> str:
