@@ -228,7 +228,10 @@ def test_convert_refuses_when_every_image_is_malformed(tmp_path):
     spec = tmp_path / "spec.toml"
     SPEC.save(spec)
     code, _, err = cli("convert", bag, "-p", spec, "--out", tmp_path / "out")
-    one_line_error(code, err, "no frame could be written", "decode_error")
+    # the refusal, after the one warning (per worker) that says why the camera's images fail
+    *why, refusal = err.strip().splitlines()
+    one_line_error(code, refusal, "no frame could be written", "decode_error")
+    assert why and all("camera 'front'" in w and "corrupt or unsupported compressed image" in w for w in why)
     assert not (tmp_path / "out" / "manifest.json").exists()
 
 
