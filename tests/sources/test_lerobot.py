@@ -127,3 +127,32 @@ def test_unknown_feature_lists_what_exists(tmp_path, source_episodes):
         Vla0Error, match=r"feature\(s\) \['observation.joints'\] not in info.json; it has \['action'"
     ):
         rec.episodes(PipelineSpec(state=VectorSpec("observation.joints")))
+
+
+@pytest.mark.parametrize("declared", [30, 15])
+def test_timestamps_at_another_rate_than_fps_are_named_and_read_row_by_row(
+    tmp_path, source_episodes, declared
+):
+    """The rows were written at 15 Hz under a declared 30 fps (they would read as every other tick
+    dropped: no whole chunk) or at 30 Hz under a declared 15: inspect names the file, reading
+    warns once and takes each row as one frame at the declared fps."""
+    from vla0_data.errors import Vla0Warning
+
+    recorded = 15 if declared == 30 else 30
+    root = write_lerobot_v3(tmp_path / "ds", source_episodes, fps=recorded, image_mode="image")
+    info = json.loads((root / "meta/info.json").read_text())
+    (root / "meta/info.json").write_text(json.dumps({**info, "fps": declared}))
+    rec = open_recording(root)
+    assert rec.problems() == [
+        f"data/chunk-000/file-000.parquet: the first episode's timestamps advance at {recorded} Hz, "
+        f"info.json declares fps {declared} (its rows are read as frames at {declared} fps)"
+    ]
+    with pytest.warns(
+        Vla0Warning, match=f"advance at {recorded} Hz, info.json declares fps {declared}"
+    ) as told:
+        eps = rec.episodes()
+        assert [e.n_frames for e in eps] == list(LENGTHS)
+        assert all(np.array_equal(e.ticks(), np.arange(e.n_frames)) for e in eps)
+        assert [len(list(e.frames())) for e in eps] == list(LENGTHS)
+    assert sum("advance at" in str(w.message) for w in told) == 1
+    assert all(not e.drops.to_dict() for e in eps)

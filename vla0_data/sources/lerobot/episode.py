@@ -101,7 +101,7 @@ class LeRobotEpisode(Episode):
                 self.drops.add("episode", "length_mismatch")
             self._rows = np.arange(len(ts))
             self._row_ts = ts
-            self._positions = _grid_positions(ts, self.rec.fps)
+            self._positions = self._places(ts)
             if self._action_key is None and len(ts) > 1:  # a next state across a gap is not the next
                 across = np.append(np.diff(self._positions) != 1, False) & keep
                 self.drops.add("action", "no_next_state", int(across.sum()))
@@ -111,6 +111,27 @@ class LeRobotEpisode(Episode):
                 self._positions = np.arange(len(ts))
             self._arrays = (ts, state, action, keep)
         return self._arrays
+
+    def _places(self, ts: np.ndarray) -> np.ndarray:
+        """Each row's place on the 1/fps timeline (:func:`_grid_positions`); its row number where
+        the timestamps advance at another rate than info.json's fps. Rows 1/15 s apart under
+        fps 30 would otherwise read as every other tick dropped, and no chunk would be whole."""
+        rate = rate_disagrees(ts, self.rec.fps)
+        if rate is None:
+            return _grid_positions(ts, self.rec.fps)
+        if not self.rec.told_rate:
+            import warnings
+
+            self.rec.told_rate = True
+            warnings.warn(
+                f"{self.meta.data_file}: episode {self.index} (and any other like it): the timestamps "
+                f"advance at {rate:.4g} Hz, info.json declares fps {self.rec.fps:g}; each row is read "
+                f"as one frame at {self.rec.fps:g} fps. If {rate:.4g} Hz is the rate it was recorded "
+                "at, correct info.json's fps",
+                Vla0Warning,
+                stacklevel=2,
+            )
+        return np.arange(len(ts))
 
     def _resample(
         self, ts: np.ndarray, state: np.ndarray | None, action: np.ndarray, keep: np.ndarray
@@ -273,6 +294,25 @@ def image_bytes(cell: Any) -> bytes:
     if isinstance(cell, bytes | bytearray | memoryview):
         return bytes(cell)
     return b""
+
+
+# How far the rows' own rate may lie from info.json's fps before they are taken to disagree.
+RATE_TOLERANCE = 0.05
+
+
+def row_rate(ts: np.ndarray) -> float | None:
+    """The rate an episode's timestamps advance at (1 / their median interval); None for fewer
+    than three rows or timestamps that do not advance."""
+    d = np.diff(np.asarray(ts, dtype=np.float64))
+    if len(d) < 2 or not np.median(d) > 0:
+        return None
+    return float(1 / np.median(d))
+
+
+def rate_disagrees(ts: np.ndarray, fps: float) -> float | None:
+    """The rows' own rate where it lies more than ``RATE_TOLERANCE`` from ``fps``, else None."""
+    rate = row_rate(ts)
+    return rate if rate is not None and abs(rate - fps) > RATE_TOLERANCE * fps else None
 
 
 def _grid_positions(ts: np.ndarray, fps: float) -> np.ndarray:

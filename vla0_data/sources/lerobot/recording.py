@@ -57,6 +57,7 @@ class LeRobotRecording:
         self.features: dict[str, dict[str, Any]] = self.info["features"]
         self._problems: list[str] = odd
         self._video_hint = ""
+        self.told_rate = False  # whether an episode said its timestamps disagree with fps
         self.tasks = self._load_tasks()
         self.meta = self._load_episodes()
         self._relocate_videos()
@@ -183,6 +184,7 @@ class LeRobotRecording:
         if present:
             head = guarded(path, "data file", lambda: pf.read_row_group(0, columns=present).slice(0, 1))
             first = head.to_pylist()[0]
+        self._check_rate(pf, path)
         for name in names:
             feat = self.features[name]
             if str(feat.get("dtype")) not in _LEROBOT_DTYPES:
@@ -199,6 +201,25 @@ class LeRobotRecording:
                 self._note_once(
                     f"feature {name!r}: info.json declares shape {shape} ({want} values), {rel} holds {size}"
                 )
+
+    def _check_rate(self, pf: pq.ParquetFile, path: Path) -> None:
+        """info.json's fps against the rate the first episode's timestamps advance at."""
+        from vla0_data.sources.lerobot.episode import rate_disagrees
+
+        cols = [c for c in ("timestamp", "episode_index") if c in pf.schema_arrow.names]
+        if "timestamp" not in cols:
+            return
+        head = guarded(path, "data file", lambda: pf.read_row_group(0, columns=cols))
+        ts = head.column("timestamp").to_numpy().astype(np.float64).ravel()
+        if "episode_index" in cols:
+            ep = head.column("episode_index").to_numpy()
+            ts = ts[ep == ep[0]]
+        rate = rate_disagrees(np.sort(ts), self.fps)
+        if rate is not None:
+            self._note_once(
+                f"{path.relative_to(self.root)}: the first episode's timestamps advance at {rate:.4g} Hz, "
+                f"info.json declares fps {self.fps:g} (its rows are read as frames at {self.fps:g} fps)"
+            )
 
     def _note_once(self, text: str) -> None:
         if text not in self._problems:
