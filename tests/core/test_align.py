@@ -71,3 +71,29 @@ def test_segments():
     assert split_on_gaps(t, 3) == [(0, 2), (10, 11), (30, 30)]
     assert split_on_markers(np.array([5, 20]), 0, 40) == [(5, 19), (20, 40)]
     assert split_on_markers(np.array([]), 0, 40) == []
+
+
+def test_outside_overlap_counts_each_missing_tick_once_for_the_first_stream_without_a_message():
+    s = 10**9  # 10 Hz: a tick every 0.1 s
+    # stream 0 from 0 s to 3 s, stream 1 from 1 s to 3 s, stream 2 from 0.5 s to 2 s
+    firsts, lasts = np.array([0, s, s // 2]), np.array([3 * s, 3 * s, 2 * s])
+    before, after = al.outside_overlap(firsts, lasts, 10.0)
+    # the span is 1 s .. 2 s: the 5 ticks before 0.5 s lack streams 1 and 2 (given to 1), the 5
+    # from 0.5 s lack stream 1 alone; the 10 ticks after 2 s lack stream 2 alone
+    assert before.tolist() == [0, 10, 0] and after.tolist() == [0, 0, 10]
+    # streams that start and end together within a tick leave nothing outside
+    before, after = al.outside_overlap(np.array([0, 3 * 10**6]), np.array([s, s - 10**6]), 10.0)
+    assert before.tolist() == after.tolist() == [0, 0]
+
+
+@given(st.lists(st.tuples(st.integers(0, 5000), st.integers(0, 5000)), min_size=1, max_size=5))
+def test_outside_overlap_counts_the_ticks_of_the_whole_span_that_the_overlap_lacks(spans):
+    firsts = np.array([min(a, b) for a, b in spans]) * 10**6
+    lasts = np.array([max(a, b) for a, b in spans]) * 10**6
+    if firsts.max() > lasts.min():
+        return  # no overlap: the recording is refused before this
+    before, after = al.outside_overlap(firsts, lasts, 30.0)
+    period = 1e9 / 30
+    assert before.sum() == int(np.floor((firsts.max() - firsts.min()) / period + 1e-9))
+    assert after.sum() == int(np.floor((lasts.max() - lasts.min()) / period + 1e-9))
+    assert (before[firsts == firsts.min()] == 0).all() and (after[lasts == lasts.max()] == 0).all()

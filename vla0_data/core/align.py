@@ -55,6 +55,25 @@ def make_ticks(start_ns: int, end_ns: int, fps: float) -> np.ndarray:
     return start_ns + np.round(np.arange(n) * (1e9 / fps)).astype(np.int64)
 
 
+def outside_overlap(firsts: np.ndarray, lasts: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray]:
+    """The ticks a timeline would have outside the span every stream covers (from the last first
+    message to the first last one), on the same grid: those before it, each counted for the first
+    stream (in the order given) that has no message yet, and those after it, for the first that
+    has none any more. Two arrays of counts per stream: (before the span, after it)."""
+    f = np.asarray(firsts, dtype=np.int64)
+    last = np.asarray(lasts, dtype=np.int64)
+    period = 1e9 / fps
+    start, end = int(f.max()), int(last.min())
+    before = np.arange(1, int(np.floor((start - f.min()) / period + 1e-9)) + 1)
+    after = np.arange(1, int(np.floor((last.max() - end) / period + 1e-9)) + 1)
+    lead = start - np.round(before * period).astype(np.int64)
+    trail = end + np.round(after * period).astype(np.int64)
+    n = len(f)
+    lead_by = np.argmax(f[None, :] > lead[:, None], axis=1) if len(lead) else np.zeros(0, np.int64)
+    trail_by = np.argmax(last[None, :] < trail[:, None], axis=1) if len(trail) else np.zeros(0, np.int64)
+    return np.bincount(lead_by, minlength=n), np.bincount(trail_by, minlength=n)
+
+
 def align_indices(ticks: np.ndarray, times: np.ndarray, policy: AlignPolicy) -> tuple[np.ndarray, np.ndarray]:
     """Index of the message serving each tick (-1 if none) and a reason code per tick.
 

@@ -390,6 +390,9 @@ def _episodes_from_streams(tl: _Timeline, markers: list[int], drops: Drops) -> l
         raise Vla0Error(f"{rec.path}: stream(s) {', '.join(empty)} have no messages")
     start = max(int(t[0]) for t in all_times)
     end = min(int(t[-1]) for t in all_times)
+    ep_drops = Drops()
+    ep_drops.update(drops)
+    _count_outside_overlap(tl, ep_drops)
     ref = arrays["state"][0] if "state" in arrays else arrays["action"][0]
     if spec.episodes.split == "file":
         segments = [(start, end)]
@@ -400,8 +403,6 @@ def _episodes_from_streams(tl: _Timeline, markers: list[int], drops: Drops) -> l
             raise Vla0Error(f"{rec.path}: marker topic {spec.episodes.marker_topic!r} has no messages")
         segments = split_on_markers(np.asarray(markers), int(ref[0]), int(ref[-1]))
     episodes = []
-    ep_drops = Drops()
-    ep_drops.update(drops)
     for seg_start, seg_end in segments:
         s = max(seg_start, start)
         e = min(seg_end, end)
@@ -420,6 +421,22 @@ def _episodes_from_streams(tl: _Timeline, markers: list[int], drops: Drops) -> l
     elif segments:
         raise Vla0Error(f"{rec.path}: no episode has a usable frame; dropped: {ep_drops.to_dict()}")
     return episodes
+
+
+def _count_outside_overlap(tl: _Timeline, drops: Drops) -> None:
+    """The timeline runs while every stream a frame needs has messages: from the last stream's
+    first message to the first stream's last. What a timeline over the whole recording would
+    have had before and after that is counted (``before_first``, ``after_last``), for the stream
+    that was missing, in the order the ticks are judged (state, action, cameras)."""
+    streams = [(role, t) for role, (t, _) in tl.arrays.items() if role in ("state", "action")]
+    streams.sort(key=lambda s: s[0] != "state")
+    streams += [(f"camera:{c.name}", tl.cam_arrays[c.name][0]) for c in tl.spec.cameras]
+    lead, trail = al.outside_overlap(
+        np.array([int(t[0]) for _, t in streams]), np.array([int(t[-1]) for _, t in streams]), tl.spec.fps
+    )
+    for (name, _), n_before, n_after in zip(streams, lead.tolist(), trail.tolist(), strict=True):
+        drops.add(name, "before_first", n_before)
+        drops.add(name, "after_last", n_after)
 
 
 def _align_segment(tl: _Timeline, start: int, end: int, index: int) -> MessageEpisode | None:
