@@ -332,6 +332,24 @@ def test_fps_above_the_state_rate_warns_and_counts_repeated_ticks(tmp_path):
     assert json.loads((tmp_path / "o30" / "manifest.json").read_text())["counts"]["repeated"] == {}
 
 
+def test_fps_above_a_cameras_rate_warns_and_counts_its_repeated_images(tmp_path):
+    """A 15 Hz camera at 30 fps shows each image on two frames: counted and said, as for a state."""
+    bag = write_ros2_bag(
+        tmp_path / "slow", SynthConfig(duration_s=2.0, joint_hz=200.0, camera_hz=15.0, image_size=(32, 24))
+    )
+    spec = tmp_path / "spec.toml"
+    SPEC.with_overrides(fps=30.0).save(spec)
+    code, _, err = cli("convert", bag, "-p", spec, "--out", tmp_path / "o")
+    assert code == 0, err
+    m = json.loads((tmp_path / "o" / "manifest.json").read_text())
+    frames = m["counts"]["frames"]["train"] + m["counts"]["frames"]["val"]
+    assert 0.4 * frames <= m["counts"]["repeated"]["camera:front"] <= 0.6 * frames, (m["counts"], frames)
+    assert "repeat the previous camera:front message" in err and "those images carry no new" in err
+    code, _, err = cli("convert", bag, "-p", spec, "--fps", "15", "--out", tmp_path / "o15")
+    assert code == 0 and "warning" not in err
+    assert json.loads((tmp_path / "o15" / "manifest.json").read_text())["counts"]["repeated"] == {}
+
+
 # -- damaged files name themselves --------------------------------------------------------------------
 
 

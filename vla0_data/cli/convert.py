@@ -169,7 +169,8 @@ def convert(
     for stream, n in m.counts.repeated.items():
         warnings.warn(
             f"{n} frame(s) repeat the previous {stream} message: --fps {m.fps:g} is "
-            f"above the {stream} stream's rate, so those vectors carry no new information",
+            f"above the {stream} stream's rate, so those "
+            f"{'images' if stream.startswith('camera:') else 'vectors'} carry no new information",
             Vla0Warning,
             stacklevel=1,
         )

@@ -480,6 +480,10 @@ def _align_segment(tl: _Timeline, start: int, end: int, index: int) -> MessageEp
             n = _repeated_ticks(ticks[kept], arrays[role][0], vec.align.policy(), spec.fps, start, end)
             if n:
                 repeated[role] = n
+    for c in spec.cameras:  # a 15 Hz wrist camera at --fps 30 shows each image twice
+        n = _repeated_ticks(ticks[kept], cam_arrays[c.name][0], c.align.policy(), spec.fps, start, end)
+        if n:
+            repeated[f"camera:{c.name}"] = n
     state_names = tl.names.get("state", ())
     action_names = (
         tl.names["action"] if "action" in tl.names else derived_names(state_names, spec.action.source)
