@@ -56,11 +56,60 @@ def test_truncated_mcap(tmp_path, fraction):
     assert 0 < sum(map(len, frames)) < 16
 
 
+@pytest.mark.parametrize(
+    "kind", ["ros2-folder", "ros2-file", "foxglove-zstd", "foxglove-lz4", "foxglove-none"]
+)
+def test_a_recording_killed_mid_file_is_read_up_to_the_cut(tmp_path, kind):
+    """A recorder killed before it closed its MCAP (no summary, no footer, the last chunk cut, and
+    for rosbag2 no metadata.yaml): what precedes the cut is read, from a repaired copy that is
+    gone from the disk once opened, and its frames are the whole recording's first ones."""
+    import glob
+    import tempfile
+
+    from vla0_data.errors import Vla0Warning
+
+    cfg = replace(CFG, duration_s=8.0, image_size=(160, 120))
+    if kind.startswith("foxglove"):  # the cut falls inside a chunk of each compression
+        whole = write_foxglove_mcap(tmp_path / "whole.mcap", cfg, compression=kind.split("-")[1])
+        spec = PipelineSpec(
+            fps=10.0,
+            cameras=(CameraSpec("front", "/camera/front"),),
+            state=VectorSpec("/joints", kind="fields", paths=("positions",)),
+        )
+        killed, store = tmp_path / "killed.mcap", tmp_path / "killed.mcap"
+        killed.write_bytes(whole.read_bytes())
+    else:
+        whole, spec = write_ros2_bag(tmp_path / "whole", cfg), ROS_SPEC
+        killed = tmp_path / "killed"
+        killed.mkdir()
+        store = killed / next(whole.glob("*.mcap")).name
+        store.write_bytes(next(whole.glob("*.mcap")).read_bytes())
+        if kind == "ros2-file":
+            killed = store
+    store.write_bytes(store.read_bytes()[: store.stat().st_size * 6 // 10])
+    before = set(glob.glob(f"{tempfile.gettempdir()}/vla0-repaired-*"))
+    with pytest.warns(Vla0Warning, match=rf"{store.name}: cut short .* from a repaired copy"):
+        (ep,), (frames,) = read_all(killed, spec)
+    assert set(glob.glob(f"{tempfile.gettempdir()}/vla0-repaired-*")) == before
+    (intact,), (intact_frames,) = read_all(whole, spec)
+    k = ep.n_frames
+    assert 0.3 * intact.n_frames < k < intact.n_frames and len(frames) == k
+    assert np.array_equal(ep.ticks(), intact.ticks()[:k])
+    assert np.array_equal(ep.states(), intact.states()[:k]) and np.array_equal(
+        ep.actions(), intact.actions()[:k]
+    )
+    assert [camera_index(f.images["front"]) for f in frames] == [
+        camera_index(f.images["front"]) for f in intact_frames[:k]
+    ]
+    assert ep.drops.to_dict().get("camera:front", {}).get("decode_error", 0) == 0
+
+
 def test_truncated_ros2_bag_storage(tmp_path):
     bag = write_ros2_bag(tmp_path / "bag", CFG)
     store = next(bag.glob("*.mcap"))
     store.write_bytes(store.read_bytes()[: store.stat().st_size // 2])
-    with pytest.raises(Vla0Error, match="bag"):
+    # rosbag2 writes metadata.yaml once every file is closed: a file it lists as whole was cut later
+    with pytest.raises(Vla0Error, match=rf"{store.name} is cut short .* metadata\.yaml lists it as whole"):
         read_all(bag)
 
 

@@ -37,10 +37,11 @@ def _open_mcap(path: str | os.PathLike[str], msg_files: tuple[str, ...]) -> Reco
 
 
 def _ros2_mcap(p: Path) -> bool:
-    from vla0_data.sources.mcap_backend import McapBackend
+    """Whether the MCAP file's header names the ros2 profile (its first record: a file cut short
+    is told by it too, without being read whole)."""
+    from vla0_data.sources.mcap_backend import header_profile
 
-    with McapBackend(p) as b:
-        return b.profile == "ros2"
+    return header_profile(p) == "ros2"
 
 
 register(

@@ -52,11 +52,16 @@ class McapBackend(Backend):
     def __init__(self, path: str | os.PathLike[str]) -> None:
         from mcap.reader import make_reader
 
+        from vla0_data.sources.salvage import repaired
+
         self.path = path.uri if isinstance(path, RemotePath) else str(path)  # a URI keeps its options
         try:
-            self._file = path_of(path).open("rb")  # closed in close(); a URI's reads are ranged GETs
+            with repaired([path_of(path)]) as (readable,):  # cut short: its repaired copy
+                self._file = readable.open("rb")  # closed in close(); a URI's reads are ranged GETs
             self._reader = make_reader(self._file, validate_crcs=True)
             self._header = self._reader.get_header()
+        except RecordingError:
+            raise
         except Exception as e:
             raise RecordingError(f"{path}: cannot open as MCAP: {_short(e)}") from None
         try:
@@ -160,6 +165,19 @@ class McapBackend(Backend):
 
     def close(self) -> None:
         self._file.close()
+
+
+def header_profile(path: Any) -> str | None:
+    """The profile in an MCAP file's header record, its first; None where it has none."""
+    from mcap.records import Header
+    from mcap.stream_reader import StreamReader
+
+    try:
+        with path_of(path).open("rb") as f:
+            first = next(iter(StreamReader(f).records), None)
+    except Exception as e:
+        raise RecordingError(f"{path}: cannot open as MCAP: {_short(e)}") from None
+    return first.profile if isinstance(first, Header) else None
 
 
 def _time_range(start_ns: int | None, stop_ns: int | None) -> dict[str, int]:

@@ -14,6 +14,7 @@ from typing import Any
 from vla0_data.errors import Vla0Error, Vla0Warning
 from vla0_data.sources.backend import Backend, RecordingError, TopicInfo
 from vla0_data.sources.backend import short_error as _short
+from vla0_data.sources.salvage import cut_short, repaired
 from vla0_data.storage.rpath import RemotePath, path_of
 
 
@@ -114,6 +115,22 @@ class _DefaultTypes:
         return self.store().fielddefs
 
 
+def _cut_short(paths: list[Any]) -> str:
+    """Which storage file of a bag that has its metadata is cut short, as the reason it does not
+    open (rosbag2 writes metadata.yaml after closing every file: such a file was damaged later,
+    and is not repaired behind the metadata's back)."""
+    files = [
+        f for p in paths if isinstance(p, Path) for f in ([p] if p.is_file() else sorted(p.glob("*.mcap")))
+    ]
+    cut = [f for f in files if cut_short(f)]
+    if not cut:
+        return ""
+    return (
+        f"{cut[0].name} is cut short (it ends without the summary an MCAP writer adds when it closes "
+        "the file); the bag's metadata.yaml lists it as whole"
+    )
+
+
 class RosbagsBackend(Backend):
     """ROS 1 ``.bag``, ROS 2 bag folders (sqlite3 or MCAP storage, split), bare ``.db3``/``.mcap``."""
 
@@ -137,11 +154,17 @@ class RosbagsBackend(Backend):
             link.symlink_to(paths[0].resolve(), target_is_directory=True)
             paths = [link]
         try:
-            self._reader = AnyReader(paths, default_typestore=defaults)
-            self._reader.open()
+            with repaired(paths) as readable:  # a storage file cut short: its repaired copy
+                self._reader = AnyReader(readable, default_typestore=defaults)
+                self._reader.open()
+        except RecordingError:
+            self._remove_alias()
+            raise
         except Exception as e:  # rosbags raises many reader error types; all mean "cannot open"
             self._remove_alias()
-            raise RecordingError(f"{path}: cannot open as a ROS bag: {_short(e)}") from None
+            raise RecordingError(
+                f"{path}: cannot open as a ROS bag: {_cut_short(paths) or _short(e)}"
+            ) from None
         self._ros1 = not self._reader.is2
         if msg_files and self._reader.is2:
             # a bag that carries definitions gets a typestore of its own, built from them alone:
