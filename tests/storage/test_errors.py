@@ -50,6 +50,10 @@ def test_a_missing_bucket_and_a_missing_key_are_named(s3, recording):
     assert line == "vla0-data: error: s3://no-such-bucket/run.bag: no such bucket 'no-such-bucket'"
     line = _one_line(_cli("inspect", "s3://errors/missing.bag", env=s3.env()))
     assert line == "vla0-data: error: s3://errors/missing.bag: no such object or prefix"
+    # the endpoint given on the command line travels with the URI, but is no part of its name
+    env = {k: v for k, v in s3.env().items() if k != "VLA0_S3_ENDPOINT"}
+    line = _one_line(_cli("inspect", "s3://errors/missing.bag", "--storage-endpoint", s3.endpoint, env=env))
+    assert line == "vla0-data: error: s3://errors/missing.bag: no such object or prefix"
 
 
 def test_an_unreachable_endpoint_is_named_and_the_output_already_there_is_kept(

@@ -209,6 +209,9 @@ def test_export_and_stats_to_s3_write_the_local_bytes(s3, bags, tmp_path):
     assert _tree(s3.download(f"{prefix}/ds", tmp_path / "ds-back")) == _tree(tmp_path / "ds")
     again = s3.cli("export", *bags, "-p", spec_path, "--out", f"{prefix}/ds")
     assert again.returncode == 2 and "s3://outputs/ds already holds a dataset" in again.stderr
+    from vla0_data.storage.commit import staging_dir
+
+    assert not staging_dir(f"{prefix}/ds").exists()  # refused before building: nothing left behind
     for out in (tmp_path / "stats.json", f"{prefix}/stats.json"):
         r = s3.cli("stats", *bags, "-p", spec_path, "--out", out)
         assert r.returncode == 0, r.stderr

@@ -23,6 +23,7 @@ from vla0_data.io.folders import MANIFEST, WORK
 from vla0_data.io.paths import check_recording_path
 from vla0_data.sources import registry
 from vla0_data.storage.rpath import list_in_look, one_look, path_of
+from vla0_data.storage.uri import display
 
 if TYPE_CHECKING:
     from vla0_data.sources.backend import RecordingError
@@ -58,9 +59,10 @@ def naming(path: str | os.PathLike[str]) -> Iterator[None]:
     try:
         yield
     except Vla0Error as e:
-        if str(path) in str(e):
+        shown = display(str(path))  # a URI as errors name it: without the options it travels with
+        if str(path) in str(e) or shown in str(e):
             raise
-        raise type(e)(f"{path}: {e}") from None  # the same kind of error (a refusal stays one)
+        raise type(e)(f"{shown}: {e}") from None  # the same kind of error (a refusal stays one)
 
 
 def detect_format(path: str | os.PathLike[str]) -> str:

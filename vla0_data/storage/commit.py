@@ -18,6 +18,7 @@ folder is removed once the manifest is published.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import queue
@@ -219,11 +220,17 @@ def publish(
 @contextmanager
 def staged(location: str, what: str) -> Iterator[tuple[Path, PrefixLock]]:
     """Hold the prefix's lock and a staging folder for building an output for ``location``; the
-    folder is removed on success and kept (for the rerun to resume) on failure."""
+    folder is removed on success and kept (for the rerun to resume) on failure, unless it is
+    empty: a run refused before it built anything leaves nothing behind."""
     folder = staging_dir(location)
     with PrefixLock(location, what) as lock:
         folder.mkdir(parents=True, exist_ok=True)
-        yield folder, lock
+        try:
+            yield folder, lock
+        except BaseException:
+            with contextlib.suppress(OSError):  # not empty: kept for the rerun
+                folder.rmdir()
+            raise
     shutil.rmtree(folder, ignore_errors=True)
 
 
