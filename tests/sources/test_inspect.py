@@ -100,3 +100,54 @@ def test_rates_leave_out_a_dropout_and_count_a_doubled_instant_once(tmp_path):
     assert "'/joints': 1000 message(s) logged at the same instant" in problem
     spec = suggest_spec(bag).spec
     assert spec.fps == 30 and spec.cameras[0].align.max_age_ms == 100  # the stall is a gap, not jitter
+
+
+def _velocities_only(ts):
+    """A 50 Hz JointState stream of a driver that reports velocities alone, and a camera."""
+    import io
+
+    import numpy as np
+    from PIL import Image
+
+    from vla0_data.testing.recordings import compressed_image_msg
+
+    T = ts.types
+    buf = io.BytesIO()
+    Image.new("RGB", (32, 24), (0, 0, 200)).save(buf, "JPEG")
+    out = []
+    for i in range(100):
+        stamp = T["builtin_interfaces/msg/Time"](sec=1 + i // 50, nanosec=(i % 50) * 20_000_000)
+        msg = T["sensor_msgs/msg/JointState"](
+            header=T["std_msgs/msg/Header"](stamp=stamp, frame_id=""),
+            name=["a", "b"],
+            position=np.zeros(0),
+            velocity=np.array([i, -i], float),
+            effort=np.zeros(0),
+        )
+        out.append(("/joint_states", "sensor_msgs/msg/JointState", 10**9 + i * 20_000_000, msg))
+    for i in range(20):
+        t = 1 + i / 10
+        msg = compressed_image_msg(ts, t, "cam", buf.getvalue(), "jpeg", False)
+        out.append(("/cam", "sensor_msgs/msg/CompressedImage", round(t * 1e9) + 1, msg))
+    return sorted(out, key=lambda m: m[2])
+
+
+def test_a_joint_stream_without_positions_is_read_from_its_filled_array(tmp_path):
+    from vla0_data.config.pipeline import VectorSpec
+    from vla0_data.errors import Vla0Error
+    from vla0_data.sources.suggest import suggest_spec
+    from vla0_data.testing.recordings import write_ros2_messages
+
+    bag = write_ros2_messages(tmp_path / "bag", _velocities_only)
+    suggestion = suggest_spec(bag)
+    assert suggestion.spec.state.field == "velocity"
+    assert any(
+        "/joint_states: its messages carry no positions; field = 'velocity'" in n for n in suggestion.notes
+    )
+    (ep,) = open_recording(bag).episodes(suggestion.spec)
+    assert ep.states()[:, 0].max() > 0 and (ep.states()[:, 1] <= 0).all()
+    spec = PipelineSpec(fps=10.0, state=VectorSpec("/joint_states"))
+    with pytest.raises(
+        Vla0Error, match=r"2 joint names but 0 position values \(its velocity has 2: set field = 'velocity'\)"
+    ):
+        open_recording(bag).episodes(spec)

@@ -143,7 +143,17 @@ def _joint_state(first: Any, where: str, joints: Sequence[str], field: str) -> t
     names = [str(n) for n in resolve_path(first, "name")]
     values = _numeric(resolve_path(first, field), f"{where} field {field!r}")
     if names and len(names) != len(values):
-        raise Vla0Error(f"{where}: {len(names)} joint names but {len(values)} {field} values")
+        other = [
+            f
+            for f in ("position", "velocity", "effort")
+            if f != field and len(getattr(first, f, ())) == len(names)
+        ]
+        hint = (
+            f" (its {other[0]} has {len(names)}: set field = {other[0]!r})"
+            if other and not len(values)
+            else ""
+        )
+        raise Vla0Error(f"{where}: {len(names)} joint names but {len(values)} {field} values{hint}")
     if not joints and names:
         # The first message's joints, found by name in every message: a publisher may list its
         # joints in another order later (a driver restarted, two publishers on one topic).

@@ -95,9 +95,14 @@ def _suggest_from_streams(rec: Recording, streams: list[StreamInfo]) -> Suggesti
     if not cams:
         notes.append("no camera topic found: add a [[cameras]] entry; VLA-0 rows need an image")
     align = _hold(periods.get(state.name))
-    state_vec = VectorSpec(state.name, align=align)
+    state_vec = VectorSpec(state.name, align=align, field=_joint_field(rec, state, notes))
     action = (
-        ActionSpec("topic", VectorSpec(command.name, align=_hold(periods.get(command.name))))
+        ActionSpec(
+            "topic",
+            VectorSpec(
+                command.name, align=_hold(periods.get(command.name)), field=_joint_field(rec, command, notes)
+            ),
+        )
         if command
         else ActionSpec("next_state")
     )
@@ -134,6 +139,23 @@ def _suggest_from_streams(rec: Recording, streams: list[StreamInfo]) -> Suggesti
 _COUNTER = re.compile(
     r"(^|[._])(episode|frame|index|idx|task|timestamp|time|stamp|step|seq|count)s?([._]|$)", re.I
 )
+
+
+def _joint_field(rec: Recording, stream: StreamInfo, notes: list[str]) -> str | None:
+    """The JointState array that holds the values: None (position) where it is filled, else the
+    first of velocity and effort that is, said in a note; a driver that reports only velocities
+    leaves position empty."""
+    if stream.role != "joints":
+        return None
+    first = next(iter(rec.backend.iter_raw([stream.name])), None)
+    if first is None:
+        return None
+    msg = rec.backend.decode(first[0], first[2])
+    filled = [f for f in ("position", "velocity", "effort") if len(getattr(msg, f, ())) > 0]
+    if not filled or filled[0] == "position":
+        return None
+    notes.append(f"{stream.name}: its messages carry no positions; field = {filled[0]!r}, its filled array")
+    return filled[0]
 
 
 def _table_fields(
