@@ -122,5 +122,6 @@ def test_warnings_from_workers_read_as_ours(tmp_path, how):
     )
     assert proc.returncode == 0, proc.stderr
     lines = [ln for ln in proc.stderr.splitlines() if "metadata.yaml" in ln]
-    assert lines and all(ln.startswith("vla0-data: warning: ") for ln in lines), proc.stderr
+    # said once, though the command and both workers open the bag
+    assert len(lines) == 1 and lines[0].startswith("vla0-data: warning: "), proc.stderr
     assert "Vla0Warning" not in proc.stderr

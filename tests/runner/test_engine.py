@@ -271,3 +271,46 @@ def test_a_discarded_pool_is_down_before_the_process_exits():
     )
     assert proc.returncode == 0, proc.stderr
     assert "Traceback" not in proc.stderr, proc.stderr
+
+
+def warn_and_square(x: int) -> int:
+    import warnings
+
+    from vla0_data.errors import Vla0Warning
+
+    warnings.warn("every worker says this", Vla0Warning, stacklevel=1)
+    warnings.warn(f"task {x} says this", Vla0Warning, stacklevel=1)
+    return x * x
+
+
+def test_our_warnings_in_workers_reach_the_caller_and_a_text_is_said_once(tmp_path):
+    """Each worker would say what the others say for the same recording: they hand their warnings
+    to the caller, which shows each text once, as one line."""
+    script = tmp_path / "run.py"
+    script.write_text(
+        "from tests.runner.test_engine import warn_and_square\n"
+        "from vla0_data.cli.entry import show_warnings_as_ours\n"
+        "from vla0_data.runner.engine import run_tasks\n"
+        "if __name__ == '__main__':\n"
+        "    show_warnings_as_ours()\n"
+        "    print(run_tasks(warn_and_square, list(range(6)), 'local', 2))\n"
+    )
+    from tests import procs
+    from tests.conftest import ROOT
+
+    r = procs.run(
+        [sys.executable, str(script)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=ROOT,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+    )
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "[0, 1, 4, 9, 16, 25]"
+    lines = r.stderr.strip().splitlines()
+    assert lines.count("vla0-data: warning: every worker says this") == 1
+    assert sorted(x for x in lines if "task" in x) == [
+        f"vla0-data: warning: task {x} says this" for x in range(6)
+    ]
+    assert len(lines) == 7, r.stderr

@@ -21,14 +21,19 @@ from vla0_data.errors import Terminated, Vla0Warning
 
 
 def show_warnings_as_ours() -> None:
-    """Our warnings as one line each (``vla0-data: warning: ...``); others as Python shows them."""
+    """Our warnings as one line each (``vla0-data: warning: ...``), each text once however many
+    places (this process's readers, the workers' through the pool) give it; others as Python
+    shows them."""
     python_show = warnings.showwarning
     if getattr(python_show, "_vla0", False):
         return
+    shown: set[str] = set()
 
     def show(message, category, filename, lineno, file=None, line=None) -> None:
         if issubclass(category, Vla0Warning):
-            print(f"vla0-data: warning: {message}", file=sys.stderr, flush=True)
+            if str(message) not in shown:
+                shown.add(str(message))
+                print(f"vla0-data: warning: {message}", file=sys.stderr, flush=True)
         else:
             python_show(message, category, filename, lineno, file, line)
 

@@ -143,8 +143,13 @@ def _worker_up(pool: ProcessPoolExecutor) -> bool:
 
 
 def _forked(pool: ProcessPoolExecutor) -> bool:
-    """Whether every worker process of ``pool`` has been forked (they are up moments later)."""
+    """Whether every worker process of ``pool`` has been forked (they are up moments later): by
+    the starting thread, or by this thread's own submits in between (a pool forks a worker per
+    submit while it has fewer than its maximum), whichever came first."""
     starter = _STARTERS.get(pool)
+    processes = getattr(pool, "_processes", None)  # the executor's own count, as it forks them
+    if processes is not None and len(processes) >= getattr(pool, "_max_workers", 0) > 0:
+        return True
     return starter is None or not starter.is_alive()
 
 
@@ -217,6 +222,7 @@ def _worker_init(owner: int, storage: tuple[tuple[str, str | None], ...] = ()) -
 
     gc.freeze()
     exit_with(owner)
+    _collect_warnings()
 
     pa.set_cpu_count(1)
     pa.set_io_thread_count(1)
@@ -405,19 +411,54 @@ class _RemoteTraceback(Exception):
         return str(self.args[0])
 
 
+# Our warnings a worker has given since its last result, sent with the next one.
+_TOLD: list[str] = []
+
+
+def _collect_warnings() -> None:
+    """In a worker, keep our warnings for the caller instead of printing them: each worker would
+    print what the others (and the caller) print for the same recording, so a two-worker run
+    said every warning three times. The caller gives each text once (:func:`_outcome`)."""
+    import warnings
+
+    from vla0_data.errors import Vla0Warning
+
+    shown = warnings.showwarning
+
+    def keep(message, category, filename, lineno, file=None, line=None) -> None:
+        if issubclass(category, Vla0Warning):
+            _TOLD.append(str(message))
+        else:
+            shown(message, category, filename, lineno, file, line)
+
+    keep._vla0 = True  # type: ignore[attr-defined]  # not wrapped again by show_warnings_as_ours
+    warnings.showwarning = keep
+
+
 def _pickled_call(fn: Callable[[Any], Any], task: Any) -> bytes:
     try:
-        value = fn(task)
+        value: Any = fn(task)
     except Exception as e:
-        try:
-            return pickle.dumps(_Raised(e, "".join(traceback.format_exception(e))), pickle.HIGHEST_PROTOCOL)
-        except Exception:  # an error that cannot be pickled: the pool reports it as it can
-            raise e from None
-    return pickle.dumps(value, pickle.HIGHEST_PROTOCOL)
+        value = _Raised(e, "".join(traceback.format_exception(e)))
+    told = _TOLD.copy()
+    _TOLD.clear()
+    try:
+        return pickle.dumps((value, told), pickle.HIGHEST_PROTOCOL)
+    except Exception:  # an error that cannot be pickled: the pool reports it as it can
+        if isinstance(value, _Raised):
+            raise value.error from None
+        raise
 
 
 def _outcome(fut: Future[bytes]) -> Any:
-    got = pickle.loads(fut.result())
+    got, told = pickle.loads(fut.result())
+    if told:
+        import warnings
+
+        from vla0_data.errors import Vla0Warning
+
+        for text in told:  # once each: the default filter shows a text once from here
+            warnings.warn(text, Vla0Warning, stacklevel=1)
     if isinstance(got, _Raised):
         got.error.__cause__ = _RemoteTraceback(got.trace)
         raise got.error
