@@ -226,3 +226,22 @@ def test_a_mixture_streams_each_image_decoded_once(mixture, image_opens):
     rows = [[np.asarray(im) for im in row["images"]] for row in load_shards(mixture, masking=None)]
     assert rows and all(len(r) == 1 for r in rows)
     assert image_opens[0] == len(rows)
+
+
+def test_a_member_read_shard_by_shard_gives_the_rows_of_one_held_whole(mixture, epoch0, members, monkeypatch):
+    """A member too large to hold (over ``IN_MEMORY``) is read shard by shard, row group by row
+    group, one shard open at a time: the same epoch, row for row, as members held whole."""
+    from vla0_data.mixture import stream
+    from vla0_data.shards.load import shard_paths
+
+    assert any(len(shard_paths(p)) > 1 for p in members.values())  # reads cross shard ends
+    stream._cycle.cache_clear()
+    monkeypatch.setattr(stream, "IN_MEMORY", 0)
+    opened = []
+    real = stream._parquet
+    monkeypatch.setattr(stream, "_parquet", lambda s: opened.append(s[0]) or real(s))
+    try:
+        assert list(load_shards(mixture, masking=None)) == epoch0
+    finally:
+        stream._cycle.cache_clear()
+    assert opened and set(opened) <= {f for p in members.values() for f in shard_paths(p)}

@@ -43,8 +43,8 @@ COLUMNS = (
 IN_MEMORY = 64 << 20
 
 
-# A member's shard as the cycle reads it: (path or URI, bytes, sha256), from its manifest.
-Shard = tuple[str, int, str]
+# A member's shard as the cycle reads it: (path or URI, rows, bytes, sha256), from its manifest.
+Shard = tuple[str, int, int, str]
 
 
 def _parquet(shard: Shard) -> Any:
@@ -52,7 +52,7 @@ def _parquet(shard: Shard) -> Any:
     its check fetched)."""
     from vla0_data.storage.uri import is_uri
 
-    path, _, sha256 = shard
+    path, _, _, sha256 = shard
     if not is_uri(path):
         import pyarrow.parquet as pq
 
@@ -64,29 +64,28 @@ def _parquet(shard: Shard) -> Any:
 
 
 class MemberCycle:
-    """A member's split as an endless cycle of rows in stored order, read by ordinal ranges."""
+    """A member's split as an endless cycle of rows in stored order, read by ordinal ranges.
+
+    The shards' rows come from the manifest, so nothing is opened before it is read; one shard
+    is open at a time (a reader goes through a member's shards in order)."""
 
     def __init__(self, shards: Sequence[Shard], columns: Sequence[str] = COLUMNS) -> None:
         self.columns = list(columns)
-        self._groups: list[tuple[int, int]] = []  # (shard, row group)
-        self._starts: list[int] = []
-        self._files = [_parquet(s) for s in shards]
-        n = 0
-        for k, f in enumerate(self._files):
-            for g in range(f.metadata.num_row_groups):
-                self._groups.append((k, g))
-                self._starts.append(n)
-                n += f.metadata.row_group(g).num_rows
-        self.rows = n
-        self._last: tuple[int, Any] = (-1, None)  # the row group read last: blocks meet inside one
-        self._small = sum(size for _, size, _ in shards) <= IN_MEMORY
+        self._shards = list(shards)
+        self._starts = [0]  # each shard's first ordinal
+        for _, rows, _, _ in self._shards[:-1]:
+            self._starts.append(self._starts[-1] + rows)
+        self.rows = sum(rows for _, rows, _, _ in self._shards)
+        self._open: tuple[int, Any, list[int]] = (-1, None, [])  # shard, file, row groups' starts
+        self._last: tuple[tuple[int, int], Any] = ((-1, -1), None)  # the row group read last
+        self._small = sum(size for _, _, size, _ in self._shards) <= IN_MEMORY
         self._all: Any = None
 
     def _whole(self) -> Any:
         import pyarrow as pa
 
         if self._all is None:
-            self._all = pa.concat_tables([f.read(columns=self.columns) for f in self._files])
+            self._all = pa.concat_tables([_parquet(s).read(columns=self.columns) for s in self._shards])
         return self._all
 
     def read(self, start: int, count: int) -> Any:
@@ -102,23 +101,29 @@ class MemberCycle:
             pos = 0
         return pa.concat_tables(parts) if len(parts) != 1 else parts[0]
 
+    def _file(self, k: int) -> tuple[Any, list[int]]:
+        """Shard ``k`` opened, with its row groups' first ordinals (and the end)."""
+        if self._open[0] != k:
+            f = _parquet(self._shards[k])
+            starts = [self._starts[k]]
+            for g in range(f.metadata.num_row_groups):
+                starts.append(starts[-1] + f.metadata.row_group(g).num_rows)
+            self._open = (k, f, starts)
+        return self._open[1], self._open[2]
+
     def _linear(self, a: int, b: int) -> list[Any]:
         if self._small:  # read once, then sliced: a small member repeats many times an epoch
             return [self._whole().slice(a, b - a)]
         out = []
-        k = bisect.bisect_right(self._starts, a) - 1
         while a < b:
-            f, g = self._groups[k]
-            g0 = self._starts[k]
-            g1 = self._starts[k + 1] if k + 1 < len(self._starts) else self.rows
-            if self._last[0] == k:
-                t = self._last[1]
-            else:
-                t = self._files[f].read_row_group(g, columns=self.columns)
-                self._last = (k, t)
-            end = min(b, g1)
-            out.append(t.slice(a - g0, end - a))
-            a, k = end, k + 1
+            k = bisect.bisect_right(self._starts, a) - 1
+            f, starts = self._file(k)
+            g = bisect.bisect_right(starts, a) - 1
+            if self._last[0] != (k, g):  # blocks meet inside a row group: read it once
+                self._last = ((k, g), f.read_row_group(g, columns=self.columns))
+            end = min(b, starts[g + 1])
+            out.append(self._last[1].slice(a - starts[g], end - a))
+            a = end
         return out
 
 
@@ -231,7 +236,7 @@ def member_shards(mix: Mixture, verify: bool) -> tuple[tuple[Shard, ...], ...]:
     for m in mix.members:
         files = shard_paths(m.spec.shards, m.spec.split, verify, m.manifest)
         entries = m.manifest.split(m.spec.split, path_of(m.spec.shards)).shards
-        out.append(tuple((f, e.bytes, e.sha256) for f, e in zip(files, entries, strict=True)))
+        out.append(tuple((f, e.rows, e.bytes, e.sha256) for f, e in zip(files, entries, strict=True)))
     return tuple(out)
 
 
