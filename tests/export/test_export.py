@@ -305,10 +305,49 @@ def test_the_ray_engine_writes_the_same_dataset(faulty, tmp_path):
 def test_a_run_that_died_is_named_and_can_be_replaced(faulty, tmp_path):
     out = tmp_path / "ds"
     (out / ".work").mkdir(parents=True)
+    (out / ".work" / "fingerprint").write_text("another export")
+    (out / ".work" / "ep-00000-000000.json").write_text("{}")  # an episode it had encoded
     with pytest.raises(Vla0Error, match=r"unfinished export .*; pass --overwrite"):
         export(faulty, SPEC, out)
     r = export(faulty, SPEC, out, ExportOptions(video="libx264"), overwrite=True)
     assert r.frames > 0 and not (out / ".work").exists()
+
+
+@pytest.mark.parametrize("command", ["convert", "export"])
+def test_a_run_refused_before_it_wrote_anything_leaves_nothing_in_the_way(faulty, tmp_path, command):
+    """A topic misspelt in the spec is refused once the scan reads the recording, after the
+    output folder was made ready: the folder goes again, and the rerun with the spec mended
+    needs no --overwrite (nor does a rerun into a folder a refused run left its fingerprint in)."""
+    run = (
+        (lambda spec, out: convert(faulty, spec, out, workers=1))
+        if command == "convert"
+        else (lambda spec, out: export(faulty, spec, out, ExportOptions(video="libx264"), workers=1))
+    )
+    typo = replace(SPEC, state=replace(SPEC.state, topic="/follower/joint_statez"))
+    out = tmp_path / "out"
+    with pytest.raises(Vla0Error, match="joint_statez"):
+        run(typo, out)
+    assert not out.exists()
+    (out / ".work").mkdir(parents=True)
+    (out / ".work" / "fingerprint").write_text("a run of another spec, refused before its first part")
+    assert run(SPEC, out).out_dir == out and not (out / ".work").exists()
+
+
+def test_overwrite_discards_only_a_dataset_and_never_its_own_source(faulty, tmp_path):
+    ds = export(faulty, SPEC, tmp_path / "ds", ExportOptions(video="libx264"), workers=1).out_dir
+    (ds / "NOTES.txt").write_text("mine")
+    with pytest.raises(Vla0Error, match=r"NOTES\.txt is not one of its files"):
+        export(faulty, SPEC, ds, ExportOptions(video="libx264"), overwrite=True)
+    assert (ds / "NOTES.txt").read_text() == "mine" and (ds / "meta/info.json").exists()
+    (ds / "NOTES.txt").unlink()
+    before = sorted(p.relative_to(ds) for p in ds.rglob("*"))
+    spec = resolve_spec([str(ds)])
+    for out in (ds, ds.parent):  # the dataset itself, a folder holding it
+        with pytest.raises(Vla0Error, match=r"the output folder is or holds the source"):
+            export([str(ds)], spec, out, overwrite=True)
+    with pytest.raises(Vla0Error, match=r"the output folder lies inside the source"):
+        convert([str(ds)], spec, ds / "shards", workers=1)
+    assert sorted(p.relative_to(ds) for p in ds.rglob("*")) == before
 
 
 def test_the_embedded_sample_lerobot_copy_is_this_exporter_output(tmp_path):

@@ -57,6 +57,9 @@ class NpzTarget:
     def holds_dataset(self, out: Path) -> bool:
         return (out / "shape.json").exists()
 
+    def owns(self, name: str) -> bool:
+        return name in ("shape.json", "README.md", self.report_path) or name.startswith("episode-")
+
     def begin(self, out: Path, shape: DatasetShape, options) -> NpzWriter:
         return NpzWriter(out, shape)
 

@@ -35,9 +35,10 @@ from vla0_data.curate.apply import Curation, check_instructions
 from vla0_data.curate.taskmap import TaskMap
 from vla0_data.errors import CurationError, Vla0Error
 from vla0_data.io.durable import is_temp_name, remove_temps, replace_durably, temp_path, written
+from vla0_data.io.folders import nothing_done
 from vla0_data.io.jsonfile import read_json
 from vla0_data.io.lock import LOCK, FolderLock
-from vla0_data.runner.checks import check_run, check_sources_exist
+from vla0_data.runner.checks import check_output_apart, check_run, check_sources_exist
 from vla0_data.runner.engine import (
     Engine,
     location,
@@ -157,6 +158,7 @@ def convert(
         )
     srcs = tuple(str(s) for s in sources)
     out = location(out_dir, engine)
+    check_output_apart(srcs, out)
     with one_look():  # in storage, each source's objects are looked up once for all three
         check_sources_exist(srcs)
         fmts = tuple(_resolve_format(spec, srcs))
@@ -188,12 +190,13 @@ def convert(
                 return ConvertResult(Path(out), read_manifest(out), 0, True)
             try:
                 return _convert(plan, progress, pool)
-            except CurationError:
-                if not resumed:  # refused input: nothing this run wrote is kept
+            except Vla0Error as e:
+                # refused input (or refused before a part was written): nothing of this run is kept
+                if (isinstance(e, CurationError) and not resumed) or nothing_done(Path(plan.work)):
                     shutil.rmtree(plan.work, ignore_errors=True)
                 raise
-    except CurationError:
-        if not existed:
+    except Vla0Error as e:
+        if not existed and (isinstance(e, CurationError) or not (Path(out) / WORK).exists()):
             shutil.rmtree(out, ignore_errors=True)
         raise
 
@@ -629,9 +632,12 @@ def _prepare_dir(out: Path, fingerprint: str, overwrite: bool) -> bool | None:
             "choose another --out or pass --overwrite"
         )
     if not overwrite and marker.exists() and marker.read_text().strip() != fingerprint:
-        raise Vla0Error(
-            f"{out} holds an unfinished conversion with a different config; pass --overwrite to discard it"
-        )
+        if not nothing_done(work):
+            raise Vla0Error(
+                f"{out} holds an unfinished conversion with a different config; "
+                "pass --overwrite to discard it"
+            )
+        shutil.rmtree(work)  # a run refused before it wrote a part: there is nothing to keep
     card = (CARD,) if work.is_dir() or (out / MANIFEST).exists() else ()  # a card only beside them
     ours = (WORK, "data", LOCK, MANIFEST, *card)
     foreign = sorted(p.name for p in out.iterdir() if p.name not in ours and not is_temp_name(p.name))

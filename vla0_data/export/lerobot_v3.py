@@ -49,6 +49,9 @@ class LeRobotV3:
     def holds_dataset(self, out: Path) -> bool:
         return (out / INFO).exists()
 
+    def owns(self, name: str) -> bool:
+        return name in ("meta", "data", "videos", "README.md")
+
     def card(self, out: Path, report: Mapping[str, Any]) -> str:
         from vla0_data.export.card import lerobot_card
 

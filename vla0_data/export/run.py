@@ -28,11 +28,12 @@ from vla0_data.export.episode import EpisodeTask, export_episode, png, trim_heap
 from vla0_data.export.lerobot_v3 import LEROBOT_V3
 from vla0_data.export.target import DatasetShape, ExportedEpisode, ExportTarget, TargetWriter
 from vla0_data.export.video import VideoSettings, check_video_size, transcode
-from vla0_data.io.durable import remove_temps, written
+from vla0_data.io.durable import is_temp_name, remove_temps, written
+from vla0_data.io.folders import nothing_done
 from vla0_data.io.jsonfile import read_json, write_json_atomic
 from vla0_data.io.lock import LOCK, FolderLock
 from vla0_data.io.schemas import validate
-from vla0_data.runner.checks import check_run, check_sources_exist
+from vla0_data.runner.checks import check_output_apart, check_run, check_sources_exist
 from vla0_data.runner.engine import (
     Engine,
     location,
@@ -108,6 +109,7 @@ def export(
         w, h = options.image_size
         spec = spec.with_overrides(image_width=w, image_height=h)
     srcs = tuple(str(s) for s in sources)
+    check_output_apart(srcs, out_dir)
     check_sources_exist(srcs)
     if is_uri(str(out_dir)):
         return _export_to_store(
@@ -146,14 +148,15 @@ def export(
                 )
                 if not allow_empty_task:
                     check_instructions([info for info, _ in scanned.episodes])
-            except CurationError:
-                shutil.rmtree(work, ignore_errors=True)  # refused input: nothing of this run is kept
+            except Vla0Error as e:
+                if isinstance(e, CurationError) or nothing_done(work):  # refused: nothing of it is kept
+                    shutil.rmtree(work, ignore_errors=True)
                 raise
             trim_heap()
             result = _assemble(out, srcs, spec, options, scanned, workers, progress, into)
             shutil.rmtree(work, ignore_errors=True)
-    except CurationError:
-        if not existed:
+    except Vla0Error as e:
+        if not existed and (isinstance(e, CurationError) or not (out / WORK).exists()):
             shutil.rmtree(out, ignore_errors=True)
         raise
     return replace(result, resumed=scanned.resumed)
@@ -262,8 +265,20 @@ def _prepare(out: Path, overwrite: bool, into: ExportTarget, fingerprint: str) -
     run knows it goes ahead."""
     work, marker = out / WORK, out / WORK / "fingerprint"
     entries = [p for p in out.iterdir() if p.name != LOCK]
+    foreign = sorted(
+        p.name for p in entries if not (into.owns(p.name) or p.name == WORK or is_temp_name(p.name))
+    )
+    if foreign:  # never discarded, not even with --overwrite
+        raise Vla0Error(
+            f"{out} is not empty and holds no export ({foreign[0]} is not one of its files); "
+            "choose an empty or new folder"
+        )
     done, unfinished = (out / into.report_path).exists(), work.is_dir()
     same = not done and marker.is_file() and marker.read_text().strip() == fingerprint
+    if unfinished and not done and not same and nothing_done(work):
+        unfinished = False  # a run refused before it encoded anything: there is nothing to keep
+        shutil.rmtree(work)
+        entries = [p for p in entries if p.name != WORK]
     if entries and not same and not (overwrite and (done or unfinished)):
         raise Vla0Error(_refusal(out, into, done, unfinished))
     for p in entries:  # resuming: what the assembly had written, made again from the episodes

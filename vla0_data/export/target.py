@@ -93,6 +93,11 @@ class ExportTarget(Protocol):
         """Whether ``out`` holds a dataset of this format (refused without --overwrite)."""
         ...
 
+    def owns(self, name: str) -> bool:
+        """Whether a file or folder of this name at a dataset's top is the dataset's: what
+        --overwrite may discard (anything else in the folder refuses the export)."""
+        ...
+
     def begin(self, out: Path, shape: DatasetShape, options: ExportOptions) -> TargetWriter: ...
 
     def card(self, out: Path, report: Mapping[str, Any]) -> str:

@@ -21,6 +21,26 @@ def check_run(spec: PipelineSpec, workers: int) -> None:
     registry.check_name(spec.format)
 
 
+def check_output_apart(sources: Sequence[str | os.PathLike[str]], out: str | os.PathLike[str]) -> None:
+    """Refuse an output folder that is a source, holds one or lies inside one: writing it (and
+    with ``--overwrite`` emptying it) would change or delete the recording being read."""
+    from pathlib import Path
+
+    from vla0_data.storage.uri import is_uri
+
+    if is_uri(str(out)):
+        return
+    target = Path(out).resolve()
+    for s in sources:
+        if is_uri(str(s)):
+            continue
+        src = Path(s).resolve()
+        if src == target or target in src.parents:
+            raise Vla0Error(f"{out}: the output folder is or holds the source {s}; choose another --out")
+        if src in target.parents:
+            raise Vla0Error(f"{out}: the output folder lies inside the source {s}; choose another --out")
+
+
 def check_sources_exist(sources: Sequence[str | os.PathLike[str]]) -> None:
     """Refuse a missing source at once: before a pool starts, whose workers a refused run would
     otherwise wait for before it exits. A URI is looked up in its storage (a missing bucket,
