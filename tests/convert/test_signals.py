@@ -1,5 +1,5 @@
 """SIGTERM stops a run as Ctrl-C does: pools shut down (no semaphore left to the resource
-tracker, which would warn of it), no process left, one line saying why, exit 143."""
+tracker, which would warn of it), no process left, one line saying why, exit 143 (130)."""
 
 from __future__ import annotations
 
@@ -9,6 +9,8 @@ import subprocess
 import sys
 import time
 
+import pytest
+
 from tests import procs
 from tests.conftest import ROOT
 from vla0_data.config.pipeline import PipelineSpec
@@ -17,7 +19,11 @@ from vla0_data.testing.recordings import SynthConfig, write_ros2_bag
 SPEC = PipelineSpec.load(ROOT / "pipelines/so100_ros2.toml").with_overrides(fps=15.0)
 
 
-def test_sigterm_shuts_the_pool_down_as_sigint_does(tmp_path):
+@pytest.mark.parametrize(
+    ("sent", "code", "said"),
+    [(signal.SIGTERM, 143, "terminated (SIGTERM)"), (signal.SIGINT, 130, "interrupted (SIGINT)")],
+)
+def test_sigterm_shuts_the_pool_down_as_sigint_does(tmp_path, sent, code, said):
     bag = write_ros2_bag(tmp_path / "long", SynthConfig(duration_s=60.0, image_size=(320, 240)))
     spec_path = tmp_path / "spec.toml"
     SPEC.save(spec_path)
@@ -44,7 +50,7 @@ def test_sigterm_shuts_the_pool_down_as_sigint_does(tmp_path):
             raise AssertionError(f"no part written in 120 s; the run's stacks:\n{procs.dump_and_kill(proc)}")
         time.sleep(0.1)  # inside the write phase, the pool busy
         assert proc.poll() is None, "the run ended before the signal: it needs more work to stop"
-        proc.send_signal(signal.SIGTERM)
+        proc.send_signal(sent)
         _, err = proc.communicate(timeout=60)  # to end-of-file: the resource tracker's stderr too
         deadline = time.time() + 30
         while time.time() < deadline and procs.session_members(proc.pid):
@@ -53,5 +59,5 @@ def test_sigterm_shuts_the_pool_down_as_sigint_does(tmp_path):
     finally:
         procs.kill_group(proc.pid)
     assert "leaked semaphore" not in err and "resource_tracker" not in err, err
-    assert proc.returncode == 143, (proc.returncode, err)
-    assert err.strip().splitlines()[-1] == "vla0-data: error: terminated (SIGTERM)", err
+    assert proc.returncode == code, (proc.returncode, err)
+    assert err.strip().splitlines()[-1] == f"vla0-data: error: {said}", err

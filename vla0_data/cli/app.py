@@ -103,6 +103,8 @@ def main() -> None:
     try:
         # click returns, not raises, an Exit's code in this mode
         rc = _group_for(sys.argv[1:])(standalone_mode=False)
+        if rc == 130:  # the parser's own code for an interrupt it caught
+            _fail("interrupted (SIGINT)", code=130)
         if isinstance(rc, int) and rc:
             sys.exit(rc)
     except Vla0Error as e:
@@ -111,7 +113,9 @@ def main() -> None:
         _fail(_os_error(e))
     except Terminated:
         _fail("terminated (SIGTERM)", code=143)
-    except (typer.Abort, KeyboardInterrupt):
+    except KeyboardInterrupt:
+        _fail("interrupted (SIGINT)", code=130)
+    except typer.Abort:
         _fail("aborted", code=130)
     except typer.Exit as e:
         sys.exit(e.exit_code)

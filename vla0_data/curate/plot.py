@@ -81,5 +81,8 @@ def plot_doctor(report: DoctorReport, path: str | os.PathLike[str], max_episodes
     from PIL import Image
 
     buf.seek(0)  # a 64-colour palette: a few lines on white need no more, at a third of the bytes
-    Image.open(buf).convert("RGB").quantize(64).save(out, format="PNG", optimize=True)
+    from vla0_data.io.durable import written
+
+    with written(out) as tmp:
+        Image.open(buf).convert("RGB").quantize(64).save(tmp, format="PNG", optimize=True)
     return out

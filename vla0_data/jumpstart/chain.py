@@ -165,8 +165,13 @@ def plot_arms(report: dict[str, Any], path: str | os.PathLike[str]) -> None:
     )
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=80)
-    plt.close(fig)
+    from vla0_data.io.durable import written
+
+    try:
+        with written(path) as tmp:
+            fig.savefig(tmp, dpi=80, format="png")
+    finally:
+        plt.close(fig)
 
 
 def evaluate_run(

@@ -208,5 +208,10 @@ def plot_curves(report: dict[str, Any], path: str | os.PathLike[str]) -> None:
     )
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+    from vla0_data.io.durable import written
+
+    try:
+        with written(path) as tmp:
+            fig.savefig(tmp, dpi=90, format="png")
+    finally:
+        plt.close(fig)

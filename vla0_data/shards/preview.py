@@ -95,11 +95,10 @@ def preview_grid(
         sheet.paste(tile, (x, y))
         for j, line in enumerate(lines):
             draw.text((x + 3, y + h + 3 + j * _LINE_PX), line, fill="black")
-    from vla0_data.io.durable import replace_durably, temp_path
+    from vla0_data.io.durable import written
 
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = temp_path(out)
-    sheet.save(tmp, format="PNG")
-    replace_durably(tmp, out)
+    with written(out) as tmp:  # a .jpg asked for is a JPEG; anything else a PNG
+        sheet.save(tmp, format="JPEG" if out.suffix.lower() in (".jpg", ".jpeg") else "PNG")
     return out

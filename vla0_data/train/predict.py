@@ -91,13 +91,11 @@ def write_predictions(path: str | os.PathLike[str], records: Sequence[dict[str, 
     """One JSON object a line (``schemas/predictions.schema.json``), written atomically."""
     import json
 
-    from vla0_data.io.durable import replace_durably, temp_path
+    from vla0_data.io.durable import written
 
-    tmp = temp_path(path)
-    with open(tmp, "w") as f:
+    with written(path) as tmp, open(tmp, "w") as f:
         for r in records:
             f.write(json.dumps(r) + "\n")
-    replace_durably(tmp, path)
 
 
 def summarise(

@@ -47,8 +47,13 @@ def plot_validation(data: dict[str, Any], joint_names: list[str], path: str | os
     ax.legend(fontsize=7, ncol=4)
     fig.suptitle(f"episode {data['episode']}: replay of original vs decoded actions", fontsize=10)
     fig.tight_layout()
+    from vla0_data.io.durable import written
+
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+    try:
+        with written(path) as tmp:  # the name asked for, whatever its suffix
+            fig.savefig(tmp, dpi=90, format="png")
+    finally:
+        plt.close(fig)
     return path
