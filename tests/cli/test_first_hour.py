@@ -250,3 +250,43 @@ def test_every_report_has_a_json_form(tmp_path):
     exported = json.loads(exp.stdout)
     info = json.loads((tmp_path / "lerobot" / "meta" / "info.json").read_text())
     assert exported["frames"] == info["total_frames"] and exported["episodes"] == 1
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ("convert", "rec", "--out", "-"),
+        ("export", "rec", "--out=-"),
+        ("stats", "rec", "-o", "-"),
+        ("inspect", "rec", "--suggest-pipeline", "-"),
+        ("validate", "shards", "--report", "-"),
+    ],
+)
+def test_an_output_named_dash_is_refused(args, tmp_path):
+    """No command writes its output to standard output: ``--out -`` would make a file named -."""
+    r = run(*args, cwd=tmp_path)
+    assert_one_line_error(r, "outputs are written to files and folders, not to standard output")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_an_output_file_named_as_a_folder_is_refused_and_nothing_is_left(tmp_path):
+    bag = ROOT / "examples" / "data" / "sim" / "ros2" / "episode_0"
+    spec = ROOT / "pipelines" / "so100_ros2.toml"
+    shards = tmp_path / "shards"
+    assert (
+        run("convert", bag, "-p", spec, "-w", "1", "--out", shards, "--image-size", "32x32").returncode == 0
+    )
+    folder = tmp_path / "a folder"
+    folder.mkdir()
+    for args in (
+        ("preview", shards, "--out", folder),
+        ("stats", bag, "-p", spec, "-w", "1", "--out", folder),
+        ("validate", shards, "--report", folder),
+        ("validate", shards, "--plot", folder),
+    ):
+        r = run(*args)
+        assert_one_line_error(r, f"{folder} is a folder; give the name of a file to write")
+        assert list(folder.iterdir()) == [] and sorted(p.name for p in tmp_path.iterdir()) == [
+            "a folder",
+            "shards",
+        ]

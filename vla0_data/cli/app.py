@@ -101,6 +101,7 @@ def _group_for(argv: list[str]) -> typer.Typer:
 def main() -> None:
     """The command line, parsed and run (the console script enters at :mod:`vla0_data.cli.entry`)."""
     try:
+        _refuse_dash_outputs(sys.argv[1:])
         # click returns, not raises, an Exit's code in this mode
         rc = _group_for(sys.argv[1:])(standalone_mode=False)
         if rc == 130:  # the parser's own code for an interrupt it caught
@@ -127,6 +128,23 @@ def main() -> None:
         if os.environ.get("VLA0_DEBUG"):
             raise
         _fail(f"internal error: {type(e).__name__}: {e} (set VLA0_DEBUG=1 for a traceback)", code=1)
+
+
+# The options that name a file or folder a command writes.
+OUTPUT_OPTIONS = ("--out", "--output", "-o", "--report", "--plot", "--suggest-pipeline")
+
+
+def _refuse_dash_outputs(argv: list[str]) -> None:
+    """``--out -`` would write a file or folder named ``-``: no command writes its output to
+    standard output (``--json`` puts a command's report there)."""
+    for flag, value in zip(argv, [*argv[1:], ""], strict=True):
+        name, eq, inline = flag.partition("=")
+        given = inline if eq else value
+        if name in OUTPUT_OPTIONS and given == "-":
+            raise Vla0Error(
+                f"{name} -: outputs are written to files and folders, not to standard output; "
+                "give a name (--json prints a command's report on standard output)"
+            )
 
 
 def _usage_error(e: Any) -> None:
