@@ -167,3 +167,22 @@ def test_prompt_command_prints_official_text():
     assert proc.returncode == 0
     assert proc.stdout.strip().endswith("Provide only space separated numbers. Nothing else.")
     assert "56 integers (0-1000 each)" in proc.stdout
+
+
+@pytest.mark.parametrize(
+    ("args", "said"),
+    [
+        (("prompt", "-H", "-1"), "'--horizon' / '-H': -1 is not in the range 1<=x<=512"),
+        (("prompt", "-D", "0"), "'--dims' / '-D': 0 is not in the range 1<=x<=4096"),
+        (
+            ("prompt", "-B", "99999999999999999999"),
+            "'--bins' / '-B': 99999999999999999999 is not in the range",
+        ),
+        (
+            ("encode", "a.npy", "--stats", "s.json", "-H", "100000"),
+            "'--horizon' / '-H': 100000 is not in the",
+        ),
+    ],
+)
+def test_prompt_and_encode_take_the_bounds_convert_takes(args, said):
+    assert_one_line_error(run(*args), said)

@@ -16,8 +16,10 @@ def encode(
         Path, typer.Argument(help="Actions in time order (.npy, or .parquet split on episode_index).")
     ],
     stats_path: Annotated[Path, typer.Option("--stats", help="Stats JSON (from vla0-data stats).")],
-    horizon: Annotated[int, typer.Option("--horizon", "-H", help="Chunk length H.")] = 8,
-    bins: Annotated[int, typer.Option("--bins", "-B", help="Quantisation levels B.")] = 1000,
+    horizon: Annotated[int, typer.Option("--horizon", "-H", min=1, max=512, help="Chunk length H.")] = 8,
+    bins: Annotated[
+        int, typer.Option("--bins", "-B", min=2, max=999999, help="Quantisation levels B.")
+    ] = 1000,
     column: Annotated[str, typer.Option(help="Parquet column that holds the action vectors.")] = "action",
     head: Annotated[int, typer.Option(help="How many action strings to print.")] = 3,
 ) -> None:
