@@ -270,6 +270,10 @@ def test_refusals_name_what_is_wrong(faulty, tmp_path):
     assert (tmp_path / "b" / "notes.txt").read_text() == "mine"  # never deleted
     with pytest.raises(Vla0Error, match="video codec 'vp9'"):
         export(faulty, SPEC, tmp_path / "c", ExportOptions(video="vp9"))
+    for video, crf, top in (("libsvtav1", 1000, 63), ("libsvtav1", -5, 63), ("libx264", 60, 51)):
+        with pytest.raises(Vla0Error, match=rf"--crf {crf}: {video} takes a crf from 0 \(best\) to {top}"):
+            export(faulty, SPEC, tmp_path / "d", ExportOptions(video=video, crf=crf))
+        assert not (tmp_path / "d").exists()
 
 
 @pytest.mark.parametrize("video", ["libx264", "image"])

@@ -27,7 +27,7 @@ from vla0_data.errors import CurationError, Vla0Error
 from vla0_data.export.episode import EpisodeTask, export_episode, png, trim_heap
 from vla0_data.export.lerobot_v3 import LEROBOT_V3
 from vla0_data.export.target import DatasetShape, ExportedEpisode, ExportTarget, TargetWriter
-from vla0_data.export.video import VideoSettings, check_video_size, transcode
+from vla0_data.export.video import VideoSettings, check_crf, check_video_size, transcode
 from vla0_data.io.durable import is_temp_name, remove_temps, written
 from vla0_data.io.folders import nothing_done
 from vla0_data.io.jsonfile import read_json, write_json_atomic
@@ -166,6 +166,8 @@ def _video(into: ExportTarget, options: ExportOptions, workers: int) -> VideoSet
     """The target's encoder settings, each worker's SVT-AV1 with :func:`encoder_threads` (its
     bitstream is the same for any count: tested); None for images."""
     video = into.video(options)
+    if video is not None:
+        check_crf(video.crf, video.encoder)
     if video is not None and video.encoder == "libsvtav1":
         video = replace(video, threads=encoder_threads(usable_cpus(), workers))
     if options.image_size is not None and video is not None:

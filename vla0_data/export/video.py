@@ -100,6 +100,18 @@ class VideoSettings:
         }
 
 
+# The crf each encoder takes: libsvtav1 0 (best) to 63, libx264 0 to 51 (8-bit); mpeg4 has none.
+CRF_RANGE = {"libsvtav1": (0, 63), "libx264": (0, 51)}
+
+
+def check_crf(crf: int, encoder: str) -> None:
+    """Refuse a crf the encoder does not take, before any episode is encoded (libsvtav1 fails
+    at its first frame; libx264 clips it without a word)."""
+    lo, hi = CRF_RANGE.get(encoder, (None, None))
+    if lo is not None and not lo <= crf <= hi:
+        raise Vla0Error(f"--crf {crf}: {encoder} takes a crf from {lo} (best) to {hi} (smallest)")
+
+
 def check_video_size(size: tuple[int, int], encoder: str, where: str) -> None:
     """Refuse a (w, h) frame size ``encoder`` cannot take, before anything is encoded."""
     w, h = size
