@@ -290,3 +290,26 @@ def test_an_output_file_named_as_a_folder_is_refused_and_nothing_is_left(tmp_pat
             "a folder",
             "shards",
         ]
+
+
+def test_predict_refuses_what_it_can_before_the_weights_load(tmp_path):
+    """Shards of another H, episodes the shards lack, an output that is a folder: each refused in
+    one line before the model loads (the run folder here has no weights at all)."""
+    import shutil
+
+    bag = ROOT / "examples" / "data" / "sim" / "ros2" / "episode_0"
+    spec = ROOT / "pipelines" / "so100_ros2.toml"
+    shards = {}
+    for h in (2, 3):
+        shards[h] = tmp_path / f"h{h}"
+        r = run("convert", bag, "-p", spec, "-w", "1", "-H", h, "--image-size", "32x32", "--out", shards[h])
+        assert r.returncode == 0, r.stderr
+    policy = tmp_path / "run"
+    policy.mkdir()
+    shutil.copy(shards[2] / "manifest.json", policy / "vla0_manifest.json")  # a run trained on h2
+    r = run("predict", policy, "--shards", shards[3])
+    assert_one_line_error(r, "H=3, D=6, the policy in", "was trained on H=2, D=6")
+    r = run("predict", policy, "--shards", shards[2], "--episodes", "99")
+    assert_one_line_error(r, "no episode [99]")
+    r = run("predict", policy, "--shards", shards[2], "--out", tmp_path)
+    assert_one_line_error(r, f"{tmp_path} is a folder; give the name of a file to write")

@@ -180,8 +180,12 @@ def locations(
 WRITING: list[Path] = []
 
 
-def writing(path: Path | None) -> None:
+def writing(path: Path | None, folder: bool = False) -> None:
+    """``path`` is what this command writes (an OS error is named by it); a file's name that is
+    a folder is refused now, before the work (a model loaded, a replay run) that ends in it."""
     if path is not None:
+        if not folder and path.is_dir():
+            raise Vla0Error(f"{path} is a folder; give the name of a file to write")
         WRITING.append(path)
 
 

@@ -137,7 +137,8 @@ OUTPUT_OPTIONS = ("--out", "--output", "-o", "--report", "--plot", "--suggest-pi
 def _refuse_dash_outputs(argv: list[str]) -> None:
     """``--out -`` would write a file or folder named ``-``: no command writes its output to
     standard output (``--json`` puts a command's report there)."""
-    for flag, value in zip(argv, [*argv[1:], ""], strict=True):
+    for k, flag in enumerate(argv):
+        value = argv[k + 1] if k + 1 < len(argv) else ""
         name, eq, inline = flag.partition("=")
         given = inline if eq else value
         if name in OUTPUT_OPTIONS and given == "-":

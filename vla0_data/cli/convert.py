@@ -97,7 +97,7 @@ def convert(
     spec = with_curation(spec, locals())  # the curation options, by name
     given = load_stats(stats_path) if stats_path else None
     with opt.phases() as progress:
-        writing(None if is_uri(out_dir) else Path(out_dir))
+        writing(None if is_uri(out_dir) else Path(out_dir), folder=True)
         result = convert_recordings(
             sources,
             spec,

@@ -78,7 +78,7 @@ def export(
     spec = with_curation(spec, locals())  # the curation options, by name
     options = ExportOptions(video=video, crf=crf, image_size=size, robot_type=robot_type)  # type: ignore[arg-type]
     with opt.phases() as progress:
-        writing(None if is_uri(out_dir) else Path(out_dir))
+        writing(None if is_uri(out_dir) else Path(out_dir), folder=True)
         r = export_recordings(
             sources,
             spec,

@@ -25,7 +25,7 @@ def mix(
     from vla0_data.mixture.spec import MixtureSpec
 
     mixed = build_mixture(MixtureSpec.load(mixture))
-    writing(out_dir)
+    writing(out_dir, folder=True)
     path = mixed.write(out_dir)
     doc = mixed.to_dict()
     if as_json:

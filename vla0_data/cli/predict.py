@@ -41,6 +41,7 @@ def predict(
     from vla0_data.io.jsonfile import write_json_atomic
     from vla0_data.train.policy import Vla0Policy
     from vla0_data.train.predict import (
+        checked_before_loading,
         choose_rows,
         predict_records,
         resolve_member,
@@ -52,9 +53,11 @@ def predict(
         raise Vla0Error(f"--n and --batch-size must be at least 1, got {n} and {batch_size}")
     writing(out_path)
     writing(report)
+    wanted = ints(episodes, "--episodes")
+    chosen = checked_before_loading(policy_dir, shards, None if episodes else n, wanted)
     policy = Vla0Policy.from_pretrained(policy_dir)
     name, source = resolve_member(policy, shards, robot, member)
-    split, rows = choose_rows(source, None if episodes else n, ints(episodes, "--episodes"))
+    split, rows = chosen or choose_rows(source, None if episodes else n, wanted)
     with bar("predict", len(rows)) as advance:
         records = list(predict_records(policy, rows, batch_size, advance, member=name))
     if out_path is not None:

@@ -78,7 +78,7 @@ def train(
         save_steps=save_steps,
         dataloader_workers=workers,
     )
-    writing(output)
+    writing(output, folder=True)
     out_dir = run_training(shards, output, cfg)
     world = int(os.environ.get("WORLD_SIZE", "1"))  # set by torchrun and accelerate launch
     if int(os.environ.get("RANK", "0")) == 0:

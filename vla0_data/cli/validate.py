@@ -99,6 +99,7 @@ def validate(
         plot=plot,
     )
     writing(report)
+    writing(plot)
     rep = run_validation(req, bar)
     if report is not None:
         write_json_atomic(report, rep)

@@ -170,6 +170,37 @@ def resolve_member(
     return head.name, str(shards)
 
 
+def checked_before_loading(
+    policy_dir: str | os.PathLike[str],
+    shards: str | os.PathLike[str],
+    n: int | None,
+    episodes: Sequence[int] | None,
+) -> tuple[str, list[dict[str, Any]]] | None:
+    """What can be refused before the weights load (minutes, for a 3B model): a policy of one
+    shard set against shards whose action text has another H or D (its predictions could not be
+    set beside their rows), episodes the shards do not hold. The chosen rows, for a policy of one
+    shard set; None for a mixture's (its member is resolved once the policy is loaded)."""
+    from pathlib import Path
+
+    from vla0_data.mixture.manifest import RUN_MIXTURE, is_mixture_folder
+    from vla0_data.shards.manifest import RUN_MANIFEST, read_manifest_file
+
+    run = Path(policy_dir)
+    if not (run / RUN_MANIFEST).exists() or (run / RUN_MIXTURE).exists():
+        return None  # not a run folder (refused on loading), or a mixture's policy
+    if is_mixture_folder(shards):
+        return None  # refused on loading: the policy has no members
+    trained = read_manifest_file(run / RUN_MANIFEST).action
+    given = read_manifest(shards).action
+    if (given.horizon, given.dims) != (trained.horizon, trained.dims):
+        raise Vla0Error(
+            f"{shards}: H={given.horizon}, D={given.dims}, the policy in {run} was trained on "
+            f"H={trained.horizon}, D={trained.dims}: its predictions cannot be set beside these rows "
+            f"(convert with -H {trained.horizon} the recordings of its robot)"
+        )
+    return choose_rows(shards, n, episodes)
+
+
 def predict_report(
     policy_dir: str | os.PathLike[str],
     shards: str | os.PathLike[str],
@@ -183,8 +214,9 @@ def predict_report(
     for the member or robot asked about)."""
     from vla0_data.train.policy import Vla0Policy
 
+    chosen = checked_before_loading(policy_dir, shards, n, episodes)
     policy = Vla0Policy.from_pretrained(policy_dir)
     name, shards = resolve_member(policy, shards, robot, member)
-    split, rows = choose_rows(shards, n, episodes)
+    split, rows = chosen or choose_rows(shards, n, episodes)
     records = list(predict_records(policy, rows, batch_size, member=name))
     return summarise(records, rows, policy.head(member=name).codec, split)
