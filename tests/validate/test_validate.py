@@ -156,6 +156,15 @@ def test_wrong_stats_fail_with_a_message_naming_the_stats(sample_shards, tmp_pat
     assert sum(rep["rows"][0]["clipped"]) > 0 and not rep["rows"][0]["pass"]
 
 
+def test_stats_of_another_dimension_count_are_refused_naming_both(sample_shards, tmp_path):
+    stats = read_manifest(sample_shards).action_stats()
+    three = np.stack([stats.min[:3], stats.max[:3]])
+    save_stats(ActionStats.from_array(three, list(stats.names[:3])), tmp_path / "three.json", ["test"])
+    r = cli("validate", sample_shards, "--stats", tmp_path / "three.json")
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert f"three.json: the stats have 3 dimensions, the actions of {sample_shards} 6" in r.stderr
+
+
 def test_swapped_dimensions_fail_with_a_message_naming_them(sample_shards):
     r = cli(
         "validate",

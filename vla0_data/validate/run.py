@@ -82,7 +82,13 @@ def run_validation(req: ValidateRequest, bar: Bar) -> dict[str, Any]:
     if req.stats_file is not None:
         from vla0_data.io.stats_file import load_stats
 
-        inp = replace(inp, stats=load_stats(req.stats_file))
+        stats = load_stats(req.stats_file)
+        if stats.dims != len(inp.names):
+            raise Vla0Error(
+                f"{req.stats_file}: the stats have {stats.dims} dimensions, the actions of "
+                f"{inp.source} {len(inp.names)} ({', '.join(inp.names)})"
+            )
+        inp = replace(inp, stats=stats)
     frames = sum(len(e.actions) for e in inp.episodes)
     preds, matched = None, None
     if req.predictions is not None:
