@@ -313,3 +313,17 @@ def test_predict_refuses_what_it_can_before_the_weights_load(tmp_path):
     assert_one_line_error(r, "no episode [99]")
     r = run("predict", policy, "--shards", shards[2], "--out", tmp_path)
     assert_one_line_error(r, f"{tmp_path} is a folder; give the name of a file to write")
+
+
+def test_an_output_folder_that_is_a_file_and_inputs_that_are_missing_are_named(tmp_path):
+    bag = ROOT / "examples" / "data" / "sim" / "ros2" / "episode_0"
+    spec = ROOT / "pipelines" / "so100_ros2.toml"
+    afile = tmp_path / "afile"
+    afile.write_text("mine")
+    for command in ("convert", "export"):
+        r = run(command, bag, "-p", spec, "-w", "1", "--out", afile)
+        assert_one_line_error(r, f"{afile} is a file; give a folder to write into")
+    assert afile.read_text() == "mine"
+    for args in (("preview", tmp_path / "nope", "--out", tmp_path / "p.png"), ("inspect", tmp_path / "nope")):
+        r = run(*args)
+        assert_one_line_error(r, f"{tmp_path / 'nope'}: no such")

@@ -38,7 +38,7 @@ from vla0_data.io.durable import is_temp_name, remove_temps, replace_durably, te
 from vla0_data.io.folders import nothing_done
 from vla0_data.io.jsonfile import read_json
 from vla0_data.io.lock import LOCK, FolderLock
-from vla0_data.runner.checks import check_output_apart, check_run, check_sources_exist
+from vla0_data.runner.checks import check_output_folder, check_run, check_sources_exist
 from vla0_data.runner.engine import (
     Engine,
     location,
@@ -158,7 +158,7 @@ def convert(
         )
     srcs = tuple(str(s) for s in sources)
     out = location(out_dir, engine)
-    check_output_apart(srcs, out)
+    check_output_folder(srcs, out)
     with one_look():  # in storage, each source's objects are looked up once for all three
         check_sources_exist(srcs)
         fmts = tuple(_resolve_format(spec, srcs))

@@ -33,7 +33,7 @@ from vla0_data.io.folders import nothing_done
 from vla0_data.io.jsonfile import read_json, write_json_atomic
 from vla0_data.io.lock import LOCK, FolderLock
 from vla0_data.io.schemas import validate
-from vla0_data.runner.checks import check_output_apart, check_run, check_sources_exist
+from vla0_data.runner.checks import check_output_folder, check_run, check_sources_exist
 from vla0_data.runner.engine import (
     Engine,
     location,
@@ -109,7 +109,7 @@ def export(
         w, h = options.image_size
         spec = spec.with_overrides(image_width=w, image_height=h)
     srcs = tuple(str(s) for s in sources)
-    check_output_apart(srcs, out_dir)
+    check_output_folder(srcs, out_dir)
     check_sources_exist(srcs)
     if is_uri(str(out_dir)):
         return _export_to_store(

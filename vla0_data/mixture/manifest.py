@@ -77,6 +77,8 @@ class Mixture:
     def write(self, out_dir: str | os.PathLike[str]) -> Path:
         from vla0_data.io.schemas import validate
 
+        if Path(out_dir).exists() and not Path(out_dir).is_dir():
+            raise Vla0Error(f"{out_dir} is a file; give a folder to write {MIXTURE} in")
         path = Path(out_dir) / MIXTURE
         doc = self.to_dict()
         validate(doc, "mixture_manifest", str(path))

@@ -16,20 +16,22 @@ def check_run(spec: PipelineSpec, workers: int) -> None:
     from vla0_data.io.schemas import validate
 
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise Vla0Error(f"workers must be a whole number of at least 1, got {workers!r}")
+        raise Vla0Error(f"--workers must be a whole number of at least 1, got {workers!r}")
     validate(spec.to_dict(), "pipeline", "the pipeline spec (with the command-line options)")
     registry.check_name(spec.format)
 
 
-def check_output_apart(sources: Sequence[str | os.PathLike[str]], out: str | os.PathLike[str]) -> None:
-    """Refuse an output folder that is a source, holds one or lies inside one: writing it (and
-    with ``--overwrite`` emptying it) would change or delete the recording being read."""
+def check_output_folder(sources: Sequence[str | os.PathLike[str]], out: str | os.PathLike[str]) -> None:
+    """Refuse an output folder that is a file, is a source, holds one or lies inside one: writing
+    it (and with ``--overwrite`` emptying it) would change or delete the recording being read."""
     from pathlib import Path
 
     from vla0_data.storage.uri import is_uri
 
     if is_uri(str(out)):
         return
+    if Path(out).exists() and not Path(out).is_dir():
+        raise Vla0Error(f"{out} is a file; give a folder to write into (a new one, or an empty one)")
     target = Path(out).resolve()
     for s in sources:
         if is_uri(str(s)):

@@ -391,6 +391,8 @@ class Manifest:
         root = path_of(out_dir)
         path = root / MANIFEST
         if not path.exists():
+            if not root.exists():
+                raise Vla0Error(f"{root}: no such folder")
             if (root / WORK).is_dir():
                 raise Vla0Error(f"{root}: conversion not finished: no {MANIFEST}; rerun convert (it resumes)")
             raise Vla0Error(f"{root}: no {MANIFEST}: not a finished vla0-data conversion")
