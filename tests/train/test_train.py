@@ -565,3 +565,20 @@ def test_train_warns_where_the_processor_would_resize_the_shards_images(family, 
         if warned is None
         else [f"shards/: {fam.name}'s processor {warned} (a camera's tile) to give the model every pixel"]
     )
+
+
+def test_a_batch_that_is_no_whole_number_of_steps_is_said_and_recorded_as_run():
+    import warnings
+
+    from vla0_data.errors import Vla0Warning
+    from vla0_data.train.recipe import TrainConfig, batch_as_run, plan_steps
+
+    cfg = TrainConfig(effective_batch_size=3, per_device_batch_size=2)
+    accum, _ = plan_steps(cfg, rows=10)
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        ran = batch_as_run(cfg, accum)
+        same = batch_as_run(TrainConfig(effective_batch_size=4, per_device_batch_size=2), accum)
+    assert accum == 2 and ran.effective_batch_size == 4 and same.effective_batch_size == 4
+    (said,) = [str(w.message) for w in seen if issubclass(w.category, Vla0Warning)]
+    assert said.startswith("the effective batch is 4, not 3: 2 a device x 1 process(es) x 2 accumulation")

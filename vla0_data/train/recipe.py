@@ -12,12 +12,12 @@ from __future__ import annotations
 import json
 import math
 import os
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
 from vla0_data.core.masking import MaskingConfig
-from vla0_data.errors import Vla0Error
+from vla0_data.errors import Vla0Error, Vla0Warning
 from vla0_data.io.jsonfile import read_toml
 from vla0_data.io.schemas import validate
 from vla0_data.shards.manifest import RUN_MANIFEST, read_manifest
@@ -92,6 +92,24 @@ def plan_steps(cfg: TrainConfig, rows: int) -> tuple[int, int]:
     if cfg.max_steps:
         return accum, cfg.max_steps
     return accum, max(1, math.ceil(cfg.epochs * rows / (per_step * accum)))
+
+
+def batch_as_run(cfg: TrainConfig, accum: int) -> TrainConfig:
+    """``cfg`` with the effective batch the run takes: ``--batch-size`` rounded up to whole
+    steps of every process's per-device batch, said in a warning where that differs."""
+    runs = cfg.per_device_batch_size * _world_size() * accum
+    if runs == cfg.effective_batch_size:
+        return cfg
+    import warnings
+
+    warnings.warn(
+        f"the effective batch is {runs}, not {cfg.effective_batch_size}: {cfg.per_device_batch_size} a "
+        f"device x {_world_size()} process(es) x {accum} accumulation step(s); give a --batch-size "
+        "that is a multiple of --per-device-batch-size times the processes to train with it exactly",
+        Vla0Warning,
+        stacklevel=3,
+    )
+    return replace(cfg, effective_batch_size=runs)
 
 
 def warn_if_resized(processor: Any, family: Any, manifest: Any, where: str) -> None:
@@ -169,6 +187,7 @@ def train(shards: str | os.PathLike[str], output: str | os.PathLike[str], cfg: T
         logits_for_labels_only=True,
     )
     accum, max_steps = plan_steps(cfg, rows)
+    cfg = batch_as_run(cfg, accum)  # recorded as it runs
     bf16 = (
         cfg.bf16 if cfg.bf16 is not None else (torch.cuda.is_available() and torch.cuda.is_bf16_supported())
     )
