@@ -66,6 +66,9 @@ def test_a_missing_extra_is_one_line_naming_it(args, tmp_path, without_train_ext
 
 
 def test_every_command_help_shows_an_example():
+    from vla0_data.cli.app import COMMANDS
+
+    assert set(EXAMPLES) == set(COMMANDS)
     listed = run("--help").stdout
     for command, example in EXAMPLES.items():
         assert command in listed

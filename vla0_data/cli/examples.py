@@ -13,6 +13,7 @@ EXAMPLES: dict[str, str] = {
     "jumpstart": "vla0-data jumpstart --steps 20000 --seeds 3 --report js.json --plot js.png",
     "encode": "vla0-data encode ep0.parquet --stats stats.json --horizon 8 --bins 1000",
     "inspect": "vla0-data inspect run.mcap --suggest-pipeline spec.toml",
+    "doctor": "vla0-data doctor run1.bag run2.bag --pipeline spec.toml --plot doctor.png",
     "preview": "vla0-data preview shards/ --out preview.png --n 16 --masked",
     "prompt": "vla0-data prompt -H 8 -D 7 -B 1000",
 }

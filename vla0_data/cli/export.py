@@ -39,8 +39,8 @@ def export(
         str,
         typer.Option(
             "--video",
-            help="auto (AV1 where PyAV has libsvtav1, else H.264), libsvtav1, libx264, or image "
-            "(PNG in the parquet).",
+            help="auto (AV1 where PyAV has libsvtav1, else H.264), libsvtav1, libx264, mpeg4, or "
+            "image (PNG in the parquet).",
         ),
     ] = "auto",
     crf: Annotated[int, typer.Option("--crf", help="Video quality (lower: better, larger).")] = 30,

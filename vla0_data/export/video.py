@@ -41,7 +41,9 @@ def available_encoder(preferred: str = "auto") -> str:
     names = ("libsvtav1", "libx264") if preferred == "auto" else (preferred,)
     for name in names:
         if name not in CODEC_NAMES:
-            raise Vla0Error(f"video codec {name!r} is not one of auto, {', '.join(CODEC_NAMES)}")
+            raise Vla0Error(
+                f"video codec {name!r} is not one of auto, {', '.join(CODEC_NAMES)}, image (PNG cells)"
+            )
         try:
             av.codec.Codec(name, "w")
             return name
