@@ -330,3 +330,17 @@ def test_an_output_folder_that_is_a_file_and_inputs_that_are_missing_are_named(t
     for args in (("preview", tmp_path / "nope", "--out", tmp_path / "p.png"), ("inspect", tmp_path / "nope")):
         r = run(*args)
         assert_one_line_error(r, f"{tmp_path / 'nope'}: no such")
+
+
+def test_a_suggested_spec_edited_since_is_never_replaced_without_overwrite(tmp_path):
+    bag = ROOT / "examples" / "data" / "sim" / "ros2" / "episode_0"
+    spec = tmp_path / "my_robot.toml"
+    assert run("inspect", bag, "--suggest-pipeline", spec).returncode == 0
+    assert run("inspect", bag, "--suggest-pipeline", spec).returncode == 0  # the same again: fine
+    spec.write_text(spec.read_text().replace('task = ""', 'task = "pick up the cube"'))
+    edited = spec.read_text()
+    r = run("inspect", bag, "--suggest-pipeline", spec)
+    assert_one_line_error(r, f"{spec} exists and holds another spec", "--overwrite")
+    assert spec.read_text() == edited
+    assert run("inspect", bag, "--suggest-pipeline", spec, "--overwrite").returncode == 0
+    assert 'task = ""' in spec.read_text()

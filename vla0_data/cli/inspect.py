@@ -27,6 +27,9 @@ def inspect(
         Path | None,
         typer.Option("--suggest-pipeline", help="Write a pipeline spec (TOML) to edit and pass to convert."),
     ] = None,
+    overwrite: Annotated[
+        bool, typer.Option("--overwrite", help="Replace a --suggest-pipeline file that holds another spec.")
+    ] = False,
     verify: Annotated[
         bool,
         typer.Option(
@@ -74,6 +77,11 @@ def inspect(
     info = inspect_recording(source)
     if suggest_pipeline is not None:
         suggestion = suggest_spec(source)
+        if suggest_pipeline.is_file() and suggest_pipeline.read_text() != suggestion.text() and not overwrite:
+            raise Vla0Error(
+                f"{suggest_pipeline} exists and holds another spec (one edited since it was suggested?); "
+                "give another name, or pass --overwrite to replace it"
+            )
         suggestion.save(suggest_pipeline)
         for note in suggestion.notes:
             Console(stderr=True).print(
