@@ -344,3 +344,15 @@ def test_a_suggested_spec_edited_since_is_never_replaced_without_overwrite(tmp_p
     assert spec.read_text() == edited
     assert run("inspect", bag, "--suggest-pipeline", spec, "--overwrite").returncode == 0
     assert 'task = ""' in spec.read_text()
+
+
+def test_an_action_file_that_is_no_plain_array_is_refused_without_advice_to_unpickle(tmp_path):
+    import numpy as np
+
+    (tmp_path / "noise.npy").write_bytes(bytes(range(100)))
+    np.save(tmp_path / "objects.npy", np.array([{"a": 1}], dtype=object), allow_pickle=True)
+    r = run("stats", tmp_path / "noise.npy", "--out", tmp_path / "s.json")
+    assert_one_line_error(r, "noise.npy: not a .npy file (it does not start as one)")
+    r = run("stats", tmp_path / "objects.npy", "--out", tmp_path / "s.json")
+    assert_one_line_error(r, "objects.npy: not a readable .npy array: an array of Python objects")
+    assert "allow_pickle" not in r.stderr and not (tmp_path / "s.json").exists()

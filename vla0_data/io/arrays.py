@@ -52,10 +52,15 @@ def iter_action_batches(path: str | os.PathLike[str], column: str = "action") ->
         raise Vla0Error(f"{path}: no such file")
     suffix = path.suffix.lower()
     if suffix == ".npy":
+        with path.open("rb") as f:
+            magic = f.read(6)
+        if magic != b"\x93NUMPY":  # numpy would take it for a pickle, and advise loading it so
+            raise Vla0Error(f"{path}: not a .npy file (it does not start as one)")
         try:
             arr = np.load(path, mmap_mode="r", allow_pickle=False)
         except (ValueError, OSError) as e:
-            raise Vla0Error(f"{path}: not a readable .npy array: {e}") from None
+            why = "an array of Python objects, which is never unpickled" if "object" in str(e) else e
+            raise Vla0Error(f"{path}: not a readable .npy array: {why}") from None
         arr = _to_2d(np.asarray(arr), str(path))
         step = max(1, (1 << 20) // max(arr.shape[1], 1))
         for i in range(0, arr.shape[0], step):
