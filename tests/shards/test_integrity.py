@@ -253,7 +253,10 @@ def test_train_refuses_an_edited_manifest_before_loading_a_model(shards, tmp_pat
     from vla0_data.train.recipe import TrainConfig, train
 
     cfg = TrainConfig(model=str(tmp_path / "no-model"))
-    with pytest.raises(Vla0Error, match="cannot load model"):  # the intact manifest passes
+    # the intact manifest passes: then the model, a folder that does not exist, is refused as such
+    with pytest.raises(
+        Vla0Error, match=r"--model .*no-model: no such folder \(give a model folder, or a Hub id"
+    ):
         train(shards, tmp_path / "run", cfg)
     bad = _copy(shards, tmp_path / "bad")
     _edit(bad, lambda d: (_double_max(d), _rehash(d)))

@@ -94,6 +94,17 @@ def plan_steps(cfg: TrainConfig, rows: int) -> tuple[int, int]:
     return accum, max(1, math.ceil(cfg.epochs * rows / (per_step * accum)))
 
 
+def _check_model_path(model: str) -> None:
+    """A model named as a local folder (a path, not a Hub id ``org/name``) that does not exist:
+    said as such, not as a Hub id of the wrong form."""
+    looks_local = model.startswith(("/", ".", "~")) or model.count("/") > 1
+    if looks_local and not Path(model).expanduser().exists():
+        raise Vla0Error(
+            f"--model {model}: no such folder (give a model folder, or a Hub id such as "
+            "Qwen/Qwen2.5-VL-3B-Instruct)"
+        )
+
+
 def batch_as_run(cfg: TrainConfig, accum: int) -> TrainConfig:
     """``cfg`` with the effective batch the run takes: ``--batch-size`` rounded up to whole
     steps of every process's per-device batch, said in a warning where that differs."""
@@ -162,6 +173,7 @@ def train(shards: str | os.PathLike[str], output: str | os.PathLike[str], cfg: T
     if not rows:
         raise Vla0Error(f"{shards}: the train split has no rows")
     pixels = max(manifest.image.width * manifest.image.height, 28 * 28)
+    _check_model_path(cfg.model)
     try:
         model = AutoModelForImageTextToText.from_pretrained(cfg.model)
         family = family_of(model)
