@@ -268,6 +268,7 @@ def test_stats_report_what_they_dropped(tmp_path):
         (["--fps", "nan"], "is not a finite number"),
         (["--fps", "inf"], "fps"),
         (["--workers", "0"], "workers must be a whole number of at least 1"),
+        (["--workers", "100000"], "--workers 100000: this machine has"),
         (["--shard-size-mb", "inf"], "shard_size_mb"),
     ],
 )

@@ -149,7 +149,7 @@ def convert(
     if not sources:
         raise Vla0Error("no sources given")
     workers = resolve_workers(workers)
-    check_run(spec, workers)
+    check_run(spec, workers, engine)
     if not spec.cameras:
         raise Vla0Error(
             f"{sources[0]}{' ...' if len(sources) > 1 else ''}: no camera selected; VLA-0 rows need an "

@@ -103,7 +103,7 @@ def export(
         raise Vla0Error("no sources given")
     into = _target(target)
     workers = resolve_workers(workers)
-    check_run(spec, workers)
+    check_run(spec, workers, engine)
     into.check(spec, options)
     if options.image_size is not None:
         w, h = options.image_size

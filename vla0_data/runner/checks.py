@@ -10,13 +10,27 @@ from vla0_data.errors import Vla0Error
 from vla0_data.io.paths import check_recording_path
 from vla0_data.sources import registry
 
+# A local pool of more workers than this many per usable CPU only waits for them.
+WORKERS_PER_CPU = 8
 
-def check_run(spec: PipelineSpec, workers: int) -> None:
-    """Refuse absurd settings before any work: the schema's bounds, finite numbers, workers."""
+
+def check_run(spec: PipelineSpec, workers: int, engine: str = "local") -> None:
+    """Refuse absurd settings before any work: the schema's bounds, finite numbers, workers (a
+    local pool starts every worker at once: 100000 asked of a 2-CPU machine would be forked)."""
     from vla0_data.io.schemas import validate
 
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise Vla0Error(f"--workers must be a whole number of at least 1, got {workers!r}")
+    if engine == "local":
+        from vla0_data.runner.engine import usable_cpus
+
+        cpus = usable_cpus()
+        if workers > WORKERS_PER_CPU * cpus:
+            raise Vla0Error(
+                f"--workers {workers}: this machine has {cpus} usable CPU(s), and a local pool of more "
+                f"than {WORKERS_PER_CPU * cpus} workers only waits for them (--engine ray runs on a "
+                "cluster's CPUs)"
+            )
     validate(spec.to_dict(), "pipeline", "the pipeline spec (with the command-line options)")
     registry.check_name(spec.format)
 

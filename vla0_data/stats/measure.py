@@ -140,7 +140,7 @@ def stats_of_recordings(
     from vla0_data.sources.model import Drops
 
     workers = resolve_workers(workers)
-    check_run(spec, workers)
+    check_run(spec, workers, engine)
     no_cameras = replace(spec, cameras=())
     srcs = tuple(str(s) for s in sources)
     curation = Curation.of(spec.filter, spec.task_map, tuple(source_names(srcs)), srcs)  # as convert
