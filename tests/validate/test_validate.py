@@ -256,7 +256,8 @@ def test_predictions_that_do_not_decode_fail_the_command(sample_shards, tmp_path
     other = tmp_path / "other.jsonl"
     other.write_text(json.dumps({"episode": 7, "frame": 0, "text": "1 2"}) + "\n")
     r = cli("validate", sample_shards, "--episodes", "0", "--predictions", other)
-    assert r.returncode == 1 and "no predictions for the validated episode(s) [0]" in r.stderr
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert "other.jsonl: no prediction of the validated episode(s) [0]; it holds episode(s) [7]" in r.stderr
 
 
 def test_predictions_must_name_existing_frames_once(sample_shards, tmp_path):
@@ -288,8 +289,9 @@ def test_predictions_must_name_existing_frames_once(sample_shards, tmp_path):
     assert r.returncode == 0, r.stderr  # --episodes 0: other episodes' records are not looked at
     whole = tmp_path / "whole.jsonl"
     whole.write_text(json.dumps({"episode": 999, "frame": 0, "text": exact[0]}) + "\n")
-    r = cli("validate", sample_shards, "--predictions", whole)
-    assert r.returncode == 1 and "episode 999 is not validated" in r.stderr, r.stderr
+    r = cli("validate", sample_shards, "--predictions", whole)  # nothing to replay: refused
+    assert r.returncode == 2 and "no prediction of the validated episode(s) [0, 1, 2]" in r.stderr, r.stderr
+    assert "it holds episode(s) [999]" in r.stderr
 
 
 # -- the pieces --------------------------------------------------------------------------------------

@@ -44,6 +44,7 @@ class PredictionFrames:
     duplicated: int
     missing: int
     examples: tuple[str, ...]  # the first few unknown or duplicated, named
+    held: tuple[int, ...] = ()  # the episodes the file holds predictions of
 
     @property
     def passed(self) -> bool:
@@ -123,4 +124,5 @@ def match_frames(
             got[r.episode][r.frame] = r.text
     texts = {e: [have.get(f, "") for f in frames[e]] for e, have in got.items() if have}
     missing = sum(len(frames[e]) - len(have) for e, have in got.items() if have)
-    return PredictionFrames(texts, unknown, duplicated, missing, tuple(examples[:3]))
+    held = tuple(sorted({r.episode for r in records}))
+    return PredictionFrames(texts, unknown, duplicated, missing, tuple(examples[:3]), held)

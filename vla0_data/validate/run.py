@@ -95,6 +95,11 @@ def run_validation(req: ValidateRequest, bar: Bar) -> dict[str, Any]:
         from vla0_data.validate.predictions_check import match_frames
 
         matched = match_frames(req.predictions, inp.episodes, chosen=req.episodes is not None)
+        if not matched.texts and matched.held:
+            raise Vla0Error(
+                f"{req.predictions}: no prediction of the validated episode(s) "
+                f"{[e.episode for e in inp.episodes]}; it holds episode(s) {list(matched.held)}"
+            )
         preds = matched.texts
     elif req.policy is not None:
         with bar("predict", frames, "rows") as advance:
