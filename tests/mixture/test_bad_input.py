@@ -50,6 +50,13 @@ def test_two_members_with_one_name(tmp_path, two):
     _refused(*_mix(tmp_path, toml), "member 'arm6'", "'name'", "unique")
 
 
+def test_a_misspelt_name_is_named_beside_the_missing_one(tmp_path, two):
+    toml = mixture_toml(two, {"arm6": 1, "arm7": 1}).replace('name = "arm7"', 'nmae = "arm7"')
+    _refused(
+        *_mix(tmp_path, toml), "member 1: field 'name' is missing or empty", "'nmae': no field of a member"
+    )
+
+
 def test_an_empty_mixture(tmp_path):
     _refused(*_mix(tmp_path, 'name = "none"\nmembers = []\n'), "'members'", "no members")
     _refused(*_mix(tmp_path, 'name = "none"\n'), "'members'", "no members")

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any, Literal
 
@@ -117,7 +117,9 @@ def check_members(doc: dict[str, Any], where: str) -> None:
         name = m.get("name")
         label = f"member {name!r}" if isinstance(name, str) else f"member {k}"
         if not isinstance(name, str) or not name:
-            raise Vla0Error(f"{where}: {label}: field 'name' is missing or empty")
+            others = [key for key in m if key not in {f.name for f in fields(MemberSpec)}]
+            hint = f" ({', '.join(map(repr, others))}: no field of a member, misspelt?)" if others else ""
+            raise Vla0Error(f"{where}: {label}: field 'name' is missing or empty{hint}")
         if name in seen:
             raise Vla0Error(f"{where}: {label}: field 'name' is given to two members; names must be unique")
         seen.add(name)
