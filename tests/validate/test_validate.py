@@ -197,6 +197,11 @@ def test_bad_input_is_one_line_errors(sample_shards, tmp_path):
     bad.write_text("<mujoco><worldbody><body></mujoco>")
     r = cli("validate", sample_shards, "--robot", bad)
     assert r.returncode == 2 and "MuJoCo cannot load" in r.stderr
+    spec = tmp_path / "my_robot.toml"  # a pipeline spec given for the arm
+    spec.write_text('name = "x"\n')
+    r = cli("validate", sample_shards, "--robot", spec)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert "my_robot.toml: MuJoCo cannot load this model (an MJCF .xml file?)" in r.stderr
     r = cli("validate", sample_shards, "--episodes", "99")
     assert r.returncode == 2 and "no episode 99" in r.stderr
 

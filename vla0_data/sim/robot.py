@@ -80,7 +80,9 @@ class Arm:
         try:
             self.model = mj.MjModel.from_xml_path(str(self.path))
         except Exception as e:  # MuJoCo raises ValueError with the parser's message
-            raise Vla0Error(f"{self.path}: MuJoCo cannot load this model: {e}") from None
+            said = " ".join(str(e).split())  # MuJoCo's message runs over several lines
+            hint = "" if str(self.path).lower().endswith((".xml", ".mjcf")) else " (an MJCF .xml file?)"
+            raise Vla0Error(f"{self.path}: MuJoCo cannot load this model{hint}: {said}") from None
         m = self.model
         acts = []
         for i in range(m.nu):
