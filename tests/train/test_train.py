@@ -436,6 +436,7 @@ def test_two_processes_see_each_sample_once_per_epoch(tmp_path, launcher, worker
 
 def test_train_cli_checkpoints_resumes_and_lora(tiny_dataset, tmp_path):
     import json
+    import os
     import sys
 
     from vla0_data.models.qwen import load_tokenizer, tiny_qwen25_vl
@@ -463,10 +464,15 @@ def test_train_cli_checkpoints_resumes_and_lora(tiny_dataset, tmp_path):
             str(cfg),
             *extra,
         ]
-        return procs.run(cmd, capture_output=True, text=True, timeout=600)
+        env = {**os.environ, "VLA0_PROGRESS_SECONDS": "0"}
+        return procs.run(cmd, capture_output=True, text=True, timeout=600, env=env)
 
     first = run("--max-steps", "2")
     assert first.returncode == 0, first.stderr[-2000:]
+    # piped: the steps as lines (the last with its loss), no bar of the trainer's or the loader's
+    said = [ln for ln in first.stderr.splitlines() if ln.startswith("train: ")]
+    assert said and said[-1].startswith("train: 2/2 steps, 100%, done in") and "loss" in said[-1]
+    assert "\r" not in first.stderr and "\x1b[" not in first.stderr, first.stderr[-2000:]
     ckpt = tmp_path / "run/checkpoint-2/trainer_state.json"
     state = json.loads(ckpt.read_text())
     assert [h["step"] for h in state["log_history"] if "loss" in h] == [1, 2]

@@ -32,7 +32,7 @@ class _Lines:
         self.start: dict[str, float] = {}
         self.last: dict[str, float] = {}
 
-    def __call__(self, what: str, done: int, total: int, unit: str = "") -> None:
+    def __call__(self, what: str, done: int, total: int, unit: str = "", note: str = "") -> None:
         now = time.monotonic()
         first = self.start.setdefault(what, now)
         finished = total > 0 and done >= total
@@ -48,6 +48,8 @@ class _Lines:
             parts.append(f"done in {elapsed:.1f} s")
         elif rate > 0:
             parts.append(f"{rate:.1f}/s, {(total - done) / rate:.0f} s left")
+        if note:
+            parts.append(note)
         print(", ".join(parts), file=sys.stderr, flush=True)
 
 
@@ -202,6 +204,22 @@ def ints(text: str | None, what: str) -> list[int] | None:
 def names(text: str | None) -> tuple[str, ...]:
     """``"a, b"`` as ("a", "b"); ``None`` as ()."""
     return tuple(n.strip() for n in text.split(",")) if text else ()
+
+
+def log_lines() -> Callable[..., None] | None:
+    """Where stderr is a log, not a terminal, the progress reporter that writes it lines (and
+    the libraries' own bars off); None at a terminal."""
+    if sys.stderr.isatty():
+        return None
+    with contextlib.suppress(ImportError):
+        from transformers.utils import logging as hf_logging
+
+        hf_logging.disable_progress_bar()
+    with contextlib.suppress(ImportError):
+        from huggingface_hub.utils import disable_progress_bars
+
+        disable_progress_bars()
+    return _Lines()
 
 
 @contextlib.contextmanager

@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from vla0_data.cli._shared import out, writing
+from vla0_data.cli._shared import log_lines, out, writing
 
 
 def train(
@@ -79,7 +79,9 @@ def train(
         dataloader_workers=workers,
     )
     writing(output, folder=True)
-    out_dir = run_training(shards, output, cfg)
+    lines = log_lines()
+    progress = None if lines is None else lambda step, steps, note: lines("train", step, steps, "steps", note)
+    out_dir = run_training(shards, output, cfg, progress)
     world = int(os.environ.get("WORLD_SIZE", "1"))  # set by torchrun and accelerate launch
     if int(os.environ.get("RANK", "0")) == 0:
         kept = RUN_MANIFEST if (out_dir / RUN_MANIFEST).exists() else "every member's manifest"

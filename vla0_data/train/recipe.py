@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import math
 import os
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
@@ -105,6 +106,24 @@ def _check_model_path(model: str) -> None:
         )
 
 
+def _progress_callback(progress: Callable[[int, int, str], None]) -> Any:
+    """A Trainer callback that reports each step, and the loss of each log, to ``progress``."""
+    from transformers import TrainerCallback
+
+    class Report(TrainerCallback):  # type: ignore[misc]
+        loss = ""
+
+        def on_log(self, args: Any, state: Any, control: Any, logs: Any = None, **kw: Any) -> None:
+            if logs and "loss" in logs:  # logged after its step ended: said again with it
+                self.loss = f"loss {logs['loss']:.4g}"
+                progress(state.global_step, state.max_steps, self.loss)
+
+        def on_step_end(self, args: Any, state: Any, control: Any, **kw: Any) -> None:
+            progress(state.global_step, state.max_steps, self.loss)
+
+    return Report()
+
+
 def batch_as_run(cfg: TrainConfig, accum: int) -> TrainConfig:
     """``cfg`` with the effective batch the run takes: ``--batch-size`` rounded up to whole
     steps of every process's per-device batch, said in a warning where that differs."""
@@ -152,7 +171,15 @@ def warn_if_resized(processor: Any, family: Any, manifest: Any, where: str) -> N
     )
 
 
-def train(shards: str | os.PathLike[str], output: str | os.PathLike[str], cfg: TrainConfig) -> Path:
+def train(
+    shards: str | os.PathLike[str],
+    output: str | os.PathLike[str],
+    cfg: TrainConfig,
+    progress: Callable[[int, int, str], None] | None = None,
+) -> Path:
+    """Fine-tune ``cfg.model`` on the shards (or mixture) folder into ``output``. ``progress``:
+    called with (step, steps, a note such as the last loss) instead of the Trainer's own bars,
+    which a log (stderr not a terminal) gets as a line per redraw."""
     import torch
     from transformers import AutoModelForImageTextToText, Trainer, TrainingArguments
 
@@ -224,20 +251,29 @@ def train(shards: str | os.PathLike[str], output: str | os.PathLike[str], cfg: T
         dataloader_num_workers=cfg.dataloader_workers,
         seed=cfg.seed,
         use_cpu=not torch.cuda.is_available(),
+        disable_tqdm=progress is not None,
     )
     if mixture is None:
         dataset = load_shards(location, masking=None)  # the collator masks, epoch by epoch
     else:
         dataset = _mixture_dataset(shards, cfg, rows, accum, max_steps)
+    callbacks = [epoch_callback(collator)]
+    if progress is not None:
+        callbacks.append(_progress_callback(progress))
     trainer = Trainer(
         model=model,
         args=args,
         train_dataset=dataset,
         data_collator=collator,
-        callbacks=[epoch_callback(collator)],
+        callbacks=callbacks,
     )
     resume = any(output.glob("checkpoint-*"))
+    caching = getattr(model.config, "use_cache", None)
+    if cfg.gradient_checkpointing and caching:
+        model.config.use_cache = False  # no cache while training with checkpoints: it would be dropped
     trainer.train(resume_from_checkpoint=True if resume else None)
+    if caching is not None:
+        model.config.use_cache = caching  # as the model came: generation caches
     trainer.save_model(str(output))
     if trainer.is_world_process_zero():  # under torchrun / accelerate launch, one writer
         save_processor(processor, output)  # tokenizer, chat template, image-processor config
