@@ -356,3 +356,12 @@ def test_an_action_file_that_is_no_plain_array_is_refused_without_advice_to_unpi
     r = run("stats", tmp_path / "objects.npy", "--out", tmp_path / "s.json")
     assert_one_line_error(r, "objects.npy: not a readable .npy array: an array of Python objects")
     assert "allow_pickle" not in r.stderr and not (tmp_path / "s.json").exists()
+
+
+def test_a_recording_given_twice_is_refused(tmp_path):
+    bag = ROOT / "examples" / "data" / "sim" / "ros2" / "episode_0"
+    spec = ROOT / "pipelines" / "so100_ros2.toml"
+    for command in ("convert", "export", "stats"):
+        r = run(command, bag, f"{bag}/", "-p", spec, "-w", "1", "--out", tmp_path / command)
+        assert_one_line_error(r, f"{bag}/: given twice (as {bag} before)")
+        assert not (tmp_path / command).exists()

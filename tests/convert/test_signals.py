@@ -4,6 +4,7 @@ tracker, which would warn of it), no process left, one line saying why, exit 143
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -25,10 +26,11 @@ SPEC = PipelineSpec.load(ROOT / "pipelines/so100_ros2.toml").with_overrides(fps=
 )
 def test_sigterm_shuts_the_pool_down_as_sigint_does(tmp_path, sent, code, said):
     bag = write_ros2_bag(tmp_path / "long", SynthConfig(duration_s=60.0, image_size=(320, 240)))
+    again = shutil.copytree(bag, tmp_path / "long-again")  # two sources: work for both workers
     spec_path = tmp_path / "spec.toml"
     SPEC.save(spec_path)
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "vla0_data", "convert", bag, bag, "-p", spec_path, "--out", out]
+    cmd = [sys.executable, "-m", "vla0_data", "convert", bag, again, "-p", spec_path, "--out", out]
     cmd += ["--workers", "2"]
     env = {**os.environ, "PYTHONFAULTHANDLER": "1"}  # a stuck run shows its stacks (procs.dump_and_kill)
     proc = subprocess.Popen(

@@ -189,13 +189,15 @@ def test_commands_on_s3_import_on_their_main_thread_only(s3, shards, tmp_path):
     """Threads waiting on the store (fetches, PUTs behind, the lease) import nothing: beside the
     main thread's imports they could find a package half-initialised (tests/runner/test_threads)."""
     _, uri = shards
-    bag = s3.upload(write("ros2-mcap", tmp_path), f"{s3.bucket('threads')}/in/bag")
+    local = write("ros2-mcap", tmp_path)
+    bag = s3.upload(local, f"{s3.bucket('threads')}/in/bag")
+    again = s3.upload(local, f"{s3.bucket('threads')}/in/bag-again")  # two sources, read at once
     spec = tmp_path / "spec.toml"
     ROS_SPEC.save(spec)
     for args in (
         ["inspect", uri],
         ["preview", uri, "--out", tmp_path / "p.png", "--n", "4"],
-        ["convert", bag, bag, "-p", spec, "--out", f"{s3.bucket('threads')}/out", "--workers", "2"],
+        ["convert", bag, again, "-p", spec, "--out", f"{s3.bucket('threads')}/out", "--workers", "2"],
     ):
         assert procs.imported_off_the_main_thread(args, env=s3.env()) == "", args
 

@@ -31,7 +31,7 @@ def validate(
     report: Annotated[Path | None, typer.Option("--report", help="Write the report JSON here.")] = None,
     plot: Annotated[Path | None, typer.Option("--plot", help="Write a PNG of the trajectories here.")] = None,
     max_ee_error_mm: Annotated[
-        float | None, typer.Option("--max-ee-error-mm", help="Threshold (default: derived per B).")
+        float | None, typer.Option("--max-ee-error-mm", min=0.0, help="Threshold (default: derived per B).")
     ] = None,
     stats_file: Annotated[
         Path | None, typer.Option("--stats", help="Encode with these stats instead of the shards' own.")
@@ -40,6 +40,7 @@ def validate(
         float | None,
         typer.Option(
             "--max-predicted-ee-error-mm",
+            min=0.0,
             help="Threshold for the predictions' row (default: --max-ee-error-mm, else derived for B).",
         ),
     ] = None,
@@ -47,6 +48,8 @@ def validate(
         float,
         typer.Option(
             "--max-undecoded-share",
+            min=0.0,
+            max=1.0,
             help="Share of predictions that may fail to decode ok before validation fails.",
         ),
     ] = 0.0,

@@ -57,9 +57,23 @@ def check_output_folder(sources: Sequence[str | os.PathLike[str]], out: str | os
             raise Vla0Error(f"{out}: the output folder lies inside the source {s}; choose another --out")
 
 
+def _is_uri(location: str) -> bool:
+    from vla0_data.storage.uri import is_uri
+
+    return is_uri(location)
+
+
 def check_sources_exist(sources: Sequence[str | os.PathLike[str]]) -> None:
     """Refuse a missing source at once: before a pool starts, whose workers a refused run would
     otherwise wait for before it exits. A URI is looked up in its storage (a missing bucket,
     wrong credentials or an unreachable endpoint are refused here, in one line)."""
+    seen: dict[str, str] = {}
+    for s in sources:
+        key = os.path.realpath(s) if not _is_uri(str(s)) else str(s)
+        if key in seen:
+            raise Vla0Error(
+                f"{s}: given twice (as {seen[key]} before); each recording is one source, read once"
+            )
+        seen[key] = str(s)
     for s in sources:
         check_recording_path(s)

@@ -132,7 +132,7 @@ def stats_of_recordings(
     videos need not be there (unlike a bag's camera topics, whose message times decide which
     ticks are kept)."""
     from vla0_data.curate.apply import Curation
-    from vla0_data.runner.checks import check_run
+    from vla0_data.runner.checks import check_run, check_sources_exist
     from vla0_data.runner.engine import location, ray_engine, resolve_workers, run_tasks
     from vla0_data.runner.scan import scan_task, split_episodes
     from vla0_data.shards.manifest import source_names
@@ -143,6 +143,7 @@ def stats_of_recordings(
     check_run(spec, workers, engine)
     no_cameras = replace(spec, cameras=())
     srcs = tuple(str(s) for s in sources)
+    check_sources_exist(srcs)
     curation = Curation.of(spec.filter, spec.task_map, tuple(source_names(srcs)), srcs)  # as convert
     tasks: list[Any] = []
     for k, s in enumerate(srcs):
