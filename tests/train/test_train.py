@@ -588,3 +588,16 @@ def test_a_batch_that_is_no_whole_number_of_steps_is_said_and_recorded_as_run():
     assert accum == 2 and ran.effective_batch_size == 4 and same.effective_batch_size == 4
     (said,) = [str(w.message) for w in seen if issubclass(w.category, Vla0Warning)]
     assert said.startswith("the effective batch is 4, not 3: 2 a device x 1 process(es) x 2 accumulation")
+
+
+def test_a_run_is_never_written_into_a_folder_that_holds_something_else(tiny_dataset, tmp_path):
+    from vla0_data.train.recipe import TrainConfig, train
+
+    cfg = TrainConfig(model=str(tmp_path / "no-model"))
+    with pytest.raises(Vla0Error, match="holds no training run; choose an empty or new folder"):
+        train(tiny_dataset, tiny_dataset, cfg)  # the shards' own folder
+    (tmp_path / "afile").write_text("mine")
+    with pytest.raises(Vla0Error, match="afile is a file; give a folder for the run"):
+        train(tiny_dataset, tmp_path / "afile", cfg)
+    with pytest.raises(Vla0Error, match="no-model: no such folder"):  # an empty folder goes ahead
+        train(tiny_dataset, tmp_path / "empty", cfg)

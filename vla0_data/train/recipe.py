@@ -95,6 +95,22 @@ def plan_steps(cfg: TrainConfig, rows: int) -> tuple[int, int]:
     return accum, max(1, math.ceil(cfg.epochs * rows / (per_step * accum)))
 
 
+def _check_run_folder(output: Path) -> None:
+    """The output folder is new, empty, or a training run's (resumed from its last checkpoint):
+    checkpoints and weights written into another folder (the shards', a home folder) would mix
+    with what is there."""
+    from vla0_data.mixture.manifest import RUN_MIXTURE
+    from vla0_data.train.policy import TRAIN_CONFIG
+
+    if output.exists() and not output.is_dir():
+        raise Vla0Error(f"{output} is a file; give a folder for the run")
+    if not output.is_dir() or not any(output.iterdir()):
+        return
+    ours = (RUN_MANIFEST, RUN_MIXTURE, TRAIN_CONFIG)
+    if not any((output / n).exists() for n in ours) and not any(output.glob("checkpoint-*")):
+        raise Vla0Error(f"{output} is not empty and holds no training run; choose an empty or new folder")
+
+
 def _check_model_path(model: str) -> None:
     """A model named as a local folder (a path, not a Hub id ``org/name``) that does not exist:
     said as such, not as a Hub id of the wrong form."""
@@ -193,6 +209,7 @@ def train(
     from vla0_data.train.policy import TRAIN_CONFIG
 
     location, shards, output = shards, path_of(shards), Path(output)
+    _check_run_folder(output)
     mixture = read_mixture(shards) if is_mixture_folder(shards) else None
     # a mixture's members share one image layout (vla0-data mix checks it): the first stands for all
     manifest = mixture.members[0].manifest if mixture else read_manifest(shards)
