@@ -57,6 +57,14 @@ def test_a_misspelt_name_is_named_beside_the_missing_one(tmp_path, two):
     )
 
 
+def test_a_mixture_is_never_written_into_a_folder_that_holds_something_else(tmp_path, two):
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "notes.txt").write_text("mine")
+    proc, out = _mix(tmp_path, mixture_toml(two, {"arm6": 1, "arm7": 1}))
+    assert proc.returncode == 2 and "out is not empty and holds no mixture" in proc.stderr, proc.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]
+
+
 def test_an_empty_mixture(tmp_path):
     _refused(*_mix(tmp_path, 'name = "none"\nmembers = []\n'), "'members'", "no members")
     _refused(*_mix(tmp_path, 'name = "none"\n'), "'members'", "no members")

@@ -79,6 +79,8 @@ class Mixture:
 
         if Path(out_dir).exists() and not Path(out_dir).is_dir():
             raise Vla0Error(f"{out_dir} is a file; give a folder to write {MIXTURE} in")
+        if Path(out_dir).is_dir() and any(Path(out_dir).iterdir()) and not (Path(out_dir) / MIXTURE).exists():
+            raise Vla0Error(f"{out_dir} is not empty and holds no mixture; choose an empty or new folder")
         path = Path(out_dir) / MIXTURE
         doc = self.to_dict()
         validate(doc, "mixture_manifest", str(path))
