@@ -324,3 +324,18 @@ def test_unset_header_stamps_are_a_clock_problem_and_refused_as_a_timeline(tmp_p
     # On log times the same stream is read whole.
     (ep,) = open_recording(bag).episodes(spec)
     assert ep.n_frames >= 19 and ep.states()[:, 0].tolist() == sorted(ep.states()[:, 0].tolist())
+
+
+def test_flat_dimensions_are_the_ones_the_codec_writes_as_zero():
+    """A joint held at 0 by IK reads 1e-17 now and then: flat for doctor as for the codec."""
+    from vla0_data.core.stats import flat_dims as codec_flat
+    from vla0_data.curate.dims import flat_dims
+
+    rng = np.random.default_rng(0)
+    v = np.stack(
+        [rng.normal(size=200), np.where(rng.random(200) < 0.1, 2e-15, 0.0), np.full(200, 3.0)], axis=1
+    )
+    v[:3, 0] = 0.5  # a moving joint
+    flat, near = flat_dims(v)
+    assert flat == [1, 2] and near == []
+    assert np.flatnonzero(codec_flat(v.min(axis=0), v.max(axis=0))).tolist() == flat

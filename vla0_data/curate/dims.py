@@ -7,11 +7,15 @@ import numpy as np
 
 
 def flat_dims(values: np.ndarray) -> tuple[list[int], list[int]]:
-    """(flat, nearly flat) dimension indices of (T, D) ``values``: min = max; q01 = q99 only."""
+    """(flat, nearly flat) dimension indices of (T, D) ``values``: min = max up to float rounding,
+    the rule by which the codec writes a dimension as 0 (``core.stats.flat_dims``: a joint held
+    at 0 by IK reads 1e-17 here and there); q01 = q99 only."""
+    from vla0_data.core.stats import flat_dims as codec_flat
+
     v = np.asarray(values, dtype=np.float64)
     if len(v) == 0:
         return [], []
-    flat = v.min(axis=0) == v.max(axis=0)
+    flat = codec_flat(v.min(axis=0), v.max(axis=0))
     lo, hi = np.quantile(v, [0.01, 0.99], axis=0)
     near = (lo == hi) & ~flat
     return np.flatnonzero(flat).tolist(), np.flatnonzero(near).tolist()
