@@ -9,6 +9,7 @@ from vla0_data.config.pipeline import PipelineSpec
 from vla0_data.errors import Vla0Error
 from vla0_data.io.paths import check_recording_path
 from vla0_data.sources import registry
+from vla0_data.storage.uri import is_uri
 
 # A local pool of more workers than this many per usable CPU only waits for them.
 WORKERS_PER_CPU = 8
@@ -40,8 +41,6 @@ def check_output_folder(sources: Sequence[str | os.PathLike[str]], out: str | os
     it (and with ``--overwrite`` emptying it) would change or delete the recording being read."""
     from pathlib import Path
 
-    from vla0_data.storage.uri import is_uri
-
     if is_uri(str(out)):
         return
     if Path(out).exists() and not Path(out).is_dir():
@@ -57,19 +56,13 @@ def check_output_folder(sources: Sequence[str | os.PathLike[str]], out: str | os
             raise Vla0Error(f"{out}: the output folder lies inside the source {s}; choose another --out")
 
 
-def _is_uri(location: str) -> bool:
-    from vla0_data.storage.uri import is_uri
-
-    return is_uri(location)
-
-
 def check_sources_exist(sources: Sequence[str | os.PathLike[str]]) -> None:
     """Refuse a missing source at once: before a pool starts, whose workers a refused run would
     otherwise wait for before it exits. A URI is looked up in its storage (a missing bucket,
     wrong credentials or an unreachable endpoint are refused here, in one line)."""
     seen: dict[str, str] = {}
     for s in sources:
-        key = os.path.realpath(s) if not _is_uri(str(s)) else str(s)
+        key = str(s) if is_uri(str(s)) else os.path.realpath(s)
         if key in seen:
             raise Vla0Error(
                 f"{s}: given twice (as {seen[key]} before); each recording is one source, read once"
