@@ -40,6 +40,9 @@ def test_sigterm_shuts_the_pool_down_as_sigint_does(tmp_path, sent, code, said):
         text=True,
         start_new_session=True,
         env=env,
+        # a run in the background (nohup, CI) inherits SIGINT ignored, and Python then keeps
+        # ignoring it: the run gets the handler a terminal's Ctrl-C meets
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     try:
         deadline = time.time() + 120

@@ -5,6 +5,7 @@ threads import nothing."""
 
 from __future__ import annotations
 
+import shutil
 import threading
 
 import pytest
@@ -83,15 +84,18 @@ def recordings(tmp_path_factory):
     short = write_ros2_bag(root / "short", SynthConfig(duration_s=3.0))
     spec = root / "spec.toml"
     SPEC.save(spec)
-    return {"long": long, "short": short, "spec": spec}
+    copies = {
+        f"{k}-again": shutil.copytree(v, root / f"{k}-again") for k, v in (("long", long), ("short", short))
+    }
+    return {"long": long, "short": short, "spec": spec, **copies}
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize(
     "command,sources,workers",
     [
-        ("convert", ["long", "long"], 2),
-        ("convert", ["short", "short"], 2),
+        ("convert", ["long", "long-again"], 2),
+        ("convert", ["short", "short-again"], 2),
         ("export", ["long", "short"], 2),
         ("export", ["short"], 1),
     ],

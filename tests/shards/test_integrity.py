@@ -425,10 +425,11 @@ def test_kill_9_of_a_parallel_conversion_leaves_no_process_behind(tmp_path, engi
     if engine == "ray":
         pytest.importorskip("ray")
     bag = write_ros2_bag(tmp_path / "long", SynthConfig(duration_s=60.0, image_size=(320, 240)))
+    again = shutil.copytree(bag, tmp_path / "long-again")  # two sources: work for both workers
     spec_path = tmp_path / "spec.toml"
     SPEC.save(spec_path)
     out = tmp_path / "out"
-    cmd = [*CLI, "convert", str(bag), str(bag), "-p", str(spec_path), "--out", str(out), "--workers", "2"]
+    cmd = [*CLI, "convert", str(bag), str(again), "-p", str(spec_path), "--out", str(out), "--workers", "2"]
     cmd += ["--engine", engine]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
     eof = threading.Event()
