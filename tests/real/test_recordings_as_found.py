@@ -315,40 +315,39 @@ def test_an_output_under_a_file_is_one_line_naming_the_path(tmp_path):
     one_line_error(code, err, str(tmp_path / "afile"), "Not a directory")
 
 
-def test_fps_above_the_state_rate_warns_and_counts_repeated_ticks(tmp_path):
-    bag = write_ros2_bag(
-        tmp_path / "slow", SynthConfig(duration_s=1.0, joint_hz=50.0, camera_hz=200.0, image_size=(32, 24))
-    )
+@pytest.mark.parametrize(
+    ("stream", "rates", "fps", "share", "native", "kind"),
+    [
+        # 50 Hz sampled at 200 Hz: about three of every four frames repeat the state before them
+        ("state", dict(duration_s=1.0, joint_hz=50.0, camera_hz=200.0), 200.0, (0.6, 0.8), 30, "vectors"),
+        # a 15 Hz camera at 30 fps shows each image on two frames
+        (
+            "camera:front",
+            dict(duration_s=2.0, joint_hz=200.0, camera_hz=15.0),
+            30.0,
+            (0.4, 0.6),
+            15,
+            "images",
+        ),
+    ],
+)
+def test_fps_above_a_streams_rate_warns_and_counts_repeated_frames(
+    tmp_path, stream, rates, fps, share, native, kind
+):
+    bag = write_ros2_bag(tmp_path / "slow", SynthConfig(image_size=(32, 24), **rates))
     spec = tmp_path / "spec.toml"
-    SPEC.with_overrides(fps=200.0).save(spec)
+    SPEC.with_overrides(fps=fps).save(spec)
     code, _, err = cli("convert", bag, "-p", spec, "--out", tmp_path / "o")
     assert code == 0, err
     m = json.loads((tmp_path / "o" / "manifest.json").read_text())
     frames = m["counts"]["frames"]["train"] + m["counts"]["frames"]["val"]
-    # 50 Hz sampled at 200 Hz: about three of every four frames repeat the state before them
-    assert 0.6 * frames <= m["counts"]["repeated"]["state"] <= 0.8 * frames, (m["counts"], frames)
-    assert "warning:" in err and "repeat the previous state message" in err
-    code, _, err = cli("convert", bag, "-p", spec, "--fps", "30", "--out", tmp_path / "o30")
+    lo, hi = share
+    assert lo * frames <= m["counts"]["repeated"][stream] <= hi * frames, (m["counts"], frames)
+    assert "warning:" in err and f"repeat the previous {stream} message" in err
+    assert f"those {kind} carry no new information" in err
+    code, _, err = cli("convert", bag, "-p", spec, "--fps", str(native), "--out", tmp_path / "native")
     assert code == 0 and "warning" not in err
-    assert json.loads((tmp_path / "o30" / "manifest.json").read_text())["counts"]["repeated"] == {}
-
-
-def test_fps_above_a_cameras_rate_warns_and_counts_its_repeated_images(tmp_path):
-    """A 15 Hz camera at 30 fps shows each image on two frames: counted and said, as for a state."""
-    bag = write_ros2_bag(
-        tmp_path / "slow", SynthConfig(duration_s=2.0, joint_hz=200.0, camera_hz=15.0, image_size=(32, 24))
-    )
-    spec = tmp_path / "spec.toml"
-    SPEC.with_overrides(fps=30.0).save(spec)
-    code, _, err = cli("convert", bag, "-p", spec, "--out", tmp_path / "o")
-    assert code == 0, err
-    m = json.loads((tmp_path / "o" / "manifest.json").read_text())
-    frames = m["counts"]["frames"]["train"] + m["counts"]["frames"]["val"]
-    assert 0.4 * frames <= m["counts"]["repeated"]["camera:front"] <= 0.6 * frames, (m["counts"], frames)
-    assert "repeat the previous camera:front message" in err and "those images carry no new" in err
-    code, _, err = cli("convert", bag, "-p", spec, "--fps", "15", "--out", tmp_path / "o15")
-    assert code == 0 and "warning" not in err
-    assert json.loads((tmp_path / "o15" / "manifest.json").read_text())["counts"]["repeated"] == {}
+    assert json.loads((tmp_path / "native" / "manifest.json").read_text())["counts"]["repeated"] == {}
 
 
 # -- damaged files name themselves --------------------------------------------------------------------
