@@ -58,3 +58,27 @@ def image_opens(monkeypatch) -> list[int]:
 
     monkeypatch.setattr(Image, "open", counting)
     return opened
+
+
+@pytest.fixture(autouse=True)
+def schema_answers_agree(monkeypatch):
+    """Every document a test validates in this process is judged by jsonschema too, and the fast
+    path (vla0_data/io/conforms.py) must give jsonschema's answer wherever it gives one: the
+    test that validated a document it misjudges fails at teardown, naming the schema."""
+    from vla0_data.io import schemas
+
+    judged = schemas.conforms
+    disagreed: list[str] = []
+
+    def checked(doc, schema, load):
+        said = judged(doc, schema, load)
+        if said is not None:
+            import jsonschema
+
+            if said != jsonschema.Draft202012Validator(schema, registry=schemas._registry()).is_valid(doc):
+                disagreed.append(f"{schema.get('$id')}: the fast path said {said} of {str(doc)[:500]}")
+        return said
+
+    monkeypatch.setattr(schemas, "conforms", checked)
+    yield
+    assert not disagreed, disagreed

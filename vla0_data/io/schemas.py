@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from vla0_data.errors import SchemaError
+from vla0_data.io.conforms import conforms
 
 _PACKAGE = Path(__file__).resolve().parent.parent
 
@@ -52,7 +53,9 @@ def validate(doc: Any, name: str, where: str) -> None:
         raise SchemaError(
             f"{where}: field {bad[0]!r}: {bad[1]} is not a finite number (schema {name}.schema.json)"
         )
-    import jsonschema  # a tenth of a second: not for every worker that imports this module
+    if conforms(doc, load_schema(name), load_schema):
+        return
+    import jsonschema  # 50-90 ms: only for a document that may be invalid, to say why
 
     validator = jsonschema.Draft202012Validator(load_schema(name), registry=_registry())
     error = jsonschema.exceptions.best_match(validator.iter_errors(doc))
