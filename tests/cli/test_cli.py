@@ -42,7 +42,7 @@ def test_every_command_module_is_in_the_group():
     neither --help nor a run of that command misses it."""
     from vla0_data.cli.app import COMMANDS
 
-    helpers = {"__init__", "_shared", "app", "entry", "examples", "extras"}
+    helpers = {"__init__", "_shared", "_show", "app", "entry", "examples", "extras"}
     modules = {p.stem for p in (ROOT / "vla0_data/cli").glob("*.py")} - helpers
     assert set(COMMANDS) == modules
 

@@ -1,4 +1,4 @@
-"""What the command modules share: the console, the recording options, progress bars, parsing."""
+"""What the command modules share: the recording options, progress bars, parsing, output checks."""
 
 from __future__ import annotations
 
@@ -12,14 +12,10 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.console import Console
 
+from vla0_data.cli._show import Table, out
 from vla0_data.errors import Vla0Error
 from vla0_data.sources import registry
-
-# Piped into a file, a script or a CI log, a table keeps its full width (rich would cut it at 80
-# columns, and with it the topic names a user must copy) and nothing is coloured.
-out = Console() if sys.stdout.isatty() else Console(width=100_000, no_color=True)
 
 
 class _Lines:
@@ -236,6 +232,7 @@ def bar(what: str, total: int, unit: str = "rows") -> Iterator[Callable[[int], N
         lines(what, 0, total, unit)
         yield step
         return
+    from rich.console import Console
     from rich.progress import (
         BarColumn,
         MofNCompleteColumn,
@@ -273,6 +270,7 @@ def phases() -> Iterator[Callable[[str, int, int], None]]:
     if not sys.stderr.isatty():
         yield _Lines()
         return
+    from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
     with Progress(
@@ -304,8 +302,6 @@ def print_dropped(dropped: Mapping[str, Mapping[str, int]]) -> None:
     """What a job dropped, as a table of stream, reason and count (nothing when nothing was)."""
     if not dropped:
         return
-    from rich.table import Table
-
     d = Table(title="dropped")
     for col in ("stream", "reason", "count"):
         d.add_column(col, justify="right" if col == "count" else "left")

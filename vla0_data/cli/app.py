@@ -13,10 +13,10 @@ import sys
 from typing import Annotated, Any
 
 import typer
-from rich.console import Console
 
 from vla0_data._version import __version__
-from vla0_data.cli._shared import WRITING, out
+from vla0_data.cli._shared import WRITING
+from vla0_data.cli._show import out, say
 from vla0_data.cli.entry import show_warnings_as_ours
 from vla0_data.cli.examples import epilog
 from vla0_data.cli.extras import missing_extra_message
@@ -174,7 +174,7 @@ def _os_error(e: OSError) -> str:
 
 
 def _fail(message: str, code: int = 2) -> None:
-    Console(stderr=True).print(f"vla0-data: error: {message}", markup=False, highlight=False, soft_wrap=True)
+    say(f"vla0-data: error: {message}")
     sys.exit(code)
 
 

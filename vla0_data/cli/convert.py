@@ -7,10 +7,10 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.table import Table
 
 from vla0_data.cli import _shared as opt
-from vla0_data.cli._shared import out, writing
+from vla0_data.cli._shared import writing
+from vla0_data.cli._show import Table, out
 from vla0_data.errors import Vla0Warning
 from vla0_data.storage.uri import display, is_uri
 

@@ -6,9 +6,8 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.table import Table
 
-from vla0_data.cli._shared import out
+from vla0_data.cli._show import Table, out
 
 
 def encode(
@@ -30,9 +29,9 @@ def encode(
 
     st = load_stats(stats_path)
     pv = encode_preview(source, st, horizon, bins, column)
-    out.print(f"[bold]system prompt[/bold]: {system_prompt(horizon, st.dims, bins)}")
+    out.print(system_prompt(horizon, st.dims, bins), label="system prompt")
     for i, t in enumerate(pv.texts[:head]):
-        out.print(f"[bold]chunk {i}[/bold] ({len(t)} chars): {t}")
+        out.print(t, label=f"chunk {i} ({len(t)} chars)")
     table = Table(title=f"{len(pv.texts)} chunks from {pv.episodes} episode(s), H={horizon}, B={bins}")
     for col in ("dimension", "max round-trip error", "bound range/(2B)", "clipped values"):
         table.add_column(col, justify="right" if col != "dimension" else "left")

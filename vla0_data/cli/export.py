@@ -8,7 +8,8 @@ from typing import Annotated
 import typer
 
 from vla0_data.cli import _shared as opt
-from vla0_data.cli._shared import out, writing
+from vla0_data.cli._shared import writing
+from vla0_data.cli._show import out
 
 
 def export(

@@ -7,11 +7,10 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import typer
-from rich.console import Console
-from rich.table import Table
 
 from vla0_data.cli import _shared as opt
-from vla0_data.cli._shared import RECORDINGS, out
+from vla0_data.cli._shared import RECORDINGS
+from vla0_data.cli._show import Table, out, say
 from vla0_data.errors import Vla0Error
 
 
@@ -84,9 +83,7 @@ def inspect(
             )
         suggestion.save(suggest_pipeline)
         for note in suggestion.notes:
-            Console(stderr=True).print(
-                f"{suggest_pipeline}: {note}", markup=False, highlight=False, soft_wrap=True
-            )
+            say(f"{suggest_pipeline}: {note}")
     if as_json:
         typer.echo(json.dumps(info, indent=2))
         return
@@ -108,7 +105,7 @@ def _print_recording(info: dict[str, Any]) -> None:
     problems = info.get("problems", [])
     for example, n in problem_classes(problems):
         like = f" (and {n - 1} more like it)" if n > 1 else ""
-        out.print(f"[yellow]problem[/yellow]: {example}{like}", highlight=False)
+        out.print(f"{example}{like}", label="problem", style="yellow", highlight=False)
     if any(n > 1 for _, n in problem_classes(problems)):
         out.print(f"{len(problems)} problem(s) in all: --json lists every one")
 

@@ -7,10 +7,9 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.console import Console
-from rich.table import Table
 
-from vla0_data.cli._shared import out, writing
+from vla0_data.cli._shared import writing
+from vla0_data.cli._show import Table, out, say
 
 
 def jumpstart(
@@ -55,7 +54,7 @@ def jumpstart(
     )
     cfg = replace(cfg, schedule=replace(ScheduleConfig(), cap=cap))
     writing(report)
-    progress = lambda m: Console(stderr=True).print(m, markup=False)  # noqa: E731
+    progress = say
     if image_size:  # a trained policy: beside PPO alone and the scripted teacher, same seeds
         _three_arms(cfg, factory, teacher, report, plot, progress)
         return

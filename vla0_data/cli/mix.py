@@ -7,9 +7,9 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.table import Table
 
-from vla0_data.cli._shared import out, writing
+from vla0_data.cli._shared import writing
+from vla0_data.cli._show import Table, out
 
 
 def mix(
@@ -33,7 +33,7 @@ def mix(
         return
     print_members(doc, f"{mixed.spec.name}: {doc['epoch_rows']} rows an epoch ({mixed.spec.sampling})")
     for note in doc["notes"]:
-        out.print(f"note: {note}", markup=False, highlight=False)
+        out.print(f"note: {note}", highlight=False)
     out.print(f"wrote {path}")
 
 

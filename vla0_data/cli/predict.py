@@ -6,9 +6,9 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.table import Table
 
-from vla0_data.cli._shared import bar, ints, out, writing
+from vla0_data.cli._shared import bar, ints, writing
+from vla0_data.cli._show import Table, out
 from vla0_data.errors import Vla0Error
 
 

@@ -8,7 +8,8 @@ from typing import Annotated
 
 import typer
 
-from vla0_data.cli._shared import log_lines, out, writing
+from vla0_data.cli._shared import log_lines, writing
+from vla0_data.cli._show import out
 
 
 def train(

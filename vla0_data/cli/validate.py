@@ -6,11 +6,10 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import typer
-from rich.console import Console
-from rich.table import Table
 
 from vla0_data.cli import _shared as opt
-from vla0_data.cli._shared import bar, ints, names, out, writing
+from vla0_data.cli._shared import bar, ints, names, writing
+from vla0_data.cli._show import Table, out, say
 
 
 def validate(
@@ -114,9 +113,8 @@ def validate(
             if path is not None:
                 out.print(f"wrote {path}")
     if not rep["passed"]:
-        err = Console(stderr=True)
         for f in rep["failures"]:
-            err.print(f"vla0-data: validation failed: {f}", markup=False, highlight=False, soft_wrap=True)
+            say(f"vla0-data: validation failed: {f}")
         raise typer.Exit(1)
 
 
@@ -160,7 +158,7 @@ def _print_report(rep: dict[str, Any]) -> None:
         )
     for c in rep["checks"]:
         if c["level"] == "warning":
-            out.print(f"warning: {c['message']}", markup=False, highlight=False)
+            out.print(f"warning: {c['message']}", highlight=False)
 
 
 def _print_members(rep: dict[str, Any]) -> None:
@@ -189,4 +187,4 @@ def _print_members(rep: dict[str, Any]) -> None:
     out.print(t)
     for m in rep["members"]:
         if "simulation_skipped" in m:
-            out.print(f"{m['name']}: no simulation: {m['simulation_skipped']}", markup=False, highlight=False)
+            out.print(f"{m['name']}: no simulation: {m['simulation_skipped']}", highlight=False)
