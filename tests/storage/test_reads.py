@@ -242,3 +242,39 @@ def test_detecting_a_format_in_s3_takes_a_lookup_and_a_listing(s3, fresh_caches,
     assert counted("get_file_info") == 2  # the folder, then what is in it (manifest, .work, ...)
     assert detect_format(mcap) == "mcap"
     assert counted("get_file_info") == 3
+
+
+@pytest.mark.parametrize("kind", ["ros2-mcap", "ros1"])
+def test_a_conversion_asks_after_each_object_of_its_sources_once(s3, fresh_caches, monkeypatch, kind, tmp_path):
+    """The checks, the scan and the writing each open the recording afresh; under its sources a
+    run looks each object and folder up once (sources_held), where every phase asked again."""
+    from pyarrow.fs import FileSelector
+
+    from tests.storage.recordings import spec_for
+    from vla0_data.convert.run import convert
+
+    local = write(kind, tmp_path)
+    uri = s3.upload(local, f"{s3.bucket('reads')}/held/{kind}/{local.name}")
+    asked: list[tuple[str, str]] = []  # (a lookup or a listing, the path)
+    real = RemotePath.arrow
+
+    class Asking:
+        def __init__(self, fs):
+            self.fs = fs
+
+        def __getattr__(self, name):
+            attr = getattr(self.fs, name)
+            if name != "get_file_info":
+                return attr
+
+            def ask(what):
+                asked.append(("ls", what.base_dir) if isinstance(what, FileSelector) else ("info", what))
+                return attr(what)
+
+            return ask
+
+    monkeypatch.setattr(RemotePath, "arrow", lambda self: (Asking(real(self)[0]), real(self)[1]))
+    out = convert([uri], spec_for(kind), f"{s3.bucket('reads')}/held-out/{kind}", workers=1)
+    assert sum(out.manifest.counts.frames.values()) > 0
+    under = [a for a in asked if a[1].startswith(uri.removeprefix("s3://"))]
+    assert under and len(under) == len(set(under)), sorted(under)

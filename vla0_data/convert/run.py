@@ -80,7 +80,7 @@ from vla0_data.shards.manifest import (
 )
 from vla0_data.sources import Episode, detect_format
 from vla0_data.sources.model import Drops
-from vla0_data.storage.rpath import one_look
+from vla0_data.storage.rpath import one_look, sources_held
 from vla0_data.storage.uri import display, is_uri, under
 
 
@@ -159,7 +159,26 @@ def convert(
     srcs = tuple(str(s) for s in sources)
     out = location(out_dir, engine)
     check_output_folder(srcs, out)
-    with one_look():  # in storage, each source's objects are looked up once for all three
+    with sources_held(srcs):  # in storage: each source's objects looked up once, for every phase
+        return _checked(
+            srcs, out, spec, workers, engine, stats, overwrite, progress, ray_address, allow_empty_task
+        )
+
+
+def _checked(
+    srcs: tuple[str, ...],
+    out: str,
+    spec: PipelineSpec,
+    workers: int,
+    engine: Engine,
+    stats: ActionStats | None,
+    overwrite: bool,
+    progress: Progress | None,
+    ray_address: str | None,
+    allow_empty_task: bool,
+) -> ConvertResult:
+    """:func:`convert` of sources and an output that passed its checks."""
+    with one_look():
         check_sources_exist(srcs)
         fmts = tuple(_resolve_format(spec, srcs))
         # new workers start while the sources are fingerprinted; for a URI, once the prefix is ours

@@ -50,6 +50,7 @@ from vla0_data.shards.manifest import canonical_sha256, sha256_of, source_finger
 from vla0_data.sources import Episode
 from vla0_data.sources.lerobot.layout import INFO
 from vla0_data.sources.model import Drops
+from vla0_data.storage.rpath import sources_held
 from vla0_data.storage.uri import is_uri
 
 WORK = ".work"
@@ -110,56 +111,57 @@ def export(
         spec = spec.with_overrides(image_width=w, image_height=h)
     srcs = tuple(str(s) for s in sources)
     check_output_folder(srcs, out_dir)
-    check_sources_exist(srcs)
-    if is_uri(str(out_dir)):
-        return _export_to_store(
-            srcs,
-            spec,
-            str(out_dir),
-            options,
-            workers,
-            engine,
-            overwrite,
-            progress,
-            target,
-            ray_address,
-            allow_empty_task,
-        )
-    out = Path(location(out_dir, engine))
-    curation = Curation.of(spec.filter, spec.task_map, tuple(source_names(srcs)), srcs)
-    pool = make_pool(engine, workers)
-    existed = out.exists()
-    try:
-        with ray_engine(engine, workers, ray_address), contextlib.ExitStack() as held:
+    with sources_held(srcs):  # in storage: each source's objects looked up once, for every phase
+        check_sources_exist(srcs)
+        if is_uri(str(out_dir)):
+            return _export_to_store(
+                srcs,
+                spec,
+                str(out_dir),
+                options,
+                workers,
+                engine,
+                overwrite,
+                progress,
+                target,
+                ray_address,
+                allow_empty_task,
+            )
+        out = Path(location(out_dir, engine))
+        curation = Curation.of(spec.filter, spec.task_map, tuple(source_names(srcs)), srcs)
+        pool = make_pool(engine, workers)
+        existed = out.exists()
+        try:
+            with ray_engine(engine, workers, ray_address), contextlib.ExitStack() as held:
 
-            def prepare() -> VideoSettings | None:
-                """The encoder, the folder locked and made ready (or resumed): run_chained's
-                meanwhile, done while the workers start or scan, since it imports PyAV to find
-                the encoder."""
-                video = _video(into, options, workers)
-                held.enter_context(FolderLock(out, "export"))
-                _prepare(out, overwrite, into, _fingerprint(srcs, spec, options, video))
-                return video
+                def prepare() -> VideoSettings | None:
+                    """The encoder, the folder locked and made ready (or resumed): run_chained's
+                    meanwhile, done while the workers start or scan, since it imports PyAV to find
+                    the encoder."""
+                    video = _video(into, options, workers)
+                    held.enter_context(FolderLock(out, "export"))
+                    _prepare(out, overwrite, into, _fingerprint(srcs, spec, options, video))
+                    return video
 
-            work = out / WORK
-            try:
-                scanned = _scan_and_encode(
-                    srcs, spec, options, prepare, work, engine, workers, pool, progress, curation
-                )
-                if not allow_empty_task:
-                    check_instructions([info for info, _ in scanned.episodes])
-            except Vla0Error as e:
-                if isinstance(e, CurationError) or nothing_done(work):  # refused: nothing of it is kept
-                    shutil.rmtree(work, ignore_errors=True)
-                raise
-            trim_heap()
-            result = _assemble(out, srcs, spec, options, scanned, workers, progress, into)
-            shutil.rmtree(work, ignore_errors=True)
-    except Vla0Error as e:
-        if not existed and (isinstance(e, CurationError) or not (out / WORK).exists()):
-            shutil.rmtree(out, ignore_errors=True)
-        raise
-    return replace(result, resumed=scanned.resumed)
+                work = out / WORK
+                try:
+                    scanned = _scan_and_encode(
+                        srcs, spec, options, prepare, work, engine, workers, pool, progress, curation
+                    )
+                    if not allow_empty_task:
+                        check_instructions([info for info, _ in scanned.episodes])
+                except Vla0Error as e:
+                    if isinstance(e, CurationError) or nothing_done(work):  # refused: nothing of it is kept
+                        shutil.rmtree(work, ignore_errors=True)
+                    raise
+                trim_heap()
+                result = _assemble(out, srcs, spec, options, scanned, workers, progress, into)
+                shutil.rmtree(work, ignore_errors=True)
+        except Vla0Error as e:
+            if not existed and (isinstance(e, CurationError) or not (out / WORK).exists()):
+                shutil.rmtree(out, ignore_errors=True)
+            raise
+        return replace(result, resumed=scanned.resumed)
 
 
 def _video(into: ExportTarget, options: ExportOptions, workers: int) -> VideoSettings | None:

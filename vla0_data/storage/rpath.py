@@ -12,7 +12,7 @@ from __future__ import annotations
 import fnmatch
 import io
 import posixpath
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from contextvars import ContextVar
 from dataclasses import dataclass
@@ -115,9 +115,22 @@ class RemotePath:
 
         return filesystem(self.uri)
 
+    def _memo(self) -> dict[Any, Any] | None:
+        """Where this path's lookups are kept: the run's, for a path under a source it holds
+        (:func:`sources_held`), else the current look's (None outside one)."""
+        held = _HELD.get()
+        if held is not None and any(
+            self._scheme == scheme
+            and self._opts == opts
+            and (self._key == key or self._key.startswith(key + "/"))
+            for scheme, key, opts in held[0]
+        ):
+            return held[1]
+        return _LOOK.get()
+
     def _info(self) -> Any:
         if self._listed is None:
-            memo = _LOOK.get()
+            memo = self._memo()
             self._listed = None if memo is None else self._looked_up(memo)
             if self._listed is None:
                 fs, path = self.arrow()
@@ -202,7 +215,7 @@ class RemotePath:
     def _list(self, recursive: bool) -> list[Any]:
         from pyarrow.fs import FileSelector, FileType
 
-        memo = _LOOK.get()
+        memo = self._memo()
         if memo is not None:
             flat = memo.get(("ls", self.uri))
             nested = flat is not None and any(i.type == FileType.Directory for i in flat.values())
@@ -266,10 +279,37 @@ def one_look() -> Iterator[None]:
             _LOOK.reset(token)
 
 
+_HELD: ContextVar[tuple[tuple[tuple[str, str, dict[str, str]], ...], dict[Any, Any]] | None] = ContextVar(
+    "vla0_data_sources_held", default=None
+)
+
+
+@contextmanager
+def sources_held(locations: Sequence[Any]) -> Iterator[None]:
+    """Within the block, every object and folder under ``locations`` (a run's sources) is looked
+    up in storage once, whatever looks come and go: the run checks its sources, then scans and
+    reads each recording, and each phase opens it afresh (a lookup of the recording, a listing
+    of its folder, a lookup of each file the reader opens: five requests a recording a phase).
+    For inputs a run only reads: a run never writes under its sources (its output may not lie in
+    one), and what changes there meanwhile is not seen. Local paths are not held."""
+    held = tuple(
+        (p._scheme, p._key.rstrip("/"), p._opts)
+        for p in (path_of(loc) for loc in locations)
+        if isinstance(p, RemotePath)
+    )
+    token = _HELD.set((held, {})) if held else None
+    try:
+        yield
+    finally:
+        if token is not None:
+            _HELD.reset(token)
+
+
 def list_in_look(path: Any) -> None:
-    """Within :func:`one_look`, list the folder ``path`` in storage now: one request answers the
-    lookups of every object in it that follow. Elsewhere (a local path, no look), nothing."""
-    if isinstance(path, RemotePath) and _LOOK.get() is not None:
+    """Within :func:`one_look` (or under a source :func:`sources_held` holds), list the folder
+    ``path`` in storage now: one request answers the lookups of every object in it that follow.
+    Elsewhere (a local path, no look), nothing."""
+    if isinstance(path, RemotePath) and path._memo() is not None:
         path._list(False)
 
 
