@@ -82,3 +82,19 @@ def s3(tmp_path_factory) -> Iterator[S3]:
     ):
         host = endpoint.removeprefix("http://")
         yield S3(endpoint, S3FileSystem(endpoint_override=host, scheme="http", allow_bucket_creation=True))
+
+
+@pytest.fixture
+def s3_requests(s3, monkeypatch) -> list[tuple[str, str]]:
+    """(method, key) of every request the S3 server answers during the test."""
+    from urllib.parse import unquote, urlsplit
+
+    import werkzeug.serving
+
+    seen: list[tuple[str, str]] = []
+
+    def log_request(handler, code="-", size="-") -> None:
+        seen.append((handler.command, unquote(urlsplit(handler.path).path).lstrip("/")))
+
+    monkeypatch.setattr(werkzeug.serving.WSGIRequestHandler, "log_request", log_request)
+    return seen

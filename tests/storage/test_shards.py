@@ -227,3 +227,19 @@ def test_a_mixture_streams_a_member_in_s3_as_it_streams_it_from_disk(s3, shards,
     done = s3.cli("preview", tmp_path / "bucket", "--out", png)
     assert done.returncode == 0, done.stderr
     assert png.stat().st_size > 0
+
+
+def test_streaming_a_verified_split_gets_each_shard_once(s3, shards, s3_requests, monkeypatch):
+    """Verifying fetches each shard whole; the stream, its features (the first shard's footer)
+    included, reads the bytes verified, with no request of its own."""
+    from vla0_data.shards import remote
+
+    local, _ = shards
+    monkeypatch.setattr(remote, "_KEPT", BlockCache(remote.KEEP))
+    uri = s3.upload(local, f"{s3.bucket('shards')}/once")
+    s3_requests.clear()
+    frames = [r["frame"] for r in load_shards(uri, masking=None)]
+    assert frames == [r["frame"] for r in load_shards(local, masking=None)]
+    gets = [key for method, key in s3_requests if method == "GET" and key.endswith(".parquet")]
+    assert gets and sorted(gets) == sorted(set(gets)), sorted(gets)
+    assert len(gets) == len(shard_paths(local))

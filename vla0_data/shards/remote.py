@@ -140,6 +140,19 @@ def opened(shard: tuple[RemotePath, str]) -> Any:
     return open_parquet(p) if data is None else pq.ParquetFile(pa.BufferReader(data))
 
 
+def _schema(uri: str, sha256: str) -> Any:
+    """A shard's Arrow schema: from its verified bytes when kept (no request), else its footer."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    data = _KEPT.get((sha256,))
+    if data is not None:
+        return pq.read_schema(pa.BufferReader(data))
+    src, fs = arrow_source(RemotePath(uri))
+    with storage_errors(uri):
+        return pq.read_schema(src, filesystem=fs)
+
+
 def forget_kept() -> None:
     _KEPT.clear()
 
@@ -157,12 +170,9 @@ def dataset(files: list[str], streaming: bool, sha256: list[str]) -> Any:
     Streaming, the tables pass through ``datasets``' Arrow iterable, as the Parquet builder's
     do; a map-style dataset is written to ``datasets``' cache row by row, once."""
     import datasets
-    import pyarrow.parquet as pq
     from datasets.iterable_dataset import ArrowExamplesIterable
 
-    src, fs = arrow_source(RemotePath(files[0]))
-    with storage_errors(files[0]):
-        features = datasets.Features.from_arrow_schema(pq.read_schema(src, filesystem=fs))
+    features = datasets.Features.from_arrow_schema(_schema(files[0], sha256[0]))
     kwargs = {"files": files, "sha256": sha256}
     if not streaming:
         return datasets.Dataset.from_generator(_rows, features=features, gen_kwargs=kwargs)
