@@ -3,6 +3,7 @@
 import json
 import os
 import sys
+import warnings
 from dataclasses import replace
 
 import datasets
@@ -14,6 +15,7 @@ from tests.conftest import ROOT
 from vla0_data import ActionStats, SchemaError, Vla0Error, chunk_actions, save_stats
 from vla0_data.config.pipeline import PipelineSpec
 from vla0_data.convert.run import convert
+from vla0_data.errors import Vla0Warning
 from vla0_data.runner.scan import split_episodes
 from vla0_data.shards import load_shards, manifest_codec
 from vla0_data.shards.manifest import read_manifest
@@ -86,6 +88,15 @@ def test_split_is_by_episode_and_deterministic(converted):
     assert m["splits"]["train"]["episodes"] == train and m["splits"]["val"]["episodes"] == val
     assert len(val) == 1 and not set(train) & set(val)
     assert {r["episode"] for r in _plain_rows(converted, "val")} == set(val)
+
+
+def test_a_validation_split_one_episode_cannot_give_is_said(bags, tmp_path):
+    with pytest.warns(Vla0Warning, match=r"val_fraction 0.25 asks for a validation split, but 1 episode"):
+        m = convert(bags[:1], SPEC, tmp_path / "one", workers=1).manifest
+    assert list(m.splits) == ["train"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", Vla0Warning)  # two episodes give one to validation: nothing said
+        assert set(convert(bags[:2], SPEC, tmp_path / "two", workers=1).manifest.splits) == {"train", "val"}
 
 
 @pytest.mark.parametrize("engine", ["local", "ray"])

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import warnings
 from collections import defaultdict
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -33,7 +34,7 @@ from vla0_data.core.prompt import system_prompt
 from vla0_data.core.stats import ActionStats
 from vla0_data.curate.apply import Curation, check_instructions
 from vla0_data.curate.taskmap import TaskMap
-from vla0_data.errors import CurationError, Vla0Error
+from vla0_data.errors import CurationError, Vla0Error, Vla0Warning
 from vla0_data.io.durable import is_temp_name, remove_temps, replace_durably, temp_path, written
 from vla0_data.io.folders import nothing_done
 from vla0_data.io.jsonfile import read_json
@@ -280,6 +281,14 @@ def _convert_in_session(plan: _Plan, progress: Progress | None, pool: Any, lock:
         scan = _scan_and_write(plan, progress, pool, found)
     spec = plan.spec
     train, val = split_episodes(len(scan.infos), spec.output.val_fraction, spec.output.split_seed)
+    if spec.output.val_fraction > 0 and not val:
+        warnings.warn(
+            f"val_fraction {spec.output.val_fraction:g} asks for a validation split, but "
+            f"{len(scan.infos)} episode(s) give none (a split takes whole episodes, and train keeps "
+            "one at least): every episode is in train",
+            Vla0Warning,
+            stacklevel=2,
+        )
     ids = {"train": train, "val": val}
     stats, stats_source = _stats(plan, scan.infos, train)
     parts = _Parts.read(plan, scan)
