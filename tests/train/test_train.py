@@ -601,3 +601,65 @@ def test_a_run_is_never_written_into_a_folder_that_holds_something_else(tiny_dat
         train(tiny_dataset, tmp_path / "afile", cfg)
     with pytest.raises(Vla0Error, match="no-model: no such folder"):  # an empty folder goes ahead
         train(tiny_dataset, tmp_path / "empty", cfg)
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_a_resumed_run_carries_on_from_its_checkpoints_weights(tiny_dataset, tmp_path, family):
+    """A resume loads the checkpoint's weights through the model's own loading: Qwen2.5-VL saves
+    ``visual.*`` for its ``model.visual.*``, and the Trainer's unchecked load gave it none of
+    them (training went on from the base model). A checkpoint not written whole is passed over."""
+    import torch
+    from transformers import AutoModelForImageTextToText
+
+    from vla0_data.errors import Vla0Warning
+    from vla0_data.models.families import FAMILIES as ADAPTERS
+    from vla0_data.models.qwen import load_tokenizer
+    from vla0_data.train.recipe import TrainConfig, train
+
+    model_dir = tmp_path / "tiny"
+    ADAPTERS[family].tiny_model().save_pretrained(model_dir)
+    load_tokenizer(family=ADAPTERS[family]).save_pretrained(model_dir)
+    cfg = TrainConfig(
+        model=str(model_dir),
+        learning_rate=1e-2,
+        effective_batch_size=2,
+        per_device_batch_size=2,
+        max_steps=2,
+        gradient_checkpointing=False,
+        save_steps=2,
+        logging_steps=1,
+        dataloader_workers=0,
+    )
+    run = train(tiny_dataset, tmp_path / "run", cfg)
+    reached = AutoModelForImageTextToText.from_pretrained(run / "checkpoint-2").state_dict()
+    base = AutoModelForImageTextToText.from_pretrained(model_dir).state_dict()
+    assert any(not torch.equal(reached[k], base[k]) for k in base)  # it trained
+    (run / "model.safetensors").unlink()
+    (run / "checkpoint-3").mkdir()  # what a kill while saving leaves: no state, no weights
+    (run / "checkpoint-3" / "config.json").write_text("{}")
+    with pytest.warns(Vla0Warning) as said:
+        train(tiny_dataset, run, cfg)
+    told = [str(w.message) for w in said]
+    assert any("checkpoint-3 not written whole" in t and "resuming from checkpoint-2" in t for t in told), (
+        told
+    )
+    assert any("has trained 2 of 2 step(s): nothing is left to train" in t for t in told), told
+    written = AutoModelForImageTextToText.from_pretrained(run).state_dict()
+    assert written.keys() == reached.keys()
+    assert all(torch.equal(written[k], reached[k]) for k in reached)
+
+
+def test_a_run_is_resumed_only_on_the_shards_it_was_trained_on(tiny_dataset, tmp_path):
+    from vla0_data.shards.manifest import RUN_MANIFEST, read_manifest
+    from vla0_data.train.resume import check_same_shards
+
+    run = tmp_path / "run"
+    run.mkdir()
+    m = read_manifest(tiny_dataset)
+    m.write(run / RUN_MANIFEST)
+    check_same_shards(run, run / RUN_MANIFEST, m.binding_sha256, str(tiny_dataset))  # the same: resumed
+    check_same_shards(run, tmp_path / "none.json", "0" * 64, "other")  # a new run: nothing recorded
+    with pytest.raises(
+        Vla0Error, match=r"run is a run trained on other shards than other .*give a new --output"
+    ):
+        check_same_shards(run, run / RUN_MANIFEST, "0" * 64, "other")

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import warnings
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
@@ -207,12 +208,15 @@ def train(
     from vla0_data.train.arguments import shard_training_arguments
     from vla0_data.train.collator import Vla0Collator, epoch_callback
     from vla0_data.train.policy import TRAIN_CONFIG
+    from vla0_data.train.resume import check_same_shards, resume_point, resuming_trainer, steps_done
 
     location, shards, output = shards, path_of(shards), Path(output)
     _check_run_folder(output)
     mixture = read_mixture(shards) if is_mixture_folder(shards) else None
     # a mixture's members share one image layout (vla0-data mix checks it): the first stands for all
     manifest = mixture.members[0].manifest if mixture else read_manifest(shards)
+    if mixture is None:
+        check_same_shards(output, output / RUN_MANIFEST, manifest.binding_sha256, str(location))
     rows = mixture.plan.total if mixture else manifest.counts.frames.get("train", 0)
     if not rows:
         raise Vla0Error(f"{shards}: the train split has no rows")
@@ -277,18 +281,30 @@ def train(
     callbacks = [epoch_callback(collator)]
     if progress is not None:
         callbacks.append(_progress_callback(progress))
-    trainer = Trainer(
+    trainer = resuming_trainer(Trainer)(
         model=model,
         args=args,
         train_dataset=dataset,
         data_collator=collator,
         callbacks=callbacks,
     )
-    resume = any(output.glob("checkpoint-*"))
+    point = resume_point(output)
+    if mixture is None and trainer.is_world_process_zero():
+        output.mkdir(parents=True, exist_ok=True)
+        manifest.write(output / RUN_MANIFEST)  # what the run trains on, for a resume to check
     caching = getattr(model.config, "use_cache", None)
     if cfg.gradient_checkpointing and caching:
         model.config.use_cache = False  # no cache while training with checkpoints: it would be dropped
-    trainer.train(resume_from_checkpoint=True if resume else None)
+    if point is not None and steps_done(point) >= max_steps:
+        warnings.warn(
+            f"{output}: {point.name} has trained {steps_done(point)} of {max_steps} step(s): nothing "
+            "is left to train, and the model is written from it",
+            Vla0Warning,
+            stacklevel=2,
+        )
+        trainer._load_from_checkpoint(str(point))
+    else:
+        trainer.train(resume_from_checkpoint=str(point) if point else None)
     if caching is not None:
         model.config.use_cache = caching  # as the model came: generation caches
     trainer.save_model(str(output))
