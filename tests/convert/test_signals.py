@@ -3,6 +3,7 @@ tracker, which would warn of it), no process left, one line saying why, exit 143
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import shutil
 import signal
@@ -20,18 +21,26 @@ from vla0_data.testing.recordings import SynthConfig, write_ros2_bag
 SPEC = PipelineSpec.load(ROOT / "pipelines/so100_ros2.toml").with_overrides(fps=15.0)
 
 
+RAY = importlib.util.find_spec("ray") is not None
+
+
 @pytest.mark.parametrize(
-    ("sent", "code", "said"),
-    [(signal.SIGTERM, 143, "terminated (SIGTERM)"), (signal.SIGINT, 130, "interrupted (SIGINT)")],
+    ("sent", "code", "said", "engine"),
+    [
+        (signal.SIGTERM, 143, "terminated (SIGTERM)", "local"),
+        (signal.SIGINT, 130, "interrupted (SIGINT)", "local"),
+        # Ray's own failure handler for SIGTERM (a stack dump, exit 15) is not the command's
+        *([(signal.SIGTERM, 143, "terminated (SIGTERM)", "ray")] if RAY else []),
+    ],
 )
-def test_sigterm_shuts_the_pool_down_as_sigint_does(tmp_path, sent, code, said):
+def test_sigterm_shuts_the_pool_down_as_sigint_does(tmp_path, sent, code, said, engine):
     bag = write_ros2_bag(tmp_path / "long", SynthConfig(duration_s=60.0, image_size=(320, 240)))
     again = shutil.copytree(bag, tmp_path / "long-again")  # two sources: work for both workers
     spec_path = tmp_path / "spec.toml"
     SPEC.save(spec_path)
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "vla0_data", "convert", bag, again, "-p", spec_path, "--out", out]
-    cmd += ["--workers", "2"]
+    cmd += ["--workers", "2", "--engine", engine]
     env = {**os.environ, "PYTHONFAULTHANDLER": "1"}  # a stuck run shows its stacks (procs.dump_and_kill)
     proc = subprocess.Popen(
         list(map(str, cmd)),

@@ -283,9 +283,11 @@ def warn_and_square(x: int) -> int:
     return x * x
 
 
-def test_our_warnings_in_workers_reach_the_caller_and_a_text_is_said_once(tmp_path):
+@pytest.mark.parametrize("engine", [e for e, w in ENGINES if w == 2])
+def test_our_warnings_in_workers_reach_the_caller_and_a_text_is_said_once(tmp_path, engine):
     """Each worker would say what the others say for the same recording: they hand their warnings
-    to the caller, which shows each text once, as one line."""
+    to the caller, which shows each text once, as one line. On Ray too, whose workers' own output
+    never reaches the driver (``log_to_driver=False``)."""
     script = tmp_path / "run.py"
     script.write_text(
         "from tests.runner.test_engine import warn_and_square\n"
@@ -293,7 +295,7 @@ def test_our_warnings_in_workers_reach_the_caller_and_a_text_is_said_once(tmp_pa
         "from vla0_data.runner.engine import run_tasks\n"
         "if __name__ == '__main__':\n"
         "    show_warnings_as_ours()\n"
-        "    print(run_tasks(warn_and_square, list(range(6)), 'local', 2))\n"
+        f"    print(run_tasks(warn_and_square, list(range(6)), {engine!r}, 2))\n"
     )
     from tests import procs
     from tests.conftest import ROOT
@@ -308,9 +310,28 @@ def test_our_warnings_in_workers_reach_the_caller_and_a_text_is_said_once(tmp_pa
     )
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "[0, 1, 4, 9, 16, 25]"
-    lines = r.stderr.strip().splitlines()
+    lines = [ln for ln in r.stderr.strip().splitlines() if engine == "local" or ln.startswith("vla0-data")]
     assert lines.count("vla0-data: warning: every worker says this") == 1
     assert sorted(x for x in lines if "task" in x) == [
         f"vla0-data: warning: task {x} says this" for x in range(6)
     ]
     assert len(lines) == 7, r.stderr
+
+
+def refuse_three(x: int) -> int:
+    from vla0_data.errors import Vla0Error
+
+    if x == 3:
+        raise Vla0Error("rec/three: unreadable")
+    return x
+
+
+@pytest.mark.parametrize("engine,workers", ENGINES)
+def test_a_tasks_error_reaches_the_caller_as_it_was_raised(engine, workers):
+    """A refusal in a task is the caller's one line on every engine (on Ray: not Ray's
+    ``RayTaskError`` with the worker's traceback in its text)."""
+    from vla0_data.errors import Vla0Error
+
+    with pytest.raises(Vla0Error) as e:
+        run_tasks(refuse_three, [1, 2, 3, 4], engine, workers)
+    assert str(e.value) == "rec/three: unreadable"

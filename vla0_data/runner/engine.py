@@ -436,22 +436,52 @@ def _collect_warnings() -> None:
 
 
 def _pickled_call(fn: Callable[[Any], Any], task: Any) -> bytes:
-    try:
-        value: Any = fn(task)
-    except Exception as e:
-        value = _Raised(e, "".join(traceback.format_exception(e)))
+    value = _called(fn, task)
     told = _TOLD.copy()
     _TOLD.clear()
+    return _pickled(value, told)
+
+
+def _called(fn: Callable[[Any], Any], task: Any) -> Any:
+    try:
+        return fn(task)
+    except Exception as e:
+        return _Raised(e, "".join(traceback.format_exception(e)))
+
+
+def _pickled(value: Any, told: list[str]) -> bytes:
     try:
         return pickle.dumps((value, told), pickle.HIGHEST_PROTOCOL)
-    except Exception:  # an error that cannot be pickled: the pool reports it as it can
+    except Exception:  # an error that cannot be pickled: the engine reports it as it can
         if isinstance(value, _Raised):
             raise value.error from None
         raise
 
 
+def _ray_call(fn: Callable[[Any], Any], task: Any) -> bytes:
+    """A Ray task, as a pool worker runs one (:func:`_pickled_call`): its value or error, and our
+    warnings it gave, pickled for the driver, which shows each text once and raises the error as
+    it was raised (one line, not Ray's traceback). Each call keeps its own warnings: a cluster's
+    worker outlives runs, and Python shows a text once a process."""
+    import warnings
+
+    from vla0_data.errors import Vla0Warning
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", Vla0Warning)
+        value = _called(fn, task)
+    for w in caught:  # other warnings as Python shows them, in the worker's log
+        if not issubclass(w.category, Vla0Warning):
+            warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+    return _pickled(value, [str(w.message) for w in caught if issubclass(w.category, Vla0Warning)])
+
+
 def _outcome(fut: Future[bytes]) -> Any:
-    got, told = pickle.loads(fut.result())
+    return _unpacked(fut.result())
+
+
+def _unpacked(data: bytes) -> Any:
+    got, told = pickle.loads(data)
     if told:
         import warnings
 
@@ -471,10 +501,8 @@ def _no_then(task: Any) -> None:
 
 def _chained_ray(first, tasks, follow, then, workers, on_first, on_then, meanwhile=None, idle=None):
     ray = _ray(workers)
-    options = task_options()
-    first_r = ray.remote(first).options(**options)
-    then_r = ray.remote(then).options(**options) if then else None
-    index = {first_r.remote(t): i for i, t in enumerate(tasks)}
+    call = ray.remote(_ray_call).options(**task_options())
+    index = {call.remote(first, t): i for i, t in enumerate(tasks)}
     results: list[Any] = [None] * len(tasks)
     pending = list(index)
     followed = 0
@@ -484,7 +512,7 @@ def _chained_ray(first, tasks, follow, then, workers, on_first, on_then, meanwhi
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
             for ref in done:
-                value = ray.get(ref)
+                value = _unpacked(ray.get(ref))
                 i = index.pop(ref, -1)
                 if i < 0:
                     if on_then:
@@ -493,11 +521,14 @@ def _chained_ray(first, tasks, follow, then, workers, on_first, on_then, meanwhi
                 results[i] = value
                 if on_first:
                     on_first(i)
-                pending += [then_r.remote(t) for t in follow(i, value)]
+                pending += [call.remote(then, t) for t in follow(i, value)]
                 followed += 1
                 if idle and followed == len(tasks):
                     idle()
-    except BaseException:
+    except Exception:
+        # A task's error: the rest of the run's work is not wanted. Not on an interruption (SIGINT,
+        # SIGTERM): the process is ending, and Ray ends its tasks as it shuts down, where a cancel
+        # races their completion in Ray's core worker, which aborts (a check of its task table).
         for ref in pending:
             ray.cancel(ref)
         raise
@@ -587,10 +618,25 @@ def _join(ray: Any, address: str) -> None:
             why = e.strerror or type(e).__name__
             raise Vla0Error(f"ray address {address}: cannot join the cluster ({why})") from None
     try:
-        ray.init(address=address, log_to_driver=False)
+        _init(ray, address=address, log_to_driver=False)
     except (ConnectionError, RuntimeError, ValueError, TimeoutError) as e:
         why = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
         raise Vla0Error(f"ray address {address}: cannot join the cluster ({why})") from None
+
+
+def _init(ray: Any, **options: Any) -> None:
+    """``ray.init``, this process's SIGTERM and SIGINT handling kept: Ray installs a failure
+    handler for SIGTERM in C, which dumps a stack and ends the process with 15, where the command
+    says "terminated (SIGTERM)" in one line and exits 143, its pools shut down."""
+    import signal
+    import threading
+
+    main = threading.current_thread() is threading.main_thread()
+    kept = {s: signal.getsignal(s) for s in (signal.SIGTERM, signal.SIGINT)} if main else {}
+    ray.init(**options)
+    for s, handler in kept.items():
+        if handler is not None:
+            signal.signal(s, handler)
 
 
 def _ray(workers: int):
@@ -603,7 +649,8 @@ def _ray(workers: int):
         if address:
             _join(ray, address)
         else:
-            ray.init(
+            _init(
+                ray,
                 address="local",  # a Ray of its own even where one was started here (ray start)
                 num_cpus=max(workers, 1),
                 ignore_reinit_error=True,
