@@ -63,6 +63,22 @@ def test_validate_replays_what_a_policy_predicts(policy_and_shards, tmp_path):
     assert "validation failed: predictions:" in r.stderr
 
 
+@pytest.mark.parametrize(("other", "said"), [({"horizon": 4}, "H=4, D=6"), ({"fps": 4.0}, "its stats")])
+def test_validate_refuses_a_policy_whose_text_the_shards_would_decode_otherwise(
+    policy_and_shards, tmp_path, other, said
+):
+    """validate decodes the policy's text with the shards' stats: shards of another H, D or
+    stats are refused before the weights load, naming the policy."""
+    run, _ = policy_and_shards
+    shards = convert(
+        [str(ROOT / "examples/data/sim/ros2/episode_0")], SPEC.with_overrides(**other), tmp_path / "s"
+    ).out_dir
+    r = _cli("validate", shards, "--policy", run)
+    assert r.returncode == 2, r.stderr
+    line = r.stderr.strip().splitlines()[-1]
+    assert line.startswith(f"vla0-data: error: {shards}: ") and said in line and str(run) in line, line
+
+
 def _cli(*args):
     return procs.run(
         [sys.executable, "-m", "vla0_data", *map(str, args)], capture_output=True, text=True, cwd=ROOT

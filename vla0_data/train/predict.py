@@ -190,15 +190,45 @@ def checked_before_loading(
         return None  # not a run folder (refused on loading), or a mixture's policy
     if is_mixture_folder(shards):
         return None  # refused on loading: the policy has no members
-    trained = read_manifest_file(run / RUN_MANIFEST).action
-    given = read_manifest(shards).action
-    if (given.horizon, given.dims) != (trained.horizon, trained.dims):
-        raise Vla0Error(
-            f"{shards}: H={given.horizon}, D={given.dims}, the policy in {run} was trained on "
-            f"H={trained.horizon}, D={trained.dims}: its predictions cannot be set beside these rows "
-            f"(convert with -H {trained.horizon} the recordings of its robot)"
-        )
+    _check_layout(shards, run, read_manifest(shards), read_manifest_file(run / RUN_MANIFEST))
     return choose_rows(shards, n, episodes)
+
+
+def _check_layout(shards: Any, run: Any, given: Any, trained: Any) -> None:
+    g, t = given.action, trained.action
+    if (g.horizon, g.dims) != (t.horizon, t.dims):
+        raise Vla0Error(
+            f"{shards}: H={g.horizon}, D={g.dims}, the policy in {run} was trained on "
+            f"H={t.horizon}, D={t.dims}: its predictions cannot be set beside these rows "
+            f"(convert with -H {t.horizon} the recordings of its robot)"
+        )
+
+
+def check_decodes_alike(
+    policy_dir: str | os.PathLike[str], shards: str | os.PathLike[str], own_stats: bool = False
+) -> None:
+    """Before a policy is loaded to be validated on ``shards``: validate decodes its text with
+    the shards' stats, so the shards must bind what the policy was trained on (stats, H, D,
+    prompt, image layout), or the actions judged would not be the ones the policy means.
+    ``own_stats``: the caller decodes with stats of its own (``--stats``): H and D are checked."""
+    from pathlib import Path
+
+    from vla0_data.mixture.manifest import RUN_MIXTURE, is_mixture_folder
+    from vla0_data.shards.manifest import RUN_MANIFEST, read_manifest_file
+
+    run = Path(policy_dir)
+    if not (run / RUN_MANIFEST).exists() or (run / RUN_MIXTURE).exists() or is_mixture_folder(shards):
+        return  # refused on loading, or a mixture's policy (each member decoded with its own stats)
+    given, trained = read_manifest(shards), read_manifest_file(run / RUN_MANIFEST)
+    _check_layout(shards, run, given, trained)
+    if not own_stats and given.binding_sha256 != trained.binding_sha256:
+        raise Vla0Error(
+            f"{shards}: its stats (or prompt, or image layout) are not those the policy in {run} was "
+            "trained with, and validate decodes the policy's text with the shards' stats: the "
+            "actions judged would not be the ones it means. Validate on the shards it was trained "
+            f"on, or on shards converted with its stats (convert --stats, the 'stats' of "
+            f"{run / RUN_MANIFEST})"
+        )
 
 
 def predict_report(

@@ -89,6 +89,10 @@ def run_validation(req: ValidateRequest, bar: Bar) -> dict[str, Any]:
                 f"{inp.source} {len(inp.names)} ({', '.join(inp.names)})"
             )
         inp = replace(inp, stats=stats)
+    if req.policy is not None:
+        from vla0_data.train.predict import check_decodes_alike
+
+        check_decodes_alike(req.policy, req.sources[0], own_stats=req.stats_file is not None)
     frames = sum(len(e.actions) for e in inp.episodes)
     preds, matched = None, None
     if req.predictions is not None:
