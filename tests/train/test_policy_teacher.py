@@ -91,7 +91,7 @@ def test_predict_writes_the_records_validate_reads(policy_and_shards, tmp_path):
 
     run, shards = policy_and_shards
     frames = len(from_shards(shards, episodes=[0]).episodes[0].actions)
-    preds, report = tmp_path / "p.jsonl", tmp_path / "r.json"
+    preds, report = tmp_path / "new" / "p.jsonl", tmp_path / "r.json"  # a folder not made yet
     r = _cli("predict", run, "--shards", shards, "--episodes", "0", "--out", preds, "--report", report)
     assert r.returncode == 0, r.stderr
     records = [json.loads(line) for line in preds.read_text().splitlines()]

@@ -80,11 +80,12 @@ def written(path: str | os.PathLike[str]) -> Iterator[Path]:
     """``with written(path) as tmp:`` write ``tmp``; when the block ends it is renamed durably to
     ``path``, and when it fails (a full disk, ``ulimit -f``, an interrupt) it is removed: no
     half-written file is left under either name. A folder at ``path`` is refused before
-    anything is written."""
+    anything is written; the folder it goes in is made where it is missing."""
     if Path(path).is_dir():
         from vla0_data.errors import Vla0Error
 
         raise Vla0Error(f"{path} is a folder; give the name of a file to write")
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
     tmp = temp_path(path)
     try:
         yield tmp
