@@ -46,3 +46,14 @@ def test_validate_a_mixture_run_predicts_each_member_with_its_own_stats(mixture,
 def test_flags_for_one_folder_are_refused_on_a_mixture(mixture):
     proc = cli("validate", mixture, "--bins-sweep", "100,200")
     assert proc.returncode == 2 and "--bins-sweep" in proc.stderr and "member by member" in proc.stderr
+
+
+def test_the_thresholds_given_apply_to_every_member(mixture, tmp_path):
+    """--max-ee-error-mm reaches each member's replay: a bound no replay meets fails the one that
+    is replayed, naming the bound, where the default passes it."""
+    proc = cli("validate", mixture, "--max-ee-error-mm", "1e-9", "--report", tmp_path / "r.json")
+    assert proc.returncode == 1, proc.stderr[-3000:]
+    rep = json.loads((tmp_path / "r.json").read_text())
+    by = {m["name"]: m for m in rep["members"]}
+    assert not by["arm6"]["passed"] and by["arm6"]["simulation"]["rows"][0]["threshold_mm"] == 1e-9
+    assert any(f.startswith("member 'arm6': ") for f in rep["failures"])

@@ -45,6 +45,8 @@ def validate_member(
     episodes: tuple[int, ...] | None,
     policy: Any = None,
     max_undecoded_share: float = 0.0,
+    max_ee_error_mm: float | None = None,
+    max_predicted_ee_error_mm: float | None = None,
 ) -> dict[str, Any]:
     from vla0_data.validate.inputs import from_shards
     from vla0_data.validate.report import validate
@@ -75,7 +77,13 @@ def validate_member(
     if policy is not None:
         preds, out["predicted"] = _predictions(policy, name, shards, inp, codec, max_undecoded_share)
     try:
-        out["simulation"] = validate(inp, predictions=preds, max_undecoded_share=max_undecoded_share)
+        out["simulation"] = validate(
+            inp,
+            max_ee_error_mm=max_ee_error_mm,
+            predictions=preds,
+            max_undecoded_share=max_undecoded_share,
+            max_predicted_ee_error_mm=max_predicted_ee_error_mm,
+        )
     except Vla0Error as e:  # no simulated arm takes this member's actions
         out["simulation_skipped"] = str(e)
     failures = [] if out["codec"]["pass"] else ["codec: decoded actions exceed the quantisation bound"]
@@ -115,8 +123,11 @@ def validate_mixture(
     policy_dir: str | os.PathLike[str] | None = None,
     max_undecoded_share: float = 0.0,
     progress: Callable[[int], None] | None = None,
+    max_ee_error_mm: float | None = None,
+    max_predicted_ee_error_mm: float | None = None,
 ) -> dict[str, Any]:
-    """The per-member report (``schemas/mixture_validation.schema.json``)."""
+    """The per-member report (``schemas/mixture_validation.schema.json``); the thresholds apply
+    to every member."""
     from vla0_data.io.schemas import validate as check_schema
     from vla0_data.mixture.manifest import read_mixture
 
@@ -128,7 +139,18 @@ def validate_mixture(
         policy = Vla0Policy.from_pretrained(policy_dir)
     members = []
     for m in mix.members:
-        members.append(validate_member(m.name, m.spec.shards, robot, episodes, policy, max_undecoded_share))
+        members.append(
+            validate_member(
+                m.name,
+                m.spec.shards,
+                robot,
+                episodes,
+                policy,
+                max_undecoded_share,
+                max_ee_error_mm,
+                max_predicted_ee_error_mm,
+            )
+        )
         if progress:
             progress(1)
     report = {
@@ -162,7 +184,16 @@ def validate_request(req: Any, bar: Any) -> dict[str, Any]:
             f"{req.sources[0]}: a mixture is validated member by member with each member's own "
             f"settings: {', '.join(unsupported)} apply to one shard folder (validate that member's)"
         )
-    with bar("members", 1, "members") as advance:
+    from vla0_data.mixture.manifest import read_mixture
+
+    with bar("members", len(read_mixture(req.sources[0]).members), "members") as advance:
         return validate_mixture(
-            req.sources[0], req.robot, req.episodes, req.policy, req.max_undecoded_share, advance
+            req.sources[0],
+            req.robot,
+            req.episodes,
+            req.policy,
+            req.max_undecoded_share,
+            advance,
+            req.max_ee_error_mm,
+            req.max_predicted_ee_error_mm,
         )
