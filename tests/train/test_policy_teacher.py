@@ -140,3 +140,21 @@ def test_policy_teacher_drives_the_guided_run(policy_and_shards):
     out = run_one(cfg, 0, teacher)
     assert 0 < out["teacher_queries"] <= 0.2 * 64
     assert out["directional"][0]["coef"] > 0
+
+
+def test_a_run_folder_without_whole_weights_is_refused_in_one_line(policy_and_shards, tmp_path):
+    """A run still training (its manifest, no weights yet), damaged weights, and a --model that
+    is no model: each one line naming the folder, exit 2, not an internal error."""
+    run, shards = policy_and_shards
+    training = tmp_path / "training"
+    training.mkdir()
+    shutil.copyfile(run / "vla0_manifest.json", training / "vla0_manifest.json")
+    cut = shutil.copytree(run, tmp_path / "cut")
+    with open(cut / "model.safetensors", "r+b") as f:
+        f.truncate(1000)
+    for folder, said in ((training, "no model weights"), (cut, "cannot load its model")):
+        r = _cli("predict", folder, "--shards", shards, "--n", "1")
+        assert r.returncode == 2, r.stderr
+        assert r.stderr.strip().splitlines()[-1].startswith(f"vla0-data: error: {folder}: {said}"), r.stderr
+    r = _cli("train", shards, "--output", tmp_path / "t", "--model", shards, "--max-steps", "1")
+    assert r.returncode == 2 and "cannot load model" in r.stderr.strip().splitlines()[-1], r.stderr

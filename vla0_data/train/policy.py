@@ -219,7 +219,6 @@ class Vla0Policy:
     def from_pretrained(cls, path: str | os.PathLike[str], device: str | None = None) -> Vla0Policy:
         """A folder written by ``vla0-data train``: weights, tokenizer, and the shards' manifest
         (for a mixture, every member's)."""
-        from transformers import AutoModelForImageTextToText
 
         from vla0_data.mixture.manifest import RUN_MIXTURE
         from vla0_data.models.families import family_of
@@ -236,7 +235,7 @@ class Vla0Policy:
             first = read_manifest_file(manifest_path)
             heads = [Head(first)]
         pixels = max(first.image.width * first.image.height, 28 * 28)
-        model = AutoModelForImageTextToText.from_pretrained(str(root))
+        model = load_model(root)
         family = family_of(model)
         processor = family.build_processor(load_tokenizer(root, family), pixels, pixels)
         return cls(model, processor, None, device, heads, trained_augmentation(root))
@@ -328,6 +327,24 @@ class Vla0Policy:
             else None
         )
         return self.ensembler.step(chunk)
+
+
+def load_model(root: Path) -> Any:
+    """The model of a run folder, or one line saying why not: a run still training (or killed)
+    has its manifest and checkpoints but no weights of its own yet; damaged weights name their
+    file."""
+    from safetensors import SafetensorError
+    from transformers import AutoModelForImageTextToText
+
+    if not any((root / w).is_file() for w in ("model.safetensors", "model.safetensors.index.json")):
+        raise Vla0Error(
+            f"{root}: no model weights (model.safetensors): the training has not finished; rerun "
+            "its vla0-data train command to resume it"
+        )
+    try:
+        return AutoModelForImageTextToText.from_pretrained(str(root))
+    except (OSError, ValueError, SafetensorError) as e:
+        raise Vla0Error(f"{root}: cannot load its model: {' '.join(str(e).split())[:300]}") from None
 
 
 TRAIN_CONFIG = "vla0_train_config.json"  # the training's config, as vla0-data train writes it

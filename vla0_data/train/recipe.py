@@ -222,12 +222,14 @@ def train(
         raise Vla0Error(f"{shards}: the train split has no rows")
     pixels = max(manifest.image.width * manifest.image.height, 28 * 28)
     _check_model_path(cfg.model)
+    from safetensors import SafetensorError
+
     try:
         model = AutoModelForImageTextToText.from_pretrained(cfg.model)
         family = family_of(model)
         tokenizer = load_tokenizer(cfg.model, family)
-    except OSError as e:
-        raise Vla0Error(f"cannot load model {cfg.model!r}: {e}") from None
+    except (OSError, ValueError, SafetensorError) as e:
+        raise Vla0Error(f"cannot load model {cfg.model!r}: {' '.join(str(e).split())[:300]}") from None
     processor = family.build_processor(tokenizer, pixels, pixels)
     warn_if_resized(processor, family, manifest, str(shards))
     if cfg.lora:
