@@ -434,3 +434,19 @@ def test_an_address_beside_the_callers_own_ray_elsewhere_is_refused(cluster):
         assert ray.is_initialized()  # the caller's, left as it is
     finally:
         ray.shutdown()
+
+
+def test_joining_a_cluster_without_a_cpu_is_said(tmp_path):
+    """Every task asks for a CPU: on a cluster with none (a head started with --num-cpus=0, no
+    worker node yet) the run would wait without a word."""
+    from vla0_data.errors import Vla0Warning
+    from vla0_data.runner.engine import ray_engine
+    from vla0_data.testing.ray_cluster import local_cluster
+
+    with (
+        local_cluster(worker_nodes=0) as c,
+        pytest.warns(Vla0Warning, match=r"the cluster has no CPU for the tasks"),
+        ray_engine("ray", 1, c.address),
+    ):
+        pass
+    assert not c.pids(), "a process of the cluster outlived its teardown"

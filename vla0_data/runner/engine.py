@@ -622,6 +622,17 @@ def _join(ray: Any, address: str) -> None:
     except (ConnectionError, RuntimeError, ValueError, TimeoutError) as e:
         why = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
         raise Vla0Error(f"ray address {address}: cannot join the cluster ({why})") from None
+    if ray.cluster_resources().get("CPU", 0) < 1:  # every task asks for one: none would start
+        import warnings
+
+        from vla0_data.errors import Vla0Warning
+
+        warnings.warn(
+            f"ray address {address}: the cluster has no CPU for the tasks (no worker node has "
+            "joined, or every one was lost): the run waits until a node with a CPU joins",
+            Vla0Warning,
+            stacklevel=2,
+        )
 
 
 def _init(ray: Any, **options: Any) -> None:
