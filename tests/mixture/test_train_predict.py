@@ -85,3 +85,21 @@ def test_the_policy_refuses_an_unknown_robot_or_no_choice(run, members):
         resolve_member(policy, members["arm6"], member="arm7")
     # a member's own folder is matched to its member by binding when nothing says which
     assert resolve_member(policy, members["arm6"]) == ("arm6", str(members["arm6"]))
+
+
+def test_a_policy_of_one_shard_set_is_refused_a_mixture_by_name(mixture, members, tmp_path):
+    """predict of a one-shard-set policy on a mixture folder says so (it said the mixture had no
+    manifest.json, as if it were no conversion)."""
+    import shutil
+
+    from tests.mixture.conftest import cli
+    from vla0_data.models.qwen import load_tokenizer, tiny_qwen25_vl
+
+    single = tmp_path / "single"
+    tiny_qwen25_vl().save_pretrained(single)
+    load_tokenizer().save_pretrained(single)
+    shutil.copyfile(members["arm6"] / "manifest.json", single / "vla0_manifest.json")
+    proc = cli("predict", single, "--shards", mixture, "--n", "1")
+    assert proc.returncode == 2, proc.stderr
+    line = proc.stderr.strip().splitlines()[-1]
+    assert f"{mixture} is a mixture" in line and "one of its members" in line, line

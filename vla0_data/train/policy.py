@@ -175,13 +175,14 @@ class Vla0Policy:
             if len({h.manifest.binding_sha256 for h in found}) > 1:
                 names = ", ".join(h.name for h in found)
                 raise Vla0Error(
-                    f"robot {robot!r} is members {names}, each with its own stats: say which with member="
+                    f"robot {robot!r} is members {names}, each with its own stats: say which with member= "
+                    "(--member)"
                 )
             return found[0]
         if self.is_mixture:
             raise Vla0Error(
                 f"the policy was trained on a mixture ({listed}): say which member's stats decode its "
-                "predictions with robot= or member="
+                "predictions with robot= or member= (--robot or --member)"
             )
         return self.heads[""]
 

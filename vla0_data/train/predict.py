@@ -189,7 +189,10 @@ def checked_before_loading(
     if not (run / RUN_MANIFEST).exists() or (run / RUN_MIXTURE).exists():
         return None  # not a run folder (refused on loading), or a mixture's policy
     if is_mixture_folder(shards):
-        return None  # refused on loading: the policy has no members
+        raise Vla0Error(
+            f"{shards} is a mixture, and the policy in {run} was trained on one shard set: give the "
+            "shards folder of one of its members"
+        )
     _check_layout(shards, run, read_manifest(shards), read_manifest_file(run / RUN_MANIFEST))
     return choose_rows(shards, n, episodes)
 
