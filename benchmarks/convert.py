@@ -414,9 +414,12 @@ def run(episodes: int = 4, seconds: float = 15.0, repeat: int = 8) -> list[Row]:
         limit(bags)  # warm the page cache
         # Warm up imports and the worker pool's fork server, so that conversion, not Python's
         # start-up, is what is timed.
-        warm = write_ros2_bag(tmp / "warm", SynthConfig(duration_s=0.5, image_size=(64, 48)))
-        ours([warm, warm], tmp / "warm1", 1)
-        ours([warm, warm], tmp / "warm2", 2)
+        warm = [
+            write_ros2_bag(tmp / f"warm{i}", SynthConfig(duration_s=0.5, image_size=(64, 48), seed=i))
+            for i in range(2)
+        ]
+        ours(warm, tmp / "warm-1", 1)
+        ours(warm, tmp / "warm-2", 2)
         t_naive, n_naive = _timed(naive, bags)
         # The limit, one worker, two, and the machine's own scaling, in turn, so that all meet
         # the same disturbances (a second core shared with other load slows only the 2-process
