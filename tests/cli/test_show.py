@@ -50,7 +50,8 @@ def test_at_a_terminal_rich_draws_it_and_reads_no_markup(monkeypatch):
     styled = screen.getvalue()
     drawn = re.sub(r"\x1b\[[0-9;]*m", "", styled)  # rich's highlighting, around the text
     assert "┃" in drawn and "split" in drawn  # rich's box
-    for text in ("/out [state]: 8x7 actions", "[bold]val[/bold]", "[red]kept[/red]", "a [path] with brackets"):
+    kept = ("/out [state]: 8x7 actions", "[bold]val[/bold]", "[red]kept[/red]", "a [path] with brackets")
+    for text in kept:
         assert text in drawn
     assert "\x1b[1mnote\x1b[0m" in styled  # the label, bold
 

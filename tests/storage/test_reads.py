@@ -245,7 +245,9 @@ def test_detecting_a_format_in_s3_takes_a_lookup_and_a_listing(s3, fresh_caches,
 
 
 @pytest.mark.parametrize("kind", ["ros2-mcap", "ros1"])
-def test_a_conversion_asks_after_each_object_of_its_sources_once(s3, fresh_caches, monkeypatch, kind, tmp_path):
+def test_a_conversion_asks_after_each_object_of_its_sources_once(
+    s3, fresh_caches, monkeypatch, kind, tmp_path
+):
     """The checks, the scan and the writing each open the recording afresh; under its sources a
     run looks each object and folder up once (sources_held), where every phase asked again."""
     from pyarrow.fs import FileSelector
