@@ -220,6 +220,7 @@ class Vla0Policy:
     def from_pretrained(cls, path: str | os.PathLike[str], device: str | None = None) -> Vla0Policy:
         """A folder written by ``vla0-data train``: weights, tokenizer, and the shards' manifest
         (for a mixture, every member's)."""
+        import transformers  # noqa: F401  # the train extra: where it is missing, that is said first
 
         from vla0_data.mixture.manifest import RUN_MIXTURE
         from vla0_data.models.families import family_of
