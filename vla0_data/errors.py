@@ -38,3 +38,8 @@ class Terminated(BaseException):
 class Vla0Warning(UserWarning):
     """Input that was read, but not as it stands (repaired, guessed or partly unused): the
     command line prints it as one line; Python code can filter it like any warning."""
+
+
+def in_one_line(error: BaseException, limit: int = 300) -> str:
+    """A library's error message for one of ours: its lines joined, at most ``limit`` characters."""
+    return " ".join(str(error).split())[:limit]

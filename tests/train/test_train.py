@@ -332,18 +332,25 @@ def test_logits_processor_allows_only_digits_space_and_end():
 
 
 @pytest.mark.slow
+def _tiny_model_folder(folder, family: str):
+    """A tiny model of ``family`` saved with its tokenizer, as a --model folder."""
+    from vla0_data.models.families import FAMILIES as ADAPTERS
+    from vla0_data.models.qwen import load_tokenizer
+
+    ADAPTERS[family].tiny_model().save_pretrained(folder)
+    load_tokenizer(family=ADAPTERS[family]).save_pretrained(folder)
+    return folder
+
+
 @pytest.mark.parametrize("family", FAMILIES)
 def test_overfit_then_policy_decodes_the_training_actions(tiny_dataset, tmp_path, family):
     """Train a tiny model of each family until it memorises the rows; the policy (constrained
     decoding) then writes each row's action text."""
     from vla0_data.models.families import FAMILIES as ADAPTERS
-    from vla0_data.models.qwen import load_tokenizer
     from vla0_data.train.policy import Vla0Policy
     from vla0_data.train.recipe import TrainConfig, train
 
-    model_dir = tmp_path / "tiny"
-    ADAPTERS[family].tiny_model().save_pretrained(model_dir)
-    load_tokenizer(family=ADAPTERS[family]).save_pretrained(model_dir)
+    model_dir = _tiny_model_folder(tmp_path / "tiny", family)
     cfg = TrainConfig(
         model=str(model_dir),
         learning_rate=3e-3,
@@ -612,13 +619,9 @@ def test_a_resumed_run_carries_on_from_its_checkpoints_weights(tiny_dataset, tmp
     from transformers import AutoModelForImageTextToText
 
     from vla0_data.errors import Vla0Warning
-    from vla0_data.models.families import FAMILIES as ADAPTERS
-    from vla0_data.models.qwen import load_tokenizer
     from vla0_data.train.recipe import TrainConfig, train
 
-    model_dir = tmp_path / "tiny"
-    ADAPTERS[family].tiny_model().save_pretrained(model_dir)
-    load_tokenizer(family=ADAPTERS[family]).save_pretrained(model_dir)
+    model_dir = _tiny_model_folder(tmp_path / "tiny", family)
     cfg = TrainConfig(
         model=str(model_dir),
         learning_rate=1e-2,

@@ -18,7 +18,7 @@ import numpy as np
 from vla0_data.core.codec import DecodeStatus
 from vla0_data.core.ensemble import TemporalEnsembler, Weighting
 from vla0_data.core.prompt import prompt_messages
-from vla0_data.errors import Vla0Error
+from vla0_data.errors import Vla0Error, in_one_line
 from vla0_data.shards.manifest import RUN_MANIFEST, Manifest, read_manifest_file
 from vla0_data.shards.tiling import compose
 from vla0_data.train.augment import AugmentConfig, augment
@@ -338,7 +338,9 @@ def load_model(root: Path) -> Any:
     from safetensors import SafetensorError
     from transformers import AutoModelForImageTextToText
 
-    if not any((root / w).is_file() for w in ("model.safetensors", "model.safetensors.index.json")):
+    from vla0_data.train.resume import FULL_WEIGHTS
+
+    if not any((root / w).is_file() for w in FULL_WEIGHTS):
         raise Vla0Error(
             f"{root}: no model weights (model.safetensors): the training has not finished; rerun "
             "its vla0-data train command to resume it"
@@ -346,7 +348,7 @@ def load_model(root: Path) -> Any:
     try:
         return AutoModelForImageTextToText.from_pretrained(str(root))
     except (OSError, ValueError, SafetensorError) as e:
-        raise Vla0Error(f"{root}: cannot load its model: {' '.join(str(e).split())[:300]}") from None
+        raise Vla0Error(f"{root}: cannot load its model: {in_one_line(e)}") from None
 
 
 TRAIN_CONFIG = "vla0_train_config.json"  # the training's config, as vla0-data train writes it

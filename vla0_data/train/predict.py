@@ -180,21 +180,32 @@ def checked_before_loading(
     shard set against shards whose action text has another H or D (its predictions could not be
     set beside their rows), episodes the shards do not hold. The chosen rows, for a policy of one
     shard set; None for a mixture's (its member is resolved once the policy is loaded)."""
-    from pathlib import Path
+    from vla0_data.mixture.manifest import is_mixture_folder
 
-    from vla0_data.mixture.manifest import RUN_MIXTURE, is_mixture_folder
-    from vla0_data.shards.manifest import RUN_MANIFEST, read_manifest_file
-
-    run = Path(policy_dir)
-    if not (run / RUN_MANIFEST).exists() or (run / RUN_MIXTURE).exists():
+    run, trained = _one_set_run(policy_dir)
+    if trained is None:
         return None  # not a run folder (refused on loading), or a mixture's policy
     if is_mixture_folder(shards):
         raise Vla0Error(
             f"{shards} is a mixture, and the policy in {run} was trained on one shard set: give the "
             "shards folder of one of its members"
         )
-    _check_layout(shards, run, read_manifest(shards), read_manifest_file(run / RUN_MANIFEST))
+    _check_layout(shards, run, read_manifest(shards), trained)
     return choose_rows(shards, n, episodes)
+
+
+def _one_set_run(policy_dir: str | os.PathLike[str]) -> tuple[Any, Any]:
+    """(the run folder, the manifest of the one shard set it was trained on); the manifest None
+    where the folder is no run (refused on loading) or a mixture's."""
+    from pathlib import Path
+
+    from vla0_data.mixture.manifest import RUN_MIXTURE
+    from vla0_data.shards.manifest import RUN_MANIFEST, read_manifest_file
+
+    run = Path(policy_dir)
+    if not (run / RUN_MANIFEST).exists() or (run / RUN_MIXTURE).exists():
+        return run, None
+    return run, read_manifest_file(run / RUN_MANIFEST)
 
 
 def _check_layout(shards: Any, run: Any, given: Any, trained: Any) -> None:
@@ -214,15 +225,13 @@ def check_decodes_alike(
     the shards' stats, so the shards must bind what the policy was trained on (stats, H, D,
     prompt, image layout), or the actions judged would not be the ones the policy means.
     ``own_stats``: the caller decodes with stats of its own (``--stats``): H and D are checked."""
-    from pathlib import Path
+    from vla0_data.mixture.manifest import is_mixture_folder
+    from vla0_data.shards.manifest import RUN_MANIFEST
 
-    from vla0_data.mixture.manifest import RUN_MIXTURE, is_mixture_folder
-    from vla0_data.shards.manifest import RUN_MANIFEST, read_manifest_file
-
-    run = Path(policy_dir)
-    if not (run / RUN_MANIFEST).exists() or (run / RUN_MIXTURE).exists() or is_mixture_folder(shards):
+    run, trained = _one_set_run(policy_dir)
+    if trained is None or is_mixture_folder(shards):
         return  # refused on loading, or a mixture's policy (each member decoded with its own stats)
-    given, trained = read_manifest(shards), read_manifest_file(run / RUN_MANIFEST)
+    given = read_manifest(shards)
     _check_layout(shards, run, given, trained)
     if not own_stats and given.binding_sha256 != trained.binding_sha256:
         raise Vla0Error(

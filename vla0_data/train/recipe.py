@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from vla0_data.core.masking import MaskingConfig
-from vla0_data.errors import Vla0Error, Vla0Warning
+from vla0_data.errors import Vla0Error, Vla0Warning, in_one_line
 from vla0_data.io.jsonfile import read_toml
 from vla0_data.io.schemas import validate
 from vla0_data.shards.manifest import RUN_MANIFEST, read_manifest
@@ -229,7 +229,7 @@ def train(
         family = family_of(model)
         tokenizer = load_tokenizer(cfg.model, family)
     except (OSError, ValueError, SafetensorError) as e:
-        raise Vla0Error(f"cannot load model {cfg.model!r}: {' '.join(str(e).split())[:300]}") from None
+        raise Vla0Error(f"cannot load model {cfg.model!r}: {in_one_line(e)}") from None
     processor = family.build_processor(tokenizer, pixels, pixels)
     warn_if_resized(processor, family, manifest, str(shards))
     if cfg.lora:
@@ -297,9 +297,10 @@ def train(
     caching = getattr(model.config, "use_cache", None)
     if cfg.gradient_checkpointing and caching:
         model.config.use_cache = False  # no cache while training with checkpoints: it would be dropped
-    if point is not None and steps_done(point) >= max_steps:
+    done = steps_done(point) if point is not None else 0
+    if point is not None and done >= max_steps:
         warnings.warn(
-            f"{output}: {point.name} has trained {steps_done(point)} of {max_steps} step(s): nothing "
+            f"{output}: {point.name} has trained {done} of {max_steps} step(s): nothing "
             "is left to train, and the model is written from it",
             Vla0Warning,
             stacklevel=2,

@@ -8,9 +8,10 @@ import warnings
 from pathlib import Path
 from typing import Any
 
-from vla0_data.errors import Vla0Error, Vla0Warning
+from vla0_data.errors import Vla0Error, Vla0Warning, in_one_line
 
-WEIGHTS = ("model.safetensors", "model.safetensors.index.json", "adapter_model.safetensors")
+FULL_WEIGHTS = ("model.safetensors", "model.safetensors.index.json")  # a model's own, whole or sharded
+WEIGHTS = (*FULL_WEIGHTS, "adapter_model.safetensors")  # or a LoRA run's adapter
 
 
 def _step(path: Path) -> int:
@@ -73,7 +74,7 @@ def resuming_trainer(base: type) -> type:
         def _load_from_checkpoint(self, resume_from_checkpoint: str, model: Any = None) -> None:
             model = model if model is not None else self.model
             folder = Path(resume_from_checkpoint)
-            if not any((folder / w).is_file() for w in WEIGHTS[:2]) or hasattr(model, "peft_config"):
+            if not any((folder / w).is_file() for w in FULL_WEIGHTS) or hasattr(model, "peft_config"):
                 return super()._load_from_checkpoint(resume_from_checkpoint, model)
             from transformers import AutoModelForImageTextToText
 
@@ -82,7 +83,7 @@ def resuming_trainer(base: type) -> type:
                 saved = AutoModelForImageTextToText.from_pretrained(str(folder), dtype=model.dtype)
                 result = model.load_state_dict(saved.state_dict(), strict=False)
             except (OSError, RuntimeError, ValueError) as e:
-                raise Vla0Error(f"{unfit}: {' '.join(str(e).split())[:240]}; give a new --output") from None
+                raise Vla0Error(f"{unfit}: {in_one_line(e, 240)}; give a new --output") from None
             if result.missing_keys or result.unexpected_keys:
                 raise Vla0Error(
                     f"{unfit}: {len(result.missing_keys)} missing, {len(result.unexpected_keys)} "
