@@ -44,23 +44,48 @@ def test_the_pool_started_before_parsing_is_the_one_the_command_will_ask_for(arg
     assert pool_size(argv) == expected
 
 
-@pytest.mark.parametrize("command,preloaded", [("export", True), ("convert", False)])
-def test_exports_workers_start_with_pyav_imported_and_converts_without(command, preloaded):
+WATCHED = (
+    "av",
+    "pyarrow.parquet",
+    "vla0_data.convert.assemble",
+    "vla0_data.convert.tasks",
+    "vla0_data.export.episode",
+    "vla0_data.export.run",
+)
+
+
+@pytest.mark.parametrize(
+    "command,preloaded",
+    [
+        ("export", ["av", "pyarrow.parquet", "vla0_data.export.episode"]),
+        ("convert", ["pyarrow.parquet", "vla0_data.convert.assemble", "vla0_data.convert.tasks"]),
+    ],
+)
+def test_each_commands_workers_start_with_its_own_task_modules_and_not_the_others(command, preloaded):
     """Export's workers encode with PyAV: imported once in the fork server, not in each worker's
-    first episode; convert's workers never need it."""
+    first episode. Neither pipeline's fork server imports the other's modules (nor export's
+    planning, which its workers never run): each of them delays the first worker."""
     proc = py(
         "from vla0_data.cli.entry import start_server_for\n"
         "from vla0_data.runner.engine import new_pool\n"
         "if __name__ == '__main__':\n"
         f"    start_server_for([{command!r}, 'bag', '--workers', '2'])\n"
         "    pool = new_pool(1)\n"
-        "    print(pool.submit(eval, \"sorted(m for m in ('av', 'vla0_data.export.episode') "
+        f'    print(pool.submit(eval, "sorted(m for m in {WATCHED!r} '
         "if m in __import__('sys').modules)\").result())\n"
         "    pool.shutdown()\n"
     )
     assert proc.returncode == 0, proc.stderr
-    expected = "['av', 'vla0_data.export.episode']" if preloaded else "[]"
-    assert proc.stdout.strip().splitlines()[-1] == expected
+    assert proc.stdout.strip().splitlines()[-1] == str(preloaded)
+
+
+def test_the_export_package_loads_its_run_on_first_use():
+    proc = py(
+        "import sys, vla0_data.export as e\n"
+        "print('vla0_data.export.run' in sys.modules, e.export.__module__, e.ExportOptions().crf)"
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == ["False", "vla0_data.export.run", "30"]
 
 
 def test_the_exit_keeps_the_code_and_the_output_and_runs_every_later_handler():

@@ -45,11 +45,6 @@ def show_warnings_as_ours() -> None:
 show_warnings_as_ours()
 
 
-# What a command's workers import besides the fork server's PRELOAD: export's encode episodes
-# with PyAV (50 ms to import), which convert's never load.
-WORKER_IMPORTS = {"export": ("vla0_data.export.episode", "av")}
-
-
 def pool_size(argv: list[str]) -> int:
     """How many workers this command line's local process pool will have, or 0 where it will
     run none (and needs no fork server): ``convert`` and ``export`` pool all usable CPUs unless
@@ -76,7 +71,7 @@ def start_server_for(argv: list[str]) -> None:
     if pool_size(argv):
         from vla0_data.runner.engine import start_fork_server
 
-        start_fork_server(WORKER_IMPORTS.get(argv[0], ()))
+        start_fork_server(argv[0])
 
 
 def main() -> None:

@@ -22,6 +22,7 @@ Engine = Literal["local", "ray"]
 # Imported once in the fork server rather than in every worker's first task (the ROS type store
 # alone takes a tenth of a second to import); a module that is not installed is skipped.
 # "__main__" is multiprocessing's own default: the calling script, imported there once.
+# Besides these, each pipeline's own task modules (TASK_MODULES).
 PRELOAD = [
     "__main__",
     "vla0_data.cli.entry",  # our warnings as one line in the workers too, however this was started
@@ -29,8 +30,6 @@ PRELOAD = [
     "vla0_data.sources.messages",  # the readers of the built-in message formats (sources loads none)
     "vla0_data.sources.rosbags_backend",
     "vla0_data.sources.mcap_backend",
-    "vla0_data.convert.tasks",
-    "vla0_data.convert.assemble",
     "rosbags.highlevel",
     "rosbags.rosbag1",
     "rosbags.rosbag2",
@@ -41,6 +40,14 @@ PRELOAD = [
     "PIL.PngImagePlugin",
     "numpy.ma",  # np.unique imports it on first use (numpy 2): 40 ms in each worker's first shard
 ]
+# What each pipeline's workers import besides PRELOAD. A command's fork server (started by
+# cli.entry) preloads its own pipeline's alone: every module the fork server imports delays its
+# first worker, and export's would wait for convert's shard writing (and the reverse). A pool
+# started from the Python API preloads convert's, the pipeline most callers pool.
+TASK_MODULES: dict[str, tuple[str, ...]] = {
+    "convert": ("vla0_data.convert.tasks", "vla0_data.convert.assemble"),
+    "export": ("vla0_data.export.episode", "av", "pyarrow.parquet"),  # parts and mp4s, in the worker
+}
 
 
 # The pools of this process, by (pid, workers): a later conversion in the same process (a
@@ -91,15 +98,19 @@ def _storage_environment() -> tuple[tuple[str, str | None], ...]:
     return tuple((v, os.environ.get(v)) for v in ENVIRONMENT)
 
 
-def start_fork_server(also: Sequence[str] = ()) -> None:
+def start_fork_server(pipeline: str = "convert") -> None:
     """Start the fork server now, without waiting for it: it spends most of a second importing
-    PRELOAD and ``also`` (what this command's workers need besides), on another core while this
-    process goes on (importing its command line, reading the spec). Every pool of this process
-    forks its workers from it."""
+    PRELOAD and ``pipeline``'s TASK_MODULES, on another core while this process goes on
+    (importing its command line, reading the spec). Every pool of this process forks its
+    workers from it."""
     from multiprocessing import forkserver
 
-    multiprocessing.get_context("forkserver").set_forkserver_preload([*PRELOAD, *also])
+    multiprocessing.get_context("forkserver").set_forkserver_preload(_preload(pipeline))
     forkserver.ensure_running()
+
+
+def _preload(pipeline: str) -> list[str]:
+    return [*PRELOAD, *TASK_MODULES[pipeline]]
 
 
 def new_pool(workers: int) -> ProcessPoolExecutor:
@@ -108,7 +119,7 @@ def new_pool(workers: int) -> ProcessPoolExecutor:
     import multiprocessing.popen_forkserver
 
     ctx = multiprocessing.get_context("forkserver")
-    ctx.set_forkserver_preload(PRELOAD)
+    ctx.set_forkserver_preload(_preload("convert"))  # where no fork server runs yet
     pool = ProcessPoolExecutor(
         max_workers=workers,
         mp_context=ctx,
