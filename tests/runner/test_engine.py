@@ -11,6 +11,8 @@ import time
 
 import pytest
 
+from tests import procs
+from tests.conftest import ROOT
 from vla0_data.runner.engine import _worker_up, discard_pool, make_pool, new_pool, run_chained, run_tasks
 
 ENGINES = [("local", 1), ("local", 2)] + ([("ray", 2)] if importlib.util.find_spec("ray") else [])
@@ -175,7 +177,15 @@ def test_meanwhile_runs_once_before_the_first_follow_on_every_engine(engine, wor
 @pytest.mark.parametrize("n", [1, 3])
 def test_idle_runs_once_after_the_last_follow_on_every_engine(engine, workers, n, tmp_path):
     """Export imports what its assembly needs once every episode is handed out: after the last
-    first-stage result is followed, before the run returns, once, on every engine."""
+    first-stage result is followed, before the run returns, once, on every engine (here on warm
+    workers: a pool still forking its workers is the next test's)."""
+    from vla0_data.runner.engine import make_pool, run_tasks
+
+    if engine == "local" and workers > 1:
+        run_tasks(square, [1, 2], engine, workers)  # the pool's workers up
+        pool = make_pool(engine, workers)
+    else:
+        pool = None
     log = tmp_path / "log.txt"
     events: list[str] = []
 
@@ -183,9 +193,44 @@ def test_idle_runs_once_after_the_last_follow_on_every_engine(engine, workers, n
         events.append("follow")
         return [(str(log), i)]
 
-    run_chained(square, list(range(n)), follow, record, engine, workers, idle=lambda: events.append("idle"))
+    run_chained(
+        square, list(range(n)), follow, record, engine, workers, pool=pool, idle=lambda: events.append("idle")
+    )
     assert events == ["follow"] * n + ["idle"]
     assert sorted(log.read_text().split()) == [str(i) for i in range(n)]
+
+
+IDLE_BEFORE_THE_FORK = """
+from vla0_data.runner import engine
+if __name__ == "__main__":
+    events = []
+    pool = engine.new_pool(2)  # its fork server starts now: its preload takes most of a second
+    def follow(i, r):
+        events.append("follow")
+        return [i]
+    engine.run_chained(abs, list(range(N)), follow, abs, "local", 2, pool=pool,
+                       idle=lambda: events.append("idle" if not engine._forked(pool) else "late"))
+    pool.shutdown()
+    print(events)
+"""
+
+
+@pytest.mark.parametrize("n", [1, 3])
+def test_idle_runs_while_the_workers_are_forked_when_a_submit_would_wait_for_them(n):
+    """The fork server's preload is the start-up's longest part, with a core free: ``idle``
+    runs then, rather than beside the workers' work. With several first-stage tasks, before
+    they are queued; with one, which this process runs itself meanwhile, before its second
+    stage is queued."""
+    proc = procs.run(
+        [sys.executable, "-c", IDLE_BEFORE_THE_FORK.replace("N", str(n))],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    expected = ["follow", "idle"] if n == 1 else ["idle"] + ["follow"] * n
+    assert proc.stdout.strip().splitlines()[-1] == str(expected)
 
 
 def _endpoint_seen(_: int) -> str | None:

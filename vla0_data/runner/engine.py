@@ -306,9 +306,10 @@ def run_chained(
     results in task order; ``then``'s results are not kept (it writes its own output). Without
     ``then``, ``follow`` must return no tasks. ``meanwhile`` runs here once, before the first
     ``follow``: what this process needs later (imports, its output folder made ready), done
-    while the pool's workers start, or once they have the first tasks. ``idle`` runs here once,
-    when the last first-stage result has been followed: what this process needs after the run,
-    done while the workers finish it.
+    while the pool's workers start, or once they have the first tasks. ``idle`` runs here once:
+    what this process needs after the run, done where it would wait anyway, for the pool's
+    workers to be forked, or else once the last first-stage result has been followed, while the
+    workers finish the run.
     ``first_here``: whether this process may run the first task itself while no worker is up
     (below); not where the first task is one of many small ones (a recording's scan windows),
     which the workers take as they come up.
@@ -350,11 +351,21 @@ def run_chained(
         # readers imported cold. Only where nothing was queued and no worker is on its way does
         # this process run the first task itself. Its second stage follows at once: two tasks a
         # worker go to the pool, so that each has work the moment it is up, and this process
-        # works through the rest until a worker is up.
+        # works through the rest until a worker is up. A submit that would wait for the fork is
+        # preceded by ``idle``: the fork server's preload is the start-up's longest part, and a
+        # core is free while it lasts, where after the last follow the workers have every core.
+        def idle_before_the_fork() -> None:
+            nonlocal idle
+            if idle and not _forked(pool):
+                idle()
+                idle = None
+
         here = first_here and not _worker_up(pool)
         if here and meanwhile:
             meanwhile()
             meanwhile = None
+        if len(tasks) > 1 or not here:
+            idle_before_the_fork()
         pending = {_submit(pool, first, t): i for i, t in enumerate(tasks) if i > 0 or not here}
         if here and (_worker_up(pool) or _forked(pool)):
             here = False
@@ -365,6 +376,8 @@ def run_chained(
                 on_first(0)
             held = deque(follow(0, results[0]))
             followed = 1
+            if held:
+                idle_before_the_fork()
             for _ in range(min(2 * workers, len(held))):
                 pending[_submit(pool, then, held.popleft())] = -1
             if idle and followed == len(tasks):
