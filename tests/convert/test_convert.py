@@ -369,3 +369,23 @@ def test_the_planning_process_needs_no_pyarrow_until_the_workers_write(tmp_path)
         "WriteTask(ep, spec.output, 'part.parquet', 'bag')\n"
     )
     assert procs.imported_after(code, ("pyarrow",), timeout=120, cwd=ROOT) == []
+
+
+@pytest.mark.parametrize("encoding", ["bayer_grbg8", "yuv422_yuy2", "nv12"])
+def test_raw_cameras_in_bayer_and_yuv_convert_every_frame(tmp_path, encoding):
+    """A raw camera's mosaic or YUV frames reach the shards as the frames recorded: none
+    dropped, each row's image the one the alignment picked (the mosaic decoded at half size,
+    which still covers the 224x224 asked)."""
+    from vla0_data.config.pipeline import CameraSpec
+
+    cfg = SynthConfig(duration_s=1.0, image_size=(640, 480), image_encoding=encoding)
+    bag = write_ros2_bag(tmp_path / "raw", cfg)
+    camera = CameraSpec(name="front", topic="/camera/front/image_raw", align=SPEC.cameras[0].align)
+    spec = replace(SPEC, cameras=(camera,)).with_overrides(val_fraction=0.0)
+    result = convert([str(bag)], spec, tmp_path / "o", workers=1)
+    assert result.manifest.counts.dropped == {}
+    (ep,) = open_recording(bag).episodes(spec)
+    want = {f.index: camera_index(f.images["front"]) for f in ep.frames()}
+    rows = list(load_shards(tmp_path / "o"))
+    assert len(rows) == len(want) > 0
+    assert all(camera_index(np.asarray(r["images"][0])) == want[r["frame"]] for r in rows)

@@ -179,7 +179,22 @@ def test_two_cameras_on_one_recording(tmp_path):
     assert all(abs(camera_index(f.images["front"]) - camera_index(f.images["wrist"])) <= 1 for f in frames)
 
 
-@pytest.mark.parametrize("encoding", ["rgb8", "bgr8", "rgba8", "mono8", "mono16"])
+@pytest.mark.parametrize(
+    "encoding",
+    [
+        "rgb8",
+        "bgr8",
+        "rgba8",
+        "mono8",
+        "mono16",
+        "rgb16",
+        "bayer_rggb8",
+        "bayer_gbrg16",
+        "yuv422",
+        "yuv422_yuy2",
+        "nv21",
+    ],
+)
 def test_raw_image_topics(tmp_path, encoding):
     cfg = replace(CFG, image_encoding=encoding, duration_s=1.0)
     path = write_ros2_bag(tmp_path / encoding, cfg)
@@ -266,7 +281,14 @@ def test_frames_stream_lazily(recordings):
 
 
 @pytest.mark.parametrize(
-    ("encoding", "image"), [("json", "rgb8"), ("protobuf", "bgr8"), ("protobuf", "mono8")]
+    ("encoding", "image"),
+    [
+        ("json", "rgb8"),
+        ("protobuf", "bgr8"),
+        ("protobuf", "mono8"),
+        ("json", "uyvy"),
+        ("protobuf", "bayer_bggr8"),
+    ],
 )
 def test_foxglove_raw_images(tmp_path, encoding, image):
     cfg = replace(CFG, image_encoding=image, duration_s=1.0)

@@ -62,6 +62,7 @@ class CameraDecoder:
                     str(get_field(msg, "encoding")),
                     int(get_field(msg, "step")),
                     bool(_maybe(msg, "is_bigendian", False)),
+                    self.min_size,
                 )
             return decode_compressed(
                 _bytes(get_field(msg, "data")), str(_maybe(msg, "format", "")), self.min_size

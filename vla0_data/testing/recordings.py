@@ -31,7 +31,9 @@ class SynthConfig:
     jitter_ms: float = 2.0
     latency_ms: float = 4.0
     image_size: tuple[int, int] = (640, 480)  # (width, height)
-    image_encoding: str = "jpeg"  # jpeg | png | rgb8 | bgr8 | rgba8 | bgra8 | mono8 | mono16
+    # jpeg | png | rgb8 | bgr8 | rgba8 | bgra8 | mono8 | mono16 | rgb16 | bayer_{rggb,bggr,gbrg,grbg}{8,16}
+    # | yuv422 | uyvy | yuv422_yuy2 | yuyv | nv12 | nv21
+    image_encoding: str = "jpeg"
     joints: tuple[str, ...] = SO100_JOINTS
     command_lead_s: float = 0.1  # the leader arm runs this far ahead of the follower
     cameras: tuple[str, ...] = ("front",)
@@ -162,7 +164,39 @@ def _encode_image(img: np.ndarray, encoding: str) -> tuple[bytes, str, int]:
         return img[..., 0].tobytes(), encoding, w
     if encoding == "mono16":
         return (img[..., 0].astype(">u2") * 257).tobytes(), encoding, w * 2
+    if encoding == "rgb16":
+        return (img.astype(">u2") * 257).tobytes(), encoding, w * 6
+    if encoding.startswith("bayer_"):  # each pixel keeps its tile position's colour alone
+        tile = encoding[len("bayer_") : len("bayer_") + 4]
+        mosaic = np.empty((h, w), np.uint8)
+        for k, c in enumerate(tile):
+            mosaic[k // 2 :: 2, k % 2 :: 2] = img[k // 2 :: 2, k % 2 :: 2, "rgb".index(c)]
+        if encoding.endswith("16"):
+            return (mosaic.astype(">u2") * 257).tobytes(), encoding, w * 2
+        return mosaic.tobytes(), encoding, w
+    if encoding in ("yuv422", "uyvy", "yuv422_yuy2", "yuyv", "nv12", "nv21"):
+        return _yuv_image(img, encoding), encoding, w * 2 if "nv" not in encoding else w
     raise ValueError(f"unknown synthetic image encoding {encoding!r}")
+
+
+def _yuv_image(img: np.ndarray, encoding: str) -> bytes:
+    """``img`` as studio-range BT.601 YCbCr (the forward transform of ITU-R BT.601), its chroma
+    averaged over each pixel pair (4:2:2) or 2x2 block (NV12/NV21)."""
+    rgb = img.astype(np.float64)
+    y = 16 + rgb @ np.array([65.481, 128.553, 24.966]) / 255
+    cb = 128 + rgb @ np.array([-37.797, -74.203, 112.0]) / 255
+    cr = 128 + rgb @ np.array([112.0, -93.786, -18.214]) / 255
+    h, w = y.shape
+    as8 = lambda a: np.clip(np.rint(a), 0, 255).astype(np.uint8)  # noqa: E731
+    if encoding.startswith("nv"):
+        u = cb.reshape(h // 2, 2, w // 2, 2).mean(axis=(1, 3))
+        v = cr.reshape(h // 2, 2, w // 2, 2).mean(axis=(1, 3))
+        chroma = np.stack([u, v] if encoding == "nv12" else [v, u], axis=-1).reshape(h // 2, w)
+        return as8(y).tobytes() + as8(chroma).tobytes()
+    u, v = cb.reshape(h, w // 2, 2).mean(axis=2), cr.reshape(h, w // 2, 2).mean(axis=2)
+    y0, y1 = y[:, 0::2], y[:, 1::2]
+    order = (u, y0, v, y1) if encoding in ("yuv422", "uyvy") else (y0, u, y1, v)
+    return as8(np.stack(order, axis=-1)).tobytes()
 
 
 def _h264_packets(n: int, size: tuple[int, int]) -> list[bytes]:
@@ -255,7 +289,7 @@ def _ros_messages(cfg: SynthConfig, typestore, ros1: bool):
                     height=hh,
                     width=w,
                     encoding=fmt,
-                    is_bigendian=int(fmt == "mono16"),
+                    is_bigendian=int(fmt.endswith("16")),
                     step=step,
                     data=np.frombuffer(data, np.uint8),
                 )
