@@ -103,3 +103,33 @@ def test_a_policy_of_one_shard_set_is_refused_a_mixture_by_name(mixture, members
     assert proc.returncode == 2, proc.stderr
     line = proc.stderr.strip().splitlines()[-1]
     assert f"{mixture} is a mixture" in line and "one of its members" in line, line
+
+
+def test_a_mixture_run_is_resumed_only_on_its_own_mixture(run, mixture, members, tmp_path):
+    """The run's mixture is recorded when it starts: resuming it on another mixture (here two of
+    its three members), or on one shard set, is refused before the model loads; resuming it on
+    its own mixture is not."""
+    import shutil
+
+    from tests.mixture.conftest import cli, mixture_toml
+    from vla0_data.mixture.manifest import build_mixture
+    from vla0_data.mixture.spec import MixtureSpec
+
+    toml = tmp_path / "two.toml"
+    two = {k: members[k] for k in ("arm6", "arm7")}
+    toml.write_text(mixture_toml(two, {"arm6": 1, "arm7": 1}, name="two", seed=7, epoch=60))
+    build_mixture(MixtureSpec.load(toml)).write(tmp_path / "two")
+    copy = tmp_path / "run"
+    shutil.copytree(run, copy)
+    config = run.parent / "train.toml"
+    for shards, said in (
+        (tmp_path / "two", "is a run trained on another mixture than"),
+        (members["arm6"], "is a run trained on a mixture, and"),
+    ):
+        proc = cli("train", "--shards", shards, "--output", copy, "--config", config, "--max-steps", 2)
+        assert proc.returncode == 2, proc.stderr[-2000:]
+        line = proc.stderr.strip().splitlines()[-1]
+        assert said in line and "give a new --output" in line, line
+    proc = cli("train", "--shards", mixture, "--output", copy, "--config", config, "--max-steps", 2)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "nothing is left to train" in proc.stderr or not list(run.glob("checkpoint-*"))

@@ -479,7 +479,11 @@ def test_train_cli_checkpoints_resumes_and_lora(tiny_dataset, tmp_path):
     # piped: the steps as lines (the last with its loss), no bar of the trainer's or the loader's
     said = [ln for ln in first.stderr.splitlines() if ln.startswith("train: ")]
     assert said and said[-1].startswith("train: 2/2 steps, 100%, done in") and "loss" in said[-1]
+    assert sum(ln.startswith("train: 2/2") for ln in said) == 1, said  # the last step said once
     assert "\r" not in first.stderr and "\x1b[" not in first.stderr, first.stderr[-2000:]
+    # stdout is the command's own: the Trainer's log dicts are said in the progress lines
+    assert first.stdout.strip().splitlines() == [first.stdout.strip()], first.stdout
+    assert first.stdout.startswith("wrote "), first.stdout
     ckpt = tmp_path / "run/checkpoint-2/trainer_state.json"
     state = json.loads(ckpt.read_text())
     assert [h["step"] for h in state["log_history"] if "loss" in h] == [1, 2]
@@ -513,6 +517,7 @@ def test_train_cli_checkpoints_resumes_and_lora(tiny_dataset, tmp_path):
         timeout=600,
     )
     assert pred.returncode == 0, pred.stderr[-2000:]
+    assert "\r" not in pred.stderr and "Loading" not in pred.stderr, pred.stderr[-2000:]  # no weights bar
     report = json.loads((tmp_path / "r.json").read_text())
     assert report["rows"] == 3 and sum(report["statuses"].values()) == 3
     bad = procs.run(
@@ -654,15 +659,17 @@ def test_a_resumed_run_carries_on_from_its_checkpoints_weights(tiny_dataset, tmp
 
 def test_a_run_is_resumed_only_on_the_shards_it_was_trained_on(tiny_dataset, tmp_path):
     from vla0_data.shards.manifest import RUN_MANIFEST, read_manifest
-    from vla0_data.train.resume import check_same_shards
+    from vla0_data.train.resume import check_same_data
 
     run = tmp_path / "run"
     run.mkdir()
     m = read_manifest(tiny_dataset)
+    check_same_data(run, "0" * 64, None, "other")  # a new run: nothing recorded
     m.write(run / RUN_MANIFEST)
-    check_same_shards(run, run / RUN_MANIFEST, m.binding_sha256, str(tiny_dataset))  # the same: resumed
-    check_same_shards(run, tmp_path / "none.json", "0" * 64, "other")  # a new run: nothing recorded
+    check_same_data(run, m.binding_sha256, None, str(tiny_dataset))  # the same: resumed
     with pytest.raises(
         Vla0Error, match=r"run is a run trained on other shards than other .*give a new --output"
     ):
-        check_same_shards(run, run / RUN_MANIFEST, "0" * 64, "other")
+        check_same_data(run, "0" * 64, None, "other")
+    with pytest.raises(Vla0Error, match=r"run is a run trained on one shard set, and mix is a mixture"):
+        check_same_data(run, m.binding_sha256, {"a": m.binding_sha256}, "mix")

@@ -27,14 +27,19 @@ class _Lines:
         self.every = float(os.environ.get("VLA0_PROGRESS_SECONDS", "5"))
         self.start: dict[str, float] = {}
         self.last: dict[str, float] = {}
+        self.said_done: dict[str, tuple[int, int]] = {}  # a phase's last line is printed once
 
     def __call__(self, what: str, done: int, total: int, unit: str = "", note: str = "") -> None:
         now = time.monotonic()
         first = self.start.setdefault(what, now)
         finished = total > 0 and done >= total
+        if finished and self.said_done.get(what) == (done, total):
+            return
         if now - self.last.get(what, first) < self.every and not (finished and what in self.last):
             return
         self.last[what] = now
+        if finished:
+            self.said_done[what] = (done, total)
         elapsed = now - first
         rate = done / elapsed if elapsed > 0 else 0.0
         parts = [f"{what}: {done}/{total}{' ' + unit if unit else ''}"]

@@ -100,6 +100,7 @@ def _group_for(argv: list[str]) -> typer.Typer:
 
 def main() -> None:
     """The command line, parsed and run (the console script enters at :mod:`vla0_data.cli.entry`)."""
+    _quiet_library_bars()
     try:
         _refuse_dash_outputs(sys.argv[1:])
         # click returns, not raises, an Exit's code in this mode
@@ -128,6 +129,17 @@ def main() -> None:
         if os.environ.get("VLA0_DEBUG"):
             raise
         _fail(f"internal error: {type(e).__name__}: {e} (set VLA0_DEBUG=1 for a traceback)", code=1)
+
+
+def _quiet_library_bars() -> None:
+    """Where stderr is a log, not a terminal, the Hugging Face libraries' own bars (a model's
+    weights loading, a dataset's map) stay off: a log gets each redraw as a line, and the
+    commands print their own progress lines there. Set before those libraries are imported
+    (they read the variables once), and inherited by data-loader workers; a user's own
+    setting is kept."""
+    if not sys.stderr.isatty():
+        for variable in ("HF_HUB_DISABLE_PROGRESS_BARS", "HF_DATASETS_DISABLE_PROGRESS_BARS"):
+            os.environ.setdefault(variable, "1")
 
 
 # The options that name a file or folder a command writes.

@@ -128,14 +128,21 @@ def _progress_callback(progress: Callable[[int, int, str], None]) -> Any:
     from transformers import TrainerCallback
 
     class Report(TrainerCallback):  # type: ignore[misc]
+        """The last step is said once, when the training ends: its loss is logged after it."""
+
         loss = ""
 
         def on_log(self, args: Any, state: Any, control: Any, logs: Any = None, **kw: Any) -> None:
             if logs and "loss" in logs:  # logged after its step ended: said again with it
                 self.loss = f"loss {logs['loss']:.4g}"
-                progress(state.global_step, state.max_steps, self.loss)
+                if state.global_step < state.max_steps:
+                    progress(state.global_step, state.max_steps, self.loss)
 
         def on_step_end(self, args: Any, state: Any, control: Any, **kw: Any) -> None:
+            if state.global_step < state.max_steps:
+                progress(state.global_step, state.max_steps, self.loss)
+
+        def on_train_end(self, args: Any, state: Any, control: Any, **kw: Any) -> None:
             progress(state.global_step, state.max_steps, self.loss)
 
     return Report()
@@ -208,15 +215,15 @@ def train(
     from vla0_data.train.arguments import shard_training_arguments
     from vla0_data.train.collator import Vla0Collator, epoch_callback
     from vla0_data.train.policy import TRAIN_CONFIG
-    from vla0_data.train.resume import check_same_shards, resume_point, resuming_trainer, steps_done
+    from vla0_data.train.resume import check_same_data, resume_point, resuming_trainer, steps_done
 
     location, shards, output = shards, path_of(shards), Path(output)
     _check_run_folder(output)
     mixture = read_mixture(shards) if is_mixture_folder(shards) else None
     # a mixture's members share one image layout (vla0-data mix checks it): the first stands for all
     manifest = mixture.members[0].manifest if mixture else read_manifest(shards)
-    if mixture is None:
-        check_same_shards(output, output / RUN_MANIFEST, manifest.binding_sha256, str(location))
+    bound = {m.name: m.manifest.binding_sha256 for m in mixture.members} if mixture else None
+    check_same_data(output, manifest.binding_sha256, bound, str(location))
     rows = mixture.plan.total if mixture else manifest.counts.frames.get("train", 0)
     if not rows:
         raise Vla0Error(f"{shards}: the train split has no rows")
@@ -290,10 +297,17 @@ def train(
         data_collator=collator,
         callbacks=callbacks,
     )
+    if progress is not None:  # the Trainer's own stand-in for its bar prints each log's dict on stdout
+        from transformers.trainer_callback import PrinterCallback
+
+        trainer.remove_callback(PrinterCallback)
     point = resume_point(output)
-    if mixture is None and trainer.is_world_process_zero():
+    if trainer.is_world_process_zero():  # what the run trains on, for a resume to check
         output.mkdir(parents=True, exist_ok=True)
-        manifest.write(output / RUN_MANIFEST)  # what the run trains on, for a resume to check
+        if mixture is None:
+            manifest.write(output / RUN_MANIFEST)
+        else:
+            save_mixture(mixture, output)
     caching = getattr(model.config, "use_cache", None)
     if cfg.gradient_checkpointing and caching:
         model.config.use_cache = False  # no cache while training with checkpoints: it would be dropped

@@ -1,5 +1,5 @@
 """Resuming a training run: from its newest whole checkpoint, with the checkpoint's own weights,
-and only with the shards it was trained on."""
+and only with the shards (or the mixture) it was trained on."""
 
 from __future__ import annotations
 
@@ -49,20 +49,39 @@ def steps_done(checkpoint: Path) -> int:
     return int(json.loads((checkpoint / "trainer_state.json").read_text()).get("global_step", 0))
 
 
-def check_same_shards(output: Path, recorded: Path, binding: str, shards: str) -> None:
-    """A run is resumed only on the shards it was trained on: ``recorded`` (the run's copy of
-    their manifest, written when it started) must carry ``binding``."""
+def check_same_data(output: Path, binding: str | None, members: dict[str, str] | None, given: str) -> None:
+    """A run is resumed only on what it was trained on: the same shards (``binding``: their H, D,
+    stats, prompt and image layout), or a mixture of the same members (``members``: name to
+    binding), each decoded alike. The run's copy of the shards' manifest, or of the mixture,
+    is written when it starts; a run without one is new."""
     from vla0_data.io.jsonfile import read_json
+    from vla0_data.mixture.manifest import RUN_MIXTURE
+    from vla0_data.shards.manifest import RUN_MANIFEST
 
-    if not recorded.is_file():
-        return
-    theirs = read_json(recorded).get("binding_sha256")
-    if theirs != binding:
-        raise Vla0Error(
-            f"{output} is a run trained on other shards than {shards} (another H, D, stats, prompt or "
-            f"image layout: {recorded.name} binds {str(theirs)[:12]}, the shards {binding[:12]}); "
-            "give a new --output to train on these"
-        )
+    shards, mixture = output / RUN_MANIFEST, output / RUN_MIXTURE
+    again = f"give a new --output to train on {given}"
+    if members is None and mixture.is_file():
+        raise Vla0Error(f"{output} is a run trained on a mixture, and {given} is one shard set; {again}")
+    if members is not None and shards.is_file():
+        raise Vla0Error(f"{output} is a run trained on one shard set, and {given} is a mixture; {again}")
+    if members is None and shards.is_file():
+        theirs = read_json(shards).get("binding_sha256")
+        if theirs != binding:
+            raise Vla0Error(
+                f"{output} is a run trained on other shards than {given} (another H, D, stats, prompt "
+                f"or image layout: {shards.name} binds {str(theirs)[:12]}, the shards {str(binding)[:12]}); "
+                + again
+            )
+    if members is not None and mixture.is_file():
+        recorded = read_json(mixture).get("members") or []
+        theirs = {str(m.get("name")): m.get("binding_sha256") for m in recorded if isinstance(m, dict)}
+        if theirs != members:
+            other = sorted(n for n in {*theirs, *members} if theirs.get(n) != members.get(n))
+            raise Vla0Error(
+                f"{output} is a run trained on another mixture than {given} (members "
+                f"{', '.join(sorted(theirs))}; {', '.join(other)} not the same or not in both: another "
+                f"member, or another H, D, stats, prompt or image layout); {again}"
+            )
 
 
 def resuming_trainer(base: type) -> type:
