@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
 from vla0_data.cli import _shared as opt
-from vla0_data.cli._shared import writing
+from vla0_data.cli._shared import print_json, writing
 from vla0_data.cli._show import Table, out
 
 
@@ -62,7 +61,7 @@ def doctor(
         from vla0_data.io.schemas import validate
 
         validate(doc, "doctor_report", "doctor report")
-        print(json.dumps(doc, indent=2))
+        print_json(doc)
         return
     _tables(doc)
     if plot is not None:

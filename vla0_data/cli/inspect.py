@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Annotated, Any
 
 import typer
 
 from vla0_data.cli import _shared as opt
-from vla0_data.cli._shared import RECORDINGS
+from vla0_data.cli._shared import RECORDINGS, print_json
 from vla0_data.cli._show import Table, out, say
 from vla0_data.errors import Vla0Error
 
@@ -59,7 +58,7 @@ def inspect(
             )
         summary = inspect_mixture(source) if is_mixture_folder(source) else inspect_shards(source, verify)
         if as_json:
-            typer.echo(json.dumps(summary, indent=2))
+            print_json(summary)
         elif summary["format"] == "mixture":
             from vla0_data.cli.mix import print_members
 
@@ -85,7 +84,7 @@ def inspect(
         for note in suggestion.notes:
             say(f"{suggest_pipeline}: {note}")
     if as_json:
-        typer.echo(json.dumps(info, indent=2))
+        print_json(info)
         return
     _print_recording(info)
     if suggest_pipeline is not None:

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
-from vla0_data.cli._shared import writing
+from vla0_data.cli._shared import print_json, writing
 from vla0_data.cli._show import Table, out
 
 
@@ -29,7 +28,7 @@ def mix(
     path = mixed.write(out_dir)
     doc = mixed.to_dict()
     if as_json:
-        typer.echo(json.dumps(doc, indent=2))
+        print_json(doc)
         return
     print_members(doc, f"{mixed.spec.name}: {doc['epoch_rows']} rows an epoch ({mixed.spec.sampling})")
     for note in doc["notes"]:
