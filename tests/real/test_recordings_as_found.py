@@ -4,6 +4,7 @@ refused in one line (exit 2) naming the file, field or value."""
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import shutil
 import signal
@@ -270,6 +271,11 @@ def test_stats_report_what_they_dropped(tmp_path):
         (["--workers", "0"], "workers must be a whole number of at least 1"),
         (["--workers", "100000"], "--workers 100000: this machine has"),
         (["--shard-size-mb", "inf"], "shard_size_mb"),
+        *(
+            [(["--engine", "ray", "--workers", "100000"], "a Ray started here of more than")]
+            if importlib.util.find_spec("ray")
+            else []
+        ),
     ],
 )
 def test_absurd_settings_are_refused_before_any_work(tmp_path, args, message):

@@ -16,24 +16,28 @@ WORKERS_PER_CPU = 8
 
 
 def check_run(spec: PipelineSpec, workers: int, engine: str = "local") -> None:
-    """Refuse absurd settings before any work: the schema's bounds, finite numbers, workers (a
-    local pool starts every worker at once: 100000 asked of a 2-CPU machine would be forked)."""
+    """Refuse absurd settings before any work: the schema's bounds, finite numbers, workers."""
     from vla0_data.io.schemas import validate
 
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise Vla0Error(f"--workers must be a whole number of at least 1, got {workers!r}")
     if engine == "local":
-        from vla0_data.runner.engine import usable_cpus
-
-        cpus = usable_cpus()
-        if workers > WORKERS_PER_CPU * cpus:
-            raise Vla0Error(
-                f"--workers {workers}: this machine has {cpus} usable CPU(s), and a local pool of more "
-                f"than {WORKERS_PER_CPU * cpus} workers only waits for them (--engine ray runs on a "
-                "cluster's CPUs)"
-            )
+        check_workers_here(workers, "a local pool", "--engine ray runs on a cluster's CPUs")
     validate(spec.to_dict(), "pipeline", "the pipeline spec (with the command-line options)")
     registry.check_name(spec.format)
+
+
+def check_workers_here(workers: int, what: str, elsewhere: str) -> None:
+    """Refuse more workers than ``what`` on this machine (a local pool, a Ray started here)
+    could run: each is started at once, and 100000 asked of a 2-CPU machine would be started."""
+    from vla0_data.runner.engine import usable_cpus
+
+    cpus = usable_cpus()
+    if workers > WORKERS_PER_CPU * cpus:
+        raise Vla0Error(
+            f"--workers {workers}: this machine has {cpus} usable CPU(s), and {what} of more than "
+            f"{WORKERS_PER_CPU * cpus} workers only waits for them ({elsewhere})"
+        )
 
 
 def check_output_folder(sources: Sequence[str | os.PathLike[str]], out: str | os.PathLike[str]) -> None:

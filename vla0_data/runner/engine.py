@@ -684,6 +684,9 @@ def _ray(workers: int):
         if address:
             _join(ray, address)
         else:
+            from vla0_data.runner.checks import check_workers_here
+
+            check_workers_here(workers, "a Ray started here", "--ray-address runs on a cluster's CPUs")
             _init(
                 ray,
                 address="local",  # a Ray of its own even where one was started here (ray start)
