@@ -61,3 +61,34 @@ def test_a_refused_json_command_prints_its_error_on_stderr_and_nothing_on_stdout
     proc = _run("convert", bag, "--out", tmp_path / "o", "-w", "1", "--json")  # no pipeline, no topics
     assert proc.returncode == 2 and proc.stdout == "", proc.stdout
     assert proc.stderr.strip().splitlines()[-1].startswith("vla0-data: error:")
+
+
+def test_the_fork_server_and_its_workers_write_to_stderr_too(bag, tmp_path):
+    """The fork server is started before the command line is read, and its workers inherit its
+    stdout: with --json that is stderr already."""
+    import os
+
+    site = tmp_path / "site"
+    site.mkdir()
+    (site / "sitecustomize.py").write_text(
+        "import os, sys\n"
+        "if any('forkserver' in a for a in getattr(sys, 'orig_argv', [])):\n"
+        "    os.write(1, b'the fork server says hello\\n')\n"
+    )
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join(filter(None, [str(site), os.environ.get("PYTHONPATH")])),
+    }
+    spec = ROOT / "pipelines/so100_ros2.toml"
+    args = ["convert", bag, "--pipeline", spec, "--out", tmp_path / "o", "-w", "2", "--json"]
+    proc = procs.run(
+        [sys.executable, "-m", "vla0_data", *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=300,
+        env=env,
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert json.loads(proc.stdout)["workers"] == 2
+    assert "the fork server says hello" in proc.stderr

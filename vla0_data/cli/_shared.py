@@ -296,48 +296,13 @@ def phases() -> Iterator[Callable[[str, int, int], None]]:
         yield progress
 
 
-# While a --json command runs, its stdout's descriptor, set aside (json_stdout).
-_JSON_STDOUT: list[int] = []
-
-
-@contextlib.contextmanager
-def json_stdout(argv: list[str]) -> Iterator[None]:
-    """With ``--json``, stdout carries the command's one JSON object alone: while the command
-    works, whatever else writes there (a library's print, Ray's notices of a lost node from its
-    own threads, C code) goes to stderr, at the descriptor, so that a script's ``json.loads`` of
-    stdout holds. :func:`print_json` gives stdout back for the report."""
-    if "--json" not in argv or not _stdout_is_descriptor_1():
-        yield
-        return
-    sys.stdout.flush()
-    _JSON_STDOUT.append(os.dup(1))
-    os.dup2(2, 1)
-    try:
-        yield
-    finally:
-        _stdout_back()
-
-
-def _stdout_is_descriptor_1() -> bool:
-    try:
-        return sys.stdout.fileno() == 1
-    except (AttributeError, ValueError, OSError):  # captured (a test's runner) or closed
-        return False
-
-
-def _stdout_back() -> None:
-    if _JSON_STDOUT:
-        sys.stdout.flush()
-        saved = _JSON_STDOUT.pop()
-        os.dup2(saved, 1)
-        os.close(saved)
-
-
 def print_json(doc: object) -> None:
     """A report for a script: one JSON object on stdout."""
     import json
 
-    _stdout_back()
+    from vla0_data.cli.entry import stdout_back
+
+    stdout_back()
     typer.echo(json.dumps(doc, indent=2, default=str))
 
 

@@ -15,7 +15,7 @@ from typing import Annotated, Any
 import typer
 
 from vla0_data._version import __version__
-from vla0_data.cli._shared import WRITING, json_stdout
+from vla0_data.cli._shared import WRITING
 from vla0_data.cli._show import out, say
 from vla0_data.cli.entry import show_warnings_as_ours
 from vla0_data.cli.examples import epilog
@@ -103,8 +103,8 @@ def main() -> None:
     _quiet_library_bars()
     try:
         _refuse_dash_outputs(sys.argv[1:])
-        with json_stdout(sys.argv[1:]):  # click returns, not raises, an Exit's code in this mode
-            rc = _group_for(sys.argv[1:])(standalone_mode=False)
+        # click returns, not raises, an Exit's code in this mode
+        rc = _group_for(sys.argv[1:])(standalone_mode=False)
         if rc == 130:  # the parser's own code for an interrupt it caught
             _fail("interrupted (SIGINT)", code=130)
         if isinstance(rc, int) and rc:

@@ -16,6 +16,7 @@ import os
 import signal
 import sys
 import warnings
+from collections.abc import Iterator
 
 from vla0_data.errors import Terminated, Vla0Warning
 
@@ -78,12 +79,13 @@ def main() -> None:
     """``vla0-data``: the fork server if the command will pool, then the command line."""
     fast_exit = _exit_after_handlers()
     signal.signal(signal.SIGTERM, _terminate)
-    start_server_for(sys.argv[1:])
-    from vla0_data.cli.app import main as run
-
     code = 1  # what Python exits with after an uncaught exception
     try:
-        run()
+        with json_stdout(sys.argv[1:]):  # before the fork server, whose workers inherit its stdout
+            start_server_for(sys.argv[1:])
+            from vla0_data.cli.app import main as run
+
+            run()
         code = 0
     except SystemExit as e:
         code = e.code if isinstance(e.code, int) else int(e.code is not None)
@@ -96,6 +98,45 @@ def main() -> None:
         raise
     finally:
         fast_exit.code = code
+
+
+# While a --json command runs, its stdout's descriptor, set aside (json_stdout).
+_JSON_STDOUT: list[int] = []
+
+
+@contextlib.contextmanager
+def json_stdout(argv: list[str]) -> Iterator[None]:
+    """With ``--json``, stdout carries the command's one JSON object alone: while the command
+    works, whatever else writes there (a library's print, Ray's notices of a lost node from its
+    own threads, C code, the workers) goes to stderr, at the descriptor, so that a script's
+    ``json.loads`` of stdout holds. ``print_json`` gives stdout back for the report
+    (:func:`stdout_back`)."""
+    if "--json" not in argv or not _stdout_is_descriptor_1():
+        yield
+        return
+    sys.stdout.flush()
+    _JSON_STDOUT.append(os.dup(1))
+    os.dup2(2, 1)
+    try:
+        yield
+    finally:
+        stdout_back()
+
+
+def _stdout_is_descriptor_1() -> bool:
+    try:
+        return sys.stdout.fileno() == 1
+    except (AttributeError, ValueError, OSError):  # captured (a test's runner) or closed
+        return False
+
+
+def stdout_back() -> None:
+    """Stdout's own descriptor back, where :func:`json_stdout` set it aside."""
+    if _JSON_STDOUT:
+        sys.stdout.flush()
+        saved = _JSON_STDOUT.pop()
+        os.dup2(saved, 1)
+        os.close(saved)
 
 
 def _terminate(signum: int, frame: object) -> None:
