@@ -190,6 +190,7 @@ def test_a_joined_run_writes_the_local_bytes_and_leaves_the_cluster_running(
     res = _cli(*_convert_cmd(sources, out, "--ray-address", cluster.address), env=cluster.env)
     assert res.returncode == 0, res.stderr
     assert f"engine ray (the cluster at {cluster.address})" in res.stdout
+    assert "INFO" not in res.stderr, res.stderr  # Ray's "Connecting to existing Ray cluster" left out
     assert _files(out) == _files(local)
     assert cluster.cluster.remaining_processes_alive()  # no node process was ended by the run
     _nothing_left(cluster)

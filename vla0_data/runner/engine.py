@@ -662,13 +662,16 @@ def _join(ray: Any, address: str) -> None:
 def _init(ray: Any, **options: Any) -> None:
     """``ray.init``, this process's SIGTERM and SIGINT handling kept: Ray installs a failure
     handler for SIGTERM in C, which dumps a stack and ends the process with 15, where the command
-    says "terminated (SIGTERM)" in one line and exits 143, its pools shut down."""
+    says "terminated (SIGTERM)" in one line and exits 143, its pools shut down. Ray's own INFO
+    lines ("Started a local Ray instance", "Connecting to existing Ray cluster") are left out:
+    the command says which engine ran, and Ray's warnings still show."""
+    import logging
     import signal
     import threading
 
     main = threading.current_thread() is threading.main_thread()
     kept = {s: signal.getsignal(s) for s in (signal.SIGTERM, signal.SIGINT)} if main else {}
-    ray.init(**options)
+    ray.init(logging_level=logging.WARNING, **options)
     for s, handler in kept.items():
         if handler is not None:
             signal.signal(s, handler)
