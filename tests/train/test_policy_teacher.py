@@ -158,3 +158,18 @@ def test_a_run_folder_without_whole_weights_is_refused_in_one_line(policy_and_sh
         assert r.stderr.strip().splitlines()[-1].startswith(f"vla0-data: error: {folder}: {said}"), r.stderr
     r = _cli("train", shards, "--output", tmp_path / "t", "--model", shards, "--max-steps", "1")
     assert r.returncode == 2 and "cannot load model" in r.stderr.strip().splitlines()[-1], r.stderr
+
+
+def test_a_model_folder_without_a_tokenizer_is_named_as_such(policy_and_shards, tmp_path):
+    """transformers builds the tokenizer class the config names with no vocabulary at all: the
+    folder is named for what it lacks, for train and for a policy alike, not by the symptom."""
+    run, shards = policy_and_shards
+    bare = tmp_path / "bare"
+    bare.mkdir()
+    for name in ("config.json", "model.safetensors", "vla0_manifest.json"):
+        shutil.copyfile(run / name, bare / name)
+    said = f"vla0-data: error: {bare} holds no tokenizer (none of tokenizer.json"
+    r = _cli("train", shards, "--output", tmp_path / "t", "--model", bare, "--max-steps", "1")
+    assert r.returncode == 2 and r.stderr.strip().splitlines()[-1].startswith(said), r.stderr
+    r = _cli("predict", bare, "--shards", shards, "--n", "1")
+    assert r.returncode == 2 and r.stderr.strip().splitlines()[-1].startswith(said), r.stderr

@@ -34,11 +34,23 @@ def bundled_tokenizer_dir() -> Path:
     return path
 
 
+# The files one of which a saved tokenizer has: the fast tokenizer's, or a slow one's vocabulary.
+TOKENIZER_FILES = ("tokenizer.json", "vocab.json", "tokenizer.model")
+
+
 def load_tokenizer(path: str | os.PathLike[str] | None = None, family: Family = QWEN25_VL) -> Any:
     """A model's tokenizer (default: the bundled Qwen files), with ``family``'s chat template
-    where its own renders no images."""
+    where its own renders no images. A local folder without a tokenizer's files is refused by
+    name: transformers would build the class its config names with no vocabulary at all."""
     from transformers import AutoTokenizer
 
+    folder = Path(path).expanduser() if path is not None else None
+    if folder is not None and folder.is_dir() and not any((folder / f).is_file() for f in TOKENIZER_FILES):
+        raise Vla0Error(
+            f"{path} holds no tokenizer (none of {', '.join(TOKENIZER_FILES)}): save the model's "
+            "tokenizer beside its weights (tokenizer.save_pretrained(folder)), or give the Hub id "
+            "the model came from"
+        )
     return family.with_template(AutoTokenizer.from_pretrained(str(path or bundled_tokenizer_dir())))
 
 
