@@ -244,6 +244,9 @@ def test_stats_and_export_join_by_ray_address_environment(cluster, sources, tmp_
             env=e,
         )
         assert export.returncode == 0, export.stderr
+        if engine == "ray":  # the cluster's CPUs ran it, whatever -w said, and both are said so
+            assert f"engine ray (the cluster at {cluster.address})" in export.stdout, export.stdout
+            assert "--workers 1 has no effect on the cluster at" in export.stderr, export.stderr
         runs[engine] = ((tmp_path / f"{engine}.json").read_bytes(), _files(tmp_path / engine))
     assert runs["ray"] == runs["local"]
     assert cluster.cluster.remaining_processes_alive()

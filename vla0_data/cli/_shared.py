@@ -207,6 +207,37 @@ def names(text: str | None) -> tuple[str, ...]:
     return tuple(n.strip() for n in text.split(",")) if text else ()
 
 
+def engine_said(engine: str, workers: int, ray_address: str | None) -> str:
+    """Where the run's tasks ran, for its summary line: worker processes here, a local Ray of
+    ``workers`` CPUs, or a joined cluster (which uses every CPU it has, whatever ``--workers``)."""
+    if engine != "ray":
+        return f"{workers} worker process(es)"
+    from vla0_data.runner.engine import ray_address as joined
+
+    where = joined(ray_address)
+    return "engine ray (" + (f"the cluster at {where}" if where else f"a local Ray of {workers} CPU(s)") + ")"
+
+
+def warn_if_workers_unused(workers: int | None, engine: str, ray_address: str | None) -> None:
+    """``--workers`` given for a cluster the command joins: said, since Ray runs a task on every
+    free CPU of the cluster and the count sizes only a Ray the command starts itself."""
+    if workers is None or engine != "ray":
+        return
+    from vla0_data.runner.engine import ray_address as joined
+
+    if where := joined(ray_address):
+        import warnings
+
+        from vla0_data.errors import Vla0Warning
+
+        warnings.warn(
+            f"--workers {workers} has no effect on the cluster at {where}: its tasks run on every "
+            "free CPU of it (--workers sizes a Ray the command starts, without an address)",
+            Vla0Warning,
+            stacklevel=2,
+        )
+
+
 def log_lines() -> Callable[..., None] | None:
     """Where stderr is a log, not a terminal, the progress reporter that writes it lines (and
     the libraries' own bars off); None at a terminal."""

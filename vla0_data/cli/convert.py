@@ -71,6 +71,7 @@ def convert(
     from vla0_data.runner.engine import resolve_workers
     from vla0_data.sources.resolve import parse_image_size, resolve_spec, with_curation
 
+    opt.warn_if_workers_unused(workers, engine, ray_address)
     workers = resolve_workers(workers)
     sources, qualify = opt.locations(sources, storage_endpoint, pipeline)
     out_dir = qualify(out_dir)
@@ -150,17 +151,7 @@ def convert(
             str(sum(m.counts.clipped[split])),
         )
     out.print(t)
-    if engine != "ray":
-        out.print(f"{workers} worker process(es)")
-    else:
-        from vla0_data.runner.engine import ray_address as joined
-
-        where = joined(ray_address)
-        out.print(
-            "engine ray ("
-            + (f"the cluster at {where}" if where else f"a local Ray of {workers} CPU(s)")
-            + ")"
-        )
+    out.print(opt.engine_said(engine, workers, ray_address))
     opt.print_dropped(m.counts.dropped)
     if result.resumed_parts:
         out.print(f"resumed: {result.resumed_parts} part(s) were already written")

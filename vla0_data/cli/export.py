@@ -57,6 +57,7 @@ def export(
     storage_endpoint: opt.StorageEndpointOpt = None,
 ) -> None:
     """Export recordings as a LeRobot v3.0 dataset (parquet, mp4, meta) that lerobot loads."""
+    opt.warn_if_workers_unused(workers, engine, ray_address)
     from vla0_data.config.pipeline import Overrides
     from vla0_data.export import ExportOptions
     from vla0_data.export import export as export_recordings
@@ -100,7 +101,7 @@ def export(
     out.print(
         f"wrote {display(out_dir)}: LeRobot v3.0, {r.episodes} episode(s), {r.frames} frames, "
         + (f"video {r.codec}" if r.codec else "images as PNG")
-        + f"; {r.workers} worker process(es)",
+        + f"; {opt.engine_said(engine, r.workers, ray_address)}",
         soft_wrap=True,
     )
     for key, n in r.resized.items():

@@ -53,6 +53,7 @@ def stats(
     storage_endpoint: opt.StorageEndpointOpt = None,
 ) -> None:
     """Per-dimension count/min/max/mean/std of actions: exact, and mergeable across files."""
+    opt.warn_if_workers_unused(workers, engine, ray_address)
     from vla0_data.config.pipeline import Overrides
     from vla0_data.sources.resolve import resolve_spec
     from vla0_data.stats.measure import merge_stats_files, stats_of_sources
