@@ -150,3 +150,22 @@ def test_warnings_from_workers_read_as_ours(tmp_path, how):
     # said once, though the command and both workers open the bag
     assert len(lines) == 1 and lines[0].startswith("vla0-data: warning: "), proc.stderr
     assert "Vla0Warning" not in proc.stderr
+
+
+def test_a_command_started_with_its_standard_streams_closed_runs(tmp_path):
+    """``2>&-`` (or a bare daemon) leaves Python a None stream: the first progress line or
+    warning ended the command in an AttributeError. The stream is opened on the null device."""
+    import json
+    import shlex
+
+    bag = write_ros2_bag(tmp_path / "b", SynthConfig(duration_s=1.0, image_size=(64, 48)))
+    base = f"{shlex.quote(str(SCRIPT))} convert {bag} -p {ROOT / 'pipelines/so100_ros2.toml'} -w 1"
+    no_stderr = procs.run(
+        ["bash", "-c", f"{base} --out {tmp_path / 'a'} --json 2>&- <&-"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert no_stderr.returncode == 0 and json.loads(no_stderr.stdout)["workers"] == 1
+    neither = procs.run(["bash", "-c", f"{base} --out {tmp_path / 'c'} >&- 2>&-"], timeout=300)
+    assert neither.returncode == 0 and (tmp_path / "c" / "manifest.json").is_file()

@@ -77,6 +77,7 @@ def start_server_for(argv: list[str]) -> None:
 
 def main() -> None:
     """``vla0-data``: the fork server if the command will pool, then the command line."""
+    _open_missing_streams()
     fast_exit = _exit_after_handlers()
     signal.signal(signal.SIGTERM, _terminate)
     code = 1  # what Python exits with after an uncaught exception
@@ -100,6 +101,24 @@ def main() -> None:
         fast_exit.code = code
 
 
+def _open_missing_streams() -> None:
+    """A standard stream the process was started without (closed, as ``2>&-`` or a bare daemon
+    leaves it) is opened on the null device: Python leaves it None, and the first progress
+    line, warning or error would end the command in an AttributeError. What it would have
+    carried goes nowhere, as the caller chose."""
+    for fd, name, mode in ((0, "stdin", "r"), (1, "stdout", "w"), (2, "stderr", "w")):
+        if getattr(sys, name) is not None:
+            continue
+        try:
+            os.fstat(fd)
+        except OSError:
+            null = os.open(os.devnull, os.O_RDWR)  # the lowest free descriptor: this one
+            if null != fd:
+                os.dup2(null, fd)
+                os.close(null)
+        setattr(sys, name, open(fd, mode, closefd=False))  # noqa: SIM115 (the process's own stream)
+
+
 # While a --json command runs, its stdout's descriptor, set aside (json_stdout).
 _JSON_STDOUT: list[int] = []
 
@@ -112,6 +131,11 @@ def json_stdout(argv: list[str]) -> Iterator[None]:
     ``json.loads`` of stdout holds. ``print_json`` gives stdout back for the report
     (:func:`stdout_back`)."""
     if "--json" not in argv or not _stdout_is_descriptor_1():
+        yield
+        return
+    try:
+        os.fstat(2)
+    except OSError:  # no stderr to send it to (closed): stdout is left as it is
         yield
         return
     sys.stdout.flush()
