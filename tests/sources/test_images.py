@@ -13,14 +13,16 @@ def rgb():
     return rng.integers(0, 256, size=(6, 5, 3), dtype=np.uint8)
 
 
+def _rows(arr, pad):
+    """The image's rows as bytes, each followed by ``pad`` junk bytes; and the step."""
+    rows = arr.reshape(arr.shape[0], -1).view(np.uint8)
+    padded = np.concatenate([rows, np.full((rows.shape[0], pad), 9, np.uint8)], axis=1)
+    return padded.tobytes(), rows.shape[1] + pad
+
+
 @pytest.mark.parametrize("pad", [0, 3])
 def test_raw_encodings_with_row_padding(rgb, pad):
     h, w, _ = rgb.shape
-
-    def padded(arr):  # rows of `w * channels * itemsize` bytes followed by `pad` junk bytes
-        rows = arr.reshape(h, -1)
-        return np.concatenate([rows, np.full((h, pad), 7, np.uint8)], axis=1).tobytes(), rows.shape[1] + pad
-
     for enc, arr, expect in [
         ("rgb8", rgb, rgb),
         ("bgr8", rgb[..., ::-1], rgb),
@@ -28,7 +30,7 @@ def test_raw_encodings_with_row_padding(rgb, pad):
         ("bgra8", np.concatenate([rgb[..., ::-1], np.zeros((h, w, 1), np.uint8)], 2), rgb),
         ("mono8", rgb[..., :1], np.repeat(rgb[..., :1], 3, 2)),
     ]:
-        data, step = padded(np.ascontiguousarray(arr))
+        data, step = _rows(np.ascontiguousarray(arr), pad)
         assert np.array_equal(decode_raw(data, w, h, enc, step), expect), enc
 
 
@@ -59,12 +61,6 @@ def _mosaic(rgb, tile):
     for k, c in enumerate(tile):
         out[k // 2 :: 2, k % 2 :: 2] = rgb[k // 2 :: 2, k % 2 :: 2, "rgb".index(c)]
     return out
-
-
-def _rows(arr, pad):
-    rows = arr.reshape(arr.shape[0], -1).view(np.uint8)
-    padded = np.concatenate([rows, np.full((rows.shape[0], pad), 9, np.uint8)], axis=1)
-    return padded.tobytes(), rows.shape[1] + pad
 
 
 @pytest.mark.parametrize("tile", TILES)

@@ -137,7 +137,7 @@ def _quiet_library_bars() -> None:
     commands print their own progress lines there. Set before those libraries are imported
     (they read the variables once), and inherited by data-loader workers; a user's own
     setting is kept."""
-    if sys.stderr is None or not sys.stderr.isatty():  # None: started with stderr closed
+    if not sys.stderr.isatty():  # a stream the process lacked is opened by the entry
         for variable in ("HF_HUB_DISABLE_PROGRESS_BARS", "HF_DATASETS_DISABLE_PROGRESS_BARS"):
             os.environ.setdefault(variable, "1")
 
